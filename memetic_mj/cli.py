@@ -1,0 +1,108 @@
+"""The ``memetic-mj`` command line.
+
+Every bad input (unknown learner or backend, non-positive budgets, a bad TOML, an output folder
+that holds another experiment, ...) ends with one line ``memetic-mj: error: ...`` and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from memetic_mj import __version__
+from memetic_mj.backends import BACKENDS, DEFAULT_BACKEND
+from memetic_mj.config import ConfigError, load_config
+from memetic_mj.experiment import LEARNERS, ExperimentSpec, train
+
+EPILOG_TRAIN = """\
+examples:
+  memetic-mj train rl --runs 100 --trials 1000 --seed 0 --out results/kinematic/rl
+  memetic-mj train rl --config my_task.toml --runs 10 --trials 200
+
+The TOML file may hold the sections [task], [rl], [ga], [memetic]; every key is optional and
+unknown keys are errors (see README, "Configuration"). The output folder receives config.json,
+curve.csv, runs.npz, policies.npz and curve.png.
+"""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2
+        self.exit(2, f"memetic-mj: error: {message}\n")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got '{text}'") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {v}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="memetic-mj",
+        description="Memetic learning, a genetic algorithm and eligibility-trace RL learning to back a "
+        "truck with a hinged trailer (after Hougen et al.), on MuJoCo physics or a kinematic model.",
+    )
+    p.add_argument("--version", action="version", version=f"memetic-mj {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
+
+    t = sub.add_parser(
+        "train",
+        help="train one learner over many independent runs and write its learning curve",
+        description="Train one learner for R independent runs (vectorized together) and write "
+        "config.json, curve.csv, runs.npz, policies.npz and curve.png to --out.",
+        epilog=EPILOG_TRAIN,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    t.add_argument("learner", choices=LEARNERS, help="rl: eligibility-trace reinforcement learning (Sec. 3.1.1)")
+    t.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND, help=f"simulator (default {DEFAULT_BACKEND})")
+    t.add_argument("--runs", type=_positive_int, default=100, help="independent runs (default 100, as in the paper)")
+    t.add_argument("--trials", type=_positive_int, default=1000, help="trials per robot (default 1000)")
+    t.add_argument("--seed", type=_seed, default=0, help="experiment seed; run i uses SeedSequence(seed).spawn(runs)[i]")
+    t.add_argument("--config", metavar="FILE.toml", help="task and learner settings (defaults: README table)")
+    t.add_argument("--out", metavar="DIR", help="output folder (default runs/<learner>-<backend>-seed<S>)")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def _cmd_train(a) -> int:
+    cfg = load_config(a.config)
+    spec = ExperimentSpec(a.learner, a.backend, a.runs, a.trials, a.seed, cfg)
+    out = Path(a.out) if a.out else Path("runs") / f"{a.learner}-{a.backend}-seed{a.seed}"
+    rows = train(spec, out, progress=False if a.no_progress else None)
+    best = max(rows, key=lambda r: r["success_rate"])
+    print(
+        f"{a.learner}/{a.backend}: {a.runs} runs x {a.trials} trials -> {out}/ ; final success "
+        f"{rows[-1]['success_rate']:.3f} (best {best['success_rate']:.3f} at trial {best['trials_per_robot']})"
+    )
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return {"train": _cmd_train}[args.command](args)
+    except ConfigError as exc:
+        print(f"memetic-mj: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("memetic-mj: interrupted; nothing partial was written", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

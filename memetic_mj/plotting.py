@@ -1,0 +1,49 @@
+"""Plots of learning curves with 95% confidence bands (matplotlib, headless Agg)."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+from memetic_mj.results_io import atomic_write_bytes
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_curves(path: Path, series: list[dict], xlabel: str, title: str, ylabel: str = "success rate") -> None:
+    """``series``: dicts with ``x``, ``y``, ``lo``, ``hi``, ``label`` and optional ``marker``."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+    for s in series:
+        (line,) = ax.plot(s["x"], s["y"], marker=s.get("marker"), markersize=3, label=s["label"])
+        ax.fill_between(s["x"], s["lo"], s["hi"], color=line.get_color(), alpha=0.2, linewidth=0)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_ylim(0, 1)
+    ax.axhline(0.9, color="gray", linewidth=0.6, linestyle=":")
+    ax.grid(alpha=0.3)
+    ax.set_title(title)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    atomic_write_bytes(Path(path), buf.getvalue())
+
+
+def series_from_rows(rows: list[dict], x_key: str, label: str, marker: str | None = None) -> dict:
+    return {
+        "x": [r[x_key] for r in rows],
+        "y": [r["success_rate"] for r in rows],
+        "lo": [r["ci95_low"] for r in rows],
+        "hi": [r["ci95_high"] for r in rows],
+        "label": label,
+        "marker": marker,
+    }

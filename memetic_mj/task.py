@@ -1,0 +1,145 @@
+"""The trailer-backing task's shared definitions (Hougen et al., Sec. 3 and 3.1).
+
+One definition, every driver: the kinematic backend, the batched MuJoCo backend and the
+dm-control task all call these functions for observation, discretization, start states and
+termination. All functions are vectorized over leading array dimensions; angles in radians.
+
+Conventions (see README, "What the paper leaves open"):
+
+* hitch angle = truck heading - trailer heading, wrapped to (-pi, pi];
+* goal angle = signed angle from the trailer's rearward spine to the ray from the trailer's
+  rear to the goal; the goal sits at the world origin;
+* state index = hitch_bin * n_bins + goal_bin, with n_bins equal bins over (-90, 90) deg;
+* action 0 = steer left (+steer_deg, counter-clockwise), 1 = steer right (-steer_deg).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from memetic_mj.config import TaskConfig
+from memetic_mj.geometry import Geometry
+from memetic_mj.rng import Rng, uniform
+
+GOAL_XY = np.zeros(2)
+LEFT, RIGHT = 0, 1
+
+
+class Outcome(IntEnum):
+    """How a trial ended. Only SUCCESS counts as a success; CAPPED and DIVERGED are failures
+    reported separately."""
+
+    RUNNING = 0
+    SUCCESS = 1
+    JACKKNIFE = 2
+    MISSED_GOAL = 3
+    CAPPED = 4
+    DIVERGED = 5
+
+
+@dataclass
+class Pose:
+    """Planar pose of N rigs: truck rear-axle centre, truck and trailer headings (rad)."""
+
+    rear_axle_xy: np.ndarray  # (..., 2)
+    truck_yaw: np.ndarray  # (...)
+    trailer_yaw: np.ndarray  # (...)
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Wrap angles to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def hitch_angle(truck_yaw: np.ndarray, trailer_yaw: np.ndarray) -> np.ndarray:
+    """Truck heading minus trailer heading (rad)."""
+    return wrap_angle(np.asarray(truck_yaw) - np.asarray(trailer_yaw))
+
+
+def goal_angle(rear_xy: np.ndarray, trailer_yaw: np.ndarray, goal_xy: np.ndarray = GOAL_XY) -> np.ndarray:
+    """Signed angle from the trailer's rearward spine to the ray from its rear to the goal."""
+    d = np.asarray(goal_xy) - np.asarray(rear_xy)
+    ray = np.arctan2(d[..., 1], d[..., 0])
+    return wrap_angle(ray - np.asarray(trailer_yaw) - np.pi)
+
+
+def goal_distance(rear_xy: np.ndarray, goal_xy: np.ndarray = GOAL_XY) -> np.ndarray:
+    d = np.asarray(goal_xy) - np.asarray(rear_xy)
+    return np.hypot(d[..., 0], d[..., 1])
+
+
+def trailer_rear_xy(pose: Pose, geom: Geometry) -> np.ndarray:
+    """Trailer rear point from a planar pose (the kinematic model's definition of the sites)."""
+    c0, s0 = np.cos(pose.truck_yaw), np.sin(pose.truck_yaw)
+    c1, s1 = np.cos(pose.trailer_yaw), np.sin(pose.trailer_yaw)
+    back = geom.trailer_length_m + geom.rear_overhang_m
+    x = pose.rear_axle_xy[..., 0] - geom.hitch_offset_m * c0 - back * c1
+    y = pose.rear_axle_xy[..., 1] - geom.hitch_offset_m * s0 - back * s1
+    return np.stack([x, y], axis=-1)
+
+
+def observe(rear_xy: np.ndarray, truck_yaw: np.ndarray, trailer_yaw: np.ndarray):
+    """(hitch angle, goal angle, distance of trailer rear to goal) for each rig."""
+    return hitch_angle(truck_yaw, trailer_yaw), goal_angle(rear_xy, trailer_yaw), goal_distance(rear_xy)
+
+
+def bin_edges_rad(n_bins: int) -> np.ndarray:
+    """The n_bins + 1 edges of the equal bins over [-90, 90] deg."""
+    return np.linspace(-np.pi / 2, np.pi / 2, n_bins + 1)
+
+
+def angle_bin(angle: np.ndarray, n_bins: int) -> np.ndarray:
+    """Bin of each angle: equal bins over (-90, 90) deg, lower edge inclusive, clipped at the ends."""
+    b = np.floor((np.asarray(angle) + np.pi / 2) * (n_bins / np.pi)).astype(np.int64)
+    return np.clip(b, 0, n_bins - 1)
+
+
+def state_index(hitch: np.ndarray, goal: np.ndarray, n_bins: int) -> np.ndarray:
+    """Discrete state: hitch_bin * n_bins + goal_bin (64 states for the paper's 8 bins)."""
+    return angle_bin(hitch, n_bins) * n_bins + angle_bin(goal, n_bins)
+
+
+def steer_command(actions: np.ndarray, task: TaskConfig) -> np.ndarray:
+    """Bicycle-equivalent steering angle (rad) of discrete actions (0 = left, 1 = right)."""
+    return np.where(np.asarray(actions) == LEFT, task.steer_rad, -task.steer_rad)
+
+
+def sample_start(rng: Rng, shape: tuple[int, ...], task: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Start (goal angle, hitch angle) in rad: U(-15, 15) deg and U(-45, 45) deg by default.
+
+    ``rng`` is a Generator, or per-run :class:`~memetic_mj.rng.RunRngs` with shape[0] runs.
+    """
+    u = uniform(rng, (*shape, 2))
+    g = np.radians(task.start_goal_angle_deg) * (2 * u[..., 0] - 1)
+    h = np.radians(task.start_hitch_angle_deg) * (2 * u[..., 1] - 1)
+    return g, h
+
+
+def start_pose(goal: np.ndarray, hitch: np.ndarray, geom: Geometry, task: TaskConfig) -> Pose:
+    """Place rigs so their trailer rear is ``start_distance_m`` from the goal at the given angles.
+
+    The trailer points along +x (so the rig backs towards -x); the goal is at the origin.
+    """
+    goal, hitch = np.asarray(goal, float), np.asarray(hitch, float)
+    d = task.start_distance_m
+    rear = np.stack([d * np.cos(goal), d * np.sin(goal)], axis=-1)
+    trailer_yaw = np.zeros_like(goal)
+    truck_yaw = hitch + trailer_yaw
+    hx = rear[..., 0] + geom.trailer_length_m + geom.rear_overhang_m
+    hy = rear[..., 1]
+    axle = np.stack(
+        [hx + geom.hitch_offset_m * np.cos(truck_yaw), hy + geom.hitch_offset_m * np.sin(truck_yaw)], axis=-1
+    )
+    return Pose(axle, truck_yaw, trailer_yaw)
+
+
+def classify(hitch: np.ndarray, goal: np.ndarray, dist: np.ndarray, task: TaskConfig) -> np.ndarray:
+    """Outcome code of each rig's current state; success takes precedence over failure."""
+    out = np.full(np.shape(dist), Outcome.RUNNING, dtype=np.int8)
+    out[np.abs(goal) > np.radians(task.max_goal_angle_deg)] = Outcome.MISSED_GOAL
+    out[np.abs(hitch) > np.radians(task.max_hitch_angle_deg)] = Outcome.JACKKNIFE
+    out[np.asarray(dist) <= task.goal_radius_m] = Outcome.SUCCESS
+    return out

@@ -1,0 +1,75 @@
+"""Eq. 1-3 on hand-worked cases, and the lockstep trace store against the plain recursion."""
+
+import dataclasses
+
+import numpy as np
+from numpy.testing import assert_allclose
+
+from memetic_mj.config import TraceConfig
+from memetic_mj.eligibility import RENORM_STEPS, ScaledTraces, apply_feedback, trace_reference
+
+
+def test_hand_worked_sequence():
+    cfg = TraceConfig(increment=0.1, decay=0.5)
+    # step 0: e3 = 0.1 ; step 1: e3 = 0.05 + 0.1 = 0.15 ; step 2: e3 = 0.075, e5 = 0.1 ;
+    # step 3: e3 = 0.0375 + 0.1 = 0.1375, e5 = 0.05
+    e = trace_reference([3, 3, 5, 3], 8, cfg)
+    expect = np.zeros(8)
+    expect[3], expect[5] = 0.1375, 0.05
+    assert_allclose(e, expect)
+
+
+def test_saturation_at_one():
+    cfg = TraceConfig(increment=0.6, decay=1.0)
+    assert_allclose(trace_reference([1, 1, 1], 2, cfg), [0.0, 1.0])
+
+
+def test_on_entry_mode_only_counts_entries():
+    cfg = TraceConfig(increment=0.1, decay=0.5, mode="on_entry")
+    # entries at steps 0 and 2 only: e3 = 0.1 -> 0.05 -> 0.025 + 0.1 ... then a decay
+    e = trace_reference([3, 3, 5, 3], 8, cfg)
+    assert_allclose(e[3], 0.1 * 0.5**3 + 0.1)
+    assert_allclose(e[5], 0.05)
+
+
+def test_default_decay_half_life_is_72_steps():
+    assert abs(TraceConfig().decay ** 72 - 0.5) < 1e-4
+
+
+def _lockstep(seqs, cfg, n_states):
+    """Run ScaledTraces over sequences of different lengths as the engine does."""
+    n = len(seqs)
+    st = ScaledTraces(n, n_states, cfg)
+    out = np.zeros((n, n_states))
+    lengths = np.array([len(s) for s in seqs])
+    for t in range(lengths.max() + 1):
+        done = np.flatnonzero(lengths == t)
+        if done.size:
+            out[done] = st.final(t, done)
+        ids = np.flatnonzero(lengths > t)
+        if ids.size:
+            st.visit(t, ids, np.array([seqs[i][t] for i in ids]))
+    return out
+
+
+def test_scaled_traces_match_reference_including_renormalisation(rng):
+    for mode in ("every_step", "on_entry"):
+        cfg = dataclasses.replace(TraceConfig(), mode=mode)
+        seqs = [list(rng.integers(0, 6, size=int(k))) for k in (1, 5, 80, RENORM_STEPS + 3, 3 * RENORM_STEPS + 17)]
+        seqs[2] = [2] * 80  # a long stay: saturates
+        got = _lockstep(seqs, cfg, 6)
+        for i, s in enumerate(seqs):
+            assert_allclose(got[i], trace_reference(s, 6, cfg), rtol=1e-9, atol=1e-15)
+
+
+def test_score_update_and_flip():
+    scores = np.array([[0.05, 0.5, 0.95, 0.0]])
+    tables = np.array([[0, 1, 1, 0]], dtype=np.int8)
+    traces = np.array([[0.1, 0.2, 0.2, 0.0]])
+    s, t = apply_feedback(scores, tables, traces, np.array([-1.0]))
+    assert_allclose(s, [[0.05, 0.3, 0.75, 0.0]])
+    assert t.tolist() == [[1, 1, 1, 0]]  # only the first score went negative: its action flips
+    s, t = apply_feedback(scores, tables, traces, np.array([1.0]))
+    assert_allclose(s, [[0.15, 0.7, 1.0, 0.0]])  # clipped at 1
+    assert t.tolist() == tables.tolist()
+    assert scores.tolist() == [[0.05, 0.5, 0.95, 0.0]]  # inputs untouched

@@ -1,0 +1,142 @@
+"""Shared task definitions: angles, discretization, start states, termination, config."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from memetic_mj.config import ConfigError, TaskConfig, config_from_dict, load_config
+from memetic_mj.geometry import geometry_from_model, load_model
+from memetic_mj.rng import RunRngs
+from memetic_mj.task import (
+    Outcome,
+    angle_bin,
+    bin_edges_rad,
+    classify,
+    goal_angle,
+    hitch_angle,
+    observe,
+    sample_start,
+    start_pose,
+    state_index,
+    steer_command,
+    trailer_rear_xy,
+)
+
+D = np.radians
+
+
+def test_bin_edges_are_eight_equal_bins_over_plus_minus_90():
+    edges = np.degrees(bin_edges_rad(8))
+    assert_allclose(edges, [-90, -67.5, -45, -22.5, 0, 22.5, 45, 67.5, 90])
+    eps = 1e-9
+    angles = D(np.array([-90, -67.5 - 1e-7, -67.5 + eps, -0.0001, 0.0, 22.5 + eps, 67.5 + eps, 89.999, 90]))
+    assert angle_bin(angles, 8).tolist() == [0, 0, 1, 3, 4, 5, 7, 7, 7]
+
+
+def test_state_index_layout():
+    assert state_index(D(-80.0), D(-80.0), 8) == 0
+    assert state_index(D(-80.0), D(80.0), 8) == 7
+    assert state_index(D(80.0), D(-80.0), 8) == 56
+    assert state_index(D(10.0), D(-10.0), 8) == 4 * 8 + 3
+    idx = state_index(D(np.linspace(-89, 89, 40))[:, None], D(np.linspace(-89, 89, 40))[None, :], 8)
+    assert set(np.unique(idx)) == set(range(64))
+
+
+def test_angle_conventions():
+    # truck heading 30 deg left of the trailer -> hitch +30 deg
+    assert_allclose(hitch_angle(D(40.0), D(10.0)), D(30.0))
+    assert_allclose(hitch_angle(D(170.0), D(-170.0)), D(-20.0))
+    # trailer pointing +x, rear at (5, 0): the goal at the origin is dead astern
+    assert_allclose(goal_angle(np.array([5.0, 0.0]), 0.0), 0.0, atol=1e-12)
+    # the ray to the goal is counter-clockwise of the rearward spine -> positive goal angle
+    g = goal_angle(np.array([5.0, 5.0]), 0.0)
+    assert_allclose(g, D(45.0))
+    assert steer_command(np.array([0, 1]), TaskConfig()).tolist() == [D(30.0), -D(30.0)]
+
+
+def test_start_pose_puts_rear_at_distance_and_angles(geom):
+    task = TaskConfig()
+    g = D(np.array([-15.0, 0.0, 7.0, 15.0]))
+    h = D(np.array([45.0, -45.0, 0.0, 12.0]))
+    pose = start_pose(g, h, geom, task)
+    hitch, goal, dist = observe(trailer_rear_xy(pose, geom), pose.truck_yaw, pose.trailer_yaw)
+    assert_allclose(dist, task.start_distance_m)
+    assert_allclose(goal, g, atol=1e-12)
+    assert_allclose(hitch, h, atol=1e-12)
+    assert (classify(hitch, goal, dist, task) == Outcome.RUNNING).all()
+
+
+def test_start_state_distribution():
+    task = TaskConfig()
+    g, h = sample_start(np.random.default_rng(0), (20000,), task)
+    assert np.abs(g).max() <= D(15.0) and np.abs(h).max() <= D(45.0)
+    for x, half in ((g, D(15.0)), (h, D(45.0))):
+        counts = np.histogram(x, bins=10, range=(-half, half))[0]
+        chi2 = ((counts - 2000) ** 2 / 2000).sum()
+        assert chi2 < 27.9  # chi-square, 9 dof, p = 0.001
+        assert abs(x.mean()) < 4 * half / math.sqrt(3 * 20000)
+
+
+def test_per_run_streams_do_not_depend_on_batching():
+    task = TaskConfig()
+    all_runs = sample_start(RunRngs.from_seed(7, 4), (4, 3), task)
+    part = sample_start(RunRngs.from_seed(7, 4, subset=[2, 3]), (2, 3), task)
+    assert_allclose(all_runs[0][2:], part[0])
+    assert_allclose(all_runs[1][2:], part[1])
+
+
+def test_classify_precedence():
+    task = TaskConfig()
+    hitch = D(np.array([0.0, 91.0, 0.0, 91.0, -89.0]))
+    goal = D(np.array([0.0, 0.0, -91.0, 95.0, 89.0]))
+    dist = np.array([5.0, 5.0, 5.0, 0.5, 5.0])
+    assert classify(hitch, goal, dist, task).tolist() == [
+        Outcome.RUNNING, Outcome.JACKKNIFE, Outcome.MISSED_GOAL, Outcome.SUCCESS, Outcome.RUNNING
+    ]
+
+
+def test_geometry_read_from_model_sites(geom):
+    assert geom.wheelbase_m > 0 and geom.trailer_length_m > 0
+    assert geom.hitch_offset_m >= 0 and geom.rear_overhang_m >= 0
+
+
+def test_config_rejects_bad_values(tmp_path):
+    with pytest.raises(ConfigError, match="unknown key 'task.speed'"):
+        config_from_dict({"task": {"speed": 1.0}})
+    with pytest.raises(ConfigError, match="unknown section"):
+        config_from_dict({"tasks": {}})
+    with pytest.raises(ConfigError, match="speed_mps"):
+        config_from_dict({"task": {"speed_mps": -1.0}})
+    with pytest.raises(ConfigError, match="inside the goal"):
+        config_from_dict({"task": {"start_distance_m": 0.5}})
+    with pytest.raises(ConfigError, match="failure limit"):
+        config_from_dict({"task": {"start_hitch_angle_deg": 95.0}})
+    with pytest.raises(ConfigError, match="must be int"):
+        config_from_dict({"task": {"n_bins": 8.5}})
+    with pytest.raises(ConfigError, match="rl.decay"):
+        config_from_dict({"rl": {"decay": 1.5}})
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[task\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(bad)
+    good = tmp_path / "good.toml"
+    good.write_text("[task]\ngoal_radius_m = 2\n[rl]\nmode = 'on_entry'\n")
+    cfg = load_config(good)
+    assert cfg.task.goal_radius_m == 2.0 and cfg.rl.mode == "on_entry"
+    assert dataclasses.is_dataclass(cfg) and cfg.task.n_states == 64
+
+
+def test_model_without_required_sites_is_rejected(tmp_path):
+    xml = tmp_path / "m.xml"
+    xml.write_text('<mujoco><worldbody><body name="truck"><freejoint/><geom size="0.1"/></body></worldbody></mujoco>')
+    with pytest.raises(ConfigError, match="lacks required site"):
+        geometry_from_model(load_model(xml), xml)
+    broken = tmp_path / "broken.xml"
+    broken.write_text("<mujoco><worldbody>")
+    with pytest.raises(ConfigError, match="does not compile"):
+        load_model(broken)
+    with pytest.raises(ConfigError, match="not found"):
+        load_model(tmp_path / "none.xml")
