@@ -26,7 +26,7 @@ from memetic_mj.kinematic import KinematicBackend
 from memetic_mj.rl import train_rl
 from memetic_mj.rng import RunRngs
 
-# (name, task overrides, geometry overrides)
+# (name, task overrides, geometry overrides[, trace overrides])
 CANDIDATES = [
     ("reference: on-axle, d=8 m, r=1 m", {}, {}),
     ("goal radius 1.5 m", {"goal_radius_m": 1.5}, {}),
@@ -36,18 +36,22 @@ CANDIDATES = [
     ("hitch 0.3 m behind axle", {}, {"hitch_offset_m": 0.3}),
     ("control period 0.05 s", {"control_period_s": 0.05}, {}),
     ("speed 0.25 m/s", {"speed_mps": 0.25}, {}),
+    ("trailer 1.75 m", {}, {"trailer_length_m": 1.75}),
+    ("hitch 0.1 m behind axle", {}, {"hitch_offset_m": 0.1}),
+    ("control period 0.075 s", {"control_period_s": 0.075}, {}),
 ]
 
 
 def evaluate(args):
-    name, task_over, geom_over, runs, trials, seed = args
+    name, task_over, geom_over, trace_over, runs, trials, seed = args
     cfg = Config()
+    trace = dataclasses.replace(cfg.rl, **trace_over).validate()
     task = dataclasses.replace(cfg.task, **task_over).validate()
     geom = dataclasses.replace(load_geometry(str(task.model_file)), **geom_over)
-    res = train_rl(KinematicBackend(task, geom), task, cfg.rl, RunRngs.from_seed(seed, runs), runs, trials)
+    res = train_rl(KinematicBackend(task, geom), task, trace, RunRngs.from_seed(seed, runs), runs, trials)
     blocks = (res["outcome"] == 1).mean(0).reshape(-1, 10).mean(1)
     passed = np.flatnonzero(blocks >= 0.9)
-    row = {"candidate": name, "task": task_over, "geometry": geom_over, "runs": runs}
+    row = {"candidate": name, "task": task_over, "geometry": geom_over, "rl": trace_over, "runs": runs}
     for at in (100, 300, 500, 1000):
         if at <= trials:
             row[f"success_at_{at}"] = round(float(blocks[at // 10 - 1]), 4)
@@ -63,8 +67,9 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1000, help="calibration seed (kept apart from the results' seed 0)")
     ap.add_argument("--workers", type=int, default=os.cpu_count())
     ap.add_argument("--out", default="results/calibration/fig2_calibration.csv")
+    ap.add_argument("--only", default="", help="run only candidates whose name contains this text")
     a = ap.parse_args()
-    jobs = [(n, t, g, a.runs, a.trials, a.seed) for n, t, g in CANDIDATES]
+    jobs = [(c[0], c[1], c[2], c[3] if len(c) > 3 else {}, a.runs, a.trials, a.seed) for c in CANDIDATES if a.only in c[0]]
     with ProcessPoolExecutor(a.workers) as ex:
         rows = list(ex.map(evaluate, jobs))
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)

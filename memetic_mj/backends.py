@@ -5,7 +5,7 @@ from __future__ import annotations
 from memetic_mj.config import ConfigError, TaskConfig
 from memetic_mj.geometry import load_geometry
 
-BACKENDS = ("kinematic",)
+BACKENDS = ("kinematic", "mujoco")
 DEFAULT_BACKEND = "kinematic"
 
 
@@ -16,4 +16,8 @@ def make_backend(name: str, task: TaskConfig, threads: int | None = None):
         from memetic_mj.kinematic import KinematicBackend
 
         return KinematicBackend(task, geom)
+    if name == "mujoco":
+        from memetic_mj.mujoco_backend import MujocoBackend
+
+        return MujocoBackend(task, geom, threads=threads)
     raise ConfigError(f"unknown backend '{name}' (choose from: {', '.join(BACKENDS)})")

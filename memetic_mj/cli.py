@@ -14,6 +14,7 @@ from memetic_mj import __version__
 from memetic_mj.backends import BACKENDS, DEFAULT_BACKEND
 from memetic_mj.config import ConfigError, load_config
 from memetic_mj.experiment import LEARNERS, ExperimentSpec, train
+from memetic_mj.results_io import check_writable
 
 EPILOG_TRAIN = """\
 examples:
@@ -76,12 +77,31 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--config", metavar="FILE.toml", help="task and learner settings (defaults: README table)")
     t.add_argument("--out", metavar="DIR", help="output folder (default runs/<learner>-<backend>-seed<S>)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--threads", type=_positive_int, help="MuJoCo batch threads (default: all cores)")
+
+    v = sub.add_parser(
+        "validate",
+        help="hold the MuJoCo rig against the kinematic model and report how far apart they are",
+        description="Compare the MuJoCo backend with the kinematic baseline: angle and position errors after "
+        "a short horizon from states sampled in closed-loop trials, and success-rate agreement of random and "
+        "learned tables on shared start states. Writes validation.json and plots to --out.",
+    )
+    v.add_argument("--out", metavar="DIR", default="results/validation", help="output folder (default results/validation)")
+    v.add_argument("--config", metavar="FILE.toml", help="task settings")
+    v.add_argument("--seed", type=_seed, default=0)
+    v.add_argument("--states", type=_positive_int, default=256, help="closed-loop states for the horizon test (>= 200)")
+    v.add_argument("--tables", type=_positive_int, default=12, help="policy tables for the success test (>= 10)")
+    v.add_argument("--starts", type=_positive_int, default=600, help="shared start states per table (>= 500)")
+    v.add_argument("--learning", action="store_true", help="also compare RL learning curves on both backends (long)")
+    v.add_argument("--learning-runs", type=_positive_int, default=20)
+    v.add_argument("--learning-trials", type=_positive_int, default=1000)
+    v.add_argument("--threads", type=_positive_int, help="MuJoCo batch threads (default: all cores)")
     return p
 
 
 def _cmd_train(a) -> int:
     cfg = load_config(a.config)
-    spec = ExperimentSpec(a.learner, a.backend, a.runs, a.trials, a.seed, cfg)
+    spec = ExperimentSpec(a.learner, a.backend, a.runs, a.trials, a.seed, cfg, threads=a.threads)
     out = Path(a.out) if a.out else Path("runs") / f"{a.learner}-{a.backend}-seed{a.seed}"
     rows = train(spec, out, progress=False if a.no_progress else None)
     best = max(rows, key=lambda r: r["success_rate"])
@@ -92,10 +112,27 @@ def _cmd_train(a) -> int:
     return 0
 
 
+def _cmd_validate(a) -> int:
+    from memetic_mj.validation import ValidationConfig, validate
+
+    cfg = load_config(a.config)
+    vc = ValidationConfig(
+        seed=a.seed, n_states=a.states, n_tables=a.tables, n_starts=a.starts, learning=a.learning,
+        learning_runs=a.learning_runs, learning_trials=a.learning_trials, threads=a.threads,
+    )
+    out = Path(a.out)
+    check_writable(out)
+    r = validate(cfg, out, vc, progress=lambda msg: print(f"validate: {msg}", file=sys.stderr))
+    keys = [k for k in r if k.startswith(("horizon_", "success_rate_diff", "rl_curve_diff"))]
+    print("\n".join(f"{k} = {r[k]:.4g}" for k in keys))
+    print(f"-> {out}/validation.json")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return {"train": _cmd_train}[args.command](args)
+        return {"train": _cmd_train, "validate": _cmd_validate}[args.command](args)
     except ConfigError as exc:
         print(f"memetic-mj: error: {exc}", file=sys.stderr)
         return 2

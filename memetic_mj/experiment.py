@@ -44,6 +44,7 @@ class ExperimentSpec:
     trials: int
     seed: int
     config: Config
+    threads: int | None = None  # MuJoCo batch threads; results do not depend on it
 
     def validate(self) -> ExperimentSpec:
         if self.learner not in LEARNERS:
@@ -83,7 +84,7 @@ def run_experiment(spec: ExperimentSpec, progress: bool | None = None) -> dict[s
     """Run every run of the experiment; ``progress=None`` shows a bar only on a terminal."""
     spec.validate()
     cfg = spec.config
-    backend = make_backend(spec.backend, cfg.task)
+    backend = make_backend(spec.backend, cfg.task, threads=spec.threads)
     rngs = RunRngs.from_seed(spec.seed, spec.runs)
     with _progress_bar(spec.runs * spec.trials, f"{spec.learner}/{spec.backend}", progress) as bar:
         return train_rl(backend, cfg.task, cfg.rl, rngs, spec.runs, spec.trials, progress=bar.update)

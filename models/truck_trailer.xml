@@ -49,11 +49,11 @@
       <freejoint name="truck_root"/>
       <camera name="follow" mode="trackcom" pos="3.5 -3.5 3.5" xyaxes="0.7071 0.7071 0 -0.4 0.4 0.8246"/>
       <inertial pos="0.5 0 0.15" mass="20" diaginertia="1.2 2.5 3.2"/>
-      <geom name="truck_chassis" type="box" pos="0.55 0 0.2" size="0.7 0.28 0.08" material="truck"/>
+      <geom name="truck_chassis" type="box" pos="0.5 0 0.2" size="0.72 0.28 0.08" material="truck"/>
       <geom name="truck_cab" type="box" pos="1.05 0 0.42" size="0.2 0.26 0.16" material="truck"/>
       <site name="rear_axle" pos="0 0 0" size="0.03"/>
       <site name="front_axle" pos="1.0 0 0" size="0.03"/>
-      <site name="hitch" pos="0 0 0.12" size="0.04" rgba="0.9 0.9 0.1 1"/>
+      <site name="hitch" pos="-0.1 0 0.12" size="0.04" rgba="0.9 0.9 0.1 1"/>
 
       <body name="rear_left_wheel" pos="0 0.3 0">
         <joint name="rear_left_spin" class="spin"/>
@@ -85,9 +85,10 @@
         </body>
       </body>
 
-      <!-- Hitch: a yaw hinge over the rear axle (on-axle hitch). Its range is wider than the
-           task's +-90 deg jackknife limit so the limit is the task's, not the joint's. -->
-      <body name="trailer" pos="0 0 0.12">
+      <!-- Hitch: a yaw hinge 0.1 m behind the rear axle (a ball hitch; calibrated against
+           Figure 2, see README). Its range is wider than the task's +-90 deg jackknife limit so
+           the limit is the task's, not the joint's. -->
+      <body name="trailer" pos="-0.1 0 0.12">
         <joint name="hitch" type="hinge" axis="0 0 1" range="-2.618 2.618" damping="0.01"/>
         <inertial pos="-1.0 0 0.05" mass="10" diaginertia="0.3 2.0 2.2"/>
         <geom name="trailer_tongue" type="capsule" fromto="0 0 0 -0.6 0 0" size="0.025" material="steel"/>
