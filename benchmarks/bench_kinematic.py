@@ -40,8 +40,10 @@ def main() -> int:
         steps = int(res.length.sum())
         rate = steps / dt
         best = max(best, rate)
-        print(f"repeat {rep}: N={a.n} trials, {steps} robot-control-steps in {dt:.3f} s = {rate:,.0f} steps/s "
-              f"(longest trial {res.length.max()} steps)")
+        print(
+            f"repeat {rep}: N={a.n} trials, {steps} robot-control-steps in {dt:.3f} s = {rate:,.0f} steps/s "
+            f"(longest trial {res.length.max()} steps)"
+        )
     print(f"kinematic engine, N={a.n}: best {best:,.0f} robot-control-steps/s")
     return 0
 

@@ -20,7 +20,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from memetic_mj.config import Config, TaskConfig
+from memetic_mj.config import Config
 from memetic_mj.geometry import load_geometry
 from memetic_mj.kinematic import KinematicBackend
 from memetic_mj.rl import train_rl

@@ -7,6 +7,7 @@ that holds another experiment, ...) ends with one line ``memetic-mj: error: ...`
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -69,15 +70,51 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EPILOG_TRAIN,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    t.add_argument("learner", choices=LEARNERS, help="rl: eligibility-trace reinforcement learning (Sec. 3.1.1)")
+    t.add_argument(
+        "learner",
+        choices=LEARNERS,
+        help="rl: eligibility-trace RL (Sec. 3.1.1); ga: genetic algorithm (3.1.2); memetic: splicing (3.1.3)",
+    )
     t.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND, help=f"simulator (default {DEFAULT_BACKEND})")
     t.add_argument("--runs", type=_positive_int, default=100, help="independent runs (default 100, as in the paper)")
-    t.add_argument("--trials", type=_positive_int, default=1000, help="trials per robot (default 1000)")
+    t.add_argument(
+        "--trials",
+        type=_positive_int,
+        default=None,
+        help="trials per robot (default 1000 for rl, 500 for ga and memetic); the GA runs trials // k generations",
+    )
+    t.add_argument(
+        "--fitness-trials",
+        type=_positive_int,
+        metavar="K",
+        help="GA: trials per fitness evaluation (overrides ga.fitness_trials; the paper compares 1, 5, 10)",
+    )
+    t.add_argument("--population", type=_positive_int, help="GA / memetic population (default 50)")
     t.add_argument("--seed", type=_seed, default=0, help="experiment seed; run i uses SeedSequence(seed).spawn(runs)[i]")
     t.add_argument("--config", metavar="FILE.toml", help="task and learner settings (defaults: README table)")
     t.add_argument("--out", metavar="DIR", help="output folder (default runs/<learner>-<backend>-seed<S>)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--threads", type=_positive_int, help="MuJoCo batch threads (default: all cores)")
+
+    r = sub.add_parser(
+        "reproduce",
+        help="regenerate the paper's Figures 2-6 and a report of which of its claims hold",
+        description="Run RL, the GA with 1-, 5- and 10-trial fitness, and memetic learning (each R runs, "
+        "vectorized), then write fig2..fig6 (PNG + CSV), claims.json and CLAIMS.md to --out. Experiments whose "
+        "sub-folder already holds complete results are loaded instead of rerun.",
+        epilog="example: memetic-mj reproduce --backend kinematic --runs 100   # about 20 minutes on 2 cores",
+    )
+    r.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND, help=f"simulator (default {DEFAULT_BACKEND})")
+    r.add_argument("--runs", type=_positive_int, default=100, help="independent runs per experiment (default 100)")
+    r.add_argument("--seed", type=_seed, default=0, help="rl uses SEED, ga_k1/k5/k10 SEED+1..3, memetic SEED+4")
+    r.add_argument("--trials-rl", type=_positive_int, default=1000, help="RL trials (default 1000)")
+    r.add_argument(
+        "--trials-pop", type=_positive_int, default=500, help="trials per robot for the GA and memetic learning (default 500)"
+    )
+    r.add_argument("--config", metavar="FILE.toml", help="task and learner settings")
+    r.add_argument("--out", metavar="DIR", help="output folder (default results/<backend>)")
+    r.add_argument("--no-progress", action="store_true", help="no progress bars")
+    r.add_argument("--threads", type=_positive_int, help="MuJoCo batch threads (default: all cores)")
 
     v = sub.add_parser(
         "validate",
@@ -101,14 +138,49 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _cmd_train(a) -> int:
     cfg = load_config(a.config)
-    spec = ExperimentSpec(a.learner, a.backend, a.runs, a.trials, a.seed, cfg, threads=a.threads)
+    if a.fitness_trials is not None:
+        cfg = dataclasses.replace(cfg, ga=dataclasses.replace(cfg.ga, fitness_trials=a.fitness_trials))
+    if a.population is not None:
+        cfg = dataclasses.replace(
+            cfg,
+            ga=dataclasses.replace(cfg.ga, population=a.population),
+            memetic=dataclasses.replace(cfg.memetic, population=a.population),
+        )
+    cfg = cfg.validate()
+    trials = a.trials if a.trials is not None else (1000 if a.learner == "rl" else 500)
+    spec = ExperimentSpec(a.learner, a.backend, a.runs, trials, a.seed, cfg, threads=a.threads)
     out = Path(a.out) if a.out else Path("runs") / f"{a.learner}-{a.backend}-seed{a.seed}"
     rows = train(spec, out, progress=False if a.no_progress else None)
     best = max(rows, key=lambda r: r["success_rate"])
     print(
-        f"{a.learner}/{a.backend}: {a.runs} runs x {a.trials} trials -> {out}/ ; final success "
+        f"{a.learner}/{a.backend}: {a.runs} runs x {trials} trials per robot -> {out}/ ; final success "
         f"{rows[-1]['success_rate']:.3f} (best {best['success_rate']:.3f} at trial {best['trials_per_robot']})"
     )
+    return 0
+
+
+def _cmd_reproduce(a) -> int:
+    from memetic_mj.reproduce import reproduce
+
+    cfg = load_config(a.config)
+    out = Path(a.out) if a.out else Path("results") / a.backend
+    check_writable(out)
+    claims = reproduce(
+        a.backend,
+        a.runs,
+        out,
+        a.seed,
+        cfg,
+        a.trials_rl,
+        a.trials_pop,
+        progress=False if a.no_progress else None,
+        threads=a.threads,
+        log=lambda msg: print(f"reproduce: {msg}", file=sys.stderr),
+    )
+    word = {True: "holds", False: "does not hold", None: "not evaluated"}
+    for c in claims:
+        print(f"claim {c['id']} ({c['figure']}): {word[c['holds']]} - {c['claim']}")
+    print(f"-> {out}/CLAIMS.md")
     return 0
 
 
@@ -117,8 +189,14 @@ def _cmd_validate(a) -> int:
 
     cfg = load_config(a.config)
     vc = ValidationConfig(
-        seed=a.seed, n_states=a.states, n_tables=a.tables, n_starts=a.starts, learning=a.learning,
-        learning_runs=a.learning_runs, learning_trials=a.learning_trials, threads=a.threads,
+        seed=a.seed,
+        n_states=a.states,
+        n_tables=a.tables,
+        n_starts=a.starts,
+        learning=a.learning,
+        learning_runs=a.learning_runs,
+        learning_trials=a.learning_trials,
+        threads=a.threads,
     )
     out = Path(a.out)
     check_writable(out)
@@ -132,7 +210,7 @@ def _cmd_validate(a) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return {"train": _cmd_train, "validate": _cmd_validate}[args.command](args)
+        return {"train": _cmd_train, "reproduce": _cmd_reproduce, "validate": _cmd_validate}[args.command](args)
     except ConfigError as exc:
         print(f"memetic-mj: error: {exc}", file=sys.stderr)
         return 2

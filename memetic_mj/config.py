@@ -81,7 +81,7 @@ class TaskConfig:
         _check(0 < self.max_goal_angle_deg <= 90, "task.max_goal_angle_deg must be in (0, 90]")
         _check(2 <= self.n_bins <= 64, "task.n_bins must be in [2, 64]")
         _check(0 < self.steer_deg < 60, "task.steer_deg must be in (0, 60)")
-        _check(1 <= self.max_steps <= 100_000, "task.max_steps must be in [1, 100000]")
+        _check(1 <= self.max_steps <= 60_000, "task.max_steps must be in [1, 60000]")
         _check(1 <= self.kinematic_substeps <= 100, "task.kinematic_substeps must be in [1, 100]")
         return self
 
@@ -200,9 +200,7 @@ def _build(cls: type, section: str, values: Any) -> Any:
         if isinstance(default, float) and isinstance(val, int) and not isinstance(val, bool):
             val = float(val)
         if type(val) is not type(default):
-            raise ConfigError(
-                f"'{section}.{key}' must be {type(default).__name__}, got {type(val).__name__}"
-            )
+            raise ConfigError(f"'{section}.{key}' must be {type(default).__name__}, got {type(val).__name__}")
         kwargs[key] = val
     return cls(**kwargs)
 

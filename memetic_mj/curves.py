@@ -1,13 +1,17 @@
 """Learning curves: success rate over runs with 95% confidence intervals (Figures 2-6).
 
-A curve point averages each run's successes over a block (10 trials for RL, as in Figure 2),
-then averages over runs. The 95% interval is the normal approximation over runs,
+Every learner's raw outcomes are (runs, steps, ...) where a step is one trial per robot (RL) or
+one generation (GA: k trials per robot; memetic: 1). A curve point averages each run's successes
+over a block of steps (10 trials for RL, as in Figure 2; one generation for the population
+learners), then averages over runs. The 95% interval is the normal approximation over runs,
 mean +- 1.96 * sd / sqrt(runs), clipped to [0, 1].
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from memetic_mj.task import Outcome
 
 
 def mean_ci95(per_run: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -21,28 +25,47 @@ def mean_ci95(per_run: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return mean, np.clip(mean - half, 0, 1), np.clip(mean + half, 0, 1)
 
 
-def rl_curve(outcome: np.ndarray, length: np.ndarray, block: int = 10, capped_code: int = 4, diverged_code: int = 5):
-    """Rows of curve.csv for RL: one per block of ``block`` trials (runs, trials) arrays."""
-    runs, trials = outcome.shape
-    nb = trials // block
-    succ = (outcome[:, : nb * block] == 1).reshape(runs, nb, block).mean(axis=2)
+def per_step_success(outcome: np.ndarray) -> np.ndarray:
+    """(runs, steps) fraction of successful trials in each step (over population and k)."""
+    o = outcome.reshape(outcome.shape[0], outcome.shape[1], -1)
+    return (o == Outcome.SUCCESS).mean(axis=2)
+
+
+def block_means(values: np.ndarray, block: int) -> np.ndarray:
+    """Means over consecutive blocks of ``block`` steps along axis 1 (a partial last block is dropped)."""
+    nb = values.shape[1] // block
+    return values[:, : nb * block].reshape(values.shape[0], nb, block, *values.shape[2:]).mean(axis=2)
+
+
+def curve(
+    outcome: np.ndarray, length: np.ndarray, trials_per_step: int, population: int, block: int, generations: bool
+) -> list[dict]:
+    """Rows of curve.csv. ``trials_per_step``: trials per robot in one step (RL 1, GA k, memetic 1)."""
+    runs, steps = outcome.shape[:2]
+    succ = block_means(per_step_success(outcome), block)
     mean, lo, hi = mean_ci95(succ)
-    oc = outcome[:, : nb * block].reshape(runs, nb, block)
-    ln = length[:, : nb * block].reshape(runs, nb, block)
+    o = outcome.reshape(runs, steps, -1)
+    ln = length.reshape(runs, steps, -1).astype(float)
     rows = []
-    for b in range(nb):
-        x = (b + 1) * block
-        rows.append(
-            {
-                "trials_per_robot": x,
-                "total_trials": x,
-                "success_rate": float(mean[b]),
-                "ci95_low": float(lo[b]),
-                "ci95_high": float(hi[b]),
-                "runs": runs,
-                "capped": int((oc[:, b] == capped_code).sum()),
-                "diverged": int((oc[:, b] == diverged_code).sum()),
-                "mean_length_steps": float(ln[:, b].mean()),
-            }
-        )
+    for b in range(succ.shape[1]):
+        sl = slice(b * block, (b + 1) * block)
+        tpr = (b + 1) * block * trials_per_step
+        row = {"generation": (b + 1) * block} if generations else {}
+        row |= {
+            "trials_per_robot": tpr,
+            "total_trials": tpr * population,
+            "success_rate": float(mean[b]),
+            "ci95_low": float(lo[b]),
+            "ci95_high": float(hi[b]),
+            "runs": runs,
+            "capped": int((o[:, sl] == Outcome.CAPPED).sum()),
+            "diverged": int((o[:, sl] == Outcome.DIVERGED).sum()),
+            "mean_length_steps": float(ln[:, sl].mean()),
+        }
+        rows.append(row)
     return rows
+
+
+def rl_curve(outcome: np.ndarray, length: np.ndarray, block: int = 10) -> list[dict]:
+    """RL: blocks of ``block`` trials (Figure 2)."""
+    return curve(outcome, length, 1, 1, block, generations=False)

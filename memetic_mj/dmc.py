@@ -127,9 +127,7 @@ class TrailerBacking(base.Task):
         physics.data.ctrl[list(self.layout.ctrl)] = wheel_commands(steer, self.geom, self.config)[0]
 
     def get_observation(self, physics: Physics):
-        return collections.OrderedDict(
-            hitch_angle=np.float64(physics.hitch_angle()), goal_angle=np.float64(physics.goal_angle())
-        )
+        return collections.OrderedDict(hitch_angle=np.float64(physics.hitch_angle()), goal_angle=np.float64(physics.goal_angle()))
 
     def state_index(self, observation) -> int:
         """The 64-state cell of an observation (the policy tables' index)."""
@@ -137,8 +135,10 @@ class TrailerBacking(base.Task):
 
     def _classify(self, physics: Physics) -> Outcome:
         out = classify(
-            np.array([physics.hitch_angle()]), np.array([physics.goal_angle()]),
-            np.array([physics.trailer_rear_to_goal()]), self.config,
+            np.array([physics.hitch_angle()]),
+            np.array([physics.goal_angle()]),
+            np.array([physics.trailer_rear_to_goal()]),
+            self.config,
         )
         return Outcome(int(out[0]))
 

@@ -24,15 +24,22 @@ import numpy as np
 from memetic_mj import __version__
 from memetic_mj.backends import make_backend
 from memetic_mj.config import Config, ConfigError
-from memetic_mj.curves import rl_curve
+from memetic_mj.curves import curve
+from memetic_mj.genetic import train_ga
 from memetic_mj.geometry import load_geometry
+from memetic_mj.memetic import train_memetic
 from memetic_mj.plotting import plot_curves, series_from_rows
 from memetic_mj.results_io import check_out_dir, check_writable, write_csv, write_json, write_npz
 from memetic_mj.rl import train_rl
 from memetic_mj.rng import RunRngs
 from memetic_mj.task import Outcome
 
-LEARNERS = ("rl",)
+LEARNERS = ("rl", "ga", "memetic")
+LEARNER_TITLES = {
+    "rl": "RL with eligibility traces",
+    "ga": "genetic algorithm",
+    "memetic": "memetic learning (splicing)",
+}
 OUTCOME_NAMES = {int(o): o.name.lower() for o in Outcome}
 
 
@@ -56,7 +63,31 @@ class ExperimentSpec:
         if self.seed < 0:
             raise ConfigError(f"--seed must be a non-negative integer, got {self.seed}")
         self.config.validate()
+        if self.learner == "ga" and self.trials < self.config.ga.fitness_trials:
+            raise ConfigError(f"--trials ({self.trials}) must be at least ga.fitness_trials ({self.config.ga.fitness_trials})")
         return self
+
+    @property
+    def population(self) -> int:
+        return {"rl": 1, "ga": self.config.ga.population, "memetic": self.config.memetic.population}[self.learner]
+
+    @property
+    def trials_per_step(self) -> int:
+        """Trials per robot in one step of the learner (a trial for RL, a generation otherwise)."""
+        return self.config.ga.fitness_trials if self.learner == "ga" else 1
+
+    @property
+    def steps(self) -> int:
+        """RL trials, or generations of the population learners, within the trial budget."""
+        return self.trials // self.trials_per_step
+
+    def learner_config(self) -> dict[str, Any]:
+        c = self.config
+        return {
+            "rl": {"rl": dataclasses.asdict(c.rl)},
+            "ga": {"ga": dataclasses.asdict(c.ga)},
+            "memetic": {"rl": dataclasses.asdict(c.rl), "memetic": dataclasses.asdict(c.memetic)},
+        }[self.learner]
 
     def meta(self) -> dict[str, Any]:
         geom = load_geometry(str(self.config.task.model_file))
@@ -66,7 +97,9 @@ class ExperimentSpec:
             "runs": self.runs,
             "trials": self.trials,
             "seed": self.seed,
-            "config": self.config.to_dict(),
+            "population": self.population,
+            "generations": self.steps if self.learner != "rl" else None,
+            "config": {"task": dataclasses.asdict(self.config.task)} | self.learner_config(),
             "geometry": dataclasses.asdict(geom),
             "outcome_codes": OUTCOME_NAMES,
             "memetic_mj_version": __version__,
@@ -86,12 +119,40 @@ def run_experiment(spec: ExperimentSpec, progress: bool | None = None) -> dict[s
     cfg = spec.config
     backend = make_backend(spec.backend, cfg.task, threads=spec.threads)
     rngs = RunRngs.from_seed(spec.seed, spec.runs)
-    with _progress_bar(spec.runs * spec.trials, f"{spec.learner}/{spec.backend}", progress) as bar:
-        return train_rl(backend, cfg.task, cfg.rl, rngs, spec.runs, spec.trials, progress=bar.update)
+    total = spec.runs * spec.population * spec.steps * spec.trials_per_step
+    with _progress_bar(total, f"{spec.learner}/{spec.backend}", progress) as bar:
+        return run_learner(spec, backend, rngs, bar.update)
+
+
+def run_learner(spec: ExperimentSpec, backend, rngs, progress=None) -> dict[str, np.ndarray]:
+    """Train the spec's learner for runs ``len(rngs)`` on ``backend``."""
+    cfg, runs = spec.config, len(rngs)
+    if spec.learner == "rl":
+        return train_rl(backend, cfg.task, cfg.rl, rngs, runs, spec.steps, progress=progress)
+    if spec.learner == "ga":
+        return train_ga(backend, cfg.task, cfg.ga, rngs, runs, spec.steps, progress=progress)
+    return train_memetic(backend, cfg.task, cfg.rl, cfg.memetic, rngs, runs, spec.steps, progress=progress)
 
 
 def curve_rows(spec: ExperimentSpec, arrays: dict[str, np.ndarray]) -> list[dict[str, Any]]:
-    return rl_curve(arrays["outcome"], arrays["length"])
+    # RL: blocks of 10 trials as in Figure 2 (fewer if the budget is smaller; a partial last
+    # block is left out of the curve, never out of runs.npz)
+    block = min(10, spec.steps) if spec.learner == "rl" else 1
+    return curve(
+        arrays["outcome"],
+        arrays["length"],
+        spec.trials_per_step,
+        spec.population,
+        block,
+        generations=spec.learner != "rl",
+    )
+
+
+POLICY_LAYOUT = (
+    "state = hitch_bin * n_bins + goal_bin, bins of equal width over (-90, 90) deg; action 0 = steer left "
+    "(+steer_deg), 1 = steer right. rl: tables[run, state]; ga/memetic: tables[run, individual, state] is the "
+    "final population, best[run, state] each run's best individual"
+)
 
 
 def save_experiment(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray], elapsed_s: float | None = None):
@@ -100,18 +161,22 @@ def save_experiment(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarra
     rows = curve_rows(spec, arrays)
     write_json(out / "config.json", meta)
     write_npz(out / "runs.npz", outcome=arrays["outcome"], length=arrays["length"])
+    policies = {k: arrays[k] for k in ("tables", "scores", "fitness", "best") if k in arrays}
     write_npz(
         out / "policies.npz",
-        tables=arrays["tables"],
-        scores=arrays["scores"],
-        layout=np.array("tables[run, state]; state = hitch_bin * n_bins + goal_bin; action 0 = left, 1 = right"),
+        **policies,
+        layout=np.array(POLICY_LAYOUT),
+        learner=np.array(spec.learner),
+        n_bins=np.array(spec.config.task.n_bins),
+        steer_deg=np.array(spec.config.task.steer_deg),
     )
     write_csv(out / "curve.csv", rows)
+    x_key = "trials_per_robot"
     plot_curves(
         out / "curve.png",
-        [series_from_rows(rows, "trials_per_robot", f"{spec.learner} ({spec.runs} runs)", "o")],
-        xlabel="trials",
-        title=f"RL with eligibility traces, {spec.backend} backend (mean of {spec.runs} runs, 95% CI)",
+        [series_from_rows(rows, x_key, f"{spec.learner} ({spec.runs} runs)", "o")],
+        xlabel="trials per robot",
+        title=f"{LEARNER_TITLES[spec.learner]}, {spec.backend} backend (mean of {spec.runs} runs, 95% CI)",
     )
     return rows
 

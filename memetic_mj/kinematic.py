@@ -54,9 +54,7 @@ def kinematic_step(
 
 
 def pose_to_state(pose: Pose) -> np.ndarray:
-    return np.concatenate(
-        [pose.rear_axle_xy, pose.truck_yaw[..., None], pose.trailer_yaw[..., None]], axis=-1
-    ).astype(float)
+    return np.concatenate([pose.rear_axle_xy, pose.truck_yaw[..., None], pose.trailer_yaw[..., None]], axis=-1).astype(float)
 
 
 def state_to_pose(state: np.ndarray) -> Pose:

@@ -70,9 +70,7 @@ def check_out_dir(out: Path, meta: dict[str, Any]) -> None:
         raise ConfigError(f"output folder {out} has an unreadable config.json; choose another --out") from None
     if identity(old) != identity(json.loads(json.dumps(meta))):
         diff = sorted(k for k in set(identity(old)) | set(identity(meta)) if old.get(k) != json.loads(json.dumps(meta)).get(k))
-        raise ConfigError(
-            f"output folder {out} holds another experiment (differs in: {', '.join(diff)}); choose another --out"
-        )
+        raise ConfigError(f"output folder {out} holds another experiment (differs in: {', '.join(diff)}); choose another --out")
 
 
 def check_writable(out: Path) -> None:

@@ -40,7 +40,7 @@ def train_rl(
     tables = random_tables(rngs, (runs, s))
     scores = np.zeros((runs, s))
     outcome = np.zeros((runs, trials), dtype=np.int8)
-    length = np.zeros((runs, trials), dtype=np.int32)
+    length = np.zeros((runs, trials), dtype=np.uint16)
     for k in range(trials):
         goal, hitch = sample_start(rngs, (runs,), task)
         res = run_trials(backend, tables, goal, hitch, task, trace)

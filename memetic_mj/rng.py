@@ -10,7 +10,6 @@ operators turn them into choices, so both kinds of generator are served by one c
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Union
 
 import numpy as np
 
@@ -40,7 +39,7 @@ class RunRngs:
             g.bit_generator.state = s
 
 
-Rng = Union[np.random.Generator, RunRngs]
+Rng = np.random.Generator | RunRngs
 
 
 def uniform(rng: Rng, shape: tuple[int, ...]) -> np.ndarray:

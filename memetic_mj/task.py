@@ -130,9 +130,7 @@ def start_pose(goal: np.ndarray, hitch: np.ndarray, geom: Geometry, task: TaskCo
     truck_yaw = hitch + trailer_yaw
     hx = rear[..., 0] + geom.trailer_length_m + geom.rear_overhang_m
     hy = rear[..., 1]
-    axle = np.stack(
-        [hx + geom.hitch_offset_m * np.cos(truck_yaw), hy + geom.hitch_offset_m * np.sin(truck_yaw)], axis=-1
-    )
+    axle = np.stack([hx + geom.hitch_offset_m * np.cos(truck_yaw), hy + geom.hitch_offset_m * np.sin(truck_yaw)], axis=-1)
     return Pose(axle, truck_yaw, trailer_yaw)
 
 

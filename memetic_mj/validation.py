@@ -56,7 +56,7 @@ def sample_states(mj: MujocoBackend, cfg: Config, n: int, rng: np.random.Generat
         g, h = sample_start(rng, (m,), task)
         got = np.zeros(m, dtype=bool)
 
-        def grab(t, ids, states, actions):
+        def grab(t, ids, states, actions, when=when, got=got):
             pick = ids[(when[ids] == t) & ~got[ids]]
             if pick.size:
                 qpos.extend(np.array(mj._qpos[pick]))
@@ -111,11 +111,17 @@ def trajectory_overlay(path: Path, mj, kin, cfg: Config, table: np.ndarray, rng:
     tracks = {}
     for be in (mj, kin):
         pts = []
-        run_trials(be, np.repeat(table[None], n, axis=0), g, h, task,
-                   on_step=lambda t, ids, s, a, be=be, pts=pts: pts.append((ids.copy(), be.observe(ids)[0].copy())))
+        run_trials(
+            be,
+            np.repeat(table[None], n, axis=0),
+            g,
+            h,
+            task,
+            on_step=lambda t, ids, s, a, be=be, pts=pts: pts.append((ids.copy(), be.observe(ids)[0].copy())),
+        )
         tr = [[] for _ in range(n)]
         for ids, xy in pts:
-            for i, p in zip(ids, xy):
+            for i, p in zip(ids, xy, strict=True):
                 tr[i].append(p)
         tracks[be.name] = [np.array(t) for t in tr]
     plt = _plt()
@@ -198,7 +204,7 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
     ax.grid(alpha=0.3)
     _save(fig, plt, out / "error_vs_horizon.png")
     fig, ax = plt.subplots(figsize=(5, 5), dpi=110)
-    ax.scatter(rates[1, n_learned * 0:], rates[0], c=["C0"] * (len(tables) - n_learned) + ["C1"] * n_learned)
+    ax.scatter(rates[1, n_learned * 0 :], rates[0], c=["C0"] * (len(tables) - n_learned) + ["C1"] * n_learned)
     ax.plot([0, 1], [0, 1], color="gray", linewidth=0.8)
     ax.set_xlabel("success rate, kinematic")
     ax.set_ylabel("success rate, MuJoCo")
@@ -211,8 +217,7 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
         progress(f"RL learning curves on both backends: {vc.learning_runs} runs x {vc.learning_trials} trials")
         curves = {}
         for be in (kin, mj):
-            res = train_rl(be, task, cfg.rl, RunRngs.from_seed(vc.seed, vc.learning_runs), vc.learning_runs,
-                           vc.learning_trials)
+            res = train_rl(be, task, cfg.rl, RunRngs.from_seed(vc.seed, vc.learning_runs), vc.learning_runs, vc.learning_trials)
             curves[be.name] = rl_curve(res["outcome"], res["length"])
         a = np.array([r["success_rate"] for r in curves["mujoco"]])
         b = np.array([r["success_rate"] for r in curves["kinematic"]])

@@ -94,7 +94,11 @@ def test_classify_precedence():
     goal = D(np.array([0.0, 0.0, -91.0, 95.0, 89.0]))
     dist = np.array([5.0, 5.0, 5.0, 0.5, 5.0])
     assert classify(hitch, goal, dist, task).tolist() == [
-        Outcome.RUNNING, Outcome.JACKKNIFE, Outcome.MISSED_GOAL, Outcome.SUCCESS, Outcome.RUNNING
+        Outcome.RUNNING,
+        Outcome.JACKKNIFE,
+        Outcome.MISSED_GOAL,
+        Outcome.SUCCESS,
+        Outcome.RUNNING,
     ]
 
 

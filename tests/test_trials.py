@@ -19,7 +19,7 @@ def test_engine_outcomes_lengths_and_traces(cfg, geom):
 
     def on_step(t, ids, states, actions):
         assert (actions == tables[ids, states]).all()
-        for i, s in zip(ids, states):
+        for i, s in zip(ids, states, strict=True):
             seen[int(i)].append(int(s))
 
     res = run_trials(KinematicBackend(cfg.task, geom), tables, g, h, cfg.task, cfg.rl, on_step=on_step)

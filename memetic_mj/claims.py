@@ -1,0 +1,226 @@
+"""The paper's claims (Sec. 3.1.1-3.1.4, Figures 2-6), each decided by a stated test over runs.
+
+A per-run value "at x" is that run's mean success over the window of the stated width ending at
+x (trials per robot, generations or total trials). alpha = 0.05 throughout. A comparison
+"A beats B at x" is a one-sided Mann-Whitney U test over runs, p < alpha. A claim holds only if
+every one of its stated comparisons holds; positions outside an experiment's budget are
+reported as not evaluated, and a claim with any unevaluated comparison is "not evaluated".
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from memetic_mj.results_io import atomic_write_bytes, write_json
+from memetic_mj.stats import diff_ci, lower_bound, mann_whitney_greater
+
+ALPHA = 0.05
+EQUIV_MARGIN = 0.05  # "differ only slightly": 90% CI of the difference within +-5 percentage points
+
+
+def _beats(a, b, label_a, label_b, where):
+    if a is None or b is None:
+        return {"comparison": f"{label_a} > {label_b}", "at": where, "evaluated": False, "holds": None}
+    t = mann_whitney_greater(a, b)
+    return {
+        "comparison": f"{label_a} > {label_b}",
+        "at": where,
+        "evaluated": True,
+        "mean_a": round(float(a.mean()), 4),
+        "mean_b": round(float(b.mean()), 4),
+        "p": t["p"],
+        "holds": bool(t["p"] < ALPHA),
+    }
+
+
+def _verdict(checks):
+    if any(not c["evaluated"] for c in checks):
+        return None
+    return all(c["holds"] for c in checks)
+
+
+def evaluate_claims(loaded) -> list[dict]:
+    rl, g1, g5, g10, me = (loaded.get(k) for k in ("rl", "ga_k1", "ga_k5", "ga_k10", "memetic"))
+
+    def tpr(e, x, w=10):
+        return e.window(e.tpr, x, w) if e is not None else None
+
+    def gen(e, g):
+        return e.window(np.arange(1, len(e.tpr) + 1), g, 1) if e is not None else None
+
+    def tot(e, x, w=100):
+        return e.window(e.total, x, w) if e is not None else None
+
+    claims = []
+    # 1. RL passes 90% in fewer than 500 trials
+    v = tpr(rl, 500)
+    c = {
+        "comparison": "RL success over trials 491-500 > 0.90 (one-sided 95% lower bound)",
+        "at": "trial 500",
+        "evaluated": v is not None,
+    }
+    if v is not None:
+        lb = lower_bound(v)
+        c |= {"mean": round(float(v.mean()), 4), "lower_bound_95": round(lb, 4), "holds": bool(lb > 0.90)}
+        curve = np.stack([rl.window(rl.tpr, x, 10) for x in range(10, int(rl.tpr[-1]) + 1, 10)], axis=1).mean(0)
+        first = int(np.flatnonzero(curve >= 0.9)[0] + 1) * 10 if (curve >= 0.9).any() else None
+        c["first_block_mean_ge_0.90"] = first
+        c["final_block_mean"] = round(float(curve[-1]), 4)
+    claims.append(
+        {
+            "id": 1,
+            "figure": "Fig. 2",
+            "claim": "RL passes 90% success in fewer than 500 trials",
+            "test": "one-sided 95% lower confidence bound of the mean over runs > 0.90",
+            "checks": [c],
+        }
+    )
+    # 2. GA: 10 vs 5 differ only slightly per generation; more trials per evaluation need fewer generations
+    checks = []
+    for g in (5, 10, 20, 40):
+        a, b = gen(g10, g), gen(g5, g)
+        ch = {"comparison": "|GA k=10 - GA k=5| small", "at": f"generation {g}", "evaluated": a is not None and b is not None}
+        if ch["evaluated"]:
+            d, lo, hi = diff_ci(a, b)
+            ch |= {
+                "diff": round(d, 4),
+                "ci90": [round(lo, 4), round(hi, 4)],
+                "holds": bool(-EQUIV_MARGIN < lo and hi < EQUIV_MARGIN),
+            }
+        checks.append(ch)
+    for g in (5, 10, 20):
+        checks.append(_beats(gen(g10, g), gen(g1, g), "GA k=10", "GA k=1", f"generation {g}"))
+        checks.append(_beats(gen(g5, g), gen(g1, g), "GA k=5", "GA k=1", f"generation {g}"))
+    claims.append(
+        {
+            "id": 2,
+            "figure": "Fig. 3",
+            "claim": "GA: 10- and 5-trial fitness differ only slightly per "
+            "generation, and more trials per evaluation need fewer generations",
+            "test": f"equivalence: 90% CI of the k=10 - k=5 difference within +-{EQUIV_MARGIN}; "
+            "k=10 and k=5 beat k=1 per generation (Mann-Whitney, one-sided)",
+            "checks": checks,
+        }
+    )
+    # 3. GA per trials per robot: 1-trial fitness beats 5 and 10
+    checks = []
+    for x in (50, 100, 250, 500):
+        checks.append(_beats(tpr(g1, x), tpr(g5, x), "GA k=1", "GA k=5", f"{x} trials per robot"))
+        checks.append(_beats(tpr(g1, x), tpr(g10, x), "GA k=1", "GA k=10", f"{x} trials per robot"))
+    claims.append(
+        {
+            "id": 3,
+            "figure": "Fig. 4",
+            "claim": "GA per trials per robot: 1-trial fitness beats 5 and 10",
+            "test": "Mann-Whitney, one-sided, window of 10 trials per robot",
+            "checks": checks,
+        }
+    )
+    # 4. per total trials, RL beats GA and memetic
+    checks = []
+    for x in (250, 500, 1000):
+        checks.append(_beats(tot(rl, x), tot(g1, x), "RL", "GA k=1", f"{x} total trials"))
+        checks.append(_beats(tot(rl, x), tot(me, x), "RL", "memetic", f"{x} total trials"))
+    claims.append(
+        {
+            "id": 4,
+            "figure": "Fig. 5",
+            "claim": "per total trials, RL beats GA and memetic learning",
+            "test": "Mann-Whitney, one-sided, window of 100 total trials",
+            "checks": checks,
+        }
+    )
+    # 5. per trials per robot, GA and memetic beat RL
+    checks = []
+    for x in (50, 100, 300):
+        checks.append(_beats(tpr(g1, x), tpr(rl, x), "GA k=1", "RL", f"{x} trials per robot"))
+        checks.append(_beats(tpr(me, x), tpr(rl, x), "memetic", "RL", f"{x} trials per robot"))
+    claims.append(
+        {
+            "id": 5,
+            "figure": "Fig. 6",
+            "claim": "per trials per robot, GA and memetic learning beat RL",
+            "test": "Mann-Whitney, one-sided, window of 10 trials per robot",
+            "checks": checks,
+        }
+    )
+    # 6. memetic starts slower than GA, then surpasses it and stays better to >= 300 trials per robot
+    checks = [_beats(tpr(g1, x), tpr(me, x), "GA k=1", "memetic", f"{x} trials per robot") for x in (10, 20)]
+    checks += [_beats(tpr(me, x), tpr(g1, x), "memetic", "GA k=1", f"{x} trials per robot") for x in (100, 200, 300)]
+    claims.append(
+        {
+            "id": 6,
+            "figure": "Figs. 5-6",
+            "claim": "memetic learning starts slower than the GA (about the "
+            "first 30 trials per robot), then surpasses it and stays better to at least 300 trials per robot",
+            "test": "Mann-Whitney, one-sided, window of 10 trials per robot: GA > memetic at 10 and 20; "
+            "memetic > GA at 100, 200 and 300",
+            "checks": checks,
+        }
+    )
+    for cl in claims:
+        cl["holds"] = _verdict(cl["checks"])
+    return claims
+
+
+def _fmt(c: dict) -> str:
+    if not c["evaluated"]:
+        return f"{c['comparison']} at {c['at']}: not evaluated (outside the budget)"
+    if "p" in c:
+        return (
+            f"{c['comparison']} at {c['at']}: means {c['mean_a']:.3f} vs {c['mean_b']:.3f}, "
+            f"p = {c['p']:.2g} -> {'yes' if c['holds'] else 'no'}"
+        )
+    if "ci90" in c:
+        return (
+            f"{c['comparison']} at {c['at']}: diff {c['diff']:+.3f}, 90% CI [{c['ci90'][0]:+.3f}, "
+            f"{c['ci90'][1]:+.3f}] -> {'yes' if c['holds'] else 'no'}"
+        )
+    return (
+        f"{c['comparison']}: mean {c['mean']:.3f}, lower bound {c['lower_bound_95']:.3f}; first 10-trial "
+        f"block with mean >= 0.90 ends at trial {c['first_block_mean_ge_0.90']}; final block "
+        f"{c['final_block_mean']:.3f} -> {'yes' if c['holds'] else 'no'}"
+    )
+
+
+def write_claims(out: Path, claims: list[dict], backend: str, runs: int, specs: dict, elapsed_s: float) -> None:
+    meta = {
+        n: {
+            "learner": s.learner,
+            "runs": s.runs,
+            "trials_per_robot": s.trials,
+            "seed": s.seed,
+            "fitness_trials": s.config.ga.fitness_trials if s.learner == "ga" else None,
+        }
+        for n, s in specs.items()
+    }
+    write_json(
+        out / "claims.json",
+        {
+            "backend": backend,
+            "runs": runs,
+            "alpha": ALPHA,
+            "experiments": meta,
+            "elapsed_s": round(elapsed_s, 1),
+            "claims": claims,
+        },
+    )
+    word = {True: "**holds**", False: "**does not hold**", None: "not evaluated"}
+    lines = [
+        f"# Claims of the paper, tested on the {backend} backend",
+        "",
+        f"Generated by `memetic-mj reproduce --backend {backend} --runs {runs}`; every number below is "
+        f"computed from the runs in this folder. alpha = {ALPHA}; tests over independent runs.",
+        "",
+        "| # | figure | claim | verdict |",
+        "|---|---|---|---|",
+    ]
+    lines += [f"| {c['id']} | {c['figure']} | {c['claim']} | {word[c['holds']]} |" for c in claims]
+    for c in claims:
+        lines += ["", f"## {c['id']}. {c['claim']} ({c['figure']}): {word[c['holds']]}", "", f"Test: {c['test']}.", ""]
+        lines += [f"- {_fmt(ch)}" for ch in c["checks"]]
+    lines += ["", "Experiments: " + json.dumps(meta), ""]
+    atomic_write_bytes(out / "CLAIMS.md", "\n".join(lines).encode())

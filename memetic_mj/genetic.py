@@ -1,0 +1,108 @@
+"""Genetic algorithm (Hougen et al., Sec. 3.1.2), as small pure operators over (runs, pop, loci).
+
+Each policy table is a chromosome of 64 binary alleles (0 = left, 1 = right). Per generation:
+fitness = successes over k trials + 0.25; the best 10% (5 of 50) are copied unchanged (ties
+broken at random); the other 90% are produced as two-offspring pairs from two parents chosen by
+proportional (roulette-wheel) selection, two-point crossover, then mutation flipping each locus
+with probability 0.2%. 45 offspring need 23 pairs: the last pair's second child is dropped.
+
+Every operator takes an explicit generator (``numpy.random.Generator`` or per-run
+:class:`~memetic_mj.rng.RunRngs`) and only draws uniforms from it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from memetic_mj.config import GAConfig, TaskConfig
+from memetic_mj.rl import random_tables
+from memetic_mj.rng import Rng, uniform
+from memetic_mj.task import sample_start
+from memetic_mj.trials import Backend, run_trials
+
+
+def proportional_select(rng: Rng, weights: np.ndarray, m: int) -> np.ndarray:
+    """Indices (R, m) drawn with probability proportional to ``weights`` (R, P) (> 0)."""
+    cum = np.cumsum(weights, axis=-1)
+    u = uniform(rng, (weights.shape[0], m)) * cum[:, -1:]
+    idx = (cum[:, None, :] <= u[:, :, None]).sum(axis=-1)
+    return np.minimum(idx, weights.shape[1] - 1)
+
+
+def select_elites(rng: Rng, fitness: np.ndarray, n_elite: int) -> np.ndarray:
+    """Indices (R, n_elite) of the fittest individuals, ties broken uniformly at random."""
+    if n_elite == 0:
+        return np.zeros((fitness.shape[0], 0), dtype=np.int64)
+    tie = uniform(rng, fitness.shape)
+    order = np.lexsort((tie, -fitness), axis=-1)
+    return order[:, :n_elite]
+
+
+def crossover_points(rng: Rng, shape: tuple[int, ...], n_loci: int) -> tuple[np.ndarray, np.ndarray]:
+    """Two distinct cut points 1 <= a < b <= n_loci - 1 per pair, uniformly over such pairs."""
+    u = uniform(rng, (*shape, 2))
+    a = np.floor(u[..., 0] * (n_loci - 1)).astype(np.int64) + 1
+    b = np.floor(u[..., 1] * (n_loci - 2)).astype(np.int64) + 1
+    b = np.where(b >= a, b + 1, b)
+    return np.minimum(a, b), np.maximum(a, b)
+
+
+def two_point_crossover(p1: np.ndarray, p2: np.ndarray, a: np.ndarray, b: np.ndarray):
+    """Children of parents (..., L): the loci in [a, b) are swapped between them."""
+    loci = np.arange(p1.shape[-1])
+    mid = (loci >= a[..., None]) & (loci < b[..., None])
+    return np.where(mid, p2, p1), np.where(mid, p1, p2)
+
+
+def mutate(rng: Rng, tables: np.ndarray, rate: float) -> np.ndarray:
+    """Flip each allele independently with probability ``rate``."""
+    flip = uniform(rng, tables.shape) < rate
+    return np.where(flip, 1 - tables, tables).astype(tables.dtype)
+
+
+def n_elites(cfg: GAConfig) -> int:
+    return int(round(cfg.elite_fraction * cfg.population))
+
+
+def next_generation(rng: Rng, tables: np.ndarray, fitness: np.ndarray, cfg: GAConfig) -> np.ndarray:
+    """One GA generation: (R, P, L) tables and (R, P) fitness -> the next (R, P, L) tables."""
+    r, p, n_loci = tables.shape
+    ne = n_elites(cfg)
+    n_children = p - ne
+    n_pairs = (n_children + 1) // 2
+    runs = np.arange(r)[:, None]
+    elite = tables[runs, select_elites(rng, fitness, ne)]
+    parents = proportional_select(rng, fitness, 2 * n_pairs).reshape(r, n_pairs, 2)
+    a, b = crossover_points(rng, (r, n_pairs), n_loci)
+    c1, c2 = two_point_crossover(tables[runs, parents[..., 0]], tables[runs, parents[..., 1]], a, b)
+    children = np.stack([c1, c2], axis=2).reshape(r, 2 * n_pairs, n_loci)[:, :n_children]
+    children = mutate(rng, children, cfg.mutation_rate)
+    return np.concatenate([elite, children], axis=1)
+
+
+def train_ga(
+    backend: Backend, task: TaskConfig, cfg: GAConfig, rngs: Rng, runs: int, generations: int, progress=None
+) -> dict[str, np.ndarray]:
+    """Run ``runs`` independent GAs for ``generations`` generations.
+
+    Returns ``outcome``/``length`` (runs, generations, pop, k), the final population ``tables``
+    (runs, pop, S), its last ``fitness`` (runs, pop) and each run's ``best`` table (runs, S).
+    """
+    p, k, s = cfg.population, cfg.fitness_trials, task.n_states
+    tables = random_tables(rngs, (runs, p, s))
+    outcome = np.zeros((runs, generations, p, k), dtype=np.int8)
+    length = np.zeros((runs, generations, p, k), dtype=np.uint16)
+    fitness = np.zeros((runs, p))
+    for gen in range(generations):
+        goal, hitch = sample_start(rngs, (runs, p * k), task)
+        flat = np.repeat(tables, k, axis=1).reshape(runs * p * k, s)
+        res = run_trials(backend, flat, goal.ravel(), hitch.ravel(), task)
+        outcome[:, gen] = res.outcome.reshape(runs, p, k)
+        length[:, gen] = res.length.reshape(runs, p, k)
+        fitness = res.success.reshape(runs, p, k).sum(axis=2) + cfg.fitness_bonus
+        if gen < generations - 1:
+            tables = next_generation(rngs, tables, fitness, cfg)
+        if progress is not None:
+            progress(runs * p * k)
+    best = tables[np.arange(runs), select_elites(rngs, fitness, 1)[:, 0]]
+    return {"outcome": outcome, "length": length, "tables": tables, "fitness": fitness, "best": best}

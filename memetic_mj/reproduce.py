@@ -1,0 +1,199 @@
+"""``memetic-mj reproduce``: the paper's Figures 2-6 and a report of which of its claims hold.
+
+Five experiments, each a normal ``train`` experiment in its own sub-folder (so each can be
+inspected, rendered, or rerun alone with the command recorded in its config.json):
+
+    rl        RL, ``trials_rl`` trials                       seed S
+    ga_k1     GA, 1-trial fitness,  ``trials_pop`` trials/robot   seed S + 1
+    ga_k5     GA, 5-trial fitness                            seed S + 2
+    ga_k10    GA, 10-trial fitness                           seed S + 3
+    memetic   memetic learning, ``trials_pop`` generations       seed S + 4
+
+An experiment whose folder already holds its complete results is loaded, not recomputed. Then
+fig2..fig6 (PNG + the CSV behind each) and ``claims.json`` / ``CLAIMS.md`` are written. Every
+claim is decided by a stated test over runs at stated x positions (see :mod:`memetic_mj.claims`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from memetic_mj.config import Config
+from memetic_mj.curves import mean_ci95, per_step_success
+from memetic_mj.experiment import ExperimentSpec, train
+from memetic_mj.plotting import plot_curves
+from memetic_mj.results_io import identity, write_csv
+
+SERIES = {
+    "rl": ("RL (eligibility traces)", "o"),
+    "ga_k1": ("GA, 1-trial fitness", "s"),
+    "ga_k5": ("GA, 5-trial fitness", "D"),
+    "ga_k10": ("GA, 10-trial fitness", "d"),
+    "memetic": ("memetic learning", "^"),
+}
+
+
+@dataclass
+class Loaded:
+    """One finished experiment: its spec and per-run success per step."""
+
+    spec: ExperimentSpec
+    success: np.ndarray  # (runs, steps)
+
+    @property
+    def tpr(self) -> np.ndarray:
+        """Trials per robot at the end of each step."""
+        return self.spec.trials_per_step * np.arange(1, self.success.shape[1] + 1)
+
+    @property
+    def total(self) -> np.ndarray:
+        return self.tpr * self.spec.population
+
+    def window(self, x: np.ndarray, end: float, width: float) -> np.ndarray | None:
+        """Per-run mean success over the steps with end - width < x <= end (None if out of range)."""
+        sel = (x > end - width) & (x <= end)
+        if not sel.any() or end > x[-1]:
+            return None
+        return self.success[:, sel].mean(axis=1)
+
+
+def experiment_specs(backend: str, runs: int, seed: int, cfg: Config, trials_rl: int, trials_pop: int, threads=None):
+    specs = {"rl": ExperimentSpec("rl", backend, runs, trials_rl, seed, cfg, threads)}
+    for i, k in enumerate((1, 5, 10)):
+        c = dataclasses.replace(cfg, ga=dataclasses.replace(cfg.ga, fitness_trials=k))
+        specs[f"ga_k{k}"] = ExperimentSpec("ga", backend, runs, trials_pop, seed + 1 + i, c, threads)
+    specs["memetic"] = ExperimentSpec("memetic", backend, runs, trials_pop, seed + 4, cfg, threads)
+    return specs
+
+
+def _complete(sub: Path, spec: ExperimentSpec) -> bool:
+    cfg = sub / "config.json"
+    if not (cfg.is_file() and (sub / "runs.npz").is_file() and (sub / "curve.csv").is_file()):
+        return False
+    try:
+        return identity(json.loads(cfg.read_text())) == identity(json.loads(json.dumps(spec.meta())))
+    except (OSError, json.JSONDecodeError):
+        return False
+
+
+def run_all(specs: dict[str, ExperimentSpec], out: Path, progress, log) -> dict[str, Loaded]:
+    loaded = {}
+    for name, spec in specs.items():
+        sub = out / name
+        if _complete(sub, spec):
+            log(f"{name}: complete results found in {sub}, loading")
+        else:
+            log(f"{name}: {spec.learner}, {spec.runs} runs x {spec.trials} trials per robot")
+            t0 = time.perf_counter()
+            train(spec, sub, progress)
+            log(f"{name}: done in {time.perf_counter() - t0:.0f} s")
+        with np.load(sub / "runs.npz") as z:
+            loaded[name] = Loaded(spec, per_step_success(z["outcome"]))
+    return loaded
+
+
+def _series(name: str, e: Loaded, x: np.ndarray, ends: np.ndarray, width: float) -> dict:
+    vals = [e.window(x, end, width) for end in ends]
+    ok = [i for i, v in enumerate(vals) if v is not None]
+    mean, lo, hi = mean_ci95(np.stack([vals[i] for i in ok], axis=1)) if ok else ([], [], [])
+    label, marker = SERIES[name]
+    return {
+        "name": name,
+        "x": ends[ok].tolist(),
+        "y": list(mean),
+        "lo": list(lo),
+        "hi": list(hi),
+        "label": label,
+        "marker": marker,
+        "runs": e.spec.runs,
+    }
+
+
+def figures(loaded: dict[str, Loaded], out: Path, backend: str) -> None:
+    ga = [n for n in ("ga_k1", "ga_k5", "ga_k10") if n in loaded]
+    figs = {}
+    rl = loaded["rl"]
+    figs["fig2"] = (
+        "trials",
+        "Fig. 2: RL with eligibility traces (every 10 trials)",
+        [_series("rl", rl, rl.tpr, np.arange(10, rl.tpr[-1] + 1, 10), 10)],
+    )
+    gmax = max(len(loaded[n].tpr) for n in ga if n != "ga_k1") if len(ga) > 1 else len(loaded[ga[0]].tpr)
+    figs["fig3"] = (
+        "generation",
+        "Fig. 3: GA, success per generation, by trials per fitness evaluation",
+        [_series(n, loaded[n], np.arange(1, len(loaded[n].tpr) + 1), np.arange(1, gmax + 1), 1) for n in ga],
+    )
+    figs["fig4"] = (
+        "trials per robot",
+        "Fig. 4: GA by trials per robot (every 10 trials per robot)",
+        [_series(n, loaded[n], loaded[n].tpr, np.arange(10, loaded[n].tpr[-1] + 1, 10), 10) for n in ga],
+    )
+    pop = [n for n in ("ga_k1", "memetic") if n in loaded]
+    figs["fig5"] = (
+        "total trials",
+        "Fig. 5: by total trials (RL every 10, GA and memetic every generation)",
+        [_series("rl", rl, rl.total, np.arange(10, rl.total[-1] + 1, 10), 10)]
+        + [
+            _series(n, loaded[n], loaded[n].total, loaded[n].total[loaded[n].total <= rl.total[-1]], loaded[n].spec.population)
+            for n in pop
+        ],
+    )
+    figs["fig6"] = (
+        "trials per robot",
+        "Fig. 6: by trials per robot (every 10 trials per robot)",
+        [_series(n, loaded[n], loaded[n].tpr, np.arange(10, loaded[n].tpr[-1] + 1, 10), 10) for n in ["rl"] + pop],
+    )
+    for key, (xlabel, title, series) in figs.items():
+        runs = sorted({s["runs"] for s in series})
+        plot_curves(
+            out / f"{key}.png",
+            series,
+            xlabel=xlabel,
+            title=f"{title}\n{backend} backend, mean of {'/'.join(map(str, runs))} runs, 95% CI",
+        )
+        rows = [
+            {
+                "series": s["name"],
+                "x_axis": xlabel.replace(" ", "_"),
+                "x": x,
+                "success_rate": float(y),
+                "ci95_low": float(lo),
+                "ci95_high": float(hi),
+                "runs": s["runs"],
+            }
+            for s in series
+            for x, y, lo, hi in zip(s["x"], s["y"], s["lo"], s["hi"], strict=True)
+        ]
+        write_csv(out / f"{key}.csv", rows)
+
+
+def reproduce(
+    backend: str,
+    runs: int,
+    out: Path,
+    seed: int,
+    cfg: Config,
+    trials_rl: int = 1000,
+    trials_pop: int = 500,
+    progress=None,
+    threads=None,
+    log=print,
+) -> dict:
+    from memetic_mj.claims import evaluate_claims, write_claims
+
+    t0 = time.perf_counter()
+    specs = experiment_specs(backend, runs, seed, cfg, trials_rl, trials_pop, threads)
+    for s in specs.values():
+        s.validate()
+    loaded = run_all(specs, out, progress, log)
+    figures(loaded, out, backend)
+    claims = evaluate_claims(loaded)
+    write_claims(out, claims, backend, runs, {n: e.spec for n, e in loaded.items()}, time.perf_counter() - t0)
+    return claims

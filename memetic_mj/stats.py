@@ -1,0 +1,68 @@
+"""Statistical tests over independent runs, with NumPy only.
+
+* :func:`mann_whitney_greater`: one-sided Mann-Whitney U test that values in ``a`` tend to exceed
+  those in ``b`` (normal approximation with tie correction and continuity correction; adequate
+  for the 10-100 runs per group used here).
+* :func:`diff_ci`: a two-sided confidence interval of the difference in means (Welch's normal
+  approximation), used for equivalence ("differ only slightly") decisions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def _norm_sf(z: float) -> float:
+    return 0.5 * math.erfc(z / math.sqrt(2))
+
+
+def rankdata(x: np.ndarray) -> np.ndarray:
+    """Ranks 1..n with ties given their average rank."""
+    x = np.asarray(x, float)
+    order = np.argsort(x, kind="mergesort")
+    ranks = np.empty(len(x))
+    sx = x[order]
+    i = 0
+    while i < len(x):
+        j = i
+        while j + 1 < len(x) and sx[j + 1] == sx[i]:
+            j += 1
+        ranks[order[i : j + 1]] = 0.5 * (i + j) + 1
+        i = j + 1
+    return ranks
+
+
+def mann_whitney_greater(a: np.ndarray, b: np.ndarray) -> dict:
+    """One-sided test of H1: a is stochastically greater than b. Returns U, z and p."""
+    a, b = np.asarray(a, float).ravel(), np.asarray(b, float).ravel()
+    n1, n2 = len(a), len(b)
+    ranks = rankdata(np.concatenate([a, b]))
+    u = ranks[:n1].sum() - n1 * (n1 + 1) / 2
+    n = n1 + n2
+    _, counts = np.unique(np.concatenate([a, b]), return_counts=True)
+    tie = (counts**3 - counts).sum() / (n * (n - 1)) if n > 1 else 0.0
+    var = n1 * n2 / 12 * ((n + 1) - tie)
+    if var <= 0:
+        return {"U": float(u), "z": 0.0, "p": 1.0}
+    z = (u - n1 * n2 / 2 - 0.5) / math.sqrt(var)
+    return {"U": float(u), "z": float(z), "p": float(_norm_sf(z))}
+
+
+def diff_ci(a: np.ndarray, b: np.ndarray, level: float = 0.90) -> tuple[float, float, float]:
+    """Mean(a) - mean(b) and its two-sided ``level`` interval (normal approximation)."""
+    a, b = np.asarray(a, float).ravel(), np.asarray(b, float).ravel()
+    d = a.mean() - b.mean()
+    se = math.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b)) if min(len(a), len(b)) > 1 else 0.0
+    z = {0.90: 1.6448536, 0.95: 1.959964}[level]
+    return float(d), float(d - z * se), float(d + z * se)
+
+
+def lower_bound(a: np.ndarray, level: float = 0.95) -> float:
+    """One-sided lower ``level`` confidence bound of the mean (normal approximation)."""
+    a = np.asarray(a, float).ravel()
+    z = {0.95: 1.6448536}[level]
+    if len(a) < 2:
+        return float(a.mean())
+    return float(a.mean() - z * a.std(ddof=1) / math.sqrt(len(a)))

@@ -1,0 +1,121 @@
+"""Tiny-budget smoke tests of the command line, determinism of results, and bad input."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from memetic_mj.cli import main
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "memetic_mj.cli", *args], capture_output=True, text=True)
+
+
+def test_train_rl_writes_all_outputs_and_is_deterministic(tmp_path, capsys):
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    for out, seed in ((a, 0), (b, 0), (c, 1)):
+        assert (
+            main(["train", "rl", "--runs", "3", "--trials", "20", "--seed", str(seed), "--out", str(out), "--no-progress"]) == 0
+        )
+    for f in ("config.json", "curve.csv", "runs.npz", "policies.npz", "curve.png"):
+        assert (a / f).is_file()
+    header = (a / "curve.csv").read_text().splitlines()[0].split(",")
+    assert header[:6] == ["trials_per_robot", "total_trials", "success_rate", "ci95_low", "ci95_high", "runs"]
+    assert (a / "curve.csv").read_bytes() == (b / "curve.csv").read_bytes()
+    ra, rc = np.load(a / "runs.npz"), np.load(c / "runs.npz")
+    assert not np.array_equal(ra["outcome"], rc["outcome"]) or not np.array_equal(ra["length"], rc["length"])
+    meta = json.loads((a / "config.json").read_text())
+    assert meta["seed"] == 0 and meta["memetic_mj_version"] and meta["geometry"]["hitch_offset_m"] == 0.1
+    pol = np.load(a / "policies.npz")
+    assert pol["tables"].shape == (3, 64)
+
+
+@pytest.mark.parametrize(
+    "learner,extra", [("ga", ["--fitness-trials", "2", "--population", "6"]), ("memetic", ["--population", "6"])]
+)
+def test_train_population_learners(tmp_path, learner, extra):
+    out = tmp_path / learner
+    assert main(["train", learner, "--runs", "2", "--trials", "4", "--out", str(out), "--no-progress", *extra]) == 0
+    header = (out / "curve.csv").read_text().splitlines()[0].split(",")
+    assert header[:4] == ["generation", "trials_per_robot", "total_trials", "success_rate"]
+    pol = np.load(out / "policies.npz")
+    assert pol["tables"].shape == (2, 6, 64) and pol["best"].shape == (2, 64)
+
+
+def test_train_on_mujoco_backend(tmp_path):
+    out = tmp_path / "mj"
+    assert main(["train", "rl", "--backend", "mujoco", "--runs", "2", "--trials", "2", "--out", str(out), "--no-progress"]) == 0
+    assert json.loads((out / "config.json").read_text())["backend"] == "mujoco"
+
+
+def test_reproduce_tiny(tmp_path):
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--runs", "3", "--trials-rl", "20", "--trials-pop", "10", "--out", str(out), "--no-progress"]) == 0
+    for f in ("fig2.png", "fig3.png", "fig4.png", "fig5.png", "fig6.png", "fig6.csv", "claims.json", "CLAIMS.md"):
+        assert (out / f).is_file(), f
+    claims = json.loads((out / "claims.json").read_text())["claims"]
+    assert [c["id"] for c in claims] == [1, 2, 3, 4, 5, 6]
+    mtime = (out / "rl" / "runs.npz").stat().st_mtime_ns
+    assert main(["reproduce", "--runs", "3", "--trials-rl", "20", "--trials-pop", "10", "--out", str(out), "--no-progress"]) == 0
+    assert (out / "rl" / "runs.npz").stat().st_mtime_ns == mtime  # complete experiments are loaded, not rerun
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["train", "sarsa"], "invalid choice: 'sarsa'"),
+        (["train", "rl", "--backend", "bullet"], "invalid choice: 'bullet'"),
+        (["train", "rl", "--runs", "0"], "positive integer"),
+        (["train", "rl", "--trials", "-3"], "positive integer"),
+        (["train", "ga", "--population", "1", "--runs", "1", "--trials", "1"], "ga.population must be >= 2"),
+        (["train", "ga", "--fitness-trials", "0"], "positive integer"),
+        (["train", "rl", "--config", "/nonexistent.toml"], "config file not found"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(args, needle):
+    r = run(*args)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize(
+    "toml,needle",
+    [
+        ("[task]\nspeed = 1.0\n", "unknown key 'task.speed'"),
+        ("[task]\ngoal_radius_m = -1.0\n", "goal_radius_m"),
+        ("[ga]\nelite_fraction = 1.0\n", "elite_fraction"),
+        ("[ga]\nmutation_rate = 2.0\n", "mutation_rate"),
+        ("[memetic]\nimitated_score = 'copy'\n", "imitated_score"),
+        ("[task]\nmodel_path = 'missing.xml'\n", "no such file"),
+        ("[task]\nstart_distance_m = 0.5\n", "inside the goal"),
+    ],
+)
+def test_bad_toml_is_one_line_and_exit_2(tmp_path, toml, needle):
+    f = tmp_path / "c.toml"
+    f.write_text(toml)
+    r = run("train", "rl", "--config", str(f), "--runs", "1", "--trials", "1", "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and needle in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_output_folder_of_another_experiment_is_refused_and_untouched(tmp_path):
+    out = tmp_path / "x"
+    assert main(["train", "rl", "--runs", "2", "--trials", "10", "--out", str(out), "--no-progress"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    r = run("train", "rl", "--runs", "2", "--trials", "20", "--out", str(out))
+    assert r.returncode == 2 and "holds another experiment" in r.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    other = tmp_path / "notes"
+    other.mkdir()
+    (other / "mine.txt").write_text("keep")
+    r = run("train", "rl", "--runs", "1", "--trials", "1", "--out", str(other))
+    assert r.returncode == 2 and (other / "mine.txt").read_text() == "keep"
+
+
+def test_help_explains():
+    r = run("train", "--help")
+    assert r.returncode == 0 and "--fitness-trials" in r.stdout and "examples:" in r.stdout

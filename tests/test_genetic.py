@@ -1,0 +1,108 @@
+"""GA operators on tiny hand-built populations (Sec. 3.1.2)."""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+from memetic_mj.config import GAConfig
+from memetic_mj.genetic import (
+    crossover_points,
+    mutate,
+    n_elites,
+    next_generation,
+    proportional_select,
+    select_elites,
+    train_ga,
+    two_point_crossover,
+)
+from memetic_mj.kinematic import KinematicBackend
+from memetic_mj.rng import RunRngs
+
+
+def test_two_point_crossover_swaps_the_middle_segment():
+    p1 = np.zeros((1, 8), dtype=np.int8)
+    p2 = np.ones((1, 8), dtype=np.int8)
+    c1, c2 = two_point_crossover(p1, p2, np.array([2]), np.array([5]))
+    assert c1.tolist() == [[0, 0, 1, 1, 1, 0, 0, 0]]
+    assert c2.tolist() == [[1, 1, 0, 0, 0, 1, 1, 1]]
+    p1 = np.arange(8)[None]
+    p2 = 10 + np.arange(8)[None]
+    c1, c2 = two_point_crossover(p1, p2, np.array([1]), np.array([7]))
+    assert c1.tolist() == [[0, 11, 12, 13, 14, 15, 16, 7]]
+    assert sorted(c1[0].tolist() + c2[0].tolist()) == sorted(p1[0].tolist() + p2[0].tolist())
+
+
+def test_crossover_points_are_distinct_inner_cuts_uniform_over_pairs():
+    a, b = crossover_points(np.random.default_rng(0), (60000,), 5)
+    assert (1 <= a).all() and (a < b).all() and (b <= 4).all()
+    pairs, counts = np.unique(a * 10 + b, return_counts=True)
+    assert pairs.tolist() == [12, 13, 14, 23, 24, 34]
+    chi2 = ((counts - 10000) ** 2 / 10000).sum()
+    assert chi2 < 20.5  # chi-square, 5 dof, p = 0.001
+
+
+def test_mutation_rate_within_binomial_bounds():
+    tables = np.zeros((100, 50, 200), dtype=np.int8)  # 1e6 loci
+    out = mutate(np.random.default_rng(1), tables, 0.002)
+    n = out.sum()
+    mean, sd = 1e6 * 0.002, np.sqrt(1e6 * 0.002 * 0.998)
+    assert abs(n - mean) < 4.5 * sd
+    assert mutate(np.random.default_rng(1), tables, 0.0).sum() == 0
+    assert mutate(np.random.default_rng(1), tables, 1.0).min() == 1
+
+
+def test_proportional_selection_frequencies_within_chi_square_bounds():
+    w = np.array([[1.0, 2.0, 3.0, 4.0]])
+    idx = proportional_select(np.random.default_rng(2), w, 100000)
+    counts = np.bincount(idx[0], minlength=4)
+    expected = 100000 * w[0] / w.sum()
+    assert ((counts - expected) ** 2 / expected).sum() < 16.27  # 3 dof, p = 0.001
+
+
+def test_elites_are_the_fittest_with_random_tie_breaks():
+    fit = np.array([[0.25, 1.25, 0.25, 2.25, 1.25]])
+    assert select_elites(np.random.default_rng(0), fit, 1).tolist() == [[3]]
+    picks = [select_elites(np.random.default_rng(s), fit, 2)[0, 1] for s in range(200)]
+    assert set(picks) == {1, 4}  # the tie between individuals 1 and 4 goes either way
+
+
+def test_next_generation_copies_elites_and_fills_with_offspring():
+    cfg = GAConfig(population=50).validate()
+    rng = np.random.default_rng(3)
+    tables = (rng.random((2, 50, 64)) < 0.5).astype(np.int8)
+    fitness = np.tile(np.linspace(0.25, 10.25, 50), (2, 1))
+    nxt = next_generation(rng, tables, fitness, cfg)
+    assert nxt.shape == (2, 50, 64) and nxt.dtype == np.int8
+    assert n_elites(cfg) == 5
+    for r in range(2):
+        assert_array_equal(nxt[r, :5], tables[r, [49, 48, 47, 46, 45]])
+    # with no mutation, every offspring locus comes from some parent in the population
+    cfg0 = GAConfig(population=50, mutation_rate=0.0)
+    kids = next_generation(np.random.default_rng(4), tables, fitness, cfg0)[:, 5:]
+    for r in range(2):
+        for loc in range(64):
+            assert set(kids[r, :, loc]) <= set(tables[r, :, loc])
+
+
+def test_ga_is_deterministic_by_seed(cfg, geom):
+    be = KinematicBackend(cfg.task, geom)
+    ga = GAConfig(population=6, fitness_trials=2)
+    a = train_ga(be, cfg.task, ga, RunRngs.from_seed(1, 3), 3, 3)
+    b = train_ga(be, cfg.task, ga, RunRngs.from_seed(1, 3), 3, 3)
+    c = train_ga(be, cfg.task, ga, RunRngs.from_seed(2, 3), 3, 3)
+    assert_array_equal(a["outcome"], b["outcome"]) and assert_array_equal(a["tables"], b["tables"]) is None
+    assert not np.array_equal(a["outcome"], c["outcome"])
+    assert a["outcome"].shape == (3, 3, 6, 2) and a["best"].shape == (3, 64)
+    # a run's numbers do not depend on which runs share its batch
+    d = train_ga(be, cfg.task, ga, RunRngs.from_seed(1, 3, subset=[1]), 1, 3)
+    assert_array_equal(d["outcome"][0], a["outcome"][1])
+
+
+@pytest.mark.parametrize(
+    "bad", [{"population": 1}, {"fitness_trials": 0}, {"elite_fraction": 1.0}, {"elite_fraction": -0.1}, {"mutation_rate": 1.5}]
+)
+def test_bad_ga_config(bad):
+    from memetic_mj.config import ConfigError
+
+    with pytest.raises(ConfigError):
+        GAConfig(**bad).validate()

@@ -1,0 +1,81 @@
+"""Memetic learning by splicing (Sec. 3.1.3) on hand-built populations."""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from memetic_mj.config import ConfigError, MemeticConfig
+from memetic_mj.kinematic import KinematicBackend
+from memetic_mj.memetic import choose_donors, imitate, train_memetic
+from memetic_mj.rng import RunRngs
+
+
+def test_imitation_probabilities_on_a_hand_built_population():
+    # one locus, three individuals; individual 0 failed. Scores and alleles:
+    scores = np.array([0.3, 0.6, 0.1])
+    alleles = np.array([0, 1, 0], dtype=np.int8)
+    n = 200000  # independent replicas as runs
+    tables = np.tile(alleles[None, :, None], (n, 1, 1))
+    sc = np.tile(scores[None, :, None], (n, 1, 1))
+    failed = np.zeros((n, 3), dtype=bool)
+    failed[:, 0] = True
+    new, _ = imitate(np.random.default_rng(0), tables, sc, failed, MemeticConfig())
+    w = scores + 0.05
+    p_switch = (1 - 0.3) * w[1] / w.sum()  # not retained, then the donor holding allele 1 is picked
+    got = new[:, 0, 0].mean()
+    assert abs(got - p_switch) < 4.5 * np.sqrt(p_switch * (1 - p_switch) / n)
+    assert_array_equal(new[:, 1:, 0], tables[:, 1:, 0])  # successful individuals do not imitate
+
+
+def test_donor_choice_is_proportional_to_score_plus_bonus():
+    scores = np.tile(np.array([0.0, 0.2, 0.8])[None, :, None], (50000, 1, 1))
+    d = choose_donors(np.random.default_rng(1), scores, 0.05)
+    counts = np.bincount(d.ravel(), minlength=3)
+    expected = d.size * np.array([0.05, 0.25, 0.85]) / 1.15
+    assert ((counts - expected) ** 2 / expected).sum() < 13.8  # 2 dof, p = 0.001
+
+
+def test_no_failures_means_no_imitation():
+    rng = np.random.default_rng(2)
+    tables = (rng.random((4, 5, 64)) < 0.5).astype(np.int8)
+    scores = rng.random((4, 5, 64))
+    new_t, new_s = imitate(rng, tables, scores, np.zeros((4, 5), dtype=bool), MemeticConfig())
+    assert_array_equal(new_t, tables)
+    assert_array_equal(new_s, scores)
+
+
+def test_fully_confident_individual_keeps_its_alleles():
+    tables = np.array([[[0, 1], [1, 0]]], dtype=np.int8)
+    scores = np.array([[[1.0, 1.0], [1.0, 1.0]]])
+    new, _ = imitate(np.random.default_rng(3), tables, scores, np.ones((1, 2), dtype=bool), MemeticConfig())
+    assert_array_equal(new, tables)
+
+
+def test_score_switches():
+    tables = np.array([[[0], [1]]], dtype=np.int8)
+    scores = np.array([[[0.0], [0.9]]])
+    failed = np.array([[True, False]])
+    rng_seed = 4
+    for mode, expect0 in (("keep", 0.0), ("reset", 0.0), ("donor", None)):
+        t, s = imitate(np.random.default_rng(rng_seed), tables, scores, failed, MemeticConfig(imitated_score=mode))
+        if mode == "donor":
+            donor_alleles = t[0, 0, 0]
+            assert s[0, 0, 0] == (0.9 if donor_alleles == 1 else 0.0)
+        else:
+            assert s[0, 0, 0] == expect0
+        assert s[0, 1, 0] == 0.9
+    with pytest.raises(ConfigError):
+        MemeticConfig(imitated_score="average").validate()
+    with pytest.raises(ConfigError):
+        MemeticConfig(population=1).validate()
+
+
+def test_memetic_is_deterministic_and_uses_the_rl_update(cfg, geom):
+    be = KinematicBackend(cfg.task, geom)
+    mc = MemeticConfig(population=5)
+    a = train_memetic(be, cfg.task, cfg.rl, mc, RunRngs.from_seed(3, 2), 2, 4)
+    b = train_memetic(be, cfg.task, cfg.rl, mc, RunRngs.from_seed(3, 2), 2, 4)
+    assert_array_equal(a["outcome"], b["outcome"])
+    assert_allclose(a["scores"], b["scores"])
+    assert a["outcome"].shape == (2, 4, 5)
+    assert (a["scores"] >= 0).all() and (a["scores"] <= 1).all() and a["scores"].max() > 0
