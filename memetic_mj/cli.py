@@ -14,6 +14,7 @@ from pathlib import Path
 from memetic_mj import __version__
 from memetic_mj.backends import BACKENDS, DEFAULT_BACKEND
 from memetic_mj.config import ConfigError, load_config
+from memetic_mj.execution import EXECUTORS, ExecConfig
 from memetic_mj.experiment import LEARNERS, ExperimentSpec, train
 from memetic_mj.results_io import check_writable
 
@@ -21,6 +22,9 @@ EPILOG_TRAIN = """\
 examples:
   memetic-mj train rl --runs 100 --trials 1000 --seed 0 --out results/kinematic/rl
   memetic-mj train rl --config my_task.toml --runs 10 --trials 200
+
+Rerunning the same command after an interruption resumes from the finished chunks in DIR/chunks;
+the same seed and config give byte-identical results whatever the executor, workers or chunks.
 
 The TOML file may hold the sections [task], [rl], [ga], [memetic]; every key is optional and
 unknown keys are errors (see README, "Configuration"). The output folder receives config.json,
@@ -51,6 +55,28 @@ def _seed(text: str) -> int:
     if v < 0:
         raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {v}")
     return v
+
+
+def _add_exec_args(p) -> None:
+    g = p.add_argument_group("execution (never changes the results)")
+    g.add_argument(
+        "--executor",
+        choices=EXECUTORS,
+        default="local",
+        help="local: this process; processes: worker processes; ray: a Ray cluster (pip install 'memetic-mj[ray]')",
+    )
+    g.add_argument("--workers", type=_positive_int, help="worker processes / concurrent Ray tasks (default: CPU count)")
+    g.add_argument(
+        "--chunk-runs",
+        type=_positive_int,
+        metavar="C",
+        help="runs per chunk, the unit of work and of checkpoints (default: local all runs, else runs / workers)",
+    )
+    g.add_argument("--ray-address", metavar="HOST:PORT", help="an existing Ray cluster (default: start a local one)")
+
+
+def _exec_config(a) -> ExecConfig:
+    return ExecConfig(a.executor, a.workers, a.chunk_runs, a.ray_address).validate()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -95,6 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", metavar="DIR", help="output folder (default runs/<learner>-<backend>-seed<S>)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--threads", type=_positive_int, help="MuJoCo batch threads (default: all cores)")
+    _add_exec_args(t)
 
     r = sub.add_parser(
         "reproduce",
@@ -115,6 +142,32 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", metavar="DIR", help="output folder (default results/<backend>)")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     r.add_argument("--threads", type=_positive_int, help="MuJoCo batch threads (default: all cores)")
+    _add_exec_args(r)
+
+    d = sub.add_parser(
+        "render",
+        help="headless MP4 video of trials of a saved or baseline policy on the MuJoCo rig",
+        description="Simulate N trials of a policy on the MuJoCo backend (recording every substep) and render "
+        "them offscreen (MUJOCO_GL=egl by default, osmesa as the fallback) into an MP4.",
+        epilog="examples:\n  memetic-mj render --policy results/kinematic/memetic --episodes 3 --out memetic.mp4\n"
+        "  memetic-mj render --policy random --camera both --size 640x480 --out random.mp4",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    d.add_argument(
+        "--policy",
+        required=True,
+        metavar="DIR|random|left|right",
+        help="a train/reproduce experiment folder (its best table of --run), or a baseline policy",
+    )
+    d.add_argument("--run", type=int, default=0, help="which run's policy to show (default 0)")
+    d.add_argument("--episodes", type=_positive_int, default=3, help="trials to show (default 3)")
+    d.add_argument("--seed", type=_seed, default=0, help="seed for the start states (and the random policy)")
+    d.add_argument("--camera", choices=("follow", "top_down", "both"), default="both", help="default both, side by side")
+    d.add_argument("--size", default="640x480", metavar="WxH", help="per-camera frame size, multiples of 16")
+    d.add_argument("--fps", type=_positive_int, default=30)
+    d.add_argument("--config", metavar="FILE.toml", help="task settings (default: those saved with the policy)")
+    d.add_argument("--out", required=True, metavar="FILE.mp4")
+    d.add_argument("--no-progress", action="store_true")
 
     v = sub.add_parser(
         "validate",
@@ -150,7 +203,7 @@ def _cmd_train(a) -> int:
     trials = a.trials if a.trials is not None else (1000 if a.learner == "rl" else 500)
     spec = ExperimentSpec(a.learner, a.backend, a.runs, trials, a.seed, cfg, threads=a.threads)
     out = Path(a.out) if a.out else Path("runs") / f"{a.learner}-{a.backend}-seed{a.seed}"
-    rows = train(spec, out, progress=False if a.no_progress else None)
+    rows = train(spec, out, progress=False if a.no_progress else None, ex=_exec_config(a))
     best = max(rows, key=lambda r: r["success_rate"])
     print(
         f"{a.learner}/{a.backend}: {a.runs} runs x {trials} trials per robot -> {out}/ ; final success "
@@ -184,6 +237,28 @@ def _cmd_reproduce(a) -> int:
     return 0
 
 
+def _cmd_render(a) -> int:
+    import time
+
+    import numpy as np
+
+    from memetic_mj.render import load_policy, parse_size, render_video, simulate
+
+    width, height = parse_size(a.size)
+    task = load_config(a.config).task if a.config else None
+    rng = np.random.default_rng(a.seed)
+    table, task, label = load_policy(a.policy, a.run, task, rng)
+    episodes = simulate(task, table, a.episodes, rng)
+    t0 = time.perf_counter()
+    n = render_video(
+        episodes, task, Path(a.out), width, height, a.camera, a.fps, label, progress=False if a.no_progress else None
+    )
+    dt = time.perf_counter() - t0
+    outcomes = ", ".join(str(e.outcome) for e in episodes)
+    print(f"{n} frames ({a.camera}, {a.size}) in {dt:.1f} s = {n / dt:.1f} frames/s -> {a.out}; outcomes: {outcomes}")
+    return 0
+
+
 def _cmd_validate(a) -> int:
     from memetic_mj.validation import ValidationConfig, validate
 
@@ -207,10 +282,32 @@ def _cmd_validate(a) -> int:
     return 0
 
 
+GL_HELP = (
+    "install EGL (apt-get install libegl1 libgl1-mesa-dri) and set MUJOCO_GL=egl, or OSMesa "
+    "(apt-get install libosmesa6) and set MUJOCO_GL=osmesa"
+)
+
+
+def _import_mujoco() -> None:
+    """MuJoCo loads its OpenGL backend (MUJOCO_GL) when imported; a broken one is a setup error."""
+    import os
+
+    try:
+        import mujoco  # noqa: F401
+    except Exception as exc:
+        gl = os.environ.get("MUJOCO_GL", "")
+        raise ConfigError(
+            f"MuJoCo could not load its OpenGL backend (MUJOCO_GL={gl!r}: {type(exc).__name__}: "
+            f"{str(exc).splitlines()[0] if str(exc) else ''}); {GL_HELP}"
+        ) from None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return {"train": _cmd_train, "reproduce": _cmd_reproduce, "validate": _cmd_validate}[args.command](args)
+        _import_mujoco()
+        cmds = {"train": _cmd_train, "reproduce": _cmd_reproduce, "render": _cmd_render, "validate": _cmd_validate}
+        return cmds[args.command](args)
     except ConfigError as exc:
         print(f"memetic-mj: error: {exc}", file=sys.stderr)
         return 2

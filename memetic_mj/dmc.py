@@ -19,10 +19,6 @@ the rig and commanding its wheels), so both drive the same rig the same way.
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless by default; set before dm_control loads GL
-
 import collections
 import copy
 from collections.abc import Iterable

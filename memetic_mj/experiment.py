@@ -13,6 +13,7 @@ Outputs in the experiment folder (each written atomically):
 from __future__ import annotations
 
 import dataclasses
+import json
 import sys
 import time
 from dataclasses import dataclass
@@ -25,11 +26,12 @@ from memetic_mj import __version__
 from memetic_mj.backends import make_backend
 from memetic_mj.config import Config, ConfigError
 from memetic_mj.curves import curve
+from memetic_mj.execution import Checkpoints, ExecConfig, execute
 from memetic_mj.genetic import train_ga
 from memetic_mj.geometry import load_geometry
 from memetic_mj.memetic import train_memetic
 from memetic_mj.plotting import plot_curves, series_from_rows
-from memetic_mj.results_io import check_out_dir, check_writable, write_csv, write_json, write_npz
+from memetic_mj.results_io import check_out_dir, check_writable, identity, write_csv, write_json, write_npz
 from memetic_mj.rl import train_rl
 from memetic_mj.rng import RunRngs
 from memetic_mj.task import Outcome
@@ -156,10 +158,9 @@ POLICY_LAYOUT = (
 
 
 def save_experiment(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray], elapsed_s: float | None = None):
-    meta = spec.meta() | {"command": sys.argv, "elapsed_s": elapsed_s}
+    meta = spec.meta() | {"command": sys.argv, "elapsed_s": elapsed_s, "status": "complete"}
     check_out_dir(out, meta)
     rows = curve_rows(spec, arrays)
-    write_json(out / "config.json", meta)
     write_npz(out / "runs.npz", outcome=arrays["outcome"], length=arrays["length"])
     policies = {k: arrays[k] for k in ("tables", "scores", "fitness", "best") if k in arrays}
     write_npz(
@@ -171,6 +172,7 @@ def save_experiment(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarra
         steer_deg=np.array(spec.config.task.steer_deg),
     )
     write_csv(out / "curve.csv", rows)
+    write_json(out / "config.json", meta)  # last: "complete" only once everything is in place
     x_key = "trials_per_robot"
     plot_curves(
         out / "curve.png",
@@ -181,11 +183,48 @@ def save_experiment(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarra
     return rows
 
 
-def train(spec: ExperimentSpec, out: Path, progress: bool | None = None) -> list[dict[str, Any]]:
-    """Validate, refuse a conflicting output folder up front, run, and save."""
+def is_complete(out: Path, meta: dict[str, Any]) -> bool:
+    """``out`` holds this experiment's finished results."""
+    cfg = out / "config.json"
+    if not all((out / f).is_file() for f in ("config.json", "runs.npz", "policies.npz", "curve.csv")):
+        return False
+    try:
+        old = json.loads(cfg.read_text())
+    except (OSError, json.JSONDecodeError):
+        return False
+    return old.get("status") == "complete" and identity(old) == identity(json.loads(json.dumps(meta)))
+
+
+def load_arrays(out: Path) -> dict[str, np.ndarray]:
+    """The per-run arrays of a finished experiment folder."""
+    arrays = {}
+    with np.load(out / "runs.npz") as z:
+        arrays |= {k: z[k] for k in z.files}
+    with np.load(out / "policies.npz") as z:
+        arrays |= {k: z[k] for k in z.files if k in ("tables", "scores", "fitness", "best")}
+    return arrays
+
+
+def train(
+    spec: ExperimentSpec, out: Path, progress: bool | None = None, ex: ExecConfig | None = None, log=None
+) -> list[dict[str, Any]]:
+    """Validate, refuse a conflicting output folder up front, run (resuming from finished chunks),
+    and save. A folder that already holds this experiment's finished results is left as it is."""
+    log = log or (lambda msg: print(f"memetic-mj: {msg}", file=sys.stderr))
+    ex = (ex or ExecConfig()).validate()
     spec.validate()
+    ex.preflight()
     check_writable(out)
-    check_out_dir(out, spec.meta())
+    meta = spec.meta()
+    check_out_dir(out, meta)
+    if is_complete(out, meta):
+        log(f"{out} already holds this experiment's results; nothing to do")
+        return curve_rows(spec, load_arrays(out))
+    write_json(out / "config.json", meta | {"command": sys.argv, "status": "running"})
     t0 = time.perf_counter()
-    arrays = run_experiment(spec, progress)
-    return save_experiment(out, spec, arrays, round(time.perf_counter() - t0, 2))
+    total = spec.runs * spec.population * spec.steps * spec.trials_per_step
+    with _progress_bar(total, f"{spec.learner}/{spec.backend}", progress) as bar:
+        arrays = execute(spec, out, ex, meta, bar, log)
+    rows = save_experiment(out, spec, arrays, round(time.perf_counter() - t0, 2))
+    Checkpoints(out, meta).clear()
+    return rows

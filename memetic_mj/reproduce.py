@@ -17,7 +17,6 @@ claim is decided by a stated test over runs at stated x positions (see :mod:`mem
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,9 +25,10 @@ import numpy as np
 
 from memetic_mj.config import Config
 from memetic_mj.curves import mean_ci95, per_step_success
+from memetic_mj.execution import ExecConfig
 from memetic_mj.experiment import ExperimentSpec, train
 from memetic_mj.plotting import plot_curves
-from memetic_mj.results_io import identity, write_csv
+from memetic_mj.results_io import write_csv
 
 SERIES = {
     "rl": ("RL (eligibility traces)", "o"),
@@ -72,27 +72,14 @@ def experiment_specs(backend: str, runs: int, seed: int, cfg: Config, trials_rl:
     return specs
 
 
-def _complete(sub: Path, spec: ExperimentSpec) -> bool:
-    cfg = sub / "config.json"
-    if not (cfg.is_file() and (sub / "runs.npz").is_file() and (sub / "curve.csv").is_file()):
-        return False
-    try:
-        return identity(json.loads(cfg.read_text())) == identity(json.loads(json.dumps(spec.meta())))
-    except (OSError, json.JSONDecodeError):
-        return False
-
-
-def run_all(specs: dict[str, ExperimentSpec], out: Path, progress, log) -> dict[str, Loaded]:
+def run_all(specs: dict[str, ExperimentSpec], out: Path, progress, log, ex: ExecConfig | None = None) -> dict[str, Loaded]:
     loaded = {}
     for name, spec in specs.items():
         sub = out / name
-        if _complete(sub, spec):
-            log(f"{name}: complete results found in {sub}, loading")
-        else:
-            log(f"{name}: {spec.learner}, {spec.runs} runs x {spec.trials} trials per robot")
-            t0 = time.perf_counter()
-            train(spec, sub, progress)
-            log(f"{name}: done in {time.perf_counter() - t0:.0f} s")
+        log(f"{name}: {spec.learner}, {spec.runs} runs x {spec.trials} trials per robot")
+        t0 = time.perf_counter()
+        train(spec, sub, progress, ex, log=lambda msg, name=name: log(f"{name}: {msg}"))
+        log(f"{name}: done in {time.perf_counter() - t0:.0f} s")
         with np.load(sub / "runs.npz") as z:
             loaded[name] = Loaded(spec, per_step_success(z["outcome"]))
     return loaded
@@ -185,6 +172,7 @@ def reproduce(
     progress=None,
     threads=None,
     log=print,
+    ex: ExecConfig | None = None,
 ) -> dict:
     from memetic_mj.claims import evaluate_claims, write_claims
 
@@ -192,7 +180,7 @@ def reproduce(
     specs = experiment_specs(backend, runs, seed, cfg, trials_rl, trials_pop, threads)
     for s in specs.values():
         s.validate()
-    loaded = run_all(specs, out, progress, log)
+    loaded = run_all(specs, out, progress, log, ex)
     figures(loaded, out, backend)
     claims = evaluate_claims(loaded)
     write_claims(out, claims, backend, runs, {n: e.spec for n, e in loaded.items()}, time.perf_counter() - t0)

@@ -16,7 +16,7 @@ import numpy as np
 from memetic_mj.config import ConfigError
 
 # Keys of config.json that do not make two experiments different.
-_INCIDENTAL = ("memetic_mj_version", "command", "elapsed_s")
+_INCIDENTAL = ("memetic_mj_version", "command", "elapsed_s", "status")
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:

@@ -43,7 +43,7 @@
     <!-- Goal marker: its radius is set from the task config at load time. -->
     <geom name="goal" type="cylinder" pos="0 0 0.002" size="1.0 0.002" material="goal" group="0"/>
     <site name="goal" pos="0 0 0" size="0.05" rgba="1 0.2 0.2 1"/>
-    <camera name="top_down" pos="5 0 17" xyaxes="1 0 0 0 1 0" fovy="50"/>
+    <camera name="top_down" pos="5 0 13" xyaxes="1 0 0 0 1 0" fovy="50"/>
 
     <body name="truck" pos="0 0 0.1">
       <freejoint name="truck_root"/>

@@ -1,0 +1,258 @@
+"""Running an experiment's runs in chunks: in this process, in worker processes, or on Ray.
+
+Independent runs are the unit of work. The runs are split into contiguous chunks; each chunk is
+still vectorized inside (runs x population rigs in lockstep) and draws run i's numbers from
+``SeedSequence(seed).spawn(runs)[i]``, so results do not depend on the chunking, the number of
+workers or the thread count. Each finished chunk is written atomically to ``DIR/chunks/`` with a
+fingerprint of the experiment; a rerun of the same command loads the chunks that are there and
+valid and computes only the rest. A corrupt or foreign chunk file is recomputed (and said so);
+a chunk whose worker died is resubmitted. When every chunk is in, the merged results are written
+and the chunk files removed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import socket
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from memetic_mj.config import ConfigError
+from memetic_mj.results_io import identity, write_npz
+
+EXECUTORS = ("local", "processes", "ray")
+MAX_RETRIES = 3
+
+
+@dataclass(frozen=True)
+class ExecConfig:
+    """How to run an experiment's chunks; none of it changes the results."""
+
+    executor: str = "local"
+    workers: int | None = None  # processes / Ray tasks at once (default: CPU count)
+    chunk_runs: int | None = None  # runs per chunk (default: local all, else ceil(runs / workers))
+    ray_address: str | None = None  # an existing Ray cluster ("host:port"); default: start a local one
+
+    def validate(self) -> ExecConfig:
+        if self.executor not in EXECUTORS:
+            raise ConfigError(f"unknown executor '{self.executor}' (choose from: {', '.join(EXECUTORS)})")
+        if self.workers is not None and self.workers < 1:
+            raise ConfigError("--workers must be a positive integer")
+        if self.chunk_runs is not None and self.chunk_runs < 1:
+            raise ConfigError("--chunk-runs must be a positive integer")
+        return self
+
+    def preflight(self) -> None:
+        """Checks that need the outside world (Ray installed, its address answering), before any write."""
+        if self.executor != "ray":
+            return
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise ConfigError("the ray executor needs Ray: pip install 'memetic-mj[ray]'") from None
+        if self.ray_address:
+            _check_ray_address(self.ray_address)
+
+    def n_workers(self) -> int:
+        return self.workers or os.cpu_count() or 1
+
+
+def chunk_bounds(runs: int, chunk_runs: int) -> list[tuple[int, int]]:
+    return [(a, min(a + chunk_runs, runs)) for a in range(0, runs, chunk_runs)]
+
+
+def run_chunk(spec, a: int, b: int, progress=None) -> dict[str, np.ndarray]:
+    """Train runs [a, b) of the experiment ``spec`` (any process)."""
+    from memetic_mj.backends import make_backend
+    from memetic_mj.experiment import run_learner
+    from memetic_mj.rng import RunRngs
+
+    _fault_injection(a)
+    backend = make_backend(spec.backend, spec.config.task, threads=spec.threads)
+    return run_learner(spec, backend, RunRngs.from_seed(spec.seed, spec.runs, subset=range(a, b)), progress)
+
+
+def _fault_injection(a: int) -> None:
+    """Test hook: MEMETIC_MJ_FAULT_KILL_CHUNK="<a>:<marker file>" kills the worker running chunk a
+    once (when the marker does not exist yet), as a crashed machine would."""
+    spec = os.environ.get("MEMETIC_MJ_FAULT_KILL_CHUNK")
+    if spec:
+        start, marker = spec.split(":", 1)
+        if int(start) == a and not os.path.exists(marker):
+            Path(marker).write_text("killed")
+            os._exit(17)
+
+
+class Checkpoints:
+    """Finished chunks of one experiment in ``out/chunks``."""
+
+    def __init__(self, out: Path, meta: dict):
+        self.dir = out / "chunks"
+        self.key = hashlib.sha256(json.dumps(identity(json.loads(json.dumps(meta))), sort_keys=True).encode()).hexdigest()
+
+    def path(self, a: int, b: int) -> Path:
+        return self.dir / f"runs_{a:06d}_{b:06d}.npz"
+
+    def load(self, a: int, b: int, log) -> dict[str, np.ndarray] | None:
+        p = self.path(a, b)
+        if not p.exists():
+            return None
+        try:
+            with np.load(p) as z:
+                if str(z["_key"]) != self.key:
+                    log(f"chunk {p.name} belongs to another experiment; recomputing it")
+                    return None
+                arrays = {k: z[k] for k in z.files if not k.startswith("_")}
+            if not arrays or any(v.shape[0] != b - a for v in arrays.values()):
+                raise ValueError("wrong run count")
+            return arrays
+        except Exception as exc:  # truncated, corrupt, unreadable
+            log(f"chunk {p.name} is corrupt ({type(exc).__name__}); recomputing it")
+            return None
+
+    def save(self, a: int, b: int, arrays: dict[str, np.ndarray]) -> None:
+        write_npz(self.path(a, b), _key=np.array(self.key), **arrays)
+
+    def clear(self) -> None:
+        if self.dir.is_dir():
+            for p in self.dir.glob("*.npz"):
+                p.unlink()
+            for p in self.dir.glob(".*.tmp"):
+                p.unlink()
+            try:
+                self.dir.rmdir()
+            except OSError:
+                pass
+
+
+def _trials(spec, a: int, b: int) -> int:
+    return (b - a) * spec.population * spec.steps * spec.trials_per_step
+
+
+def execute(spec, out: Path, ex: ExecConfig, meta: dict, bar, log) -> dict[str, np.ndarray]:
+    """Compute (or load) every chunk of ``spec`` and return the merged per-run arrays."""
+    ex.validate()
+    if ex.chunk_runs:
+        size = ex.chunk_runs
+    elif ex.executor == "local":
+        size = spec.runs
+    else:
+        size = math.ceil(spec.runs / ex.n_workers())
+    bounds = chunk_bounds(spec.runs, size)
+    ck = Checkpoints(out, meta)
+    results: dict[tuple[int, int], dict] = {}
+    for ab in bounds:
+        got = ck.load(*ab, log)
+        if got is not None:
+            results[ab] = got
+            bar.update(_trials(spec, *ab))
+    missing = [ab for ab in bounds if ab not in results]
+    if results and missing:
+        log(f"resuming: {len(results)} of {len(bounds)} chunks already done")
+
+    def finished(ab, arrays):
+        ck.save(*ab, arrays)
+        results[ab] = arrays
+
+    if ex.executor == "local":
+        for ab in missing:
+            finished(ab, run_chunk(spec, *ab, progress=bar.update))
+    elif ex.executor == "processes":
+        _run_processes(spec, missing, ex, bar, finished, log)
+    else:
+        _run_ray(spec, missing, ex, bar, finished, log)
+    merged = {k: np.concatenate([results[ab][k] for ab in bounds], axis=0) for k in results[bounds[0]]}
+    return merged
+
+
+def _run_processes(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
+    import dataclasses
+    import multiprocessing as mp
+
+    if spec.threads is None:
+        spec = dataclasses.replace(spec, threads=1)  # one core per worker
+    todo = list(missing)
+    retries = 0
+    while todo:
+        with ProcessPoolExecutor(max_workers=min(ex.n_workers(), len(todo)), mp_context=mp.get_context("spawn")) as pool:
+            futures = {pool.submit(run_chunk, spec, *ab): ab for ab in todo}
+            broken = False
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    ab = futures[f]
+                    try:
+                        arrays = f.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        continue
+                    finished(ab, arrays)
+                    todo.remove(ab)
+                    bar.update(_trials(spec, *ab))
+        if broken and todo:
+            retries += 1
+            if retries > MAX_RETRIES:
+                raise RuntimeError(f"worker processes kept dying; {len(todo)} chunks not computed")
+            log(f"a worker process died; recomputing {len(todo)} unfinished chunk(s)")
+
+
+def _check_ray_address(address: str) -> None:
+    host, _, port = address.rpartition(":")
+    if address.startswith("ray://"):
+        host, _, port = address[len("ray://") :].rpartition(":")
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=5):
+            pass
+    except (OSError, ValueError):
+        raise ConfigError(f"Ray address {address} does not answer (is a Ray head node running there?)") from None
+
+
+def _run_ray(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
+    import ray
+
+    ex.preflight()
+    started = False
+    if not ray.is_initialized():
+        kwargs = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
+        if ex.ray_address:
+            ray.init(address=ex.ray_address, **kwargs)
+        else:
+            ray.init(num_cpus=ex.n_workers(), **kwargs)
+        started = True
+    import dataclasses
+
+    if spec.threads is None:
+        spec = dataclasses.replace(spec, threads=1)
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(run_chunk)
+        refs = {remote.remote(spec, *ab): ab for ab in missing}
+        failures = dict.fromkeys(missing, 0)
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for r in done:
+                ab = refs[r]
+                try:
+                    arrays = ray.get(r)
+                except ray.exceptions.RayError as exc:
+                    failures[ab] += 1
+                    if failures[ab] > MAX_RETRIES:
+                        raise RuntimeError(f"chunk {ab} failed {failures[ab]} times on Ray: {exc}") from None
+                    log(f"chunk {ab} failed on Ray ({type(exc).__name__}); resubmitting")
+                    r2 = remote.remote(spec, *ab)
+                    refs[r2] = ab
+                    pending.append(r2)
+                    continue
+                finished(ab, arrays)
+                bar.update(_trials(spec, *ab))
+    finally:
+        if started:
+            ray.shutdown()

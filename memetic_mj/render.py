@@ -1,0 +1,293 @@
+"""Headless video of trials (``memetic-mj render``): offscreen ``mujoco.Renderer`` -> MP4.
+
+Trials are simulated first by the same engine and MuJoCo backend as training, recording the
+full qpos after every physics substep (stepping one substep per ``Batch.step`` call gives the
+same trajectory as the engine's ``nstep`` calls: a test pins it). Frames then replay those
+states into the renderer, so the video shows exactly the trajectory the engine computed.
+In the picture: the goal marker, the trailer-rear path so far, and an overlay with the trial,
+time, hitch and goal angles, the 64-state cell and the action, and the outcome, held for a
+second at the end of each trial. ``camera='both'`` puts the following and top-down cameras side
+by side.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from memetic_mj.config import ConfigError, TaskConfig, config_from_dict
+from memetic_mj.mujoco_backend import MujocoBackend
+from memetic_mj.rl import random_tables
+from memetic_mj.task import LEFT, Outcome, observe, sample_start
+from memetic_mj.trials import run_trials
+
+CAMERAS = ("follow", "top_down", "both")
+OUTCOME_TEXT = {
+    Outcome.SUCCESS: "SUCCESS",
+    Outcome.JACKKNIFE: "JACKKNIFE",
+    Outcome.MISSED_GOAL: "MISSED GOAL",
+    Outcome.CAPPED: "STEP CAP",
+    Outcome.DIVERGED: "DIVERGED",
+}
+
+
+@dataclass
+class Episode:
+    """One recorded trial: qpos and trailer-rear xy after every substep, decisions per control step."""
+
+    qpos: np.ndarray  # (substeps + 1, nq)
+    rear_xy: np.ndarray  # (substeps + 1, 2)
+    decisions: list = field(default_factory=list)  # (t, state, action, hitch, goal) per control step
+    outcome: int = Outcome.RUNNING
+
+
+class RecordingBackend(MujocoBackend):
+    """The MuJoCo backend, one substep per Batch call, recording the state after each."""
+
+    def reset(self, pose):
+        super().reset(pose)
+        self.record = [[np.array(self._qpos[i])] for i in range(self.n)]
+        self.rear = [[np.array(self._site_xpos[i, self.layout.trailer_rear_site, :2])] for i in range(self.n)]
+
+    def step(self, ids, steer_rad):
+        import mujoco
+
+        from memetic_mj.physics import wheel_commands
+
+        ids = np.asarray(ids, dtype=np.int64)
+        self._ctrl[ids] = wheel_commands(steer_rad, self.geom, self.task)
+        for _ in range(self.layout.nsub):
+            self.batch.step(ids=ids, nstep=1, stage=mujoco.mjtStage.mjSTAGE_VEL)
+            for i in ids:
+                self.record[i].append(np.array(self._qpos[i]))
+                self.rear[i].append(np.array(self._site_xpos[i, self.layout.trailer_rear_site, :2]))
+        warn = np.asarray(self.batch.warning)[ids, :, 1].sum(axis=1)
+        q = self._qpos[ids]
+        bad = (warn > self._warn0[ids]) | ~np.isfinite(q).all(axis=1)
+        return bad | (np.abs(q[:, self.layout.root_qpos + 2] - self.layout.settled_z) > 0.5)
+
+
+def simulate(task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.Generator, threads=1) -> list[Episode]:
+    """Run ``episodes`` trials of one policy table from sampled start states, recorded."""
+    be = RecordingBackend(task, threads=threads)
+    g, h = sample_start(rng, (episodes,), task)
+    decisions = [[] for _ in range(episodes)]
+
+    def log(t, ids, states, actions):
+        hitch, goal, _ = observe(*be.observe(ids))
+        for j, i in enumerate(ids):
+            decisions[i].append((t, int(states[j]), int(actions[j]), float(hitch[j]), float(goal[j])))
+
+    res = run_trials(be, np.repeat(table[None], episodes, axis=0), g, h, task, on_step=log)
+    return [Episode(np.array(be.record[i]), np.array(be.rear[i]), decisions[i], int(res.outcome[i])) for i in range(episodes)]
+
+
+def load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.Generator):
+    """(table, task, label) for ``policy``: a train output folder, 'random', 'left' or 'right'."""
+    if policy in ("random", "left", "right"):
+        task = (task or TaskConfig()).validate()
+        if policy == "random":
+            table = random_tables(rng, (task.n_states,))
+        else:
+            table = np.full(task.n_states, LEFT if policy == "left" else 1 - LEFT, dtype=np.int8)
+        return table, task, f"{policy} policy"
+    d = Path(policy)
+    pf, cf = d / "policies.npz", d / "config.json"
+    if not pf.is_file() or not cf.is_file():
+        raise ConfigError(f"--policy {policy}: expected a train output folder with policies.npz and config.json")
+    try:
+        meta = json.loads(cf.read_text())
+        saved_task = config_from_dict({"task": meta["config"]["task"]}).task
+        with np.load(pf) as z:
+            tables = z["best"] if "best" in z else z["tables"]
+    except (KeyError, ValueError, OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"--policy {policy}: unreadable policy files ({exc})") from None
+    if task is not None and task.n_states != saved_task.n_states:
+        raise ConfigError(f"--policy {policy}: tables have {saved_task.n_states} states, the --config task has {task.n_states}")
+    task = task or saved_task
+    if tables.ndim != 2 or tables.shape[1] != task.n_states or not np.isin(tables, (0, 1)).all():
+        raise ConfigError(f"--policy {policy}: policy tables of shape {tables.shape} do not fit a task of {task.n_states} states")
+    if not 0 <= run < tables.shape[0]:
+        raise ConfigError(f"--run {run} is out of range: {policy} holds runs 0..{tables.shape[0] - 1}")
+    return tables[run].astype(np.int8), task, f"{meta.get('learner', '?')} run {run} ({meta.get('backend', '?')})"
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ConfigError(f"--size must look like 640x480, got '{text}'") from None
+    if w <= 0 or h <= 0 or w % 16 or h % 16:
+        raise ConfigError(f"--size {w}x{h}: width and height must be positive multiples of 16")
+    return w, h
+
+
+def make_renderer(model, width: int, height: int):
+    import mujoco
+
+    try:
+        return mujoco.Renderer(model, height=height, width=width)
+    except ValueError as exc:
+        raise ConfigError(str(exc).splitlines()[0]) from None
+    except Exception as exc:  # no usable GL: missing libraries, bad MUJOCO_GL, no device
+        gl = os.environ.get("MUJOCO_GL", "")
+        from memetic_mj.cli import GL_HELP
+
+        raise ConfigError(f"no OpenGL for offscreen rendering (MUJOCO_GL={gl!r}: {type(exc).__name__}); {GL_HELP}") from None
+
+
+def _font(size: int):
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1
+        return ImageFont.load_default()
+
+
+def overlay(frame: np.ndarray, lines: list[str], big: str | None = None) -> np.ndarray:
+    """Text box in the top-left corner (and a large outcome banner) drawn onto a frame."""
+    from PIL import Image, ImageDraw
+
+    img = Image.fromarray(frame)
+    draw = ImageDraw.Draw(img, "RGBA")
+    size = max(10, frame.shape[0] // 32)
+    font = _font(size)
+    box_h = (size + 4) * len(lines) + 8
+    box_w = min(frame.shape[1] - 4, int(size * 0.62 * max(len(s) for s in lines)) + 16)
+    draw.rectangle([4, 4, 4 + box_w, 4 + box_h], fill=(0, 0, 0, 150))
+    for k, s in enumerate(lines):
+        draw.text((10, 8 + k * (size + 4)), s, fill=(255, 255, 255, 255), font=font)
+    if big:
+        bsize = max(14, frame.shape[0] // 10)
+        bfont = _font(bsize)
+        x0 = frame.shape[1] // 2 - int(bsize * 0.3 * len(big))
+        y0 = frame.shape[0] // 2 - bsize // 2
+        draw.rectangle([x0 - 10, y0 - 6, x0 + int(bsize * 0.62 * len(big)) + 10, y0 + bsize + 10], fill=(0, 0, 0, 170))
+        color = (90, 230, 90, 255) if big == "SUCCESS" else (255, 90, 70, 255)
+        draw.text((x0, y0), big, fill=color, font=bfont)
+    return np.asarray(img)
+
+
+class FrameMaker:
+    """Replays recorded qpos into an MjData and renders one or two cameras per frame."""
+
+    def __init__(self, model, width: int, height: int, camera: str):
+        import mujoco
+
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.cams = ["follow", "top_down"] if camera == "both" else [camera]
+        self.renderer = make_renderer(model, width, height)
+
+    def frame(self, qpos: np.ndarray, path_xy: np.ndarray) -> np.ndarray:
+        import mujoco
+
+        self.data.qpos[:] = qpos
+        mujoco.mj_forward(self.model, self.data)
+        views = []
+        for cam in self.cams:
+            self.renderer.update_scene(self.data, camera=cam)
+            scn = self.renderer.scene
+            # software GL: shadows and reflections cost most of a frame and add little here
+            scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+            scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+            for p in path_xy[:: max(1, len(path_xy) // 120)]:
+                if scn.ngeom >= scn.maxgeom:
+                    break
+                mujoco.mjv_initGeom(
+                    scn.geoms[scn.ngeom],
+                    mujoco.mjtGeom.mjGEOM_BOX,
+                    np.array([0.04, 0.04, 0.005]),
+                    np.array([p[0], p[1], 0.03]),
+                    np.eye(3).ravel(),
+                    np.array([0.1, 0.6, 1.0, 0.9], dtype=np.float32),
+                )
+                scn.ngeom += 1
+            views.append(self.renderer.render())
+        return np.concatenate(views, axis=1)
+
+    def close(self):
+        self.renderer.close()
+
+
+def frame_plan(episodes: list[Episode], fps: int, dt_s: float, nsub: int) -> list[tuple[int, int, bool]]:
+    """(episode, substep index, hold) of every frame: real time, then one second held per trial."""
+    plan = []
+    for e, ep in enumerate(episodes):
+        n_sub = len(ep.qpos) - 1
+        duration = n_sub * dt_s
+        n = int(np.floor(duration * fps)) + 1
+        for i in range(n):
+            plan.append((e, min(n_sub, int(round(i / fps / dt_s))), False))
+        plan += [(e, n_sub, True)] * fps
+    return plan
+
+
+def render_video(
+    episodes: list[Episode],
+    task: TaskConfig,
+    out: Path,
+    width: int,
+    height: int,
+    camera: str,
+    fps: int,
+    label: str = "",
+    progress: bool | None = None,
+    frame_hook=None,
+) -> int:
+    """Render ``episodes`` to ``out`` (MP4, written to a temporary name first). Returns the frame count."""
+    import imageio.v2 as imageio
+    from tqdm.auto import tqdm
+
+    from memetic_mj.physics import model_layout_geometry
+
+    model, layout, _ = model_layout_geometry(task)
+    dt = model.opt.timestep
+    plan = frame_plan(episodes, fps, dt, layout.nsub)
+    out = Path(out)
+    if out.suffix.lower() != ".mp4":
+        raise ConfigError(f"--out {out}: the video must be an .mp4 file")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise ConfigError(f"--out {out}: folder {parent} does not exist or is not writable")
+    maker = FrameMaker(model, width, height, camera)
+    fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{out.stem}.", suffix=".mp4")
+    os.close(fd)
+    try:
+        writer = imageio.get_writer(
+            tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264", quality=6, macro_block_size=16, ffmpeg_log_level="error"
+        )
+        try:
+            for e, k, hold in tqdm(plan, desc="rendering", unit="frame", disable=None if progress is None else not progress):
+                ep = episodes[e]
+                step = min(k // layout.nsub, len(ep.decisions) - 1)
+                t, state, action, hitch, goal = ep.decisions[step]
+                nb = task.n_bins
+                steer = "left" if action == LEFT else "right"
+                lines = [
+                    f"{label}  trial {e + 1}/{len(episodes)}  t = {k * dt:5.1f} s",
+                    f"hitch {np.degrees(hitch):+6.1f} deg   goal {np.degrees(goal):+6.1f} deg",
+                    f"cell {state:2d} (hitch bin {state // nb}, goal bin {state % nb})  steer {steer}",
+                ]
+                raw = maker.frame(ep.qpos[k], ep.rear_xy[: k + 1])
+                big = OUTCOME_TEXT.get(Outcome(ep.outcome)) if hold else None
+                img = overlay(raw, lines, big)
+                if frame_hook is not None:
+                    frame_hook(raw, img, ep.qpos[k], maker.data.qpos.copy())
+                writer.append_data(img)
+        finally:
+            writer.close()
+        os.replace(tmp, out)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    finally:
+        maker.close()
+    return len(plan)

@@ -1,0 +1,90 @@
+"""Chunked execution: same numbers for every executor, resume after a kill, corrupt chunks, Ray."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from memetic_mj.cli import main
+
+BASE = ["train", "memetic", "--runs", "4", "--trials", "6", "--population", "10", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "local"
+    assert main([*BASE, "--out", str(out)]) == 0
+    return (out / "curve.csv").read_bytes(), np.load(out / "runs.npz")["outcome"]
+
+
+def test_processes_executor_matches_local(tmp_path, reference):
+    out = tmp_path / "proc"
+    assert main([*BASE, "--out", str(out), "--executor", "processes", "--workers", "2", "--chunk-runs", "1"]) == 0
+    assert (out / "curve.csv").read_bytes() == reference[0]
+    assert not (out / "chunks").exists()  # merged, checkpoints removed
+
+
+def test_chunking_does_not_change_results(tmp_path, reference):
+    out = tmp_path / "chunks3"
+    assert main([*BASE, "--out", str(out), "--chunk-runs", "3"]) == 0
+    assert (out / "curve.csv").read_bytes() == reference[0]
+
+
+def test_dead_worker_is_recomputed(tmp_path, reference, monkeypatch):
+    out = tmp_path / "dead"
+    monkeypatch.setenv("MEMETIC_MJ_FAULT_KILL_CHUNK", f"2:{tmp_path / 'marker'}")
+    assert main([*BASE, "--out", str(out), "--executor", "processes", "--workers", "2", "--chunk-runs", "1"]) == 0
+    assert (tmp_path / "marker").exists()  # the worker running chunk 2 did die
+    assert (out / "curve.csv").read_bytes() == reference[0]
+
+
+def test_resume_after_kill_is_byte_identical(tmp_path):
+    args = ["train", "memetic", "--runs", "6", "--trials", "40", "--population", "20", "--chunk-runs", "1", "--no-progress"]
+    ref = tmp_path / "ref"
+    assert main([*args, "--out", str(ref)]) == 0
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "memetic_mj.cli", *args, "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((out / "chunks").glob("runs_*.npz"))) < 2:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done_before = sorted(p.name for p in (out / "chunks").glob("runs_*.npz"))
+    assert 2 <= len(done_before) < 6 and not (out / "curve.csv").exists()
+    # a corrupt chunk is recomputed, not trusted
+    (out / "chunks" / done_before[0]).write_bytes(b"garbage")
+    r = subprocess.run([sys.executable, "-m", "memetic_mj.cli", *args, "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "resuming" in r.stderr and "corrupt" in r.stderr
+    assert (out / "curve.csv").read_bytes() == (ref / "curve.csv").read_bytes()
+    # a changed config with the same folder is refused, not mixed in
+    r = subprocess.run(
+        [sys.executable, "-m", "memetic_mj.cli", *args[:-1], "--seed", "5", "--out", str(out)], capture_output=True, text=True
+    )
+    assert r.returncode == 2 and "holds another experiment" in r.stderr
+
+
+def test_ray_executor_on_a_real_local_instance(tmp_path, reference):
+    pytest.importorskip("ray", reason="the [ray] extra is not installed (.ci/run installs it)")
+    out = tmp_path / "ray"
+    assert main([*BASE, "--out", str(out), "--executor", "ray", "--workers", "2", "--chunk-runs", "2"]) == 0
+    assert (out / "curve.csv").read_bytes() == reference[0]
+
+
+def test_ray_address_that_does_not_answer(tmp_path):
+    out = tmp_path / "noray"
+    r = subprocess.run(
+        [sys.executable, "-m", "memetic_mj.cli", *BASE, "--out", str(out), "--executor", "ray", "--ray-address", "127.0.0.1:9"],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ),
+    )
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "does not answer" in r.stderr or "needs Ray" in r.stderr
+    assert not out.exists()

@@ -1,0 +1,147 @@
+"""Headless video: a tiny render, overlay, replay fidelity, and bad input."""
+
+import os
+import subprocess
+import sys
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+from memetic_mj.config import ConfigError
+from memetic_mj.mujoco_backend import MujocoBackend
+from memetic_mj.render import frame_plan, load_policy, parse_size, render_video, simulate
+from memetic_mj.task import sample_start
+from memetic_mj.trials import run_trials
+
+
+@pytest.fixture(scope="module")
+def short_episode(cfg):
+    table = np.zeros(64, dtype=np.int8)  # always left: jackknifes within a few seconds
+    return table, simulate(cfg.task, table, 1, np.random.default_rng(0))
+
+
+def test_recorded_trajectory_is_the_engine_trajectory(cfg, short_episode):
+    table, eps = short_episode
+    rng = np.random.default_rng(0)
+    g, h = sample_start(rng, (1,), cfg.task)
+    mj = MujocoBackend(cfg.task, threads=1)
+    boundary = []
+    res = run_trials(mj, table[None], g, h, cfg.task, on_step=lambda t, ids, s, a: boundary.append(mj.qpos()[0]))
+    boundary.append(mj.qpos()[0])
+    nsub = mj.layout.nsub
+    assert len(eps[0].qpos) == res.length[0] * nsub + 1 and eps[0].outcome == res.outcome[0]
+    assert_array_equal(eps[0].qpos[::nsub], np.array(boundary))
+
+
+def test_tiny_render_is_a_valid_mp4_with_overlay_and_replayed_states(tmp_path, cfg, short_episode):
+    _, eps = short_episode
+    out = tmp_path / "tiny.mp4"
+    seen = []
+    n = render_video(
+        eps,
+        cfg.task,
+        out,
+        64,
+        48,
+        "both",
+        4,
+        "test",
+        progress=False,
+        frame_hook=lambda raw, img, q_sim, q_replay: seen.append((raw, img, q_sim, q_replay)),
+    )
+    frames = np.stack(list(iio.imiter(out)))
+    assert n == len(frames) == len(seen) == len(frame_plan(eps, 4, 0.005, 20))
+    assert frames.shape[1:] == (48, 128, 3)
+    raw, img, q_sim, q_replay = seen[0]
+    assert np.abs(raw[4:20, 4:40].astype(int) - img[4:20, 4:40].astype(int)).sum() > 0  # text overlay drawn
+    for _, _, qs, qr in seen:
+        assert_array_equal(qs, qr)  # the renderer shows exactly the simulated state
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+def test_failed_render_leaves_no_partial_file(tmp_path, cfg, short_episode):
+    _, eps = short_episode
+    out = tmp_path / "broken.mp4"
+
+    def boom(*a):
+        raise RuntimeError("stop")
+
+    with pytest.raises(RuntimeError):
+        render_video(eps, cfg.task, out, 64, 48, "follow", 4, progress=False, frame_hook=boom)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_render_input(tmp_path, cfg):
+    for bad in ("641x480", "640x", "0x16"):
+        with pytest.raises(ConfigError):
+            parse_size(bad)
+    assert parse_size("640x480") == (640, 480)
+    rng = np.random.default_rng(0)
+    from memetic_mj.cli import main
+
+    exp = tmp_path / "exp"
+    assert main(["train", "rl", "--runs", "2", "--trials", "2", "--out", str(exp), "--no-progress"]) == 0
+    with pytest.raises(ConfigError, match="out of range"):
+        load_policy(str(exp), 5, None, rng)
+    np.savez(exp / "policies.npz", tables=np.zeros((2, 10), dtype=np.int8))
+    with pytest.raises(ConfigError, match="do not fit"):
+        load_policy(str(exp), 0, None, rng)
+    with pytest.raises(ConfigError, match="train output folder"):
+        load_policy(str(tmp_path / "nothing"), 0, None, rng)
+    eps = simulate(cfg.task, np.zeros(64, dtype=np.int8), 1, rng)
+    with pytest.raises(ConfigError, match="not writable|does not exist"):
+        render_video(eps, cfg.task, tmp_path / "no" / "dir" / "x.mp4", 64, 48, "follow", 4, progress=False)
+
+
+def test_render_cli_and_missing_gl(tmp_path):
+    out = tmp_path / "v.mp4"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "memetic_mj.cli",
+            "render",
+            "--policy",
+            "right",
+            "--episodes",
+            "1",
+            "--size",
+            "64x48",
+            "--fps",
+            "2",
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0 and out.stat().st_size > 0 and "frames/s" in r.stdout
+    env = dict(os.environ, MUJOCO_GL="not-a-gl")
+    r = subprocess.run(
+        [sys.executable, "-m", "memetic_mj.cli", "render", "--policy", "right", "--out", str(tmp_path / "w.mp4")],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "MUJOCO_GL" in r.stderr
+    assert not (tmp_path / "w.mp4").exists()
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "memetic_mj.cli",
+            "render",
+            "--policy",
+            "right",
+            "--size",
+            "100x100",
+            "--out",
+            str(tmp_path / "w.mp4"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "multiples of 16" in r.stderr
