@@ -1,29 +1,46 @@
-# The two Quickstart commands (README): `make reproduce` and `make test`. Each sets up .venv
-# from pyproject.toml on a fresh machine first.
+# The two Quickstart commands (README) are `make reproduce` and `make test`; each sets up .venv
+# from pyproject.toml on a fresh machine first. The other targets regenerate the rest of results/.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+MJ := $(BIN)/memetic-mj
+VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 
-.PHONY: reproduce test lint bench clean
+.PHONY: reproduce test lint bench validate mujoco videos calibrate clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	$(BIN)/python -m pip install --quiet -e ".[dev,ray]"
 	touch $(STAMP)
 
 reproduce: $(STAMP)
-	MUJOCO_GL=$${MUJOCO_GL:-egl} $(BIN)/memetic-mj train rl --backend kinematic --runs 100 --trials 1000 --seed 0 --out results/kinematic/rl
+	$(MJ) reproduce --backend kinematic --runs 100 --executor processes
 
 test: $(STAMP)
-	MUJOCO_GL=$${MUJOCO_GL:-egl} $(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check memetic_mj tests benchmarks
 
+validate: $(STAMP)
+	$(MJ) validate --learning --out results/validation
+
+mujoco: $(STAMP)
+	$(MJ) reproduce --backend mujoco --runs 4 --trials-rl 500 --trials-pop 100
+
+videos: $(STAMP)
+	mkdir -p results/videos
+	$(MJ) render --policy results/kinematic/rl $(VIDEO) --out results/videos/rl.mp4 --still results/videos/rl.png
+	$(MJ) render --policy results/kinematic/ga_k1 $(VIDEO) --out results/videos/ga.mp4 --still results/videos/ga.png
+	$(MJ) render --policy results/kinematic/memetic $(VIDEO) --out results/videos/memetic.mp4 --still results/videos/memetic.png
+
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_kinematic.py
+	$(MJ) bench --json results/bench.json
+
+calibrate: $(STAMP)
+	$(BIN)/python benchmarks/calibrate_fig2.py --runs 100 --trials 1000 --out results/calibration/fig2_calibration.csv
 
 clean:
 	rm -rf $(VENV)

@@ -2,9 +2,11 @@
 
 Runs the RL learner on the kinematic backend for each candidate environment and writes one row
 per candidate: success in the block of 10 trials ending at trial 100/300/500/1000 (mean over
-runs), the first trial block at which the mean passes 0.90, and the mean trial length. Geometry
-variants override the model's geometry for the kinematic backend only; the chosen one is then
-written into models/truck_trailer.xml.
+runs), the first trial block at which the mean passes 0.90, and the mean trial length. Every
+candidate starts from the reference rig of the design notes (the model's geometry with an
+on-axle hitch, 0.5 m/s, 0.1 s, 8 m, 1 m) and changes one thing; geometry variants apply to the
+kinematic backend only. The chosen one (hitch 0.1 m behind the axle) is what
+models/truck_trailer.xml now holds.
 
     python benchmarks/calibrate_fig2.py --runs 100 --trials 1000 --out results/calibration/fig2_calibration.csv
 """
@@ -47,7 +49,8 @@ def evaluate(args):
     cfg = Config()
     trace = dataclasses.replace(cfg.rl, **trace_over).validate()
     task = dataclasses.replace(cfg.task, **task_over).validate()
-    geom = dataclasses.replace(load_geometry(str(task.model_file)), **geom_over)
+    reference = dataclasses.replace(load_geometry(str(task.model_file)), hitch_offset_m=0.0)
+    geom = dataclasses.replace(reference, **geom_over)
     res = train_rl(KinematicBackend(task, geom), task, trace, RunRngs.from_seed(seed, runs), runs, trials)
     blocks = (res["outcome"] == 1).mean(0).reshape(-1, 10).mean(1)
     passed = np.flatnonzero(blocks >= 0.9)

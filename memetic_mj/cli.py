@@ -167,7 +167,18 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--fps", type=_positive_int, default=30)
     d.add_argument("--config", metavar="FILE.toml", help="task settings (default: those saved with the policy)")
     d.add_argument("--out", required=True, metavar="FILE.mp4")
+    d.add_argument("--still", metavar="FILE.png", help="also save one frame (60%% into the first trial) as a PNG")
     d.add_argument("--no-progress", action="store_true")
+
+    b = sub.add_parser(
+        "bench",
+        help="measure the project's performance figures on this machine",
+        description="Kinematic robot-steps/s at N=5,000; MuJoCo closed-loop vs open-loop Batch.step vs a dm-control "
+        "env.step loop (1 and 2 threads); trials/s per learner and backend; the processes executor's speed-up; "
+        "memory of a 5,000-rig MuJoCo batch. Takes a few minutes.",
+    )
+    b.add_argument("--json", metavar="FILE", help="also write the numbers as JSON")
+    b.add_argument("--quick", action="store_true", help="smaller measurements (a smoke test, not for quoting)")
 
     v = sub.add_parser(
         "validate",
@@ -251,11 +262,36 @@ def _cmd_render(a) -> int:
     episodes = simulate(task, table, a.episodes, rng)
     t0 = time.perf_counter()
     n = render_video(
-        episodes, task, Path(a.out), width, height, a.camera, a.fps, label, progress=False if a.no_progress else None
+        episodes,
+        task,
+        Path(a.out),
+        width,
+        height,
+        a.camera,
+        a.fps,
+        label,
+        progress=False if a.no_progress else None,
+        still=Path(a.still) if a.still else None,
     )
     dt = time.perf_counter() - t0
-    outcomes = ", ".join(str(e.outcome) for e in episodes)
+    from memetic_mj.task import Outcome
+
+    outcomes = ", ".join(Outcome(e.outcome).name.lower() for e in episodes)
     print(f"{n} frames ({a.camera}, {a.size}) in {dt:.1f} s = {n / dt:.1f} frames/s -> {a.out}; outcomes: {outcomes}")
+    return 0
+
+
+def _cmd_bench(a) -> int:
+    from memetic_mj.bench import format_table, run_bench
+    from memetic_mj.config import Config
+    from memetic_mj.results_io import write_json
+
+    if a.json:
+        check_writable(Path(a.json))
+    r = run_bench(Config().validate(), quick=a.quick, log=lambda m: print(f"bench: {m}", file=sys.stderr))
+    print(format_table(r))
+    if a.json:
+        write_json(Path(a.json), r)
     return 0
 
 
@@ -306,7 +342,13 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         _import_mujoco()
-        cmds = {"train": _cmd_train, "reproduce": _cmd_reproduce, "render": _cmd_render, "validate": _cmd_validate}
+        cmds = {
+            "train": _cmd_train,
+            "reproduce": _cmd_reproduce,
+            "render": _cmd_render,
+            "validate": _cmd_validate,
+            "bench": _cmd_bench,
+        }
         return cmds[args.command](args)
     except ConfigError as exc:
         print(f"memetic-mj: error: {exc}", file=sys.stderr)

@@ -22,6 +22,7 @@ import numpy as np
 
 from memetic_mj.config import ConfigError, TaskConfig, config_from_dict
 from memetic_mj.mujoco_backend import MujocoBackend
+from memetic_mj.results_io import publish
 from memetic_mj.rl import random_tables
 from memetic_mj.task import LEFT, Outcome, observe, sample_start
 from memetic_mj.trials import run_trials
@@ -240,8 +241,10 @@ def render_video(
     label: str = "",
     progress: bool | None = None,
     frame_hook=None,
+    still: Path | None = None,
 ) -> int:
-    """Render ``episodes`` to ``out`` (MP4, written to a temporary name first). Returns the frame count."""
+    """Render ``episodes`` to ``out`` (MP4, written to a temporary name first), and one frame to
+    ``still`` (PNG) if given. Returns the frame count."""
     import imageio.v2 as imageio
     from tqdm.auto import tqdm
 
@@ -256,6 +259,7 @@ def render_video(
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir() or not os.access(parent, os.W_OK):
         raise ConfigError(f"--out {out}: folder {parent} does not exist or is not writable")
+    still_at = next((i for i, (e, k, hold) in enumerate(plan) if e == 0 and k * dt >= 0.6 * (len(episodes[0].qpos) - 1) * dt), 0)
     maker = FrameMaker(model, width, height, camera)
     fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{out.stem}.", suffix=".mp4")
     os.close(fd)
@@ -264,7 +268,8 @@ def render_video(
             tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264", quality=6, macro_block_size=16, ffmpeg_log_level="error"
         )
         try:
-            for e, k, hold in tqdm(plan, desc="rendering", unit="frame", disable=None if progress is None else not progress):
+            bar = tqdm(plan, desc="rendering", unit="frame", disable=None if progress is None else not progress)
+            for i, (e, k, hold) in enumerate(bar):
                 ep = episodes[e]
                 step = min(k // layout.nsub, len(ep.decisions) - 1)
                 t, state, action, hitch, goal = ep.decisions[step]
@@ -281,9 +286,15 @@ def render_video(
                 if frame_hook is not None:
                     frame_hook(raw, img, ep.qpos[k], maker.data.qpos.copy())
                 writer.append_data(img)
+                if still is not None and i == still_at:
+                    import imageio.v3 as iio
+
+                    from memetic_mj.results_io import atomic_write_bytes
+
+                    atomic_write_bytes(Path(still), iio.imwrite("<bytes>", img, extension=".png"))
         finally:
             writer.close()
-        os.replace(tmp, out)
+        publish(tmp, out)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)

@@ -1,0 +1,229 @@
+"""``memetic-mj bench``: the project's performance figures, measured side by side on this machine.
+
+* kinematic engine: robot-control-steps/s at N = 5,000 rigs (100 runs x 50 robots);
+* MuJoCo: physics steps/s of the closed-loop trials engine, of ``Batch.step`` open loop on the
+  same model, start states and thread count (no Python between substeps: the machine's limit),
+  and of a plain dm-control ``env.step`` loop, with 1 and 2 threads;
+* trials/s of each learner on each backend (short runs);
+* the processes executor's speed-up over one process for a 100-run kinematic experiment;
+* peak memory of a 100-run x 50-robot MuJoCo batch.
+
+Timings are wall-clock, best of ``repeats``; nothing here is asserted by a test.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import resource
+import time
+
+import numpy as np
+
+from memetic_mj.config import Config
+
+
+def _best(fn, repeats: int) -> float:
+    return max(fn() for _ in range(repeats))
+
+
+def kinematic_steps_per_s(cfg: Config, n: int, repeats: int) -> float:
+    from memetic_mj.geometry import load_geometry
+    from memetic_mj.kinematic import KinematicBackend
+    from memetic_mj.rl import random_tables
+    from memetic_mj.task import sample_start
+    from memetic_mj.trials import run_trials
+
+    be = KinematicBackend(cfg.task, load_geometry(str(cfg.task.model_file)))
+    rng = np.random.default_rng(0)
+
+    def once():
+        tables = random_tables(rng, (n, cfg.task.n_states))
+        g, h = sample_start(rng, (n,), cfg.task)
+        t0 = time.perf_counter()
+        res = run_trials(be, tables, g, h, cfg.task, cfg.rl)
+        return res.length.sum() / (time.perf_counter() - t0)
+
+    return _best(once, repeats)
+
+
+def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int) -> dict:
+    import mujoco
+
+    from memetic_mj.mujoco_backend import MujocoBackend
+    from memetic_mj.rl import random_tables
+    from memetic_mj.task import sample_start, start_pose
+    from memetic_mj.trials import run_trials
+
+    mj = MujocoBackend(cfg.task, threads=threads)
+    nsub = mj.layout.nsub
+    rng = np.random.default_rng(0)
+    tables = random_tables(rng, (n, cfg.task.n_states))
+    g, h = sample_start(rng, (n,), cfg.task)
+
+    def closed():
+        t0 = time.perf_counter()
+        res = run_trials(mj, tables, g, h, cfg.task, cfg.rl)
+        return res.length.sum() * nsub / (time.perf_counter() - t0)
+
+    def open_loop(k_steps: int = 30):
+        mj.reset(start_pose(g, h, mj.geom, cfg.task))
+        t0 = time.perf_counter()
+        mj.batch.step(nstep=k_steps * nsub, stage=mujoco.mjtStage.mjSTAGE_VEL)
+        return n * k_steps * nsub / (time.perf_counter() - t0)
+
+    return {"closed_loop": _best(closed, repeats), "open_loop": _best(open_loop, repeats)}
+
+
+def dm_control_steps_per_s(cfg: Config, seconds: float = 3.0) -> float:
+    from memetic_mj import dmc
+
+    env = dmc.load(cfg.task, seed=0)
+    nsub = int(round(cfg.task.control_period_s / env.physics.timestep()))
+    steps, t0 = 0, time.perf_counter()
+    ts = env.reset()
+    while time.perf_counter() - t0 < seconds:
+        if ts.last():
+            ts = env.reset()
+        ts = env.step(steps % 2)
+        steps += 1
+    return steps * nsub / (time.perf_counter() - t0)
+
+
+def learner_trials_per_s(cfg: Config, backend: str, learner: str, runs: int, budget: int) -> float:
+    from memetic_mj.backends import make_backend
+    from memetic_mj.experiment import ExperimentSpec, run_learner
+    from memetic_mj.rng import RunRngs
+
+    spec = ExperimentSpec(learner, backend, runs, budget, 0, cfg).validate()
+    be = make_backend(backend, cfg.task)
+    t0 = time.perf_counter()
+    run_learner(spec, be, RunRngs.from_seed(0, runs))
+    return runs * spec.population * spec.steps * spec.trials_per_step / (time.perf_counter() - t0)
+
+
+def executor_speedup(cfg: Config, runs: int, generations: int, workers: int) -> dict:
+    import tempfile
+    from pathlib import Path
+
+    from memetic_mj.execution import ExecConfig
+    from memetic_mj.experiment import ExperimentSpec, train
+
+    spec = ExperimentSpec("memetic", "kinematic", runs, generations, 0, cfg).validate()
+    trials = runs * spec.population * generations
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        for name, ex in (("local", ExecConfig()), ("processes", ExecConfig("processes", workers))):
+            t0 = time.perf_counter()
+            train(spec, Path(d) / name, progress=False, ex=ex, log=lambda m: None)
+            out[name] = trials / (time.perf_counter() - t0)
+        out["identical"] = (Path(d) / "local" / "curve.csv").read_bytes() == (Path(d) / "processes" / "curve.csv").read_bytes()
+    out["speedup"] = out["processes"] / out["local"]
+    return out
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def mujoco_batch_memory(cfg: Config, n: int) -> dict:
+    from memetic_mj.mujoco_backend import MujocoBackend
+    from memetic_mj.task import sample_start, start_pose
+
+    mj = MujocoBackend(cfg.task)
+    before = _rss_mb()
+    g, h = sample_start(np.random.default_rng(0), (n,), cfg.task)
+    mj.reset(start_pose(g, h, mj.geom, cfg.task))
+    mj.step(np.arange(n), np.zeros(n))
+    after = _rss_mb()
+    return {"rss_increase_mb": after - before, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def machine() -> dict:
+    cpu = platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
+    except OSError:
+        pass
+    import mujoco
+
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "mujoco": mujoco.__version__,
+        "MUJOCO_GL": os.environ.get("MUJOCO_GL"),
+    }
+
+
+def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
+    r = {"machine": machine()}
+    reps = 1 if quick else 2
+    n_kin = 5000
+    log("kinematic engine ...")
+    r["kinematic_robot_steps_per_s_N5000"] = kinematic_steps_per_s(cfg, n_kin, reps)
+    n_mj = 200 if quick else 1000
+    for th in (1, 2):
+        log(f"MuJoCo batch, {th} thread(s), N={n_mj} ...")
+        r[f"mujoco_threads{th}"] = mujoco_steps_per_s(cfg, n_mj, th, reps)
+        r[f"mujoco_threads{th}"]["closed_over_open"] = (
+            r[f"mujoco_threads{th}"]["closed_loop"] / r[f"mujoco_threads{th}"]["open_loop"]
+        )
+    log("dm-control env.step loop ...")
+    r["dm_control_env_step_physics_steps_per_s"] = dm_control_steps_per_s(cfg, 1.0 if quick else 3.0)
+    best_closed = max(r["mujoco_threads1"]["closed_loop"], r["mujoco_threads2"]["closed_loop"])
+    r["closed_loop_over_dm_control"] = best_closed / r["dm_control_env_step_physics_steps_per_s"]
+    log("learners ...")
+    r["trials_per_s"] = {}
+    for backend, runs, budget in (("kinematic", 20, 5), ("mujoco", 4, 2)):
+        for learner in ("rl", "ga", "memetic"):
+            b = budget * (10 if learner == "rl" else 1)
+            r["trials_per_s"][f"{learner}/{backend}"] = learner_trials_per_s(cfg, backend, learner, runs, b)
+    log("processes executor vs one process (100 runs, kinematic) ...")
+    r["executor_100_runs_kinematic"] = executor_speedup(cfg, 100, 3 if quick else 10, 2)
+    log("memory of a 100 x 50 MuJoCo batch ...")
+    r["mujoco_batch_5000"] = mujoco_batch_memory(cfg, 5000)
+    return r
+
+
+def format_table(r: dict) -> str:
+    m = r["machine"]
+    rows = [
+        ("machine", f"{m['cpu']}, {m['cores']} cores, MuJoCo {m['mujoco']}, NumPy {m['numpy']}"),
+        ("kinematic engine, N=5,000", f"{r['kinematic_robot_steps_per_s_N5000']:,.0f} robot-control-steps/s"),
+    ]
+    for th in (1, 2):
+        x = r[f"mujoco_threads{th}"]
+        rows.append(
+            (
+                f"MuJoCo closed loop, {th} thread(s)",
+                f"{x['closed_loop']:,.0f} physics steps/s ({x['closed_over_open']:.2f} of open loop)",
+            )
+        )
+        rows.append((f"MuJoCo Batch.step open loop, {th} thread(s)", f"{x['open_loop']:,.0f} physics steps/s"))
+    rows.append(
+        (
+            "dm-control env.step loop",
+            f"{r['dm_control_env_step_physics_steps_per_s']:,.0f} physics steps/s "
+            f"(closed loop is {r['closed_loop_over_dm_control']:.1f}x)",
+        )
+    )
+    for k, v in r["trials_per_s"].items():
+        rows.append((f"{k}", f"{v:,.0f} trials/s"))
+    e = r["executor_100_runs_kinematic"]
+    rows.append(
+        (
+            "processes (2) vs local, 100 runs",
+            f"{e['processes']:,.0f} vs {e['local']:,.0f} trials/s = {e['speedup']:.2f}x (identical results: {e['identical']})",
+        )
+    )
+    mem = r["mujoco_batch_5000"]
+    rows.append(("MuJoCo batch of 5,000 rigs", f"+{mem['rss_increase_mb']:.0f} MB RSS (peak {mem['peak_rss_mb']:.0f} MB)"))
+    w = max(len(a) for a, _ in rows)
+    return "\n".join(f"{a:<{w}}  {b}" for a, b in rows)
