@@ -138,6 +138,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--trials-pop", type=_positive_int, default=500, help="trials per robot for the GA and memetic learning (default 500)"
     )
+    r.add_argument(
+        "--only",
+        metavar="LIST",
+        help="comma list of experiments to run (default all: "
+        "rl,ga_k1,ga_k5,ga_k10,memetic; rl is required); claims needing a missing one are 'not evaluated'",
+    )
     r.add_argument("--config", metavar="FILE.toml", help="task and learner settings")
     r.add_argument("--out", metavar="DIR", help="output folder (default results/<backend>)")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -240,6 +246,7 @@ def _cmd_reproduce(a) -> int:
         progress=False if a.no_progress else None,
         threads=a.threads,
         log=lambda msg: print(f"reproduce: {msg}", file=sys.stderr),
+        only=a.only.split(",") if a.only else None,
     )
     word = {True: "holds", False: "does not hold", None: "not evaluated"}
     for c in claims:

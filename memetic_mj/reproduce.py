@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from memetic_mj.config import Config
+from memetic_mj.config import Config, ConfigError
 from memetic_mj.curves import mean_ci95, per_step_success
 from memetic_mj.execution import ExecConfig
 from memetic_mj.experiment import ExperimentSpec, train
@@ -111,17 +111,18 @@ def figures(loaded: dict[str, Loaded], out: Path, backend: str) -> None:
         "Fig. 2: RL with eligibility traces (every 10 trials)",
         [_series("rl", rl, rl.tpr, np.arange(10, rl.tpr[-1] + 1, 10), 10)],
     )
-    gmax = max(len(loaded[n].tpr) for n in ga if n != "ga_k1") if len(ga) > 1 else len(loaded[ga[0]].tpr)
-    figs["fig3"] = (
-        "generation",
-        "Fig. 3: GA, success per generation, by trials per fitness evaluation",
-        [_series(n, loaded[n], np.arange(1, len(loaded[n].tpr) + 1), np.arange(1, gmax + 1), 1) for n in ga],
-    )
-    figs["fig4"] = (
-        "trials per robot",
-        "Fig. 4: GA by trials per robot (every 10 trials per robot)",
-        [_series(n, loaded[n], loaded[n].tpr, np.arange(10, loaded[n].tpr[-1] + 1, 10), 10) for n in ga],
-    )
+    if ga:  # Figures 3 and 4 need at least one GA experiment
+        gmax = max(len(loaded[n].tpr) for n in ga if n != "ga_k1") if len(ga) > 1 else len(loaded[ga[0]].tpr)
+        figs["fig3"] = (
+            "generation",
+            "Fig. 3: GA, success per generation, by trials per fitness evaluation",
+            [_series(n, loaded[n], np.arange(1, len(loaded[n].tpr) + 1), np.arange(1, gmax + 1), 1) for n in ga],
+        )
+        figs["fig4"] = (
+            "trials per robot",
+            "Fig. 4: GA by trials per robot (every 10 trials per robot)",
+            [_series(n, loaded[n], loaded[n].tpr, np.arange(10, loaded[n].tpr[-1] + 1, 10), 10) for n in ga],
+        )
     pop = [n for n in ("ga_k1", "memetic") if n in loaded]
     figs["fig5"] = (
         "total trials",
@@ -173,11 +174,17 @@ def reproduce(
     threads=None,
     log=print,
     ex: ExecConfig | None = None,
+    only: list[str] | None = None,
 ) -> dict:
     from memetic_mj.claims import evaluate_claims, write_claims
 
     t0 = time.perf_counter()
     specs = experiment_specs(backend, runs, seed, cfg, trials_rl, trials_pop, threads)
+    if only:
+        unknown = sorted(set(only) - set(specs))
+        if unknown or "rl" not in only:
+            raise ConfigError(f"--only takes a comma list of {', '.join(specs)} including rl; got {','.join(only)}")
+        specs = {k: v for k, v in specs.items() if k in only}
     for s in specs.values():
         s.validate()
     loaded = run_all(specs, out, progress, log, ex)
