@@ -75,21 +75,29 @@ class MujocoBackend:
         return rear, yaw_from_xmat(self._xmat[ids, lay.truck_body]), yaw_from_xmat(self._xmat[ids, lay.trailer_body])
 
     def step(self, ids: np.ndarray, steer_rad: np.ndarray) -> np.ndarray:
+        """Advance rigs ``ids`` one control period; returns a diverged flag per rig."""
+        ids = np.asarray(ids, dtype=np.int64)
+        self._ctrl[ids] = wheel_commands(steer_rad, self.geom, self.task)
+        return self._diverged(ids, self._advance(ids))
+
+    def _advance(self, ids: np.ndarray) -> np.ndarray:
+        """Run the physics substeps of one control period; flags simulations that raised an error."""
         import mujoco
         from mujoco import batch
 
-        ids = np.asarray(ids, dtype=np.int64)
-        self._ctrl[ids] = wheel_commands(steer_rad, self.geom, self.task)
         failed = np.zeros(len(ids), dtype=bool)
         try:
             self.batch.step(ids=ids, nstep=self.layout.nsub, stage=mujoco.mjtStage.mjSTAGE_VEL)
         except batch.SimulationError as exc:
             failed |= np.isin(ids, np.asarray(exc.ids))
+        return failed
+
+    def _diverged(self, ids: np.ndarray, failed: np.ndarray) -> np.ndarray:
+        """Warning counters risen (MuJoCo would silently reset), non-finite, or tipped over / flying."""
         warn = np.asarray(self.batch.warning)[ids, :, 1].sum(axis=1)
-        failed |= warn > self._warn0[ids]
+        failed = failed | (warn > self._warn0[ids])
         q = self._qpos[ids]
         failed |= ~np.isfinite(q).all(axis=1)
-        # tipped over or flying: root height far from its settled value
         failed |= np.abs(q[:, self.layout.root_qpos + 2] - self.layout.settled_z) > 0.5
         return failed
 

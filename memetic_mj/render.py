@@ -55,22 +55,15 @@ class RecordingBackend(MujocoBackend):
         self.record = [[np.array(self._qpos[i])] for i in range(self.n)]
         self.rear = [[np.array(self._site_xpos[i, self.layout.trailer_rear_site, :2])] for i in range(self.n)]
 
-    def step(self, ids, steer_rad):
+    def _advance(self, ids):
         import mujoco
 
-        from memetic_mj.physics import wheel_commands
-
-        ids = np.asarray(ids, dtype=np.int64)
-        self._ctrl[ids] = wheel_commands(steer_rad, self.geom, self.task)
         for _ in range(self.layout.nsub):
             self.batch.step(ids=ids, nstep=1, stage=mujoco.mjtStage.mjSTAGE_VEL)
             for i in ids:
                 self.record[i].append(np.array(self._qpos[i]))
                 self.rear[i].append(np.array(self._site_xpos[i, self.layout.trailer_rear_site, :2]))
-        warn = np.asarray(self.batch.warning)[ids, :, 1].sum(axis=1)
-        q = self._qpos[ids]
-        bad = (warn > self._warn0[ids]) | ~np.isfinite(q).all(axis=1)
-        return bad | (np.abs(q[:, self.layout.root_qpos + 2] - self.layout.settled_z) > 0.5)
+        return np.zeros(len(ids), dtype=bool)
 
 
 def simulate(task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.Generator, threads=1) -> list[Episode]:

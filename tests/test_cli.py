@@ -123,8 +123,25 @@ def test_help_explains():
 
 def test_reproduce_subset_of_experiments(tmp_path):
     out = tmp_path / "sub"
-    assert main(["reproduce", "--runs", "2", "--trials-rl", "20", "--trials-pop", "10", "--only", "rl,memetic",
-                 "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "reproduce",
+                "--runs",
+                "2",
+                "--trials-rl",
+                "20",
+                "--trials-pop",
+                "10",
+                "--only",
+                "rl,memetic",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert (out / "fig6.png").is_file() and not (out / "fig3.png").exists() and not (out / "ga_k1").exists()
     claims = {c["id"]: c["holds"] for c in json.loads((out / "claims.json").read_text())["claims"]}
     assert claims[2] is None and claims[3] is None
