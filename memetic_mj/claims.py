@@ -2,7 +2,8 @@
 
 A per-run value "at x" is that run's mean success over the window of the stated width ending at
 x (trials per robot, generations or total trials). alpha = 0.05 throughout. A comparison
-"A beats B at x" is a one-sided Mann-Whitney U test over runs, p < alpha. A claim holds only if
+"A beats B at x" is a one-sided bootstrap test of the difference in mean success over runs
+(10,000 resamples of each group's runs, fixed seed): p = P*(mean_A - mean_B <= 0) < alpha. A claim holds only if
 every one of its stated comparisons holds; positions outside an experiment's budget are
 reported as not evaluated, and a claim with any unevaluated comparison is "not evaluated".
 """
@@ -15,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from memetic_mj.results_io import atomic_write_bytes, write_json
-from memetic_mj.stats import diff_ci, lower_bound, mann_whitney_greater
+from memetic_mj.stats import bootstrap_diff, bootstrap_lower_bound
 
 ALPHA = 0.05
 EQUIV_MARGIN = 0.05  # "differ only slightly": 90% CI of the difference within +-5 percentage points
@@ -24,7 +25,7 @@ EQUIV_MARGIN = 0.05  # "differ only slightly": 90% CI of the difference within +
 def _beats(a, b, label_a, label_b, where):
     if a is None or b is None:
         return {"comparison": f"{label_a} > {label_b}", "at": where, "evaluated": False, "holds": None}
-    t = mann_whitney_greater(a, b)
+    t = bootstrap_diff(a, b)
     return {
         "comparison": f"{label_a} > {label_b}",
         "at": where,
@@ -58,12 +59,12 @@ def evaluate_claims(loaded) -> list[dict]:
     # 1. RL passes 90% in fewer than 500 trials
     v = tpr(rl, 500)
     c = {
-        "comparison": "RL success over trials 491-500 > 0.90 (one-sided 95% lower bound)",
+        "comparison": "RL success over trials 491-500 > 0.90 (one-sided 95% bootstrap lower bound)",
         "at": "trial 500",
         "evaluated": v is not None,
     }
     if v is not None:
-        lb = lower_bound(v)
+        lb = bootstrap_lower_bound(v)
         c |= {"mean": round(float(v.mean()), 4), "lower_bound_95": round(lb, 4), "holds": bool(lb > 0.90)}
         curve = np.stack([rl.window(rl.tpr, x, 10) for x in range(10, int(rl.tpr[-1]) + 1, 10)], axis=1).mean(0)
         first = int(np.flatnonzero(curve >= 0.9)[0] + 1) * 10 if (curve >= 0.9).any() else None
@@ -74,7 +75,7 @@ def evaluate_claims(loaded) -> list[dict]:
             "id": 1,
             "figure": "Fig. 2",
             "claim": "RL passes 90% success in fewer than 500 trials",
-            "test": "one-sided 95% lower confidence bound of the mean over runs > 0.90",
+            "test": "one-sided 95% bootstrap lower confidence bound of the mean over runs > 0.90",
             "checks": [c],
         }
     )
@@ -84,7 +85,8 @@ def evaluate_claims(loaded) -> list[dict]:
         a, b = gen(g10, g), gen(g5, g)
         ch = {"comparison": "|GA k=10 - GA k=5| small", "at": f"generation {g}", "evaluated": a is not None and b is not None}
         if ch["evaluated"]:
-            d, lo, hi = diff_ci(a, b)
+            t = bootstrap_diff(a, b)
+            d, (lo, hi) = t["diff"], t["ci"]
             ch |= {
                 "diff": round(d, 4),
                 "ci90": [round(lo, 4), round(hi, 4)],
@@ -100,8 +102,8 @@ def evaluate_claims(loaded) -> list[dict]:
             "figure": "Fig. 3",
             "claim": "GA: 10- and 5-trial fitness differ only slightly per "
             "generation, and more trials per evaluation need fewer generations",
-            "test": f"equivalence: 90% CI of the k=10 - k=5 difference within +-{EQUIV_MARGIN}; "
-            "k=10 and k=5 beat k=1 per generation (Mann-Whitney, one-sided)",
+            "test": f"equivalence: 90% bootstrap CI of the k=10 - k=5 difference within +-{EQUIV_MARGIN}; "
+            "k=10 and k=5 beat k=1 per generation (bootstrap, one-sided)",
             "checks": checks,
         }
     )
@@ -115,7 +117,7 @@ def evaluate_claims(loaded) -> list[dict]:
             "id": 3,
             "figure": "Fig. 4",
             "claim": "GA per trials per robot: 1-trial fitness beats 5 and 10",
-            "test": "Mann-Whitney, one-sided, window of 10 trials per robot",
+            "test": "bootstrap test of the mean difference, one-sided, window of 10 trials per robot",
             "checks": checks,
         }
     )
@@ -129,7 +131,7 @@ def evaluate_claims(loaded) -> list[dict]:
             "id": 4,
             "figure": "Fig. 5",
             "claim": "per total trials, RL beats GA and memetic learning",
-            "test": "Mann-Whitney, one-sided, window of 100 total trials",
+            "test": "bootstrap test of the mean difference, one-sided, window of 100 total trials",
             "checks": checks,
         }
     )
@@ -143,7 +145,7 @@ def evaluate_claims(loaded) -> list[dict]:
             "id": 5,
             "figure": "Fig. 6",
             "claim": "per trials per robot, GA and memetic learning beat RL",
-            "test": "Mann-Whitney, one-sided, window of 10 trials per robot",
+            "test": "bootstrap test of the mean difference, one-sided, window of 10 trials per robot",
             "checks": checks,
         }
     )
@@ -156,7 +158,7 @@ def evaluate_claims(loaded) -> list[dict]:
             "figure": "Figs. 5-6",
             "claim": "memetic learning starts slower than the GA (about the "
             "first 30 trials per robot), then surpasses it and stays better to at least 300 trials per robot",
-            "test": "Mann-Whitney, one-sided, window of 10 trials per robot: GA > memetic at 10 and 20; "
+            "test": "bootstrap test of the mean difference, one-sided, window of 10 trials per robot: GA > memetic at 10 and 20; "
             "memetic > GA at 100, 200 and 300",
             "checks": checks,
         }
@@ -186,7 +188,9 @@ def _fmt(c: dict) -> str:
     )
 
 
-def write_claims(out: Path, claims: list[dict], backend: str, runs: int, specs: dict, elapsed_s: float) -> None:
+def write_claims(
+    out: Path, claims: list[dict], backend: str, runs: int, specs: dict, elapsed_s: float, trained_s: dict | None = None
+) -> None:
     meta = {
         n: {
             "learner": s.learner,
@@ -205,6 +209,7 @@ def write_claims(out: Path, claims: list[dict], backend: str, runs: int, specs: 
             "alpha": ALPHA,
             "experiments": meta,
             "elapsed_s": round(elapsed_s, 1),
+            "training_elapsed_s": trained_s or {},
             "claims": claims,
         },
     )
@@ -222,5 +227,14 @@ def write_claims(out: Path, claims: list[dict], backend: str, runs: int, specs: 
     for c in claims:
         lines += ["", f"## {c['id']}. {c['claim']} ({c['figure']}): {word[c['holds']]}", "", f"Test: {c['test']}.", ""]
         lines += [f"- {_fmt(ch)}" for ch in c["checks"]]
-    lines += ["", "Experiments: " + json.dumps(meta), ""]
+    lines += ["", "Experiments: " + json.dumps(meta)]
+    if trained_s:
+        total = sum(v for v in trained_s.values() if v)
+        lines += [
+            "",
+            "Training time (s) per experiment, as recorded in each config.json: "
+            + json.dumps(trained_s)
+            + f"; {total:.0f} s in all.",
+        ]
+    lines += [""]
     atomic_write_bytes(out / "CLAIMS.md", "\n".join(lines).encode())

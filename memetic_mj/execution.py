@@ -160,6 +160,8 @@ def execute(spec, out: Path, ex: ExecConfig, meta: dict, bar, log) -> dict[str, 
     def finished(ab, arrays):
         ck.save(*ab, arrays)
         results[ab] = arrays
+        if hasattr(bar, "set_postfix_str"):
+            bar.set_postfix_str(f"chunks {len(results)}/{len(bounds)}")
 
     if ex.executor == "local":
         for ab in missing:

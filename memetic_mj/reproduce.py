@@ -17,6 +17,7 @@ claim is decided by a stated test over runs at stated x positions (see :mod:`mem
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -190,5 +191,6 @@ def reproduce(
     loaded = run_all(specs, out, progress, log, ex)
     figures(loaded, out, backend)
     claims = evaluate_claims(loaded)
-    write_claims(out, claims, backend, runs, {n: e.spec for n, e in loaded.items()}, time.perf_counter() - t0)
+    trained_s = {n: json.loads((out / n / "config.json").read_text()).get("elapsed_s") for n in loaded}
+    write_claims(out, claims, backend, runs, {n: e.spec for n, e in loaded.items()}, time.perf_counter() - t0, trained_s)
     return claims
