@@ -52,33 +52,52 @@ class RecordingBackend(MujocoBackend):
 
     def reset(self, pose):
         super().reset(pose)
-        self.record = [[np.array(self._qpos[i])] for i in range(self.n)]
-        self.rear = [[np.array(self._site_xpos[i, self.layout.trailer_rear_site, :2])] for i in range(self.n)]
+        everyone = np.arange(self.n)
+        self.snapshots = [(everyone, np.array(self._qpos), self._rear(everyone))]
+
+    def _rear(self, ids):
+        return np.array(self._site_xpos[ids, self.layout.trailer_rear_site, :2])
 
     def _advance(self, ids):
         import mujoco
 
         for _ in range(self.layout.nsub):
             self.batch.step(ids=ids, nstep=1, stage=mujoco.mjtStage.mjSTAGE_VEL)
-            for i in ids:
-                self.record[i].append(np.array(self._qpos[i]))
-                self.rear[i].append(np.array(self._site_xpos[i, self.layout.trailer_rear_site, :2]))
+            self.snapshots.append((ids.copy(), np.array(self._qpos[ids]), self._rear(ids)))
         return np.zeros(len(ids), dtype=bool)
+
+    def trajectory(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """(qpos, trailer rear xy) of rig ``i`` after every substep it took."""
+        qpos, rear = [], []
+        for ids, q, r in self.snapshots:
+            k = np.searchsorted(ids, i)
+            if k < len(ids) and ids[k] == i:
+                qpos.append(q[k])
+                rear.append(r[k])
+        return np.array(qpos), np.array(rear)
 
 
 def simulate(task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.Generator, threads=1) -> list[Episode]:
     """Run ``episodes`` trials of one policy table from sampled start states, recorded."""
     be = RecordingBackend(task, threads=threads)
     g, h = sample_start(rng, (episodes,), task)
-    decisions = [[] for _ in range(episodes)]
+    log = []
 
-    def log(t, ids, states, actions):
+    def on_step(t, ids, states, actions):
         hitch, goal, _ = observe(*be.observe(ids))
-        for j, i in enumerate(ids):
-            decisions[i].append((t, int(states[j]), int(actions[j]), float(hitch[j]), float(goal[j])))
+        log.append((t, ids.copy(), states.copy(), actions.copy(), hitch, goal))
 
-    res = run_trials(be, np.repeat(table[None], episodes, axis=0), g, h, task, on_step=log)
-    return [Episode(np.array(be.record[i]), np.array(be.rear[i]), decisions[i], int(res.outcome[i])) for i in range(episodes)]
+    res = run_trials(be, np.repeat(table[None], episodes, axis=0), g, h, task, on_step=on_step)
+    out = []
+    for i in range(episodes):  # unpacking the recording, once per episode
+        decisions = [
+            (t, int(s[k]), int(a[k]), float(hh[k]), float(gg[k]))
+            for t, ids, s, a, hh, gg in log
+            for k in np.flatnonzero(ids == i)
+        ]
+        qpos, rear = be.trajectory(i)
+        out.append(Episode(qpos, rear, decisions, int(res.outcome[i])))
+    return out
 
 
 def load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.Generator):
