@@ -5,7 +5,8 @@
   same model, start states and thread count (no Python between substeps: the machine's limit),
   and of a plain dm-control ``env.step`` loop, with 1 and 2 threads;
 * trials/s of each learner on each backend (short runs);
-* the processes executor's speed-up over one process for a 100-run kinematic experiment;
+* the processes executor's speed-up over one process for a 100-run x 50-generation kinematic
+  memetic experiment (2 workers);
 * peak memory of a 100-run x 50-robot MuJoCo batch.
 
 Timings are wall-clock, best of ``repeats``; nothing here is asserted by a test.
@@ -185,8 +186,9 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
         for learner in ("rl", "ga", "memetic"):
             b = budget * (10 if learner == "rl" else 1)
             r["trials_per_s"][f"{learner}/{backend}"] = learner_trials_per_s(cfg, backend, learner, runs, b)
-    log("processes executor vs one process (100 runs, kinematic) ...")
-    r["executor_100_runs_kinematic"] = executor_speedup(cfg, 100, 3 if quick else 10, 2)
+    # 50 generations: a short experiment is dominated by the workers' start-up (about 1 s)
+    log("processes executor vs one process (100 runs x 50 generations, kinematic) ...")
+    r["executor_100_runs_kinematic"] = executor_speedup(cfg, 100, 3 if quick else 50, 2)
     log("memory of a 100 x 50 MuJoCo batch ...")
     r["mujoco_batch_5000"] = mujoco_batch_memory(cfg, 5000)
     return r
@@ -219,7 +221,7 @@ def format_table(r: dict) -> str:
     e = r["executor_100_runs_kinematic"]
     rows.append(
         (
-            "processes (2) vs local, 100 runs",
+            "processes (2) vs local, 100 runs x 50 gen.",
             f"{e['processes']:,.0f} vs {e['local']:,.0f} trials/s = {e['speedup']:.2f}x (identical results: {e['identical']})",
         )
     )
