@@ -37,6 +37,15 @@ def _beats(a, b, label_a, label_b, where):
     }
 
 
+def _comparisons(value, positions, pairs, where: str) -> list[dict]:
+    """``_beats`` for every position and every ((A, label), (B, label)) pair, positions outermost."""
+    return [_beats(value(a, x), value(b, x), la, lb, where.format(x)) for x in positions for (a, la), (b, lb) in pairs]
+
+
+def _claim(cid: int, figure: str, claim: str, test: str, checks: list[dict]) -> dict:
+    return {"id": cid, "figure": figure, "claim": claim, "test": test, "checks": checks}
+
+
 def _verdict(checks):
     if any(not c["evaluated"] for c in checks):
         return None
@@ -71,13 +80,13 @@ def evaluate_claims(loaded) -> list[dict]:
         c["first_block_mean_ge_0.90"] = first
         c["final_block_mean"] = round(float(curve[-1]), 4)
     claims.append(
-        {
-            "id": 1,
-            "figure": "Fig. 2",
-            "claim": "RL passes 90% success in fewer than 500 trials",
-            "test": "one-sided 95% bootstrap lower confidence bound of the mean over runs > 0.90",
-            "checks": [c],
-        }
+        _claim(
+            1,
+            "Fig. 2",
+            "RL passes 90% success in fewer than 500 trials",
+            "one-sided 95% bootstrap lower confidence bound of the mean over runs > 0.90",
+            [c],
+        )
     )
     # 2. GA: 10 vs 5 differ only slightly per generation; more trials per evaluation need fewer generations
     checks = []
@@ -93,75 +102,59 @@ def evaluate_claims(loaded) -> list[dict]:
                 "holds": bool(-EQUIV_MARGIN < lo and hi < EQUIV_MARGIN),
             }
         checks.append(ch)
-    for g in (5, 10, 20):
-        checks.append(_beats(gen(g10, g), gen(g1, g), "GA k=10", "GA k=1", f"generation {g}"))
-        checks.append(_beats(gen(g5, g), gen(g1, g), "GA k=5", "GA k=1", f"generation {g}"))
+    checks += _comparisons(
+        gen, (5, 10, 20), [((g10, "GA k=10"), (g1, "GA k=1")), ((g5, "GA k=5"), (g1, "GA k=1"))], "generation {}"
+    )
     claims.append(
-        {
-            "id": 2,
-            "figure": "Fig. 3",
-            "claim": "GA: 10- and 5-trial fitness differ only slightly per "
-            "generation, and more trials per evaluation need fewer generations",
-            "test": f"equivalence: 90% bootstrap CI of the k=10 - k=5 difference within +-{EQUIV_MARGIN}; "
+        _claim(
+            2,
+            "Fig. 3",
+            "GA: 10- and 5-trial fitness differ only slightly per generation, and more trials per "
+            "evaluation need fewer generations",
+            f"equivalence: 90% bootstrap CI of the k=10 - k=5 difference within +-{EQUIV_MARGIN}; "
             "k=10 and k=5 beat k=1 per generation (bootstrap, one-sided)",
-            "checks": checks,
-        }
+            checks,
+        )
     )
-    # 3. GA per trials per robot: 1-trial fitness beats 5 and 10
-    checks = []
-    for x in (50, 100, 250, 500):
-        checks.append(_beats(tpr(g1, x), tpr(g5, x), "GA k=1", "GA k=5", f"{x} trials per robot"))
-        checks.append(_beats(tpr(g1, x), tpr(g10, x), "GA k=1", "GA k=10", f"{x} trials per robot"))
+    per_robot = "bootstrap test of the mean difference, one-sided, window of 10 trials per robot"
+    ga1, ga5, ga10, rl_, me_ = (g1, "GA k=1"), (g5, "GA k=5"), (g10, "GA k=10"), (rl, "RL"), (me, "memetic")
     claims.append(
-        {
-            "id": 3,
-            "figure": "Fig. 4",
-            "claim": "GA per trials per robot: 1-trial fitness beats 5 and 10",
-            "test": "bootstrap test of the mean difference, one-sided, window of 10 trials per robot",
-            "checks": checks,
-        }
+        _claim(
+            3,
+            "Fig. 4",
+            "GA per trials per robot: 1-trial fitness beats 5 and 10",
+            per_robot,
+            _comparisons(tpr, (50, 100, 250, 500), [(ga1, ga5), (ga1, ga10)], "{} trials per robot"),
+        )
     )
-    # 4. per total trials, RL beats GA and memetic
-    checks = []
-    for x in (250, 500, 1000):
-        checks.append(_beats(tot(rl, x), tot(g1, x), "RL", "GA k=1", f"{x} total trials"))
-        checks.append(_beats(tot(rl, x), tot(me, x), "RL", "memetic", f"{x} total trials"))
     claims.append(
-        {
-            "id": 4,
-            "figure": "Fig. 5",
-            "claim": "per total trials, RL beats GA and memetic learning",
-            "test": "bootstrap test of the mean difference, one-sided, window of 100 total trials",
-            "checks": checks,
-        }
+        _claim(
+            4,
+            "Fig. 5",
+            "per total trials, RL beats GA and memetic learning",
+            "bootstrap test of the mean difference, one-sided, window of 100 total trials",
+            _comparisons(tot, (250, 500, 1000), [(rl_, ga1), (rl_, me_)], "{} total trials"),
+        )
     )
-    # 5. per trials per robot, GA and memetic beat RL
-    checks = []
-    for x in (50, 100, 300):
-        checks.append(_beats(tpr(g1, x), tpr(rl, x), "GA k=1", "RL", f"{x} trials per robot"))
-        checks.append(_beats(tpr(me, x), tpr(rl, x), "memetic", "RL", f"{x} trials per robot"))
     claims.append(
-        {
-            "id": 5,
-            "figure": "Fig. 6",
-            "claim": "per trials per robot, GA and memetic learning beat RL",
-            "test": "bootstrap test of the mean difference, one-sided, window of 10 trials per robot",
-            "checks": checks,
-        }
+        _claim(
+            5,
+            "Fig. 6",
+            "per trials per robot, GA and memetic learning beat RL",
+            per_robot,
+            _comparisons(tpr, (50, 100, 300), [(ga1, rl_), (me_, rl_)], "{} trials per robot"),
+        )
     )
-    # 6. memetic starts slower than GA, then surpasses it and stays better to >= 300 trials per robot
-    checks = [_beats(tpr(g1, x), tpr(me, x), "GA k=1", "memetic", f"{x} trials per robot") for x in (10, 20)]
-    checks += [_beats(tpr(me, x), tpr(g1, x), "memetic", "GA k=1", f"{x} trials per robot") for x in (100, 200, 300)]
     claims.append(
-        {
-            "id": 6,
-            "figure": "Figs. 5-6",
-            "claim": "memetic learning starts slower than the GA (about the "
-            "first 30 trials per robot), then surpasses it and stays better to at least 300 trials per robot",
-            "test": "bootstrap test of the mean difference, one-sided, window of 10 trials per robot: GA > memetic at 10 and 20; "
-            "memetic > GA at 100, 200 and 300",
-            "checks": checks,
-        }
+        _claim(
+            6,
+            "Figs. 5-6",
+            "memetic learning starts slower than the GA (about the first 30 trials per robot), then "
+            "surpasses it and stays better to at least 300 trials per robot",
+            per_robot + ": GA > memetic at 10 and 20; memetic > GA at 100, 200 and 300",
+            _comparisons(tpr, (10, 20), [(ga1, me_)], "{} trials per robot")
+            + _comparisons(tpr, (100, 200, 300), [(me_, ga1)], "{} trials per robot"),
+        )
     )
     for cl in claims:
         cl["holds"] = _verdict(cl["checks"])
