@@ -103,7 +103,9 @@ def learner_trials_per_s(cfg: Config, backend: str, learner: str, runs: int, bud
     return runs * spec.population * spec.steps * spec.trials_per_step / (time.perf_counter() - t0)
 
 
-def executor_speedup(cfg: Config, runs: int, generations: int, workers: int) -> dict:
+def executor_speedup(cfg: Config, runs: int, generations: int, workers: int, repeats: int = 2) -> dict:
+    """Trials/s of one process and of ``workers`` processes on the same experiment, best of ``repeats``
+    each (like every other figure here), and whether their curves are byte-identical."""
     import tempfile
     from pathlib import Path
 
@@ -112,13 +114,17 @@ def executor_speedup(cfg: Config, runs: int, generations: int, workers: int) -> 
 
     spec = ExperimentSpec("memetic", "kinematic", runs, generations, 0, cfg).validate()
     trials = runs * spec.population * generations
-    out = {}
+    out = {"local": 0.0, "processes": 0.0, "repeats": repeats, "generations": generations}
+    curves = set()
     with tempfile.TemporaryDirectory() as d:
-        for name, ex in (("local", ExecConfig()), ("processes", ExecConfig("processes", workers))):
-            t0 = time.perf_counter()
-            train(spec, Path(d) / name, progress=False, ex=ex, log=lambda m: None)
-            out[name] = trials / (time.perf_counter() - t0)
-        out["identical"] = (Path(d) / "local" / "curve.csv").read_bytes() == (Path(d) / "processes" / "curve.csv").read_bytes()
+        for rep in range(repeats):
+            for name, ex in (("local", ExecConfig()), ("processes", ExecConfig("processes", workers))):
+                folder = Path(d) / f"{name}{rep}"
+                t0 = time.perf_counter()
+                train(spec, folder, progress=False, ex=ex, log=lambda m: None)
+                out[name] = max(out[name], trials / (time.perf_counter() - t0))
+                curves.add((folder / "curve.csv").read_bytes())
+    out["identical"] = len(curves) == 1
     out["speedup"] = out["processes"] / out["local"]
     return out
 
@@ -188,7 +194,7 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
             r["trials_per_s"][f"{learner}/{backend}"] = learner_trials_per_s(cfg, backend, learner, runs, b)
     # 50 generations: a short experiment is dominated by the workers' start-up (about 1 s)
     log("processes executor vs one process (100 runs x 50 generations, kinematic) ...")
-    r["executor_100_runs_kinematic"] = executor_speedup(cfg, 100, 3 if quick else 50, 2)
+    r["executor_100_runs_kinematic"] = executor_speedup(cfg, 100, 3 if quick else 50, 2, repeats=reps)
     log("memory of a 100 x 50 MuJoCo batch ...")
     r["mujoco_batch_5000"] = mujoco_batch_memory(cfg, 5000)
     return r
