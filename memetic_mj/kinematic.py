@@ -86,6 +86,3 @@ class KinematicBackend:
             self.state[ids], steer_rad, -t.speed_mps, t.control_period_s, self.geom, t.kinematic_substeps
         )
         return np.zeros(len(ids), dtype=bool)
-
-    def poses(self) -> Pose:
-        return state_to_pose(self.state.copy())

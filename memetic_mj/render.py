@@ -229,7 +229,7 @@ class FrameMaker:
         self.renderer.close()
 
 
-def frame_plan(episodes: list[Episode], fps: int, dt_s: float, nsub: int) -> list[tuple[int, int, bool]]:
+def frame_plan(episodes: list[Episode], fps: int, dt_s: float) -> list[tuple[int, int, bool]]:
     """(episode, substep index, hold) of every frame: real time, then one second held per trial."""
     plan = []
     for e, ep in enumerate(episodes):
@@ -264,7 +264,7 @@ def render_video(
 
     model, layout, _ = model_layout_geometry(task)
     dt = model.opt.timestep
-    plan = frame_plan(episodes, fps, dt, layout.nsub)
+    plan = frame_plan(episodes, fps, dt)
     out = Path(out)
     if out.suffix.lower() != ".mp4":
         raise ConfigError(f"--out {out}: the video must be an .mp4 file")

@@ -8,8 +8,6 @@ averages 500 trials), so a rank test would answer a different question.
 * :func:`mann_whitney_greater`: one-sided Mann-Whitney U test that values in ``a`` tend to exceed
   those in ``b`` (normal approximation with tie correction and continuity correction; adequate
   for the 10-100 runs per group used here).
-* :func:`diff_ci`: a two-sided confidence interval of the difference in means (Welch's normal
-  approximation), used for equivalence ("differ only slightly") decisions.
 """
 
 from __future__ import annotations
@@ -53,24 +51,6 @@ def mann_whitney_greater(a: np.ndarray, b: np.ndarray) -> dict:
         return {"U": float(u), "z": 0.0, "p": 1.0}
     z = (u - n1 * n2 / 2 - 0.5) / math.sqrt(var)
     return {"U": float(u), "z": float(z), "p": float(_norm_sf(z))}
-
-
-def diff_ci(a: np.ndarray, b: np.ndarray, level: float = 0.90) -> tuple[float, float, float]:
-    """Mean(a) - mean(b) and its two-sided ``level`` interval (normal approximation)."""
-    a, b = np.asarray(a, float).ravel(), np.asarray(b, float).ravel()
-    d = a.mean() - b.mean()
-    se = math.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b)) if min(len(a), len(b)) > 1 else 0.0
-    z = {0.90: 1.6448536, 0.95: 1.959964}[level]
-    return float(d), float(d - z * se), float(d + z * se)
-
-
-def lower_bound(a: np.ndarray, level: float = 0.95) -> float:
-    """One-sided lower ``level`` confidence bound of the mean (normal approximation)."""
-    a = np.asarray(a, float).ravel()
-    z = {0.95: 1.6448536}[level]
-    if len(a) < 2:
-        return float(a.mean())
-    return float(a.mean() - z * a.std(ddof=1) / math.sqrt(len(a)))
 
 
 def bootstrap_diff(a: np.ndarray, b: np.ndarray, n_boot: int = 10000, seed: int = 0, level: float = 0.90) -> dict:
