@@ -12,6 +12,7 @@ and the chunk files removed.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -166,20 +167,24 @@ def execute(spec, out: Path, ex: ExecConfig, meta: dict, bar, log) -> dict[str, 
     if ex.executor == "local":
         for ab in missing:
             finished(ab, run_chunk(spec, *ab, progress=bar.update))
-    elif ex.executor == "processes":
+        return _merge(results, bounds)
+    if spec.threads is None:
+        spec = dataclasses.replace(spec, threads=1)  # one core per worker process or Ray task
+    if ex.executor == "processes":
         _run_processes(spec, missing, ex, bar, finished, log)
     else:
         _run_ray(spec, missing, ex, bar, finished, log)
-    merged = {k: np.concatenate([results[ab][k] for ab in bounds], axis=0) for k in results[bounds[0]]}
-    return merged
+    return _merge(results, bounds)
+
+
+def _merge(results: dict, bounds: list[tuple[int, int]]) -> dict[str, np.ndarray]:
+    """Chunks' arrays concatenated along the run axis, in run order."""
+    return {k: np.concatenate([results[ab][k] for ab in bounds], axis=0) for k in results[bounds[0]]}
 
 
 def _run_processes(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
-    import dataclasses
     import multiprocessing as mp
 
-    if spec.threads is None:
-        spec = dataclasses.replace(spec, threads=1)  # one core per worker
     todo = list(missing)
     retries = 0
     while todo:
@@ -229,10 +234,6 @@ def _run_ray(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
         else:
             ray.init(num_cpus=ex.n_workers(), **kwargs)
         started = True
-    import dataclasses
-
-    if spec.threads is None:
-        spec = dataclasses.replace(spec, threads=1)
     try:
         remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(run_chunk)
         refs = {remote.remote(spec, *ab): ab for ab in missing}

@@ -23,7 +23,6 @@ from typing import Any
 import numpy as np
 
 from memetic_mj import __version__
-from memetic_mj.backends import make_backend
 from memetic_mj.config import Config, ConfigError
 from memetic_mj.curves import curve
 from memetic_mj.execution import Checkpoints, ExecConfig, execute
@@ -33,7 +32,6 @@ from memetic_mj.memetic import train_memetic
 from memetic_mj.plotting import plot_curves, series_from_rows
 from memetic_mj.results_io import check_out_dir, check_writable, identity, write_csv, write_json, write_npz
 from memetic_mj.rl import train_rl
-from memetic_mj.rng import RunRngs
 from memetic_mj.task import Outcome
 
 LEARNERS = ("rl", "ga", "memetic")
@@ -113,17 +111,6 @@ def _progress_bar(total: int, desc: str, enabled: bool | None):
 
     # disable=None: tqdm shows the bar only when stderr is a terminal.
     return tqdm(total=total, desc=desc, unit="trial", disable=None if enabled is None else not enabled)
-
-
-def run_experiment(spec: ExperimentSpec, progress: bool | None = None) -> dict[str, np.ndarray]:
-    """Run every run of the experiment; ``progress=None`` shows a bar only on a terminal."""
-    spec.validate()
-    cfg = spec.config
-    backend = make_backend(spec.backend, cfg.task, threads=spec.threads)
-    rngs = RunRngs.from_seed(spec.seed, spec.runs)
-    total = spec.runs * spec.population * spec.steps * spec.trials_per_step
-    with _progress_bar(total, f"{spec.learner}/{spec.backend}", progress) as bar:
-        return run_learner(spec, backend, rngs, bar.update)
 
 
 def run_learner(spec: ExperimentSpec, backend, rngs, progress=None) -> dict[str, np.ndarray]:

@@ -44,24 +44,25 @@ class MujocoBackend:
         self._site_xpos, self._xmat = b.bind("site_xpos"), b.bind("xmat")
 
     def reset(self, pose: Pose) -> None:
-        import mujoco
-
         n = len(np.atleast_1d(pose.truck_yaw))
         self._ensure(n)
-        b = self.batch
-        b.reset()
+        self.batch.reset()
         write_start(self._qpos, self._qvel, pose, self.layout, self.geom, self.task)
         self._ctrl[:] = wheel_commands(np.zeros(n), self.geom, self.task)
-        b.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
-        self._warn0 = np.asarray(b.warning)[:, :, 1].sum(axis=1).copy()
+        self._settle()
 
     def set_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Put the batch (resized to len(qpos)) into given full states, e.g. sampled ones."""
-        import mujoco
-
         self._ensure(len(qpos))
         self.batch.reset()
         self._qpos[:], self._qvel[:] = qpos, qvel
+        self._settle()
+
+    def _settle(self) -> None:
+        """Bring positions and velocities up to date after a state write, and take the warning
+        counters' baseline that divergence is measured against."""
+        import mujoco
+
         self.batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
         self._warn0 = np.asarray(self.batch.warning)[:, :, 1].sum(axis=1).copy()
 

@@ -8,7 +8,8 @@ from pathlib import Path
 from memetic_mj.results_io import atomic_write_bytes
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot on the headless Agg backend."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -19,7 +20,7 @@ def _plt():
 
 def plot_curves(path: Path, series: list[dict], xlabel: str, title: str, ylabel: str = "success rate") -> None:
     """``series``: dicts with ``x``, ``y``, ``lo``, ``hi``, ``label`` and optional ``marker``."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
     for s in series:
         (line,) = ax.plot(s["x"], s["y"], marker=s.get("marker"), markersize=3, label=s["label"])
@@ -31,10 +32,15 @@ def plot_curves(path: Path, series: list[dict], xlabel: str, title: str, ylabel:
     ax.grid(alpha=0.3)
     ax.set_title(title)
     ax.legend(loc="lower right")
+    save_figure(fig, path)
+
+
+def save_figure(fig, path: Path) -> None:
+    """Lay out, write as PNG (atomically) and close a figure."""
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
-    plt.close(fig)
+    pyplot().close(fig)
     atomic_write_bytes(Path(path), buf.getvalue())
 
 

@@ -24,8 +24,8 @@ from memetic_mj.config import Config
 from memetic_mj.curves import rl_curve
 from memetic_mj.kinematic import KinematicBackend, kinematic_step
 from memetic_mj.mujoco_backend import MujocoBackend
-from memetic_mj.plotting import _plt
-from memetic_mj.results_io import atomic_write_bytes, write_json
+from memetic_mj.plotting import pyplot, save_figure
+from memetic_mj.results_io import write_json
 from memetic_mj.rl import random_tables, train_rl
 from memetic_mj.rng import RunRngs
 from memetic_mj.task import Pose, observe, sample_start, steer_command, trailer_rear_xy, wrap_angle
@@ -124,7 +124,7 @@ def trajectory_overlay(path: Path, mj, kin, cfg: Config, table: np.ndarray, rng:
             for i, p in zip(ids, xy, strict=True):
                 tr[i].append(p)
         tracks[be.name] = [np.array(t) for t in tr]
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
     for i in range(n):
         (line,) = ax.plot(*tracks["mujoco"][i].T, linewidth=2, alpha=0.6, label="MuJoCo" if i == 0 else None)
@@ -136,17 +136,7 @@ def trajectory_overlay(path: Path, mj, kin, cfg: Config, table: np.ndarray, rng:
     ax.set_title("trailer-rear paths, same table and start states (solid MuJoCo, dashed kinematic)")
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(alpha=0.3)
-    _save(fig, plt, path)
-
-
-def _save(fig, plt, path: Path) -> None:
-    import io
-
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    save_figure(fig, path)
 
 
 def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), progress=print) -> dict:
@@ -191,7 +181,7 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
         "config": cfg.to_dict(),
         "validation": dataclasses.asdict(vc),
     }
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
     t_axis = task.control_period_s * np.arange(1, max_steps + 1)
     ax.plot(t_axis, rms[0], "o-", markersize=3, label="hitch angle RMS (deg)")
@@ -202,7 +192,7 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
     ax.set_title(f"MuJoCo vs kinematic from {len(qpos)} closed-loop states, same open-loop commands")
     ax.legend()
     ax.grid(alpha=0.3)
-    _save(fig, plt, out / "error_vs_horizon.png")
+    save_figure(fig, out / "error_vs_horizon.png")
     fig, ax = plt.subplots(figsize=(5, 5), dpi=110)
     ax.scatter(rates[1, n_learned * 0 :], rates[0], c=["C0"] * (len(tables) - n_learned) + ["C1"] * n_learned)
     ax.plot([0, 1], [0, 1], color="gray", linewidth=0.8)
@@ -210,7 +200,7 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
     ax.set_ylabel("success rate, MuJoCo")
     ax.set_title(f"{len(tables)} tables x {vc.n_starts} shared starts (blue random, orange learned)", fontsize=9)
     ax.grid(alpha=0.3)
-    _save(fig, plt, out / "success_agreement.png")
+    save_figure(fig, out / "success_agreement.png")
     trajectory_overlay(out / "trajectories.png", mj, kin, cfg, learned[0], rng)
 
     if vc.learning:
