@@ -1,22 +1,16 @@
 """memetic-mj: memetic learning, genetic algorithms and eligibility-trace RL on a physics-based
 truck-and-trailer backing task (after Hougen et al., "Memetic learning: a novel learning method
-for multi-robot systems")."""
+for multi-robot systems").
 
-import ctypes.util as _cu
-import os as _os
+Packages, bottom up: :mod:`.rig` (the task, geometry, kinematic and MuJoCo backends, dm-control
+environment), :mod:`.engine` (the streaming trials engine, eligibility traces), :mod:`.learners`
+(ask/tell strategies and their registry), :mod:`.experiments` (specs, the training driver,
+executors, reproduce), :mod:`.analysis` (curves, statistics, claims, plots) and :mod:`.tools`
+(render, validate, bench); :mod:`.cli` on top.
+"""
 
-__version__ = "0.1.0"
+from memetic_mj.gl import default_gl as _default_gl
 
-
-def _default_gl() -> None:
-    """Headless rendering by default: MUJOCO_GL=egl, or osmesa where only OSMesa is installed.
-    MuJoCo reads the variable when it is first imported, so this runs before any import of it;
-    a value the user set is kept."""
-    if "MUJOCO_GL" not in _os.environ:
-        egl, osmesa = _cu.find_library("EGL"), _cu.find_library("OSMesa")
-        _os.environ["MUJOCO_GL"] = "osmesa" if (osmesa and not egl) else "egl"
-        if "PYOPENGL_PLATFORM" not in _os.environ:
-            _os.environ["PYOPENGL_PLATFORM"] = _os.environ["MUJOCO_GL"]
-
+__version__ = "0.2.0"
 
 _default_gl()

@@ -7,16 +7,16 @@ that holds another experiment, ...) ends with one line ``memetic-mj: error: ...`
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
 from memetic_mj import __version__
-from memetic_mj.backends import BACKENDS, DEFAULT_BACKEND
-from memetic_mj.config import ConfigError, load_config
-from memetic_mj.execution import EXECUTORS, ExecConfig
-from memetic_mj.experiment import LEARNERS, ExperimentSpec, train
+from memetic_mj.config import ConfigError
+from memetic_mj.experiments.context import EXECUTORS, ExecConfig, RunContext
+from memetic_mj.gl import GL_HELP
+from memetic_mj.learners import REGISTRY, load_config, with_options
 from memetic_mj.results_io import check_writable
+from memetic_mj.rig import BACKENDS, DEFAULT_BACKEND
 
 EPILOG_TRAIN = """\
 examples:
@@ -26,9 +26,12 @@ examples:
 Rerunning the same command after an interruption resumes from the finished chunks in DIR/chunks;
 the same seed and config give byte-identical results whatever the executor, workers or chunks.
 
-The TOML file may hold the sections [task], [rl], [ga], [memetic]; every key is optional and
-unknown keys are errors (see README, "Configuration"). The output folder receives config.json,
-curve.csv, runs.npz, policies.npz and curve.png.
+The TOML file may hold the sections {sections}; every key is optional and unknown keys are
+errors (see README, "Configuration"). The output folder receives config.json, curve.csv,
+runs.npz, policies.npz and curve.png.
+
+learners:
+{learners}
 """
 
 
@@ -73,10 +76,18 @@ def _add_exec_args(p) -> None:
         help="runs per chunk, the unit of work and of checkpoints (default: local all runs, else runs / workers)",
     )
     g.add_argument("--ray-address", metavar="HOST:PORT", help="an existing Ray cluster (default: start a local one)")
+    g.add_argument("--threads", type=_positive_int, help="MuJoCo batch threads per chunk (default: all cores; 1 per worker)")
+    g.add_argument(
+        "--pool-size",
+        type=_positive_int,
+        metavar="N",
+        help="rig slots of the streaming trials engine (default: every run's step at once)",
+    )
 
 
-def _exec_config(a) -> ExecConfig:
-    return ExecConfig(a.executor, a.workers, a.chunk_runs, a.ray_address).validate()
+def _context(a) -> RunContext:
+    ex = ExecConfig(a.executor, a.workers, a.chunk_runs, a.ray_address, a.threads, a.pool_size)
+    return RunContext(ex, progress=False if a.no_progress else None).validate()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -84,6 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="memetic-mj",
         description="Memetic learning, a genetic algorithm and eligibility-trace RL learning to back a "
         "truck with a hinged trailer (after Hougen et al.), on MuJoCo physics or a kinematic model.",
+        epilog="Run 'memetic-mj COMMAND --help' for a command's options.",
     )
     p.add_argument("--version", action="version", version=f"memetic-mj {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
@@ -93,21 +105,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="train one learner over many independent runs and write its learning curve",
         description="Train one learner for R independent runs (vectorized together) and write "
         "config.json, curve.csv, runs.npz, policies.npz and curve.png to --out.",
-        epilog=EPILOG_TRAIN,
+        epilog=EPILOG_TRAIN.format(
+            sections=", ".join(f"[{k}]" for k in ("task", *dict.fromkeys(s for lr in REGISTRY.values() for s in lr.sections))),
+            learners="\n".join(
+                f"  {n:<8} {lr.title} (default --trials {lr.default_trials})" for n, lr in REGISTRY.items()
+            ),
+        ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    t.add_argument(
-        "learner",
-        choices=LEARNERS,
-        help="rl: eligibility-trace RL (Sec. 3.1.1); ga: genetic algorithm (3.1.2); memetic: splicing (3.1.3)",
-    )
+    t.add_argument("learner", choices=list(REGISTRY), help="which learner (see 'learners' below)")
     t.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND, help=f"simulator (default {DEFAULT_BACKEND})")
     t.add_argument("--runs", type=_positive_int, default=100, help="independent runs (default 100, as in the paper)")
     t.add_argument(
         "--trials",
         type=_positive_int,
         default=None,
-        help="trials per robot (default 1000 for rl, 500 for ga and memetic); the GA runs trials // k generations",
+        help="trials per robot (default: the learner's, listed below); a step of k trials runs trials // k times",
     )
     t.add_argument(
         "--fitness-trials",
@@ -120,7 +133,6 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--config", metavar="FILE.toml", help="task and learner settings (defaults: README table)")
     t.add_argument("--out", metavar="DIR", help="output folder (default runs/<learner>-<backend>-seed<S>)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
-    t.add_argument("--threads", type=_positive_int, help="MuJoCo batch threads (default: all cores)")
     _add_exec_args(t)
 
     r = sub.add_parser(
@@ -142,12 +154,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--only",
         metavar="LIST",
         help="comma list of experiments to run (default all: "
-        "rl,ga_k1,ga_k5,ga_k10,memetic; rl is required); claims needing a missing one are 'not evaluated'",
+        "rl,ga_k1,ga_k5,ga_k10,memetic,sarsa; rl is required); claims needing a missing one are 'not evaluated'",
     )
     r.add_argument("--config", metavar="FILE.toml", help="task and learner settings")
     r.add_argument("--out", metavar="DIR", help="output folder (default results/<backend>)")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
-    r.add_argument("--threads", type=_positive_int, help="MuJoCo batch threads (default: all cores)")
     _add_exec_args(r)
 
     d = sub.add_parser(
@@ -207,20 +218,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_train(a) -> int:
-    cfg = load_config(a.config)
-    if a.fitness_trials is not None:
-        cfg = dataclasses.replace(cfg, ga=dataclasses.replace(cfg.ga, fitness_trials=a.fitness_trials))
-    if a.population is not None:
-        cfg = dataclasses.replace(
-            cfg,
-            ga=dataclasses.replace(cfg.ga, population=a.population),
-            memetic=dataclasses.replace(cfg.memetic, population=a.population),
-        )
-    cfg = cfg.validate()
-    trials = a.trials if a.trials is not None else (1000 if a.learner == "rl" else 500)
-    spec = ExperimentSpec(a.learner, a.backend, a.runs, trials, a.seed, cfg, threads=a.threads)
+    from memetic_mj.experiments.experiment import train
+    from memetic_mj.experiments.spec import ExperimentSpec
+
+    learner = REGISTRY[a.learner]
+    try:
+        cfg = with_options(load_config(a.config), learner, population=a.population, fitness_trials=a.fitness_trials)
+    except ConfigError as exc:
+        raise ConfigError(f"--{exc}" if "does not apply" in str(exc) else str(exc)) from None
+    trials = a.trials if a.trials is not None else learner.default_trials
+    spec = ExperimentSpec(a.learner, a.backend, a.runs, trials, a.seed, cfg)
     out = Path(a.out) if a.out else Path("runs") / f"{a.learner}-{a.backend}-seed{a.seed}"
-    rows = train(spec, out, progress=False if a.no_progress else None, ex=_exec_config(a))
+    rows = train(spec, out, _context(a))
     best = max(rows, key=lambda r: r["success_rate"])
     print(
         f"{a.learner}/{a.backend}: {a.runs} runs x {trials} trials per robot -> {out}/ ; final success "
@@ -230,24 +239,17 @@ def _cmd_train(a) -> int:
 
 
 def _cmd_reproduce(a) -> int:
-    from memetic_mj.reproduce import reproduce
+    from memetic_mj.experiments.reproduce import EXPERIMENTS, reproduce
 
     cfg = load_config(a.config)
     out = Path(a.out) if a.out else Path("results") / a.backend
+    only = a.only.split(",") if a.only else None
+    if only and (set(only) - set(EXPERIMENTS) or "rl" not in only):
+        raise ConfigError(f"--only takes a comma list of {','.join(EXPERIMENTS)} including rl; got {a.only}")
     check_writable(out)
-    claims = reproduce(
-        a.backend,
-        a.runs,
-        out,
-        a.seed,
-        cfg,
-        a.trials_rl,
-        a.trials_pop,
-        progress=False if a.no_progress else None,
-        threads=a.threads,
-        log=lambda msg: print(f"reproduce: {msg}", file=sys.stderr),
-        only=a.only.split(",") if a.only else None,
-    )
+    ctx = _context(a)
+    ctx = RunContext(ctx.ex, ctx.progress, lambda msg: print(f"reproduce: {msg}", file=sys.stderr))
+    claims = reproduce(a.backend, a.runs, out, a.seed, cfg, a.trials_rl, a.trials_pop, ctx=ctx, only=only)
     word = {True: "holds", False: "does not hold", None: "not evaluated"}
     for c in claims:
         print(f"claim {c['id']} ({c['figure']}): {word[c['holds']]} - {c['claim']}")
@@ -260,7 +262,7 @@ def _cmd_render(a) -> int:
 
     import numpy as np
 
-    from memetic_mj.render import load_policy, parse_size, render_video, simulate
+    from memetic_mj.tools.render import load_policy, parse_size, render_video, simulate
 
     width, height = parse_size(a.size)
     task = load_config(a.config).task if a.config else None
@@ -281,7 +283,7 @@ def _cmd_render(a) -> int:
         still=Path(a.still) if a.still else None,
     )
     dt = time.perf_counter() - t0
-    from memetic_mj.task import Outcome
+    from memetic_mj.rig.task import Outcome
 
     outcomes = ", ".join(Outcome(e.outcome).name.lower() for e in episodes)
     print(f"{n} frames ({a.camera}, {a.size}) in {dt:.1f} s = {n / dt:.1f} frames/s -> {a.out}; outcomes: {outcomes}")
@@ -289,9 +291,9 @@ def _cmd_render(a) -> int:
 
 
 def _cmd_bench(a) -> int:
-    from memetic_mj.bench import format_table, run_bench
-    from memetic_mj.config import Config
+    from memetic_mj.learners import Config
     from memetic_mj.results_io import write_json
+    from memetic_mj.tools.bench import format_table, run_bench
 
     if a.json:
         check_writable(Path(a.json))
@@ -303,7 +305,7 @@ def _cmd_bench(a) -> int:
 
 
 def _cmd_validate(a) -> int:
-    from memetic_mj.validation import ValidationConfig, validate
+    from memetic_mj.tools.validation import ValidationConfig, validate
 
     cfg = load_config(a.config)
     vc = ValidationConfig(
@@ -323,12 +325,6 @@ def _cmd_validate(a) -> int:
     print("\n".join(f"{k} = {r[k]:.4g}" for k in keys))
     print(f"-> {out}/validation.json")
     return 0
-
-
-GL_HELP = (
-    "install EGL (apt-get install libegl1 libgl1-mesa-dri) and set MUJOCO_GL=egl, or OSMesa "
-    "(apt-get install libosmesa6) and set MUJOCO_GL=osmesa"
-)
 
 
 def _import_mujoco() -> None:

@@ -27,6 +27,10 @@ class RunRngs:
         idx = range(runs) if subset is None else subset
         return cls([np.random.default_rng(children[i]) for i in idx])
 
+    def subset(self, idx) -> RunRngs:
+        """The streams of runs ``idx`` (positions in this object), in that order; shared, not copied."""
+        return RunRngs([self.generators[i] for i in idx])
+
     def __len__(self) -> int:
         return len(self.generators)
 

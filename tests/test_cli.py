@@ -30,7 +30,8 @@ def test_train_rl_writes_all_outputs_and_is_deterministic(tmp_path, capsys):
     meta = json.loads((a / "config.json").read_text())
     assert meta["seed"] == 0 and meta["memetic_mj_version"] and meta["geometry"]["hitch_offset_m"] == 0.1
     pol = np.load(a / "policies.npz")
-    assert pol["tables"].shape == (3, 64)
+    assert pol["tables"].shape == (3, 1, 64) and pol["best"].shape == (3, 64)
+    assert np.load(a / "runs.npz")["outcome"].shape == (3, 20, 1, 1)
 
 
 @pytest.mark.parametrize(
@@ -58,6 +59,7 @@ def test_reproduce_tiny(tmp_path):
         assert (out / f).is_file(), f
     claims = json.loads((out / "claims.json").read_text())["claims"]
     assert [c["id"] for c in claims] == [1, 2, 3, 4, 5, 6]
+    assert "sarsa" in {row.split(",")[0] for row in (out / "fig2.csv").read_text().splitlines()[1:]}
     mtime = (out / "rl" / "runs.npz").stat().st_mtime_ns
     assert main(["reproduce", "--runs", "3", "--trials-rl", "20", "--trials-pop", "10", "--out", str(out), "--no-progress"]) == 0
     assert (out / "rl" / "runs.npz").stat().st_mtime_ns == mtime  # complete experiments are loaded, not rerun
@@ -66,7 +68,8 @@ def test_reproduce_tiny(tmp_path):
 @pytest.mark.parametrize(
     "args,needle",
     [
-        (["train", "sarsa"], "invalid choice: 'sarsa'"),
+        (["train", "qlearning"], "invalid choice: 'qlearning'"),
+        (["train", "rl", "--population", "5"], "--population does not apply to learner 'rl'"),
         (["train", "rl", "--backend", "bullet"], "invalid choice: 'bullet'"),
         (["train", "rl", "--runs", "0"], "positive integer"),
         (["train", "rl", "--trials", "-3"], "positive integer"),

@@ -5,8 +5,7 @@ import dataclasses
 import numpy as np
 from numpy.testing import assert_allclose
 
-from memetic_mj.config import TraceConfig
-from memetic_mj.eligibility import RENORM_STEPS, ScaledTraces, apply_feedback, trace_reference
+from memetic_mj.engine.eligibility import RENORM_STEPS, SlotTraces, TraceConfig, apply_feedback, trace_reference
 
 
 def test_hand_worked_sequence():
@@ -36,30 +35,47 @@ def test_default_decay_half_life_is_72_steps():
     assert abs(TraceConfig().decay ** 72 - 0.5) < 1e-4
 
 
-def _lockstep(seqs, cfg, n_states):
-    """Run ScaledTraces over sequences of different lengths as the engine does."""
+def _staggered(seqs, starts, cfg, n_states):
+    """Run SlotTraces over sequences of different lengths, slot i starting its trial at global
+    step starts[i] (others mid-trial), as the streaming engine does."""
     n = len(seqs)
-    st = ScaledTraces(n, n_states, cfg)
+    st = SlotTraces(n, n_states, cfg)
     out = np.zeros((n, n_states))
     lengths = np.array([len(s) for s in seqs])
-    for t in range(lengths.max() + 1):
-        done = np.flatnonzero(lengths == t)
+    ends = np.asarray(starts) + lengths
+    for g in range(ends.max() + 1):
+        st.start(np.flatnonzero(starts == g))
+        done = np.flatnonzero(ends == g)
         if done.size:
-            out[done] = st.final(t, done)
-        ids = np.flatnonzero(lengths > t)
+            out[done] = st.final(done, lengths[done])
+        ids = np.flatnonzero((starts <= g) & (g < ends))
         if ids.size:
-            st.visit(t, ids, np.array([seqs[i][t] for i in ids]))
+            t = g - starts[ids]
+            st.visit(ids, t, np.array([seqs[i][k] for i, k in zip(ids, t, strict=True)]))
     return out
 
 
-def test_scaled_traces_match_reference_including_renormalisation(rng):
+def test_slot_traces_match_reference_including_renormalisation(rng):
     for mode in ("every_step", "on_entry"):
         cfg = dataclasses.replace(TraceConfig(), mode=mode)
         seqs = [list(rng.integers(0, 6, size=int(k))) for k in (1, 5, 80, RENORM_STEPS + 3, 3 * RENORM_STEPS + 17)]
         seqs[2] = [2] * 80  # a long stay: saturates
-        got = _lockstep(seqs, cfg, 6)
-        for i, s in enumerate(seqs):
-            assert_allclose(got[i], trace_reference(s, 6, cfg), rtol=1e-9, atol=1e-15)
+        for starts in ([0, 0, 0, 0, 0], [7, 0, 300, 41, 3]):
+            got = _staggered(seqs, np.array(starts), cfg, 6)
+            for i, s in enumerate(seqs):
+                assert_allclose(got[i], trace_reference(s, 6, cfg), rtol=1e-9, atol=1e-15)
+
+
+def test_a_slot_restarting_forgets_its_last_trial():
+    cfg = TraceConfig(increment=0.1, decay=0.5)
+    st = SlotTraces(2, 4, cfg)
+    st.start(np.array([0, 1]))
+    for t in range(3):
+        st.visit(np.array([0, 1]), np.array([t, t]), np.array([1, 2]))
+    st.start(np.array([0]))  # slot 0 begins a new trial; slot 1 goes on
+    st.visit(np.array([0, 1]), np.array([0, 3]), np.array([3, 2]))
+    assert_allclose(st.final(np.array([0]), np.array([1])), [[0, 0, 0, 0.1]])
+    assert_allclose(st.final(np.array([1]), np.array([4])), [trace_reference([2, 2, 2, 2], 4, cfg)])
 
 
 def test_score_update_and_flip():

@@ -1,22 +1,22 @@
 """GA operators on tiny hand-built populations (Sec. 3.1.2)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
+from conftest import train
 from numpy.testing import assert_array_equal
 
-from memetic_mj.config import GAConfig
-from memetic_mj.genetic import (
+from memetic_mj.learners.genetic import (
+    GAConfig,
     crossover_points,
     mutate,
     n_elites,
     next_generation,
     proportional_select,
     select_elites,
-    train_ga,
     two_point_crossover,
 )
-from memetic_mj.kinematic import KinematicBackend
-from memetic_mj.rng import RunRngs
 
 
 def test_two_point_crossover_swaps_the_middle_segment():
@@ -85,16 +85,16 @@ def test_next_generation_copies_elites_and_fills_with_offspring():
 
 
 def test_ga_is_deterministic_by_seed(cfg, geom):
-    be = KinematicBackend(cfg.task, geom)
-    ga = GAConfig(population=6, fitness_trials=2)
-    a = train_ga(be, cfg.task, ga, RunRngs.from_seed(1, 3), 3, 3)
-    b = train_ga(be, cfg.task, ga, RunRngs.from_seed(1, 3), 3, 3)
-    c = train_ga(be, cfg.task, ga, RunRngs.from_seed(2, 3), 3, 3)
-    assert_array_equal(a["outcome"], b["outcome"]) and assert_array_equal(a["tables"], b["tables"]) is None
+    c6 = dataclasses.replace(cfg, ga=GAConfig(population=6, fitness_trials=2))
+    a = train("ga", c6, 1, 3, 6)
+    b = train("ga", c6, 1, 3, 6)
+    c = train("ga", c6, 2, 3, 6)
+    assert_array_equal(a["outcome"], b["outcome"])
+    assert_array_equal(a["tables"], b["tables"])
     assert not np.array_equal(a["outcome"], c["outcome"])
     assert a["outcome"].shape == (3, 3, 6, 2) and a["best"].shape == (3, 64)
     # a run's numbers do not depend on which runs share its batch
-    d = train_ga(be, cfg.task, ga, RunRngs.from_seed(1, 3, subset=[1]), 1, 3)
+    d = train("ga", c6, 1, 3, 6, subset=[1])
     assert_array_equal(d["outcome"][0], a["outcome"][1])
 
 
@@ -109,7 +109,7 @@ def test_bad_ga_config(bad):
 
 
 def test_bootstrap_and_rank_tests_on_hand_built_groups():
-    from memetic_mj.stats import bootstrap_diff, bootstrap_lower_bound, mann_whitney_greater, rankdata
+    from memetic_mj.analysis.stats import bootstrap_diff, bootstrap_lower_bound, mann_whitney_greater, rankdata
 
     assert rankdata(np.array([3.0, 1.0, 3.0, 2.0])).tolist() == [3.5, 1.0, 3.5, 2.0]
     hi, lo = np.linspace(0.6, 0.9, 30), np.linspace(0.1, 0.4, 30)

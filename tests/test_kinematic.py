@@ -6,8 +6,8 @@ import math
 import numpy as np
 from numpy.testing import assert_allclose
 
-from memetic_mj.kinematic import kinematic_step
-from memetic_mj.task import Pose, trailer_rear_xy
+from memetic_mj.rig.kinematic import kinematic_step
+from memetic_mj.rig.task import Pose, trailer_rear_xy
 
 
 def roll(state, steer, v, t_total, geom, dt=0.1, substeps=4):

@@ -1,13 +1,14 @@
 """Memetic learning by splicing (Sec. 3.1.3) on hand-built populations."""
 
+import dataclasses
+
 import numpy as np
 import pytest
+from conftest import train
 from numpy.testing import assert_allclose, assert_array_equal
 
-from memetic_mj.config import ConfigError, MemeticConfig
-from memetic_mj.kinematic import KinematicBackend
-from memetic_mj.memetic import choose_donors, imitate, train_memetic
-from memetic_mj.rng import RunRngs
+from memetic_mj.config import ConfigError
+from memetic_mj.learners.memetic import MemeticConfig, choose_donors, imitate
 
 
 def test_imitation_probabilities_on_a_hand_built_population():
@@ -71,11 +72,10 @@ def test_score_switches():
 
 
 def test_memetic_is_deterministic_and_uses_the_rl_update(cfg, geom):
-    be = KinematicBackend(cfg.task, geom)
-    mc = MemeticConfig(population=5)
-    a = train_memetic(be, cfg.task, cfg.rl, mc, RunRngs.from_seed(3, 2), 2, 4)
-    b = train_memetic(be, cfg.task, cfg.rl, mc, RunRngs.from_seed(3, 2), 2, 4)
+    c5 = dataclasses.replace(cfg, memetic=MemeticConfig(population=5))
+    a = train("memetic", c5, 3, 2, 4)
+    b = train("memetic", c5, 3, 2, 4)
     assert_array_equal(a["outcome"], b["outcome"])
     assert_allclose(a["scores"], b["scores"])
-    assert a["outcome"].shape == (2, 4, 5)
+    assert a["outcome"].shape == (2, 4, 5, 1)
     assert (a["scores"] >= 0).all() and (a["scores"] <= 1).all() and a["scores"].max() > 0

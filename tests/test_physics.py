@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from memetic_mj import dmc
 from memetic_mj.config import ConfigError
-from memetic_mj.kinematic import kinematic_step
-from memetic_mj.mujoco_backend import MujocoBackend
-from memetic_mj.physics import RigLayout, prepare_model, wheel_commands
-from memetic_mj.rl import random_tables
-from memetic_mj.task import Outcome, Pose, observe, sample_start, start_pose, trailer_rear_xy
-from memetic_mj.trials import run_trials
+from memetic_mj.engine.trials import run_trials
+from memetic_mj.learners.base import random_tables
+from memetic_mj.rig import dmc
+from memetic_mj.rig.kinematic import kinematic_step
+from memetic_mj.rig.mujoco_backend import MujocoBackend
+from memetic_mj.rig.physics import RigLayout, prepare_model, wheel_commands
+from memetic_mj.rig.task import Outcome, Pose, observe, sample_start, start_pose, trailer_rear_xy
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +32,8 @@ def test_geometry_comes_from_the_model(mj, geom):
 def test_start_state_is_placed_as_configured(mj, cfg):
     g = np.radians([-15.0, 0.0, 10.0])
     h = np.radians([40.0, -45.0, 0.0])
-    mj.reset(start_pose(g, h, mj.geom, cfg.task))
+    mj.allocate(3)
+    mj.reset(np.arange(3), start_pose(g, h, mj.geom, cfg.task))
     hitch, goal, dist = observe(*mj.observe(np.arange(3)))
     assert_allclose(hitch, h, atol=1e-9)
     assert_allclose(goal, g, atol=1e-9)
@@ -50,7 +51,8 @@ def test_mujoco_follows_kinematic_model_on_short_horizons(mj, cfg, steer_deg):
     g = np.radians([-10.0, 0.0, 5.0, 12.0])
     h = np.radians([-30.0, 0.0, 20.0, 40.0])
     pose = start_pose(g, h, geom, task)
-    mj.reset(pose)
+    mj.allocate(4)
+    mj.reset(np.arange(4), pose)
     kin = np.concatenate([pose.rear_axle_xy, pose.truck_yaw[:, None], pose.trailer_yaw[:, None]], axis=1)
     ids = np.arange(4)
     steer = np.full(4, math.radians(steer_deg))
@@ -68,7 +70,7 @@ def test_mujoco_follows_kinematic_model_on_short_horizons(mj, cfg, steer_deg):
 
 def test_ackermann_commands():
     from memetic_mj.config import TaskConfig
-    from memetic_mj.geometry import Geometry
+    from memetic_mj.rig.geometry import Geometry
 
     geom = Geometry(1.0, 0.0, 1.5, 0.0, 0.6, 0.1)
     cmd = wheel_commands(np.radians([30.0, -30.0, 0.0]), geom, TaskConfig())
@@ -166,7 +168,7 @@ def test_only_tires_touch_the_ground(mj, cfg):
     floor = model.geom("floor").id
     layout = mj.layout
     pose = start_pose(np.array([0.1]), np.array([1.2]), mj.geom, cfg.task)  # a sharp start hitch
-    from memetic_mj.physics import write_start
+    from memetic_mj.rig.physics import write_start
 
     write_start(data.qpos[None], data.qvel[None], pose, layout, mj.geom, cfg.task)
     for k in range(400):

@@ -10,10 +10,10 @@ import pytest
 from numpy.testing import assert_array_equal
 
 from memetic_mj.config import ConfigError
-from memetic_mj.mujoco_backend import MujocoBackend
-from memetic_mj.render import frame_plan, load_policy, parse_size, render_video, simulate
-from memetic_mj.task import sample_start
-from memetic_mj.trials import run_trials
+from memetic_mj.engine.trials import run_trials
+from memetic_mj.rig.mujoco_backend import MujocoBackend
+from memetic_mj.rig.task import sample_start
+from memetic_mj.tools.render import frame_plan, load_policy, parse_size, render_video, simulate
 
 
 @pytest.fixture(scope="module")

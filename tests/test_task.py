@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from memetic_mj.config import ConfigError, TaskConfig, config_from_dict, load_config
-from memetic_mj.geometry import geometry_from_model, load_model
-from memetic_mj.rng import RunRngs
-from memetic_mj.task import (
+from memetic_mj.config import ConfigError, TaskConfig
+from memetic_mj.learners import config_from_dict, load_config
+from memetic_mj.rig.geometry import geometry_from_model, load_model
+from memetic_mj.rig.task import (
     Outcome,
     angle_bin,
     bin_edges_rad,
@@ -24,6 +24,7 @@ from memetic_mj.task import (
     steer_command,
     trailer_rear_xy,
 )
+from memetic_mj.rng import RunRngs
 
 D = np.radians
 

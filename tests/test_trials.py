@@ -3,11 +3,11 @@
 import numpy as np
 from numpy.testing import assert_allclose
 
-from memetic_mj.eligibility import trace_reference
-from memetic_mj.kinematic import KinematicBackend
-from memetic_mj.rl import random_tables
-from memetic_mj.task import Outcome, sample_start
-from memetic_mj.trials import run_trials
+from memetic_mj.engine.eligibility import trace_reference
+from memetic_mj.engine.trials import run_trials
+from memetic_mj.learners.base import random_tables
+from memetic_mj.rig.kinematic import KinematicBackend
+from memetic_mj.rig.task import Outcome, sample_start
 
 
 def test_engine_outcomes_lengths_and_traces(cfg, geom):

@@ -1,10 +1,13 @@
 """``memetic-mj bench``: the project's performance figures, measured side by side on this machine.
 
-* kinematic engine: robot-control-steps/s at N = 5,000 rigs (100 runs x 50 robots);
-* MuJoCo: physics steps/s of the closed-loop trials engine, of ``Batch.step`` open loop on the
-  same model, start states and thread count (no Python between substeps: the machine's limit),
-  and of a plain dm-control ``env.step`` loop, with 1 and 2 threads;
-* trials/s of each learner on each backend (short runs);
+* kinematic engine: robot-control-steps/s at N = 5,000 rigs (100 runs x 50 robots), one trial each;
+* MuJoCo: physics steps/s of the closed-loop streaming engine over a stream of trials (random
+  tables; a rig whose trial ends is reset and starts the next at once) for a fixed number of
+  control steps, of ``Batch.step`` open loop on the same model, rigs and thread count (no Python
+  between substeps: the machine's limit), and of a plain dm-control ``env.step`` loop, with 1
+  and 2 threads; also one batch of one trial per rig, which ends waiting for its slowest rig;
+* trials/s of each registered learner on each backend (short runs), on the streaming engine and
+  on the lockstep schedule of a batch engine (every run waits for the slowest trial of all);
 * the processes executor's speed-up over one process for a 100-run x 50-generation kinematic
   memetic experiment (2 workers);
 * peak memory of a 100-run x 50-robot MuJoCo batch.
@@ -21,7 +24,7 @@ import time
 
 import numpy as np
 
-from memetic_mj.config import Config
+from memetic_mj.learners import REGISTRY, Config
 
 
 def _best(fn, repeats: int) -> float:
@@ -29,13 +32,12 @@ def _best(fn, repeats: int) -> float:
 
 
 def kinematic_steps_per_s(cfg: Config, n: int, repeats: int) -> float:
-    from memetic_mj.geometry import load_geometry
-    from memetic_mj.kinematic import KinematicBackend
-    from memetic_mj.rl import random_tables
-    from memetic_mj.task import sample_start
-    from memetic_mj.trials import run_trials
+    from memetic_mj.engine.trials import run_trials
+    from memetic_mj.learners.base import random_tables
+    from memetic_mj.rig import make_backend
+    from memetic_mj.rig.task import sample_start
 
-    be = KinematicBackend(cfg.task, load_geometry(str(cfg.task.model_file)))
+    be = make_backend("kinematic", cfg.task)
     rng = np.random.default_rng(0)
 
     def once():
@@ -48,13 +50,38 @@ def kinematic_steps_per_s(cfg: Config, n: int, repeats: int) -> float:
     return _best(once, repeats)
 
 
-def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int) -> dict:
+class RandomTableStream:
+    """An endless client of the engine: batches of ``n`` trials of fresh random tables from
+    random starts, always one batch queued ahead, so no slot ever waits for work."""
+
+    def __init__(self, cfg: Config, n: int, rng: np.random.Generator):
+        self.cfg, self.n, self.rng = cfg, n, rng
+        self.outcome = np.zeros(n, dtype=np.int8)
+        self.length = np.zeros(n, dtype=np.int32)
+        self.traces, self.trace_config = None, None
+
+    def _job(self):
+        from memetic_mj.engine.trials import Job
+        from memetic_mj.learners.base import random_tables
+        from memetic_mj.rig.task import sample_start
+
+        g, h = sample_start(self.rng, (self.n,), self.cfg.task)
+        return Job(g, h, random_tables(self.rng, (self.n, self.cfg.task.n_states)), dest=0)
+
+    def start(self):
+        return [self._job(), self._job()]
+
+    def done(self, jobs):
+        return [self._job() for _ in jobs]
+
+
+def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int, control_steps: int) -> dict:
     import mujoco
 
-    from memetic_mj.mujoco_backend import MujocoBackend
-    from memetic_mj.rl import random_tables
-    from memetic_mj.task import sample_start, start_pose
-    from memetic_mj.trials import run_trials
+    from memetic_mj.engine.trials import Engine, run_trials
+    from memetic_mj.learners.base import random_tables
+    from memetic_mj.rig.mujoco_backend import MujocoBackend
+    from memetic_mj.rig.task import sample_start, start_pose
 
     mj = MujocoBackend(cfg.task, threads=threads)
     nsub = mj.layout.nsub
@@ -63,21 +90,34 @@ def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int) -> dict:
     g, h = sample_start(rng, (n,), cfg.task)
 
     def closed():
+        eng = Engine(mj, cfg.task, n)
+        t0 = time.perf_counter()
+        stats = eng.run([RandomTableStream(cfg, n, np.random.default_rng(1))], max_control_steps=control_steps)
+        return stats.rig_steps * nsub / (time.perf_counter() - t0)
+
+    def one_batch():
         t0 = time.perf_counter()
         res = run_trials(mj, tables, g, h, cfg.task, cfg.rl)
         return res.length.sum() * nsub / (time.perf_counter() - t0)
 
     def open_loop(k_steps: int = 30):
-        mj.reset(start_pose(g, h, mj.geom, cfg.task))
+        mj.allocate(n)
+        mj.reset(np.arange(n), start_pose(g, h, mj.geom, cfg.task))
         t0 = time.perf_counter()
         mj.batch.step(nstep=k_steps * nsub, stage=mujoco.mjtStage.mjSTAGE_VEL)
         return n * k_steps * nsub / (time.perf_counter() - t0)
 
-    return {"closed_loop": _best(closed, repeats), "open_loop": _best(open_loop, repeats)}
+    return {
+        "closed_loop": _best(closed, repeats),
+        "open_loop": _best(open_loop, repeats),
+        "one_batch_closed_loop": _best(one_batch, repeats),
+        "rigs": n,
+        "control_steps": control_steps,
+    }
 
 
 def dm_control_steps_per_s(cfg: Config, seconds: float = 3.0) -> float:
-    from memetic_mj import dmc
+    from memetic_mj.rig import dmc
 
     env = dmc.load(cfg.task, seed=0)
     nsub = int(round(cfg.task.control_period_s / env.physics.timestep()))
@@ -91,16 +131,17 @@ def dm_control_steps_per_s(cfg: Config, seconds: float = 3.0) -> float:
     return steps * nsub / (time.perf_counter() - t0)
 
 
-def learner_trials_per_s(cfg: Config, backend: str, learner: str, runs: int, budget: int) -> float:
-    from memetic_mj.backends import make_backend
-    from memetic_mj.experiment import ExperimentSpec, run_learner
+def learner_trials_per_s(cfg: Config, backend: str, learner: str, runs: int, budget: int, lockstep: bool = False) -> float:
+    from memetic_mj.experiments.driver import run_learner
+    from memetic_mj.experiments.spec import ExperimentSpec
+    from memetic_mj.rig import make_backend
     from memetic_mj.rng import RunRngs
 
     spec = ExperimentSpec(learner, backend, runs, budget, 0, cfg).validate()
     be = make_backend(backend, cfg.task)
     t0 = time.perf_counter()
-    run_learner(spec, be, RunRngs.from_seed(0, runs))
-    return runs * spec.population * spec.steps * spec.trials_per_step / (time.perf_counter() - t0)
+    run_learner(spec, be, RunRngs.from_seed(0, runs), lockstep=lockstep)
+    return runs * spec.trials_per_run / (time.perf_counter() - t0)
 
 
 def executor_speedup(cfg: Config, runs: int, generations: int, workers: int, repeats: int = 2) -> dict:
@@ -109,8 +150,9 @@ def executor_speedup(cfg: Config, runs: int, generations: int, workers: int, rep
     import tempfile
     from pathlib import Path
 
-    from memetic_mj.execution import ExecConfig
-    from memetic_mj.experiment import ExperimentSpec, train
+    from memetic_mj.experiments.context import ExecConfig, RunContext
+    from memetic_mj.experiments.experiment import train
+    from memetic_mj.experiments.spec import ExperimentSpec
 
     spec = ExperimentSpec("memetic", "kinematic", runs, generations, 0, cfg).validate()
     trials = runs * spec.population * generations
@@ -121,7 +163,7 @@ def executor_speedup(cfg: Config, runs: int, generations: int, workers: int, rep
             for name, ex in (("local", ExecConfig()), ("processes", ExecConfig("processes", workers))):
                 folder = Path(d) / f"{name}{rep}"
                 t0 = time.perf_counter()
-                train(spec, folder, progress=False, ex=ex, log=lambda m: None)
+                train(spec, folder, RunContext(ex, progress=False, log=lambda m: None))
                 out[name] = max(out[name], trials / (time.perf_counter() - t0))
                 curves.add((folder / "curve.csv").read_bytes())
     out["identical"] = len(curves) == 1
@@ -138,13 +180,14 @@ def _rss_mb() -> float:
 
 
 def mujoco_batch_memory(cfg: Config, n: int) -> dict:
-    from memetic_mj.mujoco_backend import MujocoBackend
-    from memetic_mj.task import sample_start, start_pose
+    from memetic_mj.rig.mujoco_backend import MujocoBackend
+    from memetic_mj.rig.task import sample_start, start_pose
 
     mj = MujocoBackend(cfg.task)
     before = _rss_mb()
     g, h = sample_start(np.random.default_rng(0), (n,), cfg.task)
-    mj.reset(start_pose(g, h, mj.geom, cfg.task))
+    mj.allocate(n)
+    mj.reset(np.arange(n), start_pose(g, h, mj.geom, cfg.task))
     mj.step(np.arange(n), np.zeros(n))
     after = _rss_mb()
     return {"rss_increase_mb": after - before, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
@@ -175,10 +218,10 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     n_kin = 5000
     log("kinematic engine ...")
     r["kinematic_robot_steps_per_s_N5000"] = kinematic_steps_per_s(cfg, n_kin, reps)
-    n_mj = 200 if quick else 1000
+    n_mj, k_mj = (50, 60) if quick else (200, 400)
     for th in (1, 2):
-        log(f"MuJoCo batch, {th} thread(s), N={n_mj} ...")
-        r[f"mujoco_threads{th}"] = mujoco_steps_per_s(cfg, n_mj, th, reps)
+        log(f"MuJoCo batch, {th} thread(s), N={n_mj}, {k_mj} control steps ...")
+        r[f"mujoco_threads{th}"] = mujoco_steps_per_s(cfg, n_mj, th, reps, k_mj)
         r[f"mujoco_threads{th}"]["closed_over_open"] = (
             r[f"mujoco_threads{th}"]["closed_loop"] / r[f"mujoco_threads{th}"]["open_loop"]
         )
@@ -186,12 +229,16 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     r["dm_control_env_step_physics_steps_per_s"] = dm_control_steps_per_s(cfg, 1.0 if quick else 3.0)
     best_closed = max(r["mujoco_threads1"]["closed_loop"], r["mujoco_threads2"]["closed_loop"])
     r["closed_loop_over_dm_control"] = best_closed / r["dm_control_env_step_physics_steps_per_s"]
-    log("learners ...")
-    r["trials_per_s"] = {}
+    log("learners, streaming and lockstep ...")
+    r["trials_per_s"], r["trials_per_s_lockstep"] = {}, {}
     for backend, runs, budget in (("kinematic", 20, 5), ("mujoco", 4, 2)):
-        for learner in ("rl", "ga", "memetic"):
-            b = budget * (10 if learner == "rl" else 1)
-            r["trials_per_s"][f"{learner}/{backend}"] = learner_trials_per_s(cfg, backend, learner, runs, b)
+        if quick:
+            runs, budget = 2, 2
+        for name, lrn in REGISTRY.items():
+            b = max(budget * lrn.curve_block, lrn.trials_per_step(cfg))
+            for key, lock in (("trials_per_s", False), ("trials_per_s_lockstep", True)):
+                args = (cfg, backend, name, runs, b, lock)
+                r[key][f"{name}/{backend}"] = max(learner_trials_per_s(*args) for _ in range(reps))
     # 50 generations: a short experiment is dominated by the workers' start-up (about 1 s)
     log("processes executor vs one process (100 runs x 50 generations, kinematic) ...")
     r["executor_100_runs_kinematic"] = executor_speedup(cfg, 100, 3 if quick else 50, 2, repeats=reps)
@@ -215,6 +262,13 @@ def format_table(r: dict) -> str:
             )
         )
         rows.append((f"MuJoCo Batch.step open loop, {th} thread(s)", f"{x['open_loop']:,.0f} physics steps/s"))
+        rows.append(
+            (
+                f"MuJoCo one batch of one trial per rig, {th} thread(s)",
+                f"{x['one_batch_closed_loop']:,.0f} physics steps/s "
+                f"({x['one_batch_closed_loop'] / x['open_loop']:.2f} of open loop)",
+            )
+        )
     rows.append(
         (
             "dm-control env.step loop",
@@ -223,7 +277,7 @@ def format_table(r: dict) -> str:
         )
     )
     for k, v in r["trials_per_s"].items():
-        rows.append((f"{k}", f"{v:,.0f} trials/s"))
+        rows.append((f"{k}", f"{v:,.0f} trials/s (lockstep schedule: {r['trials_per_s_lockstep'][k]:,.0f})"))
     e = r["executor_100_runs_kinematic"]
     rows.append(
         (

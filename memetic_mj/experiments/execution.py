@@ -1,7 +1,7 @@
 """Running an experiment's runs in chunks: in this process, in worker processes, or on Ray.
 
 Independent runs are the unit of work. The runs are split into contiguous chunks; each chunk is
-still vectorized inside (runs x population rigs in lockstep) and draws run i's numbers from
+streamed through the trials engine inside (every run x population rig at once) and draws run i's numbers from
 ``SeedSequence(seed).spawn(runs)[i]``, so results do not depend on the chunking, the number of
 workers or the thread count. Each finished chunk is written atomically to ``DIR/chunks/`` with a
 fingerprint of the experiment; a rerun of the same command loads the chunks that are there and
@@ -16,79 +16,21 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
-import socket
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from memetic_mj.config import ConfigError
+from memetic_mj.experiments.context import ExecConfig
+from memetic_mj.experiments.driver import run_chunk
 from memetic_mj.results_io import identity, write_npz
 
-EXECUTORS = ("local", "processes", "ray")
 MAX_RETRIES = 3
-
-
-@dataclass(frozen=True)
-class ExecConfig:
-    """How to run an experiment's chunks; none of it changes the results."""
-
-    executor: str = "local"
-    workers: int | None = None  # processes / Ray tasks at once (default: CPU count)
-    chunk_runs: int | None = None  # runs per chunk (default: local all, else ceil(runs / workers))
-    ray_address: str | None = None  # an existing Ray cluster ("host:port"); default: start a local one
-
-    def validate(self) -> ExecConfig:
-        if self.executor not in EXECUTORS:
-            raise ConfigError(f"unknown executor '{self.executor}' (choose from: {', '.join(EXECUTORS)})")
-        if self.workers is not None and self.workers < 1:
-            raise ConfigError("--workers must be a positive integer")
-        if self.chunk_runs is not None and self.chunk_runs < 1:
-            raise ConfigError("--chunk-runs must be a positive integer")
-        return self
-
-    def preflight(self) -> None:
-        """Checks that need the outside world (Ray installed, its address answering), before any write."""
-        if self.executor != "ray":
-            return
-        try:
-            import ray  # noqa: F401
-        except ImportError:
-            raise ConfigError("the ray executor needs Ray: pip install 'memetic-mj[ray]'") from None
-        if self.ray_address:
-            _check_ray_address(self.ray_address)
-
-    def n_workers(self) -> int:
-        return self.workers or os.cpu_count() or 1
 
 
 def chunk_bounds(runs: int, chunk_runs: int) -> list[tuple[int, int]]:
     return [(a, min(a + chunk_runs, runs)) for a in range(0, runs, chunk_runs)]
-
-
-def run_chunk(spec, a: int, b: int, progress=None) -> dict[str, np.ndarray]:
-    """Train runs [a, b) of the experiment ``spec`` (any process)."""
-    from memetic_mj.backends import make_backend
-    from memetic_mj.experiment import run_learner
-    from memetic_mj.rng import RunRngs
-
-    _fault_injection(a)
-    backend = make_backend(spec.backend, spec.config.task, threads=spec.threads)
-    return run_learner(spec, backend, RunRngs.from_seed(spec.seed, spec.runs, subset=range(a, b)), progress)
-
-
-def _fault_injection(a: int) -> None:
-    """Test hook: MEMETIC_MJ_FAULT_KILL_CHUNK="<a>:<marker file>" kills the worker running chunk a
-    once (when the marker does not exist yet), as a crashed machine would."""
-    spec = os.environ.get("MEMETIC_MJ_FAULT_KILL_CHUNK")
-    if spec:
-        start, marker = spec.split(":", 1)
-        if int(start) == a and not os.path.exists(marker):
-            Path(marker).write_text("killed")
-            os._exit(17)
 
 
 class Checkpoints:
@@ -134,7 +76,7 @@ class Checkpoints:
 
 
 def _trials(spec, a: int, b: int) -> int:
-    return (b - a) * spec.population * spec.steps * spec.trials_per_step
+    return (b - a) * spec.trials_per_run
 
 
 def execute(spec, out: Path, ex: ExecConfig, meta: dict, bar, log) -> dict[str, np.ndarray]:
@@ -166,10 +108,10 @@ def execute(spec, out: Path, ex: ExecConfig, meta: dict, bar, log) -> dict[str, 
 
     if ex.executor == "local":
         for ab in missing:
-            finished(ab, run_chunk(spec, *ab, progress=bar.update))
+            finished(ab, run_chunk(spec, *ab, ex, progress=bar.update))
         return _merge(results, bounds)
-    if spec.threads is None:
-        spec = dataclasses.replace(spec, threads=1)  # one core per worker process or Ray task
+    if ex.threads is None:
+        ex = dataclasses.replace(ex, threads=1)  # one core per worker process or Ray task
     if ex.executor == "processes":
         _run_processes(spec, missing, ex, bar, finished, log)
     else:
@@ -189,7 +131,7 @@ def _run_processes(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
     retries = 0
     while todo:
         with ProcessPoolExecutor(max_workers=min(ex.n_workers(), len(todo)), mp_context=mp.get_context("spawn")) as pool:
-            futures = {pool.submit(run_chunk, spec, *ab): ab for ab in todo}
+            futures = {pool.submit(run_chunk, spec, *ab, ex): ab for ab in todo}
             broken = False
             pending = set(futures)
             while pending:
@@ -211,17 +153,6 @@ def _run_processes(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
             log(f"a worker process died; recomputing {len(todo)} unfinished chunk(s)")
 
 
-def _check_ray_address(address: str) -> None:
-    host, _, port = address.rpartition(":")
-    if address.startswith("ray://"):
-        host, _, port = address[len("ray://") :].rpartition(":")
-    try:
-        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=5):
-            pass
-    except (OSError, ValueError):
-        raise ConfigError(f"Ray address {address} does not answer (is a Ray head node running there?)") from None
-
-
 def _run_ray(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
     import ray
 
@@ -236,7 +167,7 @@ def _run_ray(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
         started = True
     try:
         remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(run_chunk)
-        refs = {remote.remote(spec, *ab): ab for ab in missing}
+        refs = {remote.remote(spec, *ab, ex): ab for ab in missing}
         failures = dict.fromkeys(missing, 0)
         pending = list(refs)
         while pending:
@@ -250,7 +181,7 @@ def _run_ray(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
                     if failures[ab] > MAX_RETRIES:
                         raise RuntimeError(f"chunk {ab} failed {failures[ab]} times on Ray: {exc}") from None
                     log(f"chunk {ab} failed on Ray ({type(exc).__name__}); resubmitting")
-                    r2 = remote.remote(spec, *ab)
+                    r2 = remote.remote(spec, *ab, ex)
                     refs[r2] = ab
                     pending.append(r2)
                     continue

@@ -21,7 +21,7 @@ from enum import IntEnum
 import numpy as np
 
 from memetic_mj.config import TaskConfig
-from memetic_mj.geometry import Geometry
+from memetic_mj.rig.geometry import Geometry
 from memetic_mj.rng import Rng, uniform
 
 GOAL_XY = np.zeros(2)

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from memetic_mj.analysis.stats import bootstrap_diff, bootstrap_lower_bound
 from memetic_mj.results_io import atomic_write_bytes, write_json
-from memetic_mj.stats import bootstrap_diff, bootstrap_lower_bound
 
 ALPHA = 0.05
 EQUIV_MARGIN = 0.05  # "differ only slightly": 90% CI of the difference within +-5 percentage points
@@ -190,7 +190,7 @@ def write_claims(
             "runs": s.runs,
             "trials_per_robot": s.trials,
             "seed": s.seed,
-            "fitness_trials": s.config.ga.fitness_trials if s.learner == "ga" else None,
+            "trials_per_evaluation": s.trials_per_step,
         }
         for n, s in specs.items()
     }

@@ -20,16 +20,18 @@ from pathlib import Path
 
 import numpy as np
 
-from memetic_mj.config import Config
-from memetic_mj.curves import rl_curve
-from memetic_mj.kinematic import KinematicBackend, kinematic_step
-from memetic_mj.mujoco_backend import MujocoBackend
-from memetic_mj.plotting import pyplot, save_figure
+from memetic_mj.analysis.curves import rl_curve
+from memetic_mj.analysis.plotting import plot_curves, pyplot, save_figure, series_from_rows
+from memetic_mj.engine.trials import run_trials
+from memetic_mj.experiments.driver import run_learner
+from memetic_mj.experiments.spec import ExperimentSpec
+from memetic_mj.learners import Config
+from memetic_mj.learners.base import random_tables
 from memetic_mj.results_io import write_json
-from memetic_mj.rl import random_tables, train_rl
+from memetic_mj.rig.kinematic import KinematicBackend, kinematic_step
+from memetic_mj.rig.mujoco_backend import MujocoBackend
+from memetic_mj.rig.task import Pose, observe, sample_start, steer_command, trailer_rear_xy, wrap_angle
 from memetic_mj.rng import RunRngs
-from memetic_mj.task import Pose, observe, sample_start, steer_command, trailer_rear_xy, wrap_angle
-from memetic_mj.trials import run_trials
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,12 @@ class ValidationConfig:
     learning_runs: int = 20
     learning_trials: int = 1000
     threads: int | None = None
+
+
+def train_rl(backend, cfg: Config, seed: int, runs: int, trials: int) -> dict[str, np.ndarray]:
+    """The paper's RL trained on ``backend`` (runs of a seeded experiment)."""
+    spec = ExperimentSpec("rl", backend.name, runs, trials, seed, cfg)
+    return run_learner(spec, backend, RunRngs.from_seed(seed, runs))
 
 
 def sample_states(mj: MujocoBackend, cfg: Config, n: int, rng: np.random.Generator):
@@ -59,8 +67,8 @@ def sample_states(mj: MujocoBackend, cfg: Config, n: int, rng: np.random.Generat
         def grab(t, ids, states, actions, when=when, got=got):
             pick = ids[(when[ids] == t) & ~got[ids]]
             if pick.size:
-                qpos.extend(np.array(mj._qpos[pick]))
-                qvel.extend(np.array(mj._qvel[pick]))
+                qpos.extend(mj.qpos(pick))
+                qvel.extend(mj.qvel(pick))
                 got[pick] = True
 
         run_trials(mj, tables, g, h, task, on_step=grab)
@@ -71,8 +79,9 @@ def horizon_errors(mj: MujocoBackend, cfg: Config, qpos, qvel, steps: int, rng: 
     """Per-state errors after each of ``steps`` control steps: (hitch_deg, goal_deg, rear_m) (steps, n)."""
     task, geom = cfg.task, mj.geom
     n = len(qpos)
-    mj.set_state(qpos, qvel)
     ids = np.arange(n)
+    mj.allocate(n)
+    mj.set_state(ids, qpos, qvel)
     rear, y0, y1 = mj.observe(ids)
     axle = mj.rear_axle_xy(ids)
     kin = np.concatenate([axle, y0[:, None], y1[:, None]], axis=1)
@@ -159,7 +168,7 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
 
     progress(f"success agreement: {vc.n_tables} tables x {vc.n_starts} start states")
     n_learned = vc.n_tables // 2
-    learned = train_rl(kin, task, cfg.rl, RunRngs.from_seed(vc.seed + 1, n_learned), n_learned, 300)["tables"]
+    learned = train_rl(kin, cfg, vc.seed + 1, n_learned, 300)["best"]
     tables = np.concatenate([random_tables(rng, (vc.n_tables - n_learned, task.n_states)), learned])
     rates = success_agreement(mj, kin, cfg, tables, vc.n_starts, rng)
     diff_pp = 100 * np.abs(rates[0] - rates[1])
@@ -207,15 +216,13 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
         progress(f"RL learning curves on both backends: {vc.learning_runs} runs x {vc.learning_trials} trials")
         curves = {}
         for be in (kin, mj):
-            res = train_rl(be, task, cfg.rl, RunRngs.from_seed(vc.seed, vc.learning_runs), vc.learning_runs, vc.learning_trials)
+            res = train_rl(be, cfg, vc.seed, vc.learning_runs, vc.learning_trials)
             curves[be.name] = rl_curve(res["outcome"], res["length"])
         a = np.array([r["success_rate"] for r in curves["mujoco"]])
         b = np.array([r["success_rate"] for r in curves["kinematic"]])
         result["rl_curve_diff_pp"] = float(100 * np.abs(a - b).mean())
         result["rl_curve_runs"] = vc.learning_runs
         result["rl_curve_trials"] = vc.learning_trials
-        from memetic_mj.plotting import plot_curves, series_from_rows
-
         plot_curves(
             out / "rl_curves.png",
             [series_from_rows(curves[k], "trials_per_robot", k) for k in ("kinematic", "mujoco")],

@@ -12,13 +12,38 @@ Every operator takes an explicit generator (``numpy.random.Generator`` or per-ru
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from memetic_mj.config import GAConfig, TaskConfig
-from memetic_mj.rl import random_tables
+from memetic_mj.config import check
+from memetic_mj.learners.base import Ask, Learner, Told, random_tables
+from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
-from memetic_mj.task import sample_start
-from memetic_mj.trials import Backend, run_trials
+
+
+@dataclass(frozen=True)
+class GAConfig:
+    """Genetic algorithm (Sec. 3.1.2); TOML section [ga]."""
+
+    population: int = 50
+    """Individuals per run."""
+    fitness_trials: int = 1
+    """k: trials per fitness evaluation (the paper compares 1, 5 and 10)."""
+    fitness_bonus: float = 0.25
+    """Added to every fitness before proportional selection."""
+    elite_fraction: float = 0.1
+    """Fraction of the population copied unchanged (rounded to the nearest individual)."""
+    mutation_rate: float = 0.002
+    """Per-locus probability of flipping the allele after crossover."""
+
+    def validate(self) -> GAConfig:
+        check(self.population >= 2, "ga.population must be >= 2")
+        check(self.fitness_trials >= 1, "ga.fitness_trials must be >= 1")
+        check(self.fitness_bonus > 0, "ga.fitness_bonus must be > 0")
+        check(0 <= self.elite_fraction < 1, "ga.elite_fraction must be in [0, 1)")
+        check(0 <= self.mutation_rate <= 1, "ga.mutation_rate must be in [0, 1]")
+        return self
 
 
 def proportional_select(rng: Rng, weights: np.ndarray, m: int) -> np.ndarray:
@@ -80,29 +105,43 @@ def next_generation(rng: Rng, tables: np.ndarray, fitness: np.ndarray, cfg: GACo
     return np.concatenate([elite, children], axis=1)
 
 
-def train_ga(
-    backend: Backend, task: TaskConfig, cfg: GAConfig, rngs: Rng, runs: int, generations: int, progress=None
-) -> dict[str, np.ndarray]:
-    """Run ``runs`` independent GAs for ``generations`` generations.
+class GA(Learner):
+    """Per step (a generation): each individual's k trials, then the next generation; after the
+    last generation, each run's best individual (ties broken at random)."""
 
-    Returns ``outcome``/``length`` (runs, generations, pop, k), the final population ``tables``
-    (runs, pop, S), its last ``fitness`` (runs, pop) and each run's ``best`` table (runs, S).
-    """
-    p, k, s = cfg.population, cfg.fitness_trials, task.n_states
-    tables = random_tables(rngs, (runs, p, s))
-    outcome = np.zeros((runs, generations, p, k), dtype=np.int8)
-    length = np.zeros((runs, generations, p, k), dtype=np.uint16)
-    fitness = np.zeros((runs, p))
-    for gen in range(generations):
-        goal, hitch = sample_start(rngs, (runs, p * k), task)
-        flat = np.repeat(tables, k, axis=1).reshape(runs * p * k, s)
-        res = run_trials(backend, flat, goal.ravel(), hitch.ravel(), task)
-        outcome[:, gen] = res.outcome.reshape(runs, p, k)
-        length[:, gen] = res.length.reshape(runs, p, k)
-        fitness = res.success.reshape(runs, p, k).sum(axis=2) + cfg.fitness_bonus
-        if gen < generations - 1:
-            tables = next_generation(rngs, tables, fitness, cfg)
-        if progress is not None:
-            progress(runs * p * k)
-    best = tables[np.arange(runs), select_elites(rngs, fitness, 1)[:, 0]]
-    return {"outcome": outcome, "length": length, "tables": tables, "fitness": fitness, "best": best}
+    name = "ga"
+    title = "genetic algorithm"
+    sections = ("ga",)
+    default_trials = 500
+    options = {"population": ("ga", "population"), "fitness_trials": ("ga", "fitness_trials")}
+
+    def population(self, cfg):
+        return cfg.ga.population
+
+    def trials_per_step(self, cfg):
+        return cfg.ga.fitness_trials
+
+    def init(self, cfg, rngs, steps):
+        r, p, s = len(rngs), cfg.ga.population, cfg.task.n_states
+        return {"tables": random_tables(rngs, (r, p, s)), "fitness": np.zeros((r, p)), "best": np.zeros((r, s), np.int8)}
+
+    def ask(self, cfg, state, runs, rngs):
+        p, k = cfg.ga.population, cfg.ga.fitness_trials
+        goal, hitch = sample_start(rngs, (len(runs), p * k), cfg.task)
+        return Ask(goal, hitch, np.repeat(state["tables"][runs], k, axis=1))
+
+    def tell(self, cfg, state, runs, rngs, told: Told, last):
+        ga = cfg.ga
+        fitness = told.success.reshape(len(runs), ga.population, ga.fitness_trials).sum(axis=2) + ga.fitness_bonus
+        state["fitness"][runs] = fitness
+        tables = state["tables"][runs]
+        if not last:
+            state["tables"][runs] = next_generation(rngs, tables, fitness, ga)
+        else:
+            state["best"][runs] = tables[np.arange(len(runs)), select_elites(rngs, fitness, 1)[:, 0]]
+
+    def policies(self, cfg, state):
+        return {"tables": state["tables"], "fitness": state["fitness"], "best": state["best"]}
+
+
+LEARNER = GA()

@@ -1,6 +1,6 @@
 """dm-control environment for trailer backing (one rig), for users' own learners.
 
-    from memetic_mj import dmc
+    from memetic_mj.rig import dmc
     env = dmc.load(seed=0)                      # discrete actions: 0 = left, 1 = right
     ts = env.reset()
     while not ts.last():
@@ -12,8 +12,8 @@ ends the episode with discount 0; the step cap ends it by time limit (discount 1
 ``discrete=False`` the action is the bicycle-equivalent steering angle in rad, within
 +-``steer_deg``.
 
-The task uses exactly the functions the batched engine uses (:mod:`memetic_mj.task` for
-observation, discretization, start states and termination; :mod:`memetic_mj.physics` for placing
+The task uses exactly the functions the batched engine uses (:mod:`memetic_mj.rig.task` for
+observation, discretization, start states and termination; :mod:`memetic_mj.rig.physics` for placing
 the rig and commanding its wheels), so both drive the same rig the same way.
 """
 
@@ -31,8 +31,8 @@ from dm_control.suite import base
 from dm_env import specs
 
 from memetic_mj.config import TaskConfig
-from memetic_mj.physics import model_layout_geometry, wheel_commands, write_start, yaw_from_xmat
-from memetic_mj.task import (
+from memetic_mj.rig.physics import model_layout_geometry, wheel_commands, write_start, yaw_from_xmat
+from memetic_mj.rig.task import (
     Outcome,
     classify,
     goal_angle,

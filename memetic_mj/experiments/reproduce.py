@@ -8,6 +8,8 @@ inspected, rendered, or rerun alone with the command recorded in its config.json
     ga_k5     GA, 5-trial fitness                            seed S + 2
     ga_k10    GA, 10-trial fitness                           seed S + 3
     memetic   memetic learning, ``trials_pop`` generations       seed S + 4
+    sarsa     SARSA(lambda), ``trials_rl`` trials (an extra:     seed S + 5
+              its curve joins Figures 2, 5 and 6, no claim is about it)
 
 An experiment whose folder already holds its complete results is loaded, not recomputed. Then
 fig2..fig6 (PNG + the CSV behind each) and ``claims.json`` / ``CLAIMS.md`` are written. Every
@@ -24,11 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
-from memetic_mj.config import Config, ConfigError
-from memetic_mj.curves import mean_ci95, per_step_success
-from memetic_mj.execution import ExecConfig
-from memetic_mj.experiment import ExperimentSpec, train
-from memetic_mj.plotting import plot_curves
+from memetic_mj.analysis.claims import evaluate_claims, write_claims
+from memetic_mj.analysis.curves import mean_ci95, per_step_success
+from memetic_mj.analysis.plotting import plot_curves
+from memetic_mj.config import ConfigError
+from memetic_mj.experiments.context import RunContext
+from memetic_mj.experiments.experiment import train
+from memetic_mj.experiments.spec import ExperimentSpec
+from memetic_mj.learners import Config
 from memetic_mj.results_io import write_csv
 
 SERIES = {
@@ -37,6 +42,7 @@ SERIES = {
     "ga_k5": ("GA, 5-trial fitness", "D"),
     "ga_k10": ("GA, 10-trial fitness", "d"),
     "memetic": ("memetic learning", "^"),
+    "sarsa": ("SARSA(lambda) (extra)", "x"),
 }
 
 
@@ -64,23 +70,28 @@ class Loaded:
         return self.success[:, sel].mean(axis=1)
 
 
-def experiment_specs(backend: str, runs: int, seed: int, cfg: Config, trials_rl: int, trials_pop: int, threads=None):
-    specs = {"rl": ExperimentSpec("rl", backend, runs, trials_rl, seed, cfg, threads)}
+EXPERIMENTS = ("rl", "ga_k1", "ga_k5", "ga_k10", "memetic", "sarsa")
+
+
+def experiment_specs(backend: str, runs: int, seed: int, cfg: Config, trials_rl: int, trials_pop: int):
+    specs = {"rl": ExperimentSpec("rl", backend, runs, trials_rl, seed, cfg)}
     for i, k in enumerate((1, 5, 10)):
         c = dataclasses.replace(cfg, ga=dataclasses.replace(cfg.ga, fitness_trials=k))
-        specs[f"ga_k{k}"] = ExperimentSpec("ga", backend, runs, trials_pop, seed + 1 + i, c, threads)
-    specs["memetic"] = ExperimentSpec("memetic", backend, runs, trials_pop, seed + 4, cfg, threads)
+        specs[f"ga_k{k}"] = ExperimentSpec("ga", backend, runs, trials_pop, seed + 1 + i, c)
+    specs["memetic"] = ExperimentSpec("memetic", backend, runs, trials_pop, seed + 4, cfg)
+    specs["sarsa"] = ExperimentSpec("sarsa", backend, runs, trials_rl, seed + 5, cfg)
     return specs
 
 
-def run_all(specs: dict[str, ExperimentSpec], out: Path, progress, log, ex: ExecConfig | None = None) -> dict[str, Loaded]:
+def run_all(specs: dict[str, ExperimentSpec], out: Path, ctx: RunContext) -> dict[str, Loaded]:
     loaded = {}
     for name, spec in specs.items():
         sub = out / name
-        log(f"{name}: {spec.learner}, {spec.runs} runs x {spec.trials} trials per robot")
+        sctx = ctx.prefixed(name)
+        sctx.log(f"{spec.learner}, {spec.runs} runs x {spec.trials} trials per robot")
         t0 = time.perf_counter()
-        train(spec, sub, progress, ex, log=lambda msg, name=name: log(f"{name}: {msg}"))
-        log(f"{name}: done in {time.perf_counter() - t0:.0f} s")
+        train(spec, sub, sctx)
+        sctx.log(f"done in {time.perf_counter() - t0:.0f} s")
         with np.load(sub / "runs.npz") as z:
             loaded[name] = Loaded(spec, per_step_success(z["outcome"]))
     return loaded
@@ -107,10 +118,11 @@ def figures(loaded: dict[str, Loaded], out: Path, backend: str) -> None:
     ga = [n for n in ("ga_k1", "ga_k5", "ga_k10") if n in loaded]
     figs = {}
     rl = loaded["rl"]
+    extra = [n for n in ("sarsa",) if n in loaded]  # beside the paper's learners, in Figs. 2, 5 and 6
     figs["fig2"] = (
         "trials",
         "Fig. 2: RL with eligibility traces (every 10 trials)",
-        [_series("rl", rl, rl.tpr, np.arange(10, rl.tpr[-1] + 1, 10), 10)],
+        [_series(n, loaded[n], loaded[n].tpr, np.arange(10, loaded[n].tpr[-1] + 1, 10), 10) for n in ["rl"] + extra],
     )
     if ga:  # Figures 3 and 4 need at least one GA experiment
         gmax = max(len(loaded[n].tpr) for n in ga if n != "ga_k1") if len(ga) > 1 else len(loaded[ga[0]].tpr)
@@ -128,7 +140,7 @@ def figures(loaded: dict[str, Loaded], out: Path, backend: str) -> None:
     figs["fig5"] = (
         "total trials",
         "Fig. 5: by total trials (RL every 10, GA and memetic every generation)",
-        [_series("rl", rl, rl.total, np.arange(10, rl.total[-1] + 1, 10), 10)]
+        [_series(n, loaded[n], loaded[n].total, np.arange(10, loaded[n].total[-1] + 1, 10), 10) for n in ["rl"] + extra]
         + [
             _series(n, loaded[n], loaded[n].total, loaded[n].total[loaded[n].total <= rl.total[-1]], loaded[n].spec.population)
             for n in pop
@@ -137,7 +149,7 @@ def figures(loaded: dict[str, Loaded], out: Path, backend: str) -> None:
     figs["fig6"] = (
         "trials per robot",
         "Fig. 6: by trials per robot (every 10 trials per robot)",
-        [_series(n, loaded[n], loaded[n].tpr, np.arange(10, loaded[n].tpr[-1] + 1, 10), 10) for n in ["rl"] + pop],
+        [_series(n, loaded[n], loaded[n].tpr, np.arange(10, loaded[n].tpr[-1] + 1, 10), 10) for n in ["rl"] + pop + extra],
     )
     for key, (xlabel, title, series) in figs.items():
         runs = sorted({s["runs"] for s in series})
@@ -171,24 +183,23 @@ def reproduce(
     cfg: Config,
     trials_rl: int = 1000,
     trials_pop: int = 500,
-    progress=None,
-    threads=None,
-    log=print,
-    ex: ExecConfig | None = None,
+    ctx: RunContext | None = None,
     only: list[str] | None = None,
 ) -> dict:
-    from memetic_mj.claims import evaluate_claims, write_claims
-
+    """Run (or load) the study's experiments into sub-folders of ``out``, then write the figures
+    and the claims report. ``ctx`` (execution settings, progress, log) is used for every one."""
+    ctx = (ctx or RunContext()).validate()
     t0 = time.perf_counter()
-    specs = experiment_specs(backend, runs, seed, cfg, trials_rl, trials_pop, threads)
+    specs = experiment_specs(backend, runs, seed, cfg, trials_rl, trials_pop)
     if only:
         unknown = sorted(set(only) - set(specs))
         if unknown or "rl" not in only:
-            raise ConfigError(f"--only takes a comma list of {', '.join(specs)} including rl; got {','.join(only)}")
+            raise ConfigError(f"the experiments to run must be among {', '.join(specs)}, including rl; got {','.join(only)}")
         specs = {k: v for k, v in specs.items() if k in only}
     for s in specs.values():
         s.validate()
-    loaded = run_all(specs, out, progress, log, ex)
+    ctx.ex.preflight()
+    loaded = run_all(specs, out, ctx)
     figures(loaded, out, backend)
     claims = evaluate_claims(loaded)
     trained_s = {n: json.loads((out / n / "config.json").read_text()).get("elapsed_s") for n in loaded}

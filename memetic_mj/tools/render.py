@@ -20,12 +20,16 @@ from pathlib import Path
 
 import numpy as np
 
-from memetic_mj.config import ConfigError, TaskConfig, config_from_dict
-from memetic_mj.mujoco_backend import MujocoBackend
+from memetic_mj.config import ConfigError, TaskConfig
+from memetic_mj.engine.trials import run_trials
+from memetic_mj.gl import GL_HELP
+from memetic_mj.learners import config_from_dict
+from memetic_mj.learners.base import random_tables
 from memetic_mj.results_io import publish
-from memetic_mj.rl import random_tables
-from memetic_mj.task import LEFT, Outcome, observe, sample_start
-from memetic_mj.trials import run_trials
+from memetic_mj.rig.mujoco_backend import MujocoBackend
+from memetic_mj.rig.observers import BackendObserver
+from memetic_mj.rig.physics import model_layout_geometry
+from memetic_mj.rig.task import LEFT, Outcome, observe, sample_start
 
 CAMERAS = ("follow", "top_down", "both")
 OUTCOME_TEXT = {
@@ -47,27 +51,24 @@ class Episode:
     outcome: int = Outcome.RUNNING
 
 
-class RecordingBackend(MujocoBackend):
-    """The MuJoCo backend, one substep per Batch call, recording the state after each."""
+class SubstepRecorder(BackendObserver):
+    """Records every simulation's qpos and trailer-rear xy at its reset and after every physics
+    substep (the MuJoCo backend then steps one substep per ``Batch.step`` call, the same
+    trajectory; divergence checks stay on)."""
 
-    def reset(self, pose):
-        super().reset(pose)
-        everyone = np.arange(self.n)
-        self.snapshots = [(everyone, np.array(self._qpos), self._rear(everyone))]
+    substeps = True
 
-    def _rear(self, ids):
-        return np.array(self._site_xpos[ids, self.layout.trailer_rear_site, :2])
+    def __init__(self):
+        self.snapshots = []
 
-    def _advance(self, ids):
-        import mujoco
+    def on_reset(self, backend, ids):
+        self.snapshots.append((ids.copy(), backend.qpos(ids), backend.trailer_rear_xy(ids)))
 
-        for _ in range(self.layout.nsub):
-            self.batch.step(ids=ids, nstep=1, stage=mujoco.mjtStage.mjSTAGE_VEL)
-            self.snapshots.append((ids.copy(), np.array(self._qpos[ids]), self._rear(ids)))
-        return np.zeros(len(ids), dtype=bool)
+    def on_substep(self, backend, ids):
+        self.snapshots.append((ids.copy(), backend.qpos(ids), backend.trailer_rear_xy(ids)))
 
     def trajectory(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """(qpos, trailer rear xy) of rig ``i`` after every substep it took."""
+        """(qpos, trailer rear xy) of rig ``i`` at its reset and after every substep it took."""
         qpos, rear = [], []
         for ids, q, r in self.snapshots:
             k = np.searchsorted(ids, i)
@@ -79,7 +80,8 @@ class RecordingBackend(MujocoBackend):
 
 def simulate(task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.Generator, threads=1) -> list[Episode]:
     """Run ``episodes`` trials of one policy table from sampled start states, recorded."""
-    be = RecordingBackend(task, threads=threads)
+    be = MujocoBackend(task, threads=threads)
+    rec = be.add_observer(SubstepRecorder())
     g, h = sample_start(rng, (episodes,), task)
     log = []
 
@@ -95,7 +97,7 @@ def simulate(task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.
             for t, ids, s, a, hh, gg in log
             for k in np.flatnonzero(ids == i)
         ]
-        qpos, rear = be.trajectory(i)
+        qpos, rear = rec.trajectory(i)
         out.append(Episode(qpos, rear, decisions, int(res.outcome[i])))
     return out
 
@@ -149,8 +151,6 @@ def make_renderer(model, width: int, height: int):
         raise ConfigError(str(exc).splitlines()[0]) from None
     except Exception as exc:  # no usable GL: missing libraries, bad MUJOCO_GL, no device
         gl = os.environ.get("MUJOCO_GL", "")
-        from memetic_mj.cli import GL_HELP
-
         raise ConfigError(f"no OpenGL for offscreen rendering (MUJOCO_GL={gl!r}: {type(exc).__name__}); {GL_HELP}") from None
 
 
@@ -259,8 +259,6 @@ def render_video(
     ``still`` (PNG) if given. Returns the frame count."""
     import imageio.v2 as imageio
     from tqdm.auto import tqdm
-
-    from memetic_mj.physics import model_layout_geometry
 
     model, layout, _ = model_layout_geometry(task)
     dt = model.opt.timestep

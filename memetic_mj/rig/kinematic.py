@@ -18,8 +18,9 @@ from __future__ import annotations
 import numpy as np
 
 from memetic_mj.config import TaskConfig
-from memetic_mj.geometry import Geometry
-from memetic_mj.task import Pose, trailer_rear_xy
+from memetic_mj.rig.geometry import Geometry
+from memetic_mj.rig.observers import Observable
+from memetic_mj.rig.task import Pose, trailer_rear_xy
 
 
 def kinematic_step(
@@ -61,7 +62,7 @@ def state_to_pose(state: np.ndarray) -> Pose:
     return Pose(state[..., :2], state[..., 2], state[..., 3])
 
 
-class KinematicBackend:
+class KinematicBackend(Observable):
     """N rigs integrated with :func:`kinematic_step`, one control step per :meth:`step`."""
 
     name = "kinematic"
@@ -70,8 +71,15 @@ class KinematicBackend:
         self.task, self.geom = task, geom
         self.state = np.zeros((0, 4))
 
-    def reset(self, pose: Pose) -> None:
-        self.state = pose_to_state(pose)
+    def allocate(self, n: int) -> None:
+        """A fleet of ``n`` rig slots (their states are undefined until reset)."""
+        if len(self.state) != n:
+            self.state = np.zeros((n, 4))
+
+    def reset(self, ids: np.ndarray, pose: Pose) -> None:
+        """Put rigs ``ids`` at ``pose``; every other rig is untouched."""
+        self.state[ids] = pose_to_state(pose)
+        self._notify("on_reset", ids)
 
     def observe(self, ids: np.ndarray):
         """(trailer rear xy, truck yaw, trailer yaw) of rigs ``ids``."""
@@ -85,4 +93,6 @@ class KinematicBackend:
         self.state[ids] = kinematic_step(
             self.state[ids], steer_rad, -t.speed_mps, t.control_period_s, self.geom, t.kinematic_substeps
         )
-        return np.zeros(len(ids), dtype=bool)
+        diverged = np.zeros(len(ids), dtype=bool)
+        self._notify("on_step", ids, diverged)
+        return diverged

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from memetic_mj.task import Outcome
+from memetic_mj.rig.task import Outcome
 
 
 def mean_ci95(per_run: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

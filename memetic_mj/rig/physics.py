@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from memetic_mj.config import ConfigError, TaskConfig
-from memetic_mj.geometry import Geometry, geometry_from_model, load_model
-from memetic_mj.task import Pose
+from memetic_mj.rig.geometry import Geometry, geometry_from_model, load_model
+from memetic_mj.rig.task import Pose
 
 SPIN_JOINTS = (
     "rear_left_spin",

@@ -1,0 +1,354 @@
+"""The streaming trials engine (Hougen et al., Sec. 3.1: a *trial* backs the rig from a start
+state until it succeeds or fails).
+
+A trial starts the rig at the fixed distance from the goal at sampled goal and hitch angles, and
+backs it under a policy until it succeeds (trailer rear within the goal radius), fails (|hitch|
+or |goal angle| past 90 deg), hits the step cap, or its simulation diverges. Every control step:
+observe -> discretize -> (eligibility) -> policy -> steer -> backend step.
+
+The engine keeps a pool of rig slots busy. Work arrives as :class:`Job` s - a batch of trials
+that one client (a learner's runs, a benchmark, a batch of validation trials) has ready. When a
+slot's trial ends, its outcome, length and eligibility traces are written to the client's
+buffers in that control step; when the last trial of a job ends, the client is told at once and
+may hand back its next jobs; the freed slot is reset (``backend.reset(ids, pose)``) with the next
+queued trial of any client, and steps on in the same control step. Nothing waits for anything
+but its own trials, so a run never waits for another run. The loop is over control steps only,
+never over rigs or runs.
+
+A trial's course depends only on its own policy, start state and trial clock, never on which
+slot, pool size or neighbours it had: results do not depend on the pool size.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from memetic_mj.config import TaskConfig
+from memetic_mj.engine.eligibility import SlotTraces, TraceConfig
+from memetic_mj.rig.geometry import Geometry
+from memetic_mj.rig.task import Outcome, Pose, classify, observe, start_pose, state_index, steer_command
+
+
+class Backend(Protocol):
+    """What the engine needs of a simulator of N rigs (see :mod:`memetic_mj.rig`)."""
+
+    name: str
+    geom: Geometry
+
+    def allocate(self, n: int) -> None: ...
+
+    def reset(self, ids: np.ndarray, pose: Pose) -> None: ...
+
+    def observe(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+    def step(self, ids: np.ndarray, steer_rad: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass
+class Job:
+    """``m`` trials one client has ready: start angles (m,) in rad and either policy ``tables``
+    (m, S) of actions 0/1, or ``None`` for a client that acts per step (:meth:`Client.act`).
+
+    Trial ``j`` writes its outcome and length to the client's ``outcome``/``length`` buffers at
+    flat index ``dest + j`` and, if the client asks for traces, its final traces to row
+    ``trace_row + j`` of the client's ``traces`` buffer. ``run`` is passed to :meth:`Client.act`.
+    """
+
+    goal: np.ndarray
+    hitch: np.ndarray
+    tables: np.ndarray | None
+    dest: int
+    trace_row: int = 0
+    run: int = 0
+    key: object = None
+    started: int = 0  # engine bookkeeping: trials handed to slots so far
+    id: int = -1  # engine bookkeeping: index in the engine's job list
+
+    @property
+    def size(self) -> int:
+        return len(self.goal)
+
+
+class Client(Protocol):
+    """One source of trials. ``outcome``/``length`` are flat int buffers the engine writes into;
+    ``traces`` (rows, S) or ``None``; ``trace_config`` which traces to compute (or ``None``)."""
+
+    outcome: np.ndarray
+    length: np.ndarray
+    traces: np.ndarray | None
+    trace_config: TraceConfig | None
+
+    def start(self) -> list[Job]: ...
+
+    def done(self, jobs: list[Job]) -> list[Job]: ...
+
+    def act(self, runs: np.ndarray, t: np.ndarray, states: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass
+class EngineStats:
+    control_steps: int = 0
+    rig_steps: int = 0  # sum over control steps of the rigs stepped
+    trials: int = 0
+
+
+class Engine:
+    """Streams the trials of one or more clients through a pool of ``pool_size`` rig slots.
+
+    ``on_step(t, slots, states, actions)``, if given, sees every decision (``t`` is the engine's
+    control step; with one job started at once it is each trial's own step). ``lockstep=True``
+    is the reference schedule of a batch engine: queued trials start only when every slot is
+    idle, so each batch waits for its slowest rig (same results, for comparisons).
+    """
+
+    def __init__(self, backend: Backend, task: TaskConfig, pool_size: int, on_step=None, lockstep: bool = False):
+        if pool_size < 1:
+            raise ValueError(f"pool size must be positive, got {pool_size}")
+        self.backend, self.task, self.m = backend, task, pool_size
+        self.on_step, self.lockstep = on_step, lockstep
+        self.stats = EngineStats()
+
+    def run(self, clients: list[Client], max_control_steps: int | None = None) -> EngineStats:
+        """Run until every client is done (or for ``max_control_steps``, leaving trials unfinished)."""
+        task, m, be = self.task, self.m, self.backend
+        be.allocate(m)
+        self.clients = clients
+        self.queue: deque[Job] = deque()
+        self.jobs: list[Job | None] = []
+        self.job_remaining = np.zeros(0, dtype=np.int64)
+        self.job_client = np.zeros(0, dtype=np.int64)
+        self.active = np.zeros(m, dtype=bool)
+        self.slot_job = np.zeros(m, dtype=np.int64)
+        self.slot_client = np.zeros(m, dtype=np.int64)
+        self.slot_dest = np.zeros(m, dtype=np.int64)
+        self.slot_trace_row = np.zeros(m, dtype=np.int64)
+        self.slot_run = np.zeros(m, dtype=np.int64)
+        self.slot_table = np.zeros((m, task.n_states), dtype=np.int8)
+        self.slot_per_step = np.zeros(m, dtype=bool)
+        self.t = np.zeros(m, dtype=np.int64)
+        self.diverged = np.zeros(m, dtype=bool)
+        # one trace store per distinct trace config; client_group[c] = its store, or -1
+        configs = list(dict.fromkeys(c.trace_config for c in clients if c.trace_config is not None))
+        self.groups = [SlotTraces(m, task.n_states, cfg) for cfg in configs]
+        self.client_group = np.array([configs.index(c.trace_config) if c.trace_config is not None else -1 for c in clients])
+        self.one_group = len(configs) == 1 and (self.client_group == 0).all()
+        for c, client in enumerate(clients):
+            self._enqueue(c, client.start())
+        empty = np.zeros(0, dtype=np.int64)
+        ids, states = self._fill(empty, empty)
+        step = 0
+        while ids.size and (max_control_steps is None or step < max_control_steps):
+            actions = self._act(ids, states)
+            if self.on_step is not None:
+                self.on_step(step, ids, states, actions)
+            self.diverged[ids] = be.step(ids, steer_command(actions, task))
+            self.t[ids] += 1
+            step += 1
+            self.stats.control_steps += 1
+            self.stats.rig_steps += len(ids)
+            ids, states = self._observe(ids)
+        return self.stats
+
+    # -- queue and slots ------------------------------------------------------------------
+
+    def _enqueue(self, c: int, jobs: list[Job]) -> None:
+        n0, n1 = len(self.jobs), len(self.jobs) + len(jobs)
+        if n1 > len(self.job_remaining):  # grow by doubling: amortized O(1) per job
+            cap = max(2 * len(self.job_remaining), n1, 64)
+            self.job_remaining = np.resize(self.job_remaining, cap)
+            self.job_client = np.resize(self.job_client, cap)
+        for k, job in enumerate(jobs):
+            job.started, job.id = 0, n0 + k
+            self.jobs.append(job)
+            self.job_remaining[job.id] = job.size
+            self.job_client[job.id] = c
+            if job.size:
+                self.queue.append(job)
+        empty = [job.id for job in jobs if not job.size]
+        if empty:
+            self._completed(np.array(empty))
+
+    def _start(self, free: np.ndarray) -> np.ndarray:
+        """Put queued trials, first come first served, into slots ``free`` (ascending); returns
+        the slots started."""
+        at, goal, hitch = 0, [], []
+        while at < len(free) and self.queue:
+            job = self.queue[0]
+            j0 = job.started
+            k = min(len(free) - at, job.size - j0)
+            sl, trials = free[at : at + k], np.arange(j0, j0 + k)
+            at += k
+            job.started += k
+            if job.started == job.size:
+                self.queue.popleft()
+            self.slot_job[sl] = job.id
+            self.slot_client[sl] = self.job_client[job.id]
+            self.slot_dest[sl] = job.dest + trials
+            self.slot_trace_row[sl] = job.trace_row + trials
+            self.slot_run[sl] = job.run
+            self.slot_per_step[sl] = job.tables is None
+            if job.tables is not None:
+                self.slot_table[sl] = job.tables[j0 : j0 + k]
+            goal.append(job.goal[j0 : j0 + k])
+            hitch.append(job.hitch[j0 : j0 + k])
+        used = free[:at]
+        if not at:
+            return used
+        self.backend.reset(used, start_pose(np.concatenate(goal), np.concatenate(hitch), self.backend.geom, self.task))
+        self.active[used] = True
+        self.t[used] = 0
+        self.diverged[used] = False
+        for g, tr in enumerate(self.groups):
+            tr.start(used[self._in_group(used, g)])
+        self.stats.trials += at
+        return used
+
+    def _in_group(self, ids: np.ndarray, g: int) -> np.ndarray | slice:
+        """Selector of the slots ``ids`` whose client computes traces in store ``g``."""
+        return slice(None) if self.one_group else self.client_group[self.slot_client[ids]] == g
+
+    # -- one control step ---------------------------------------------------------------
+
+    def _classify(self, ids: np.ndarray):
+        """(outcome codes, states) of slots ``ids`` as they are now."""
+        task = self.task
+        hitch, goal, dist = observe(*self.backend.observe(ids))
+        out = classify(hitch, goal, dist, task)
+        out[self.diverged[ids]] = Outcome.DIVERGED
+        out[(self.t[ids] >= task.max_steps) & (out == Outcome.RUNNING)] = Outcome.CAPPED
+        return out, state_index(hitch, goal, task.n_bins)
+
+    def _observe(self, ids: np.ndarray):
+        """Observe slots ``ids``, end the trials that are over, start queued trials in the freed
+        slots, and return the running slots (ascending) and their states."""
+        out, states = self._classify(ids)
+        fin = out != Outcome.RUNNING
+        if not fin.any():
+            return ids, states
+        self._finish(ids[fin], out[fin])
+        return self._fill(ids[~fin], states[~fin])
+
+    def _fill(self, ids: np.ndarray, states: np.ndarray):
+        """Start queued trials in every free slot (ending at once any that are over at their
+        start) and merge them with the running slots ``ids``, ascending."""
+        merged = False
+        free = np.flatnonzero(~self.active)
+        if self.lockstep and len(free) < self.m:
+            return ids, states
+        while free.size and self.queue:
+            new = self._start(free)
+            out, st = self._classify(new)
+            fin = out != Outcome.RUNNING
+            if fin.any():
+                self._finish(new[fin], out[fin])
+            ids, states = np.concatenate([ids, new[~fin]]), np.concatenate([states, st[~fin]])
+            merged = True
+            free = np.flatnonzero(~self.active)
+        if merged:
+            order = np.argsort(ids, kind="stable")
+            ids, states = ids[order], states[order]
+        return ids, states
+
+    def _finish(self, ids: np.ndarray, out: np.ndarray) -> None:
+        """Record the ended trials of slots ``ids``, free the slots, tell clients of finished jobs."""
+        self.active[ids] = False
+        t = self.t[ids]
+        cl = self.slot_client[ids]
+        for c in np.unique(cl) if len(self.clients) > 1 else (0,):
+            sel = cl == c
+            client, sid = self.clients[c], ids[sel]
+            dest = self.slot_dest[sid]
+            client.outcome[dest] = out[sel]
+            client.length[dest] = t[sel]
+            g = self.client_group[c]
+            if g >= 0:
+                client.traces[self.slot_trace_row[sid]] = self.groups[g].final(sid, t[sel])
+        jobs, counts = np.unique(self.slot_job[ids], return_counts=True)
+        self.job_remaining[jobs] -= counts
+        self._completed(jobs[self.job_remaining[jobs] == 0])
+
+    def _completed(self, jobs: np.ndarray) -> None:
+        """Tell each client of its finished ``jobs`` (ascending ids) and queue what it has next."""
+        for c in np.unique(self.job_client[jobs]):
+            mine = jobs[self.job_client[jobs] == c]
+            finished = [self.jobs[j] for j in mine]
+            for j in mine:
+                self.jobs[j] = None
+            self._enqueue(int(c), self.clients[c].done(finished))
+
+    def _act(self, ids: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """Actions of slots ``ids``: table lookups, or the client's per-step policy."""
+        for g, tr in enumerate(self.groups):
+            sel = self._in_group(ids, g)
+            sid = ids[sel]
+            tr.visit(sid, self.t[sid], states[sel])
+        actions = self.slot_table[ids, states]
+        per_step = self.slot_per_step[ids]
+        if per_step.any():
+            cl = self.slot_client[ids]
+            for c in np.unique(cl[per_step]):
+                sel = per_step & (cl == c)
+                sid = ids[sel]
+                actions[sel] = self.clients[c].act(self.slot_run[sid], self.t[sid], states[sel])
+        return actions
+
+
+@dataclass
+class TrialResult:
+    """Per-rig outcome of one trial each."""
+
+    outcome: np.ndarray  # (N,) int8, an Outcome code
+    length: np.ndarray  # (N,) int32, control steps taken
+    traces: np.ndarray | None  # (N, S) final eligibility traces, or None if not requested
+
+    @property
+    def success(self) -> np.ndarray:
+        return self.outcome == Outcome.SUCCESS
+
+
+class _Batch:
+    """A client with one job of N trials, for :func:`run_trials`."""
+
+    def __init__(self, tables, goal, hitch, n_states, trace):
+        n = len(tables)
+        self.job = Job(np.asarray(goal, float), np.asarray(hitch, float), np.asarray(tables, np.int8), dest=0)
+        self.outcome = np.zeros(n, dtype=np.int8)
+        self.length = np.zeros(n, dtype=np.int32)
+        self.trace_config = trace
+        self.traces = np.zeros((n, n_states)) if trace is not None else None
+
+    def start(self):
+        return [self.job]
+
+    def done(self, jobs):
+        return []
+
+
+def run_trials(
+    backend: Backend,
+    tables: np.ndarray,
+    start_goal: np.ndarray,
+    start_hitch: np.ndarray,
+    task: TaskConfig,
+    trace: TraceConfig | None = None,
+    on_step=None,
+    pool_size: int | None = None,
+) -> TrialResult:
+    """Run one trial for each of N rigs with policy ``tables`` (N, S) of actions 0/1.
+
+    ``start_goal``/``start_hitch`` (N,) are start angles (rad), usually from
+    :func:`memetic_mj.rig.task.sample_start`. With ``trace``, the final saturating eligibility
+    traces (Eq. 1-2) are returned. ``on_step(t, ids, state, action)``, if given, sees every
+    decision; with the default pool (N slots) trial i runs in slot i from step 0.
+    """
+    tables = np.asarray(tables)
+    n, n_states = tables.shape
+    if n_states != task.n_states:
+        raise ValueError(f"tables have {n_states} states, the task has {task.n_states}")
+    batch = _Batch(tables, start_goal, start_hitch, n_states, trace)
+    Engine(backend, task, pool_size or max(n, 1), on_step=on_step).run([batch])
+    return TrialResult(batch.outcome, batch.length, batch.traces)

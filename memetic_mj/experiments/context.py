@@ -1,0 +1,91 @@
+"""How to run, as opposed to what to run: execution settings and the run context.
+
+:class:`ExecConfig` (executor, workers, chunking, Ray address, MuJoCo threads, engine pool size)
+never changes a result. :class:`RunContext` bundles it with progress display and logging, and is
+passed once to ``train`` and ``reproduce`` instead of threading each option through every layer.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import sys
+from dataclasses import dataclass, field
+
+from memetic_mj.config import ConfigError
+
+EXECUTORS = ("local", "processes", "ray")
+
+
+@dataclass(frozen=True)
+class ExecConfig:
+    """How to run an experiment's chunks; none of it changes the results."""
+
+    executor: str = "local"
+    workers: int | None = None  # processes / Ray tasks at once (default: CPU count)
+    chunk_runs: int | None = None  # runs per chunk (default: local all, else ceil(runs / workers))
+    ray_address: str | None = None  # an existing Ray cluster ("host:port"); default: start a local one
+    threads: int | None = None  # MuJoCo batch threads per chunk (default: all cores locally, 1 per worker)
+    pool_size: int | None = None  # rig slots of the trials engine (default: every run's step at once)
+
+    def validate(self) -> ExecConfig:
+        if self.executor not in EXECUTORS:
+            raise ConfigError(f"unknown executor '{self.executor}' (choose from: {', '.join(EXECUTORS)})")
+        for name in ("workers", "chunk_runs", "threads", "pool_size"):
+            v = getattr(self, name)
+            if v is not None and (not isinstance(v, int) or v < 1):
+                raise ConfigError(f"execution setting {name} must be a positive integer, got {v!r}")
+        return self
+
+    def preflight(self) -> None:
+        """Checks that need the outside world (Ray installed, its address answering), before any write."""
+        if self.executor != "ray":
+            return
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise ConfigError("the ray executor needs Ray: pip install 'memetic-mj[ray]'") from None
+        if self.ray_address:
+            check_ray_address(self.ray_address)
+
+    def n_workers(self) -> int:
+        return self.workers or os.cpu_count() or 1
+
+
+def check_ray_address(address: str) -> None:
+    host, _, port = address.rpartition(":")
+    if address.startswith("ray://"):
+        host, _, port = address[len("ray://") :].rpartition(":")
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=5):
+            pass
+    except (OSError, ValueError):
+        raise ConfigError(f"Ray address {address} does not answer (is a Ray head node running there?)") from None
+
+
+def _stderr_log(msg: str) -> None:
+    print(f"memetic-mj: {msg}", file=sys.stderr)
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """Execution settings, progress display (None: only on a terminal) and a logger."""
+
+    ex: ExecConfig = field(default_factory=ExecConfig)
+    progress: bool | None = None
+    log: object = _stderr_log
+
+    def validate(self) -> RunContext:
+        self.ex.validate()
+        return self
+
+    def bar(self, total: int, desc: str, unit: str = "trial"):
+        from tqdm.auto import tqdm
+
+        disable = None if self.progress is None else not self.progress  # None: a terminal only
+        return tqdm(total=total, desc=desc, unit=unit, disable=disable)
+
+    def prefixed(self, prefix: str) -> RunContext:
+        """The same context, its log lines prefixed (e.g. with an experiment's name)."""
+        log = self.log
+        return RunContext(self.ex, self.progress, lambda msg: log(f"{prefix}: {msg}"))

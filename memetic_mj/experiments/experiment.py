@@ -1,0 +1,113 @@
+"""Experiments: R independent, seeded runs of one learner on one backend, and their outputs.
+
+Outputs in the experiment folder (each written atomically; ``config.json`` last):
+
+* ``config.json`` - everything resolved: learner, backend, runs, trials, seed, the learner's
+  config sections, the geometry read from the model, the package version and the command line;
+* ``curve.csv`` - the learning curve with 95% intervals over runs;
+* ``runs.npz`` - per-run raw outcomes (``outcome`` codes, ``length`` in control steps), shaped
+  (runs, steps, population, trials per evaluation) for every learner;
+* ``policies.npz`` - the learned ``tables`` (runs, population, states) and each run's ``best``
+  (runs, states), with the learner's extras (scores, fitness, action values);
+* ``curve.png`` - the plot.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from memetic_mj.analysis.curves import curve
+from memetic_mj.analysis.plotting import plot_curves, series_from_rows
+from memetic_mj.experiments.context import RunContext
+from memetic_mj.experiments.execution import Checkpoints, execute
+from memetic_mj.experiments.spec import ExperimentSpec
+from memetic_mj.results_io import check_out_dir, check_writable, identity, write_csv, write_json, write_npz
+
+POLICY_LAYOUT = (
+    "state = hitch_bin * n_bins + goal_bin, bins of equal width over (-90, 90) deg; action 0 = steer left "
+    "(+steer_deg), 1 = steer right. tables[run, individual, state] is each run's final population (one "
+    "individual for rl and sarsa), best[run, state] each run's best individual"
+)
+RAW = ("outcome", "length")
+
+
+def curve_rows(spec: ExperimentSpec, arrays: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+    # the learner's block of steps per point (RL: 10 trials, as in Figure 2; fewer if the budget
+    # is smaller); a partial last block is left out of the curve, never out of runs.npz
+    algo = spec.algo
+    block = min(algo.curve_block, spec.steps)
+    return curve(arrays["outcome"], arrays["length"], spec.trials_per_step, spec.population, block, algo.generational)
+
+
+def save_experiment(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray], elapsed_s: float | None = None):
+    meta = spec.meta() | {"command": sys.argv, "elapsed_s": elapsed_s, "status": "complete"}
+    check_out_dir(out, meta)
+    rows = curve_rows(spec, arrays)
+    write_npz(out / "runs.npz", **{k: arrays[k] for k in RAW})
+    policies = {k: v for k, v in arrays.items() if k not in RAW}
+    write_npz(
+        out / "policies.npz",
+        **policies,
+        layout=np.array(POLICY_LAYOUT),
+        learner=np.array(spec.learner),
+        n_bins=np.array(spec.config.task.n_bins),
+        steer_deg=np.array(spec.config.task.steer_deg),
+    )
+    write_csv(out / "curve.csv", rows)
+    write_json(out / "config.json", meta)  # last: "complete" only once everything is in place
+    plot_curves(
+        out / "curve.png",
+        [series_from_rows(rows, "trials_per_robot", f"{spec.learner} ({spec.runs} runs)", "o")],
+        xlabel="trials per robot",
+        title=f"{spec.algo.title}, {spec.backend} backend (mean of {spec.runs} runs, 95% CI)",
+    )
+    return rows
+
+
+def is_complete(out: Path, meta: dict[str, Any]) -> bool:
+    """``out`` holds this experiment's finished results."""
+    cfg = out / "config.json"
+    if not all((out / f).is_file() for f in ("config.json", "runs.npz", "policies.npz", "curve.csv")):
+        return False
+    try:
+        old = json.loads(cfg.read_text())
+    except (OSError, json.JSONDecodeError):
+        return False
+    return old.get("status") == "complete" and identity(old) == identity(json.loads(json.dumps(meta)))
+
+
+def load_arrays(out: Path) -> dict[str, np.ndarray]:
+    """The per-run arrays of a finished experiment folder."""
+    arrays = {}
+    with np.load(out / "runs.npz") as z:
+        arrays |= {k: z[k] for k in z.files}
+    with np.load(out / "policies.npz") as z:
+        arrays |= {k: z[k] for k in z.files if z[k].ndim >= 2}
+    return arrays
+
+
+def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> list[dict[str, Any]]:
+    """Validate, refuse a conflicting output folder up front, run (resuming from finished chunks),
+    and save. A folder that already holds this experiment's finished results is left as it is."""
+    ctx = (ctx or RunContext()).validate()
+    spec.validate()
+    ctx.ex.preflight()
+    check_writable(out)
+    meta = spec.meta()
+    check_out_dir(out, meta)
+    if is_complete(out, meta):
+        ctx.log(f"{out} already holds this experiment's results; nothing to do")
+        return curve_rows(spec, load_arrays(out))
+    write_json(out / "config.json", meta | {"command": sys.argv, "status": "running"})
+    t0 = time.perf_counter()
+    with ctx.bar(spec.runs * spec.trials_per_run, f"{spec.learner}/{spec.backend}") as bar:
+        arrays = execute(spec, out, ctx.ex, meta, bar, ctx.log)
+    rows = save_experiment(out, spec, arrays, round(time.perf_counter() - t0, 2))
+    Checkpoints(out, meta).clear()
+    return rows

@@ -1,0 +1,81 @@
+"""What an experiment is: a learner, a backend, R independent seeded runs, a trial budget per
+robot and the full config. Everything that identifies its results goes into ``config.json``."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from memetic_mj import __version__
+from memetic_mj.config import ConfigError
+from memetic_mj.learners import Config, get_learner
+from memetic_mj.learners.base import Learner
+from memetic_mj.rig import BACKENDS
+from memetic_mj.rig.geometry import load_geometry
+from memetic_mj.rig.task import Outcome
+
+OUTCOME_NAMES = {int(o): o.name.lower() for o in Outcome}
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    learner: str
+    backend: str
+    runs: int
+    trials: int
+    seed: int
+    config: Config
+
+    def validate(self) -> ExperimentSpec:
+        lrn = get_learner(self.learner)
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"unknown backend '{self.backend}' (choose from: {', '.join(BACKENDS)})")
+        if self.runs < 1:
+            raise ConfigError(f"runs must be a positive integer, got {self.runs}")
+        if self.trials < 1:
+            raise ConfigError(f"trials per robot must be a positive integer, got {self.trials}")
+        if self.seed < 0:
+            raise ConfigError(f"the seed must be a non-negative integer, got {self.seed}")
+        self.config.validate()
+        lrn.check_budget(self.config, self.trials)
+        return self
+
+    @property
+    def algo(self) -> Learner:
+        return get_learner(self.learner)
+
+    @property
+    def population(self) -> int:
+        return self.algo.population(self.config)
+
+    @property
+    def trials_per_step(self) -> int:
+        """Trials per robot in one step of the learner (a trial for RL, a generation otherwise)."""
+        return self.algo.trials_per_step(self.config)
+
+    @property
+    def steps(self) -> int:
+        """Steps (RL trials, or generations) within the trial budget."""
+        return self.trials // self.trials_per_step
+
+    @property
+    def trials_per_run(self) -> int:
+        return self.population * self.steps * self.trials_per_step
+
+    def meta(self) -> dict[str, Any]:
+        geom = load_geometry(str(self.config.task.model_file))
+        c = self.config
+        return {
+            "learner": self.learner,
+            "backend": self.backend,
+            "runs": self.runs,
+            "trials": self.trials,
+            "seed": self.seed,
+            "population": self.population,
+            "generations": self.steps if self.algo.generational else None,
+            "config": {"task": dataclasses.asdict(c.task)} | {s: dataclasses.asdict(getattr(c, s)) for s in self.algo.sections},
+            "geometry": dataclasses.asdict(geom),
+            "outcome_codes": OUTCOME_NAMES,
+            "memetic_mj_version": __version__,
+        }

@@ -1,0 +1,90 @@
+"""The learner registry, and the full configuration it implies.
+
+Every learner is one module (its params dataclass and a :class:`~.base.Learner` object) and one
+entry in :data:`REGISTRY`. The CLI, the experiment driver, bench, reproduce and render read the
+registry; nothing else tests a learner's name. :data:`SECTIONS` maps each TOML section to its
+params dataclass, and :class:`Config` holds the task and one instance of each.
+
+Adding a learner: write ``learners/mine.py`` (a params dataclass with ``validate()``, a
+``Learner`` subclass, ``LEARNER = Mine()``), add it to ``REGISTRY`` and its section to
+``SECTIONS``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import field
+from pathlib import Path
+from typing import Any
+
+from memetic_mj.config import ConfigError, TaskConfig, build_section, read_toml
+from memetic_mj.engine.eligibility import TraceConfig
+from memetic_mj.learners import genetic, memetic, rl, sarsa
+from memetic_mj.learners.base import Learner
+
+REGISTRY: dict[str, Learner] = {m.LEARNER.name: m.LEARNER for m in (rl, genetic, memetic, sarsa)}
+
+SECTIONS: dict[str, type] = {
+    "task": TaskConfig,
+    "rl": TraceConfig,
+    "ga": genetic.GAConfig,
+    "memetic": memetic.MemeticConfig,
+    "sarsa": sarsa.SarsaConfig,
+}
+
+
+def get_learner(name: str) -> Learner:
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise ConfigError(f"unknown learner '{name}' (choose from: {', '.join(REGISTRY)})") from None
+
+
+def _validate(self):
+    for f in dataclasses.fields(self):
+        getattr(self, f.name).validate()
+    return self
+
+
+def _to_dict(self) -> dict[str, Any]:
+    return dataclasses.asdict(self)
+
+
+Config = dataclasses.make_dataclass(
+    "Config",
+    [(name, cls, field(default_factory=cls)) for name, cls in SECTIONS.items()],
+    frozen=True,
+    namespace={"validate": _validate, "to_dict": _to_dict, "__doc__": "The task and every learner's params section."},
+)
+Config.__module__ = __name__  # picklable as memetic_mj.learners.Config (worker processes, Ray)
+
+
+def config_from_dict(data: dict[str, Any]) -> Config:
+    """Build and validate a :class:`Config` from nested dicts (TOML or JSON shaped)."""
+    if not isinstance(data, dict):
+        raise ConfigError("a config must be a table of sections")
+    for key in data:
+        if key not in SECTIONS:
+            raise ConfigError(f"unknown section '[{key}]' (known: {', '.join(SECTIONS)})")
+    parts = {name: build_section(cls, name, data.get(name, {})) for name, cls in SECTIONS.items()}
+    return Config(**parts).validate()
+
+
+def load_config(path: str | Path | None) -> Config:
+    """Load a TOML config file (``None`` gives the defaults), validated."""
+    if path is None:
+        return Config().validate()
+    return config_from_dict(read_toml(path))
+
+
+def with_options(cfg: Config, learner: Learner, **values) -> Config:
+    """``cfg`` with the learner's command-line overrides (``options``) applied; an option the
+    learner does not take is an error naming it."""
+    for opt, val in values.items():
+        if val is None:
+            continue
+        if opt not in learner.options:
+            raise ConfigError(f"{opt.replace('_', '-')} does not apply to learner '{learner.name}'")
+        section, key = learner.options[opt]
+        cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), **{key: val})})
+    return cfg.validate()

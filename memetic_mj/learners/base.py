@@ -1,0 +1,118 @@
+"""The shape every learner shares: an ask/tell strategy over arrays of runs (after evosax).
+
+A learner is one module with its frozen params dataclass (its TOML section), and one
+:class:`Learner` object in the registry (:mod:`memetic_mj.learners`). The experiment driver owns
+the only training loop; a learner only says what to try next and learns from what happened:
+
+* ``init(cfg, rngs, steps)`` -> state: arrays over all R runs of the experiment (or chunk);
+* ``ask(cfg, state, runs, rngs)`` -> :class:`Ask`: the next step's trials of each of ``runs``
+  (a step is one trial per robot for RL, one generation for the population learners);
+* ``tell(cfg, state, runs, rngs, told, last)``: learn from the step's outcomes, updating the
+  state's rows ``runs`` in place (``last``: the budget's final step);
+* ``act(cfg, state, runs, t, states)``: per-step learners only (``Ask.tables is None``): the
+  action of each active trial of ``runs`` at its step ``t`` in discrete ``states``;
+* ``policies(cfg, state)`` -> ``tables`` (R, P, S), ``best`` (R, S) and any extras to save.
+
+``rngs`` are the :class:`~memetic_mj.rng.RunRngs` of exactly ``runs``, in that order; a run's
+numbers are drawn from its own stream in a fixed order (init, then per step ask, tell), so a
+run's results never depend on which runs share a call, or when.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from memetic_mj.config import ConfigError
+from memetic_mj.rig.task import Outcome
+from memetic_mj.rng import Rng, uniform
+
+
+@dataclass
+class Ask:
+    """The next step's trials for ``n`` runs: start angles (n, m) in rad and policy tables
+    (n, m, S), or ``tables=None`` for a learner that acts per step."""
+
+    goal: np.ndarray
+    hitch: np.ndarray
+    tables: np.ndarray | None = None
+
+
+@dataclass
+class Told:
+    """What a step's trials did, for ``n`` runs: outcome codes and lengths (n, m), and the final
+    eligibility traces (n, m, S) if the learner asked for them."""
+
+    outcome: np.ndarray
+    length: np.ndarray
+    traces: np.ndarray | None = None
+
+    @property
+    def success(self) -> np.ndarray:
+        return self.outcome == Outcome.SUCCESS
+
+    @property
+    def feedback(self) -> np.ndarray:
+        """+1 for success, -1 for failure (Eq. 3's f)."""
+        return np.where(self.success, 1.0, -1.0)
+
+
+class Learner:
+    """Base of the registry's learner objects. Subclasses set the class attributes and
+    implement the methods; see the module docstring for the protocol."""
+
+    name: str = ""
+    title: str = ""
+    sections: tuple[str, ...] = ()
+    """Config sections the learner reads (saved in config.json beside its results)."""
+    default_trials: int = 500
+    """Default trial budget per robot of ``train``."""
+    curve_block: int = 1
+    """Steps per point of curve.csv (RL: blocks of 10 trials, as in Figure 2)."""
+    generational: bool = True
+    """Steps are generations: curve.csv gets a ``generation`` column."""
+    options: dict[str, tuple[str, str]] = {}
+    """Command-line overrides this learner takes: option name -> (section, key)."""
+
+    def population(self, cfg) -> int:
+        return 1
+
+    def trials_per_step(self, cfg) -> int:
+        """Trials per robot in one step (RL: 1 trial; GA: k trials; memetic: 1)."""
+        return 1
+
+    def trace_config(self, cfg):
+        """The eligibility traces the engine must compute for this learner's trials, or None."""
+        return None
+
+    @property
+    def x_axes(self) -> tuple[str, ...]:
+        return ("generation",) * self.generational + ("trials_per_robot", "total_trials")
+
+    def check_budget(self, cfg, trials: int) -> None:
+        """Refuse a trial budget that does not fit one step."""
+        k = self.trials_per_step(cfg)
+        if trials < k:
+            raise ConfigError(f"a budget of {trials} trials per robot is less than one step of {self.name} ({k} trials)")
+
+    def init(self, cfg, rngs: Rng, steps: int) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def ask(self, cfg, state: dict, runs: np.ndarray, rngs: Rng) -> Ask:
+        raise NotImplementedError
+
+    def tell(self, cfg, state: dict, runs: np.ndarray, rngs: Rng, told: Told, last: bool) -> None:
+        raise NotImplementedError
+
+    def act(self, cfg, state: dict, runs: np.ndarray, t: np.ndarray, states: np.ndarray) -> np.ndarray:
+        raise NotImplementedError(f"{self.name} uses policy tables; it does not act per step")
+
+    def policies(self, cfg, state: dict) -> dict[str, np.ndarray]:
+        raise NotImplementedError
+
+
+def random_tables(rng: Rng, shape: tuple[int, ...]) -> np.ndarray:
+    """Policy tables with each action drawn left/right with probability 1/2 (int8 0/1)."""
+    return (uniform(rng, shape) < 0.5).astype(np.int8)

@@ -1,0 +1,115 @@
+"""Memetic learning by splicing (Hougen et al., Sec. 3.1.3).
+
+All individuals are kept; a generation is one trial for each. Every individual first learns by
+direct experience: exactly the RL update of Sec. 3.1.1 (saturating traces, Eq. 3 with the score
+flip; :func:`memetic_mj.eligibility.apply_feedback`). Then each individual that failed imitates,
+locus by locus: it keeps its allele with probability max(s, 0) (its score after the direct
+update); otherwise a donor is chosen among *all* individuals of the run (itself included) with
+probability proportional to the donor's score at that locus + 0.05, and the donor's allele is
+copied (it may well be the same allele).
+
+What happens to the imitator's score at a copied locus is not said in the paper:
+``imitated_score`` = 'keep' (default: its own score stays), 'donor' (copy the donor's score) or
+'reset' (0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from memetic_mj.config import check
+from memetic_mj.engine.eligibility import apply_feedback
+from memetic_mj.learners.base import Ask, Learner, Told, random_tables
+from memetic_mj.rig.task import sample_start
+from memetic_mj.rng import Rng, uniform
+
+
+@dataclass(frozen=True)
+class MemeticConfig:
+    """Memetic learning by splicing (Sec. 3.1.3); TOML section [memetic]."""
+
+    population: int = 50
+    """Individuals per run; all are kept across generations."""
+    allele_bonus: float = 0.05
+    """Added to every allele score before proportional selection at a locus."""
+    imitated_score: str = "keep"
+    """Score of a locus after imitation: 'keep' own score, 'donor' copy the donor's, 'reset' to 0."""
+
+    def validate(self) -> MemeticConfig:
+        check(self.population >= 2, "memetic.population must be >= 2")
+        check(self.allele_bonus > 0, "memetic.allele_bonus must be > 0")
+        check(
+            self.imitated_score in ("keep", "donor", "reset"),
+            "memetic.imitated_score must be 'keep', 'donor' or 'reset'",
+        )
+        return self
+
+
+def choose_donors(rng: Rng, scores: np.ndarray, bonus: float) -> np.ndarray:
+    """For every (run, individual, locus), a donor index drawn over the run's individuals with
+    probability proportional to the donor's score at that locus + ``bonus``. (R, P, L) -> (R, P, L)."""
+    w = scores + bonus
+    cum = np.cumsum(w, axis=1)  # over donors
+    u = uniform(rng, scores.shape) * cum[:, -1:, :]
+    donors = (cum[:, None, :, :] <= u[:, :, None, :]).sum(axis=2)
+    return np.minimum(donors, scores.shape[1] - 1)
+
+
+def imitate(
+    rng: Rng, tables: np.ndarray, scores: np.ndarray, failed: np.ndarray, cfg: MemeticConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Imitation by splicing for the ``failed`` (R, P) individuals; returns new (tables, scores)."""
+    retain = uniform(rng, scores.shape) < np.maximum(scores, 0.0)
+    donors = choose_donors(rng, scores, cfg.allele_bonus)
+    replace = failed[..., None] & ~retain
+    r, _, n_loci = tables.shape
+    runs = np.arange(r)[:, None, None]
+    loci = np.arange(n_loci)[None, None, :]
+    new_tables = np.where(replace, tables[runs, donors, loci], tables).astype(tables.dtype)
+    if cfg.imitated_score == "keep":
+        new_scores = scores
+    elif cfg.imitated_score == "donor":
+        new_scores = np.where(replace, scores[runs, donors, loci], scores)
+    else:
+        new_scores = np.where(replace, 0.0, scores)
+    return new_tables, new_scores
+
+
+class Memetic(Learner):
+    """Per step (a generation): one trial for each individual, the direct-experience update for
+    all, then imitation by the failed. Best individual: the highest total score (ties to the
+    lowest index)."""
+
+    name = "memetic"
+    title = "memetic learning (splicing)"
+    sections = ("rl", "memetic")
+    default_trials = 500
+    options = {"population": ("memetic", "population")}
+
+    def population(self, cfg):
+        return cfg.memetic.population
+
+    def trace_config(self, cfg):
+        return cfg.rl
+
+    def init(self, cfg, rngs, steps):
+        r, p, s = len(rngs), cfg.memetic.population, cfg.task.n_states
+        return {"tables": random_tables(rngs, (r, p, s)), "scores": np.zeros((r, p, s))}
+
+    def ask(self, cfg, state, runs, rngs):
+        goal, hitch = sample_start(rngs, (len(runs), cfg.memetic.population), cfg.task)
+        return Ask(goal, hitch, state["tables"][runs])
+
+    def tell(self, cfg, state, runs, rngs, told: Told, last):
+        scores, tables = apply_feedback(state["scores"][runs], state["tables"][runs], told.traces, told.feedback)
+        state["tables"][runs], state["scores"][runs] = imitate(rngs, tables, scores, ~told.success, cfg.memetic)
+
+    def policies(self, cfg, state):
+        tables, scores = state["tables"], state["scores"]
+        best = tables[np.arange(len(tables)), scores.sum(axis=2).argmax(axis=1)]
+        return {"tables": tables, "scores": scores, "best": best}
+
+
+LEARNER = Memetic()

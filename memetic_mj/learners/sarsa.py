@@ -1,0 +1,120 @@
+"""SARSA(lambda), the textbook baseline (Sutton & Barto 2018, Sec. 12.7), on the paper's task.
+
+Tabular action values Q(s, a) over the same 64 states x 2 actions, one robot per run like the
+paper's RL. Each control step the robot picks its action epsilon-greedily from its current Q
+(ties between the two actions broken at random) and learns at once:
+
+    delta = R + gamma Q(S', A') - Q(S, A),   z(S, A) = 1 (replacing trace),
+    Q += alpha delta z,   z *= gamma lambda,
+
+with reward R = 0 on every step but the last: +1 when the trial succeeds, -1 when it fails
+(jackknife, missed goal, step cap or a diverged simulation), after which Q(S', .) = 0. Traces
+start at zero each trial. gamma = 1 by default: the task is episodic and the reward comes only
+at the end.
+
+The two uniforms each step needs (explore?, which action / tie-break) are drawn when the trial is
+asked for, (max_steps, 2) per trial from the run's own stream, so a run's numbers never depend
+on how its trials interleave with other runs'.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from memetic_mj.config import check
+from memetic_mj.learners.base import Ask, Learner, Told
+from memetic_mj.rig.task import LEFT, RIGHT, sample_start
+from memetic_mj.rng import uniform
+
+
+@dataclass(frozen=True)
+class SarsaConfig:
+    """SARSA(lambda) with replacing traces and epsilon-greedy exploration; TOML section [sarsa]."""
+
+    alpha: float = 0.1
+    """Step size of the TD update."""
+    lam: float = 0.99041915
+    """lambda: per-step trace decay (default: the paper's delta, a 72-step half-life)."""
+    epsilon: float = 0.05
+    """Probability of a uniformly random action each step."""
+    gamma: float = 1.0
+    """Discount per step (1: undiscounted, the reward comes only at the end)."""
+
+    def validate(self) -> SarsaConfig:
+        check(0 < self.alpha <= 1, "sarsa.alpha must be in (0, 1]")
+        check(0 <= self.lam <= 1, "sarsa.lam must be in [0, 1]")
+        check(0 <= self.epsilon <= 1, "sarsa.epsilon must be in [0, 1]")
+        check(0 < self.gamma <= 1, "sarsa.gamma must be in (0, 1]")
+        return self
+
+
+def epsilon_greedy(q: np.ndarray, u: np.ndarray, epsilon: float) -> np.ndarray:
+    """Actions from action values ``q`` (n, 2) and uniforms ``u`` (n, 2): random with
+    probability ``epsilon`` (u[:, 0] < epsilon; then u[:, 1] picks), else greedy, with ties also
+    broken by u[:, 1]."""
+    coin = np.where(u[:, 1] < 0.5, LEFT, RIGHT)
+    greedy = np.where(q[:, LEFT] > q[:, RIGHT], LEFT, np.where(q[:, RIGHT] > q[:, LEFT], RIGHT, coin))
+    return np.where(u[:, 0] < epsilon, coin, greedy).astype(np.int8)
+
+
+def td_update(q, z, runs, s, a, target, alpha, gamma_lambda) -> None:
+    """One SARSA(lambda) update of runs ``runs`` in place: delta = target - Q(s, a), replacing
+    trace z(s, a) = 1, Q += alpha delta z, z *= gamma lambda."""
+    delta = target - q[runs, s, a]
+    z[runs, s, a] = 1.0
+    q[runs] += alpha * delta[:, None, None] * z[runs]
+    z[runs] *= gamma_lambda
+
+
+class Sarsa(Learner):
+    name = "sarsa"
+    title = "SARSA(lambda)"
+    sections = ("sarsa",)
+    default_trials = 1000
+    curve_block = 10
+    generational = False
+
+    def init(self, cfg, rngs, steps):
+        r, s = len(rngs), cfg.task.n_states
+        return {
+            "q": np.zeros((r, s, 2)),
+            "z": np.zeros((r, s, 2)),
+            "prev_state": np.zeros(r, dtype=np.int64),
+            "prev_action": np.zeros(r, dtype=np.int64),
+            "u": np.zeros((r, cfg.task.max_steps, 2)),
+        }
+
+    def ask(self, cfg, state, runs, rngs):
+        goal, hitch = sample_start(rngs, (len(runs), 1), cfg.task)
+        state["u"][runs] = uniform(rngs, (len(runs), cfg.task.max_steps, 2))
+        state["z"][runs] = 0.0
+        return Ask(goal, hitch, None)
+
+    def act(self, cfg, state, runs, t, states):
+        sc = cfg.sarsa
+        q = state["q"]
+        actions = epsilon_greedy(q[runs, states], state["u"][runs, t], sc.epsilon)
+        later = t > 0  # the first step has no previous pair to update
+        if later.any():
+            r = runs[later]
+            target = sc.gamma * q[r, states[later], actions[later]]
+            td_update(q, state["z"], r, state["prev_state"][r], state["prev_action"][r], target, sc.alpha, sc.gamma * sc.lam)
+        state["prev_state"][runs], state["prev_action"][runs] = states, actions
+        return actions
+
+    def tell(self, cfg, state, runs, rngs, told: Told, last):
+        sc = cfg.sarsa
+        acted = told.length[:, 0] > 0
+        r = runs[acted]
+        reward = told.feedback[acted, 0]  # terminal: Q(S', .) = 0
+        td_update(state["q"], state["z"], r, state["prev_state"][r], state["prev_action"][r], reward, sc.alpha, sc.gamma * sc.lam)
+
+    def policies(self, cfg, state):
+        q = state["q"]
+        greedy = np.where(q[..., RIGHT] > q[..., LEFT], RIGHT, LEFT).astype(np.int8)  # ties: left
+        return {"tables": greedy[:, None, :], "q": q, "best": greedy}
+
+
+LEARNER = Sarsa()

@@ -1,0 +1,32 @@
+"""The task and the simulators of the rig: shared task definitions (:mod:`.task`), geometry read
+from the MJCF (:mod:`.geometry`), the kinematic model (:mod:`.kinematic`), the batched MuJoCo
+backend (:mod:`.mujoco_backend`, :mod:`.physics`) and the dm-control environment (:mod:`.dmc`).
+
+Backend contract (what :mod:`memetic_mj.engine` drives): ``allocate(n)`` sizes a fleet of ``n``
+rig slots; ``reset(ids, pose)`` puts only rigs ``ids`` at the start ``pose``, leaving every
+other rig untouched; ``observe(ids)`` returns (trailer rear xy, truck yaw, trailer yaw);
+``step(ids, steer_rad)`` advances rigs ``ids`` one control period and returns a diverged flag
+each. Observers (``add_observer``) see resets and steps through public callbacks.
+"""
+
+from __future__ import annotations
+
+from memetic_mj.config import ConfigError, TaskConfig
+from memetic_mj.rig.geometry import load_geometry
+
+BACKENDS = ("kinematic", "mujoco")
+DEFAULT_BACKEND = "kinematic"
+
+
+def make_backend(name: str, task: TaskConfig, threads: int | None = None):
+    """A backend by name; its geometry is read from the task's model file."""
+    geom = load_geometry(str(task.model_file))
+    if name == "kinematic":
+        from memetic_mj.rig.kinematic import KinematicBackend
+
+        return KinematicBackend(task, geom)
+    if name == "mujoco":
+        from memetic_mj.rig.mujoco_backend import MujocoBackend
+
+        return MujocoBackend(task, geom, threads=threads)
+    raise ConfigError(f"unknown backend '{name}' (choose from: {', '.join(BACKENDS)})")
