@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import argparse
 
-from memetic_mj.bench import kinematic_steps_per_s
-from memetic_mj.config import Config
+from memetic_mj.learners import Config
+from memetic_mj.tools.bench import kinematic_steps_per_s
 
 
 def main() -> int:

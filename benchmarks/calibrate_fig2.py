@@ -22,10 +22,11 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from memetic_mj.config import Config
-from memetic_mj.geometry import load_geometry
-from memetic_mj.kinematic import KinematicBackend
-from memetic_mj.rl import train_rl
+from memetic_mj.experiments.driver import run_learner
+from memetic_mj.experiments.spec import ExperimentSpec
+from memetic_mj.learners import Config
+from memetic_mj.rig.geometry import load_geometry
+from memetic_mj.rig.kinematic import KinematicBackend
 from memetic_mj.rng import RunRngs
 
 # (name, task overrides, geometry overrides[, trace overrides])
@@ -51,7 +52,8 @@ def evaluate(args):
     task = dataclasses.replace(cfg.task, **task_over).validate()
     reference = dataclasses.replace(load_geometry(str(task.model_file)), hitch_offset_m=0.0)
     geom = dataclasses.replace(reference, **geom_over)
-    res = train_rl(KinematicBackend(task, geom), task, trace, RunRngs.from_seed(seed, runs), runs, trials)
+    spec = ExperimentSpec("rl", "kinematic", runs, trials, seed, dataclasses.replace(cfg, task=task, rl=trace))
+    res = run_learner(spec, KinematicBackend(task, geom), RunRngs.from_seed(seed, runs))
     blocks = (res["outcome"] == 1).mean(0).reshape(-1, 10).mean(1)
     passed = np.flatnonzero(blocks >= 0.9)
     row = {"candidate": name, "task": task_over, "geometry": geom_over, "rl": trace_over, "runs": runs}

@@ -11,7 +11,8 @@ that one client (a learner's runs, a benchmark, a batch of validation trials) ha
 slot's trial ends, its outcome, length and eligibility traces are written to the client's
 buffers in that control step; when the last trial of a job ends, the client is told at once and
 may hand back its next jobs; the freed slot is reset (``backend.reset(ids, pose)``) with the next
-queued trial of any client, and steps on in the same control step. Nothing waits for anything
+queued trial of any client in the same control step, and is observed with every other rig at
+the next one. Nothing waits for anything
 but its own trials, so a run never waits for another run. The loop is over control steps only,
 never over rigs or runs.
 
@@ -31,6 +32,8 @@ from memetic_mj.config import TaskConfig
 from memetic_mj.engine.eligibility import SlotTraces, TraceConfig
 from memetic_mj.rig.geometry import Geometry
 from memetic_mj.rig.task import Outcome, Pose, classify, observe, start_pose, state_index, steer_command
+
+_RUNNING, _CAPPED, _DIVERGED = int(Outcome.RUNNING), int(Outcome.CAPPED), int(Outcome.DIVERGED)
 
 
 class Backend(Protocol):
@@ -129,6 +132,7 @@ class Engine:
         self.slot_run = np.zeros(m, dtype=np.int64)
         self.slot_table = np.zeros((m, task.n_states), dtype=np.int8)
         self.slot_per_step = np.zeros(m, dtype=bool)
+        self.per_step_jobs = False  # has any job without tables started?
         self.t = np.zeros(m, dtype=np.int64)
         self.diverged = np.zeros(m, dtype=bool)
         # one trace store per distinct trace config; client_group[c] = its store, or -1
@@ -138,19 +142,30 @@ class Engine:
         self.one_group = len(configs) == 1 and (self.client_group == 0).all()
         for c, client in enumerate(clients):
             self._enqueue(c, client.start())
-        empty = np.zeros(0, dtype=np.int64)
-        ids, states = self._fill(empty, empty)
+        self._fill()
         step = 0
-        while ids.size and (max_control_steps is None or step < max_control_steps):
-            actions = self._act(ids, states)
+        while max_control_steps is None or step < max_control_steps:
+            ids = np.flatnonzero(self.active)
+            if not ids.size:
+                break
+            t = self.t[ids]
+            out, states = self._classify(ids, t)
+            fin = out != _RUNNING
+            if fin.any():
+                self._finish(ids[fin], out[fin], t[fin])
+                self._fill()  # freed slots start their next trial; it is observed next step
+                keep = ~fin
+                ids, states, t = ids[keep], states[keep], t[keep]
+                if not ids.size:
+                    continue
+            actions = self._act(ids, states, t)
             if self.on_step is not None:
                 self.on_step(step, ids, states, actions)
             self.diverged[ids] = be.step(ids, steer_command(actions, task))
-            self.t[ids] += 1
+            self.t[ids] = t + 1
             step += 1
             self.stats.control_steps += 1
             self.stats.rig_steps += len(ids)
-            ids, states = self._observe(ids)
         return self.stats
 
     # -- queue and slots ------------------------------------------------------------------
@@ -191,6 +206,7 @@ class Engine:
             self.slot_trace_row[sl] = job.trace_row + trials
             self.slot_run[sl] = job.run
             self.slot_per_step[sl] = job.tables is None
+            self.per_step_jobs |= job.tables is None
             if job.tables is not None:
                 self.slot_table[sl] = job.tables[j0 : j0 + k]
             goal.append(job.goal[j0 : j0 + k])
@@ -213,50 +229,28 @@ class Engine:
 
     # -- one control step ---------------------------------------------------------------
 
-    def _classify(self, ids: np.ndarray):
-        """(outcome codes, states) of slots ``ids`` as they are now."""
+    def _classify(self, ids: np.ndarray, t: np.ndarray):
+        """(outcome codes, states) of slots ``ids``, ``t`` steps into their trials."""
         task = self.task
         hitch, goal, dist = observe(*self.backend.observe(ids))
         out = classify(hitch, goal, dist, task)
-        out[self.diverged[ids]] = Outcome.DIVERGED
-        out[(self.t[ids] >= task.max_steps) & (out == Outcome.RUNNING)] = Outcome.CAPPED
+        out[self.diverged[ids]] = _DIVERGED
+        out[(t >= task.max_steps) & (out == _RUNNING)] = _CAPPED
         return out, state_index(hitch, goal, task.n_bins)
 
-    def _observe(self, ids: np.ndarray):
-        """Observe slots ``ids``, end the trials that are over, start queued trials in the freed
-        slots, and return the running slots (ascending) and their states."""
-        out, states = self._classify(ids)
-        fin = out != Outcome.RUNNING
-        if not fin.any():
-            return ids, states
-        self._finish(ids[fin], out[fin])
-        return self._fill(ids[~fin], states[~fin])
-
-    def _fill(self, ids: np.ndarray, states: np.ndarray):
-        """Start queued trials in every free slot (ending at once any that are over at their
-        start) and merge them with the running slots ``ids``, ascending."""
-        merged = False
+    def _fill(self) -> None:
+        """Start queued trials in every free slot (in lockstep: only once all are free)."""
         free = np.flatnonzero(~self.active)
         if self.lockstep and len(free) < self.m:
-            return ids, states
+            return
         while free.size and self.queue:
-            new = self._start(free)
-            out, st = self._classify(new)
-            fin = out != Outcome.RUNNING
-            if fin.any():
-                self._finish(new[fin], out[fin])
-            ids, states = np.concatenate([ids, new[~fin]]), np.concatenate([states, st[~fin]])
-            merged = True
+            self._start(free)
             free = np.flatnonzero(~self.active)
-        if merged:
-            order = np.argsort(ids, kind="stable")
-            ids, states = ids[order], states[order]
-        return ids, states
 
-    def _finish(self, ids: np.ndarray, out: np.ndarray) -> None:
-        """Record the ended trials of slots ``ids``, free the slots, tell clients of finished jobs."""
+    def _finish(self, ids: np.ndarray, out: np.ndarray, t: np.ndarray) -> None:
+        """Record the trials of slots ``ids`` that ended after ``t`` steps with outcomes ``out``,
+        free the slots, and tell clients of their finished jobs."""
         self.active[ids] = False
-        t = self.t[ids]
         cl = self.slot_client[ids]
         for c in np.unique(cl) if len(self.clients) > 1 else (0,):
             sel = cl == c
@@ -273,6 +267,8 @@ class Engine:
 
     def _completed(self, jobs: np.ndarray) -> None:
         """Tell each client of its finished ``jobs`` (ascending ids) and queue what it has next."""
+        if not jobs.size:
+            return
         for c in np.unique(self.job_client[jobs]):
             mine = jobs[self.job_client[jobs] == c]
             finished = [self.jobs[j] for j in mine]
@@ -280,20 +276,18 @@ class Engine:
                 self.jobs[j] = None
             self._enqueue(int(c), self.clients[c].done(finished))
 
-    def _act(self, ids: np.ndarray, states: np.ndarray) -> np.ndarray:
-        """Actions of slots ``ids``: table lookups, or the client's per-step policy."""
+    def _act(self, ids: np.ndarray, states: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Actions of slots ``ids`` at their steps ``t``: table lookups, or the client's per-step policy."""
         for g, tr in enumerate(self.groups):
             sel = self._in_group(ids, g)
-            sid = ids[sel]
-            tr.visit(sid, self.t[sid], states[sel])
+            tr.visit(ids[sel], t[sel], states[sel])
         actions = self.slot_table[ids, states]
-        per_step = self.slot_per_step[ids]
-        if per_step.any():
+        if self.per_step_jobs:
+            per_step = self.slot_per_step[ids]
             cl = self.slot_client[ids]
             for c in np.unique(cl[per_step]):
                 sel = per_step & (cl == c)
-                sid = ids[sel]
-                actions[sel] = self.clients[c].act(self.slot_run[sid], self.t[sid], states[sel])
+                actions[sel] = self.clients[c].act(self.slot_run[ids[sel]], t[sel], states[sel])
         return actions
 
 

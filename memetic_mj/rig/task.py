@@ -15,6 +15,7 @@ Conventions (see README, "What the paper leaves open"):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -38,6 +39,9 @@ class Outcome(IntEnum):
     MISSED_GOAL = 3
     CAPPED = 4
     DIVERGED = 5
+
+
+_SUCCESS, _JACKKNIFE, _MISSED_GOAL = int(Outcome.SUCCESS), int(Outcome.JACKKNIFE), int(Outcome.MISSED_GOAL)
 
 
 @dataclass
@@ -94,7 +98,7 @@ def bin_edges_rad(n_bins: int) -> np.ndarray:
 def angle_bin(angle: np.ndarray, n_bins: int) -> np.ndarray:
     """Bin of each angle: equal bins over (-90, 90) deg, lower edge inclusive, clipped at the ends."""
     b = np.floor((np.asarray(angle) + np.pi / 2) * (n_bins / np.pi)).astype(np.int64)
-    return np.clip(b, 0, n_bins - 1)
+    return np.minimum(np.maximum(b, 0), n_bins - 1)
 
 
 def state_index(hitch: np.ndarray, goal: np.ndarray, n_bins: int) -> np.ndarray:
@@ -136,8 +140,8 @@ def start_pose(goal: np.ndarray, hitch: np.ndarray, geom: Geometry, task: TaskCo
 
 def classify(hitch: np.ndarray, goal: np.ndarray, dist: np.ndarray, task: TaskConfig) -> np.ndarray:
     """Outcome code of each rig's current state; success takes precedence over failure."""
-    out = np.full(np.shape(dist), Outcome.RUNNING, dtype=np.int8)
-    out[np.abs(goal) > np.radians(task.max_goal_angle_deg)] = Outcome.MISSED_GOAL
-    out[np.abs(hitch) > np.radians(task.max_hitch_angle_deg)] = Outcome.JACKKNIFE
-    out[np.asarray(dist) <= task.goal_radius_m] = Outcome.SUCCESS
+    out = np.zeros(np.shape(dist), dtype=np.int8)  # RUNNING
+    out[np.abs(goal) > math.radians(task.max_goal_angle_deg)] = _MISSED_GOAL
+    out[np.abs(hitch) > math.radians(task.max_hitch_angle_deg)] = _JACKKNIFE
+    out[np.asarray(dist) <= task.goal_radius_m] = _SUCCESS
     return out

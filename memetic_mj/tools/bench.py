@@ -51,28 +51,29 @@ def kinematic_steps_per_s(cfg: Config, n: int, repeats: int) -> float:
 
 
 class RandomTableStream:
-    """An endless client of the engine: batches of ``n`` trials of fresh random tables from
-    random starts, always one batch queued ahead, so no slot ever waits for work."""
+    """An endless client of the engine: trials of fresh random tables from random starts, one
+    job each, ``n`` queued ahead, so a freed slot never waits for work."""
 
     def __init__(self, cfg: Config, n: int, rng: np.random.Generator):
         self.cfg, self.n, self.rng = cfg, n, rng
-        self.outcome = np.zeros(n, dtype=np.int8)
-        self.length = np.zeros(n, dtype=np.int32)
+        self.outcome = np.zeros(1, dtype=np.int8)
+        self.length = np.zeros(1, dtype=np.int32)
         self.traces, self.trace_config = None, None
 
-    def _job(self):
+    def _jobs(self, k: int):
         from memetic_mj.engine.trials import Job
         from memetic_mj.learners.base import random_tables
         from memetic_mj.rig.task import sample_start
 
-        g, h = sample_start(self.rng, (self.n,), self.cfg.task)
-        return Job(g, h, random_tables(self.rng, (self.n, self.cfg.task.n_states)), dest=0)
+        g, h = sample_start(self.rng, (k, 1), self.cfg.task)
+        tables = random_tables(self.rng, (k, 1, self.cfg.task.n_states))
+        return [Job(g[i], h[i], tables[i], dest=0) for i in range(k)]
 
     def start(self):
-        return [self._job(), self._job()]
+        return self._jobs(2 * self.n)
 
     def done(self, jobs):
-        return [self._job() for _ in jobs]
+        return self._jobs(len(jobs))
 
 
 def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int, control_steps: int) -> dict:

@@ -1,0 +1,63 @@
+"""SARSA(lambda) (Sutton & Barto 2018, Sec. 12.7) on hand-worked episodes."""
+
+import dataclasses
+
+import numpy as np
+from conftest import train
+from numpy.testing import assert_allclose, assert_array_equal
+
+from memetic_mj.learners.base import Told
+from memetic_mj.learners.sarsa import LEARNER, SarsaConfig, epsilon_greedy
+from memetic_mj.rig.task import LEFT, RIGHT, Outcome
+
+L, R = LEFT, RIGHT
+
+
+def _episode(cfg, state, states, u, outcome):
+    """Drive one run through ``states`` with per-step uniforms ``u``, then end with ``outcome``."""
+    run = np.array([0])
+    state["z"][:] = 0.0
+    state["u"][0, : len(u)] = u
+    actions = [int(LEARNER.act(cfg, state, run, np.array([t]), np.array([s]))[0]) for t, s in enumerate(states)]
+    told = Told(np.array([[outcome]], np.int8), np.array([[len(states)]]))
+    LEARNER.tell(cfg, state, run, None, told, last=False)
+    return actions
+
+
+def test_hand_worked_episodes(cfg):
+    c = dataclasses.replace(cfg, sarsa=SarsaConfig(alpha=0.5, lam=0.5, epsilon=0.0, gamma=1.0))
+    state = LEARNER.init(c, [None], steps=2)
+    q = state["q"]
+    # Episode 1: states 0 -> 1 -> 2, then success. All Q = 0: ties go to the coin (u1 = 0.7 -> right).
+    # t=1: delta = Q(1,R) - Q(0,R) = 0, z(0,R) = 1 then *0.5; t=2: delta = 0, z(1,R) = 1, all *0.5;
+    # end: delta = +1 - Q(2,R) = 1, z(2,R) = 1: Q(.,R) += 0.5 * z = (0.125, 0.25, 0.5).
+    acts = _episode(c, state, [0, 1, 2], [(0.9, 0.7)] * 3, Outcome.SUCCESS)
+    assert acts == [R, R, R]
+    assert_allclose(q[0, :3, R], [0.125, 0.25, 0.5])
+    assert_allclose(q[0, :, L], 0.0)
+    # Episode 2: 0 -> 1, then a jackknife. Greedy now picks right in 0 and 1 (coin would say left).
+    # t=1: delta = Q(1,R) - Q(0,R) = 0.125 -> Q(0,R) = 0.1875, z(0,R) = 0.5;
+    # end: delta = -1 - Q(1,R) = -1.25, z(1,R) = 1: Q(0,R) -= 0.3125, Q(1,R) -= 0.625.
+    acts = _episode(c, state, [0, 1], [(0.9, 0.2)] * 2, Outcome.JACKKNIFE)
+    assert acts == [R, R]
+    assert_allclose(q[0, :3, R], [-0.125, -0.375, 0.5])
+    assert_allclose(q[0, :, L], 0.0)
+    assert_array_equal(LEARNER.policies(c, state)["best"][0, :3], [L, L, R])  # greedy, ties to left
+
+
+def test_epsilon_greedy_explores_with_probability_epsilon():
+    q = np.array([[0.0, 1.0]] * 4)
+    u = np.array([[0.01, 0.2], [0.01, 0.8], [0.5, 0.2], [0.5, 0.8]])
+    assert epsilon_greedy(q, u, 0.1).tolist() == [L, R, R, R]  # explore by the coin, else greedy
+    rng = np.random.default_rng(0)
+    a = epsilon_greedy(np.tile([[0.0, 1.0]], (100000, 1)), rng.random((100000, 2)), 0.2)
+    assert abs((a == L).mean() - 0.1) < 0.005  # half the exploring steps pick the worse action
+
+
+def test_sarsa_learns_and_is_deterministic(cfg):
+    a = train("sarsa", cfg, 3, 4, 60)
+    b = train("sarsa", cfg, 3, 4, 60)
+    assert_array_equal(a["outcome"], b["outcome"])
+    assert_array_equal(a["q"], b["q"])
+    assert a["outcome"].shape == (4, 60, 1, 1) and a["tables"].shape == (4, 1, 64)
+    assert np.abs(a["q"]).max() > 0
