@@ -12,7 +12,7 @@ VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[dev,ray]"
+	$(BIN)/python -m pip install --quiet -e ".[dev,ray,gym]"
 	touch $(STAMP)
 
 reproduce: $(STAMP)

@@ -9,8 +9,15 @@ executors, reproduce), :mod:`.analysis` (curves, statistics, claims, plots) and 
 (render, validate, bench); :mod:`.cli` on top.
 """
 
+import importlib.util as _util
+
 from memetic_mj.gl import default_gl as _default_gl
 
 __version__ = "0.2.0"
 
 _default_gl()
+
+if _util.find_spec("gymnasium") is not None:  # the [gym] extra: register the Gymnasium ids
+    from memetic_mj.envs import register_envs as _register_envs
+
+    _register_envs()

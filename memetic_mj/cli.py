@@ -187,6 +187,24 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--still", metavar="FILE.png", help="also save one frame (60%% into the first trial) as a PNG")
     d.add_argument("--no-progress", action="store_true")
 
+    pl = sub.add_parser(
+        "plot",
+        help="overlay the learning curves of experiment folders (yours beside ours)",
+        description="Overlay the curve.csv of each experiment folder, each with its 95%% CI band, on one axis. The "
+        "legend names each folder's learner and backend (from config.json) and the settings that differ between the "
+        "folders. The CSV behind the figure is written beside it (same name, .csv).",
+        epilog="example: memetic-mj plot results/kinematic/rl results/kinematic/sarsa runs/mine --x total_trials "
+        "--out compare.png",
+    )
+    pl.add_argument("folders", nargs="+", metavar="DIR", help="experiment folders (each with config.json and curve.csv)")
+    pl.add_argument(
+        "--x",
+        default="trials_per_robot",
+        choices=("trials_per_robot", "total_trials", "generation", "fleet_time_s"),
+        help="the x axis (default trials_per_robot; generation only for generational learners)",
+    )
+    pl.add_argument("--out", default="comparison.png", metavar="F.png", help="the figure (default comparison.png)")
+
     b = sub.add_parser(
         "bench",
         help="measure the project's performance figures on this machine",
@@ -254,6 +272,16 @@ def _cmd_reproduce(a) -> int:
     for c in claims:
         print(f"claim {c['id']} ({c['figure']}): {word[c['holds']]} - {c['claim']}")
     print(f"-> {out}/CLAIMS.md")
+    return 0
+
+
+def _cmd_plot(a) -> int:
+    from memetic_mj.tools.plot import plot_experiments
+
+    out = Path(a.out)
+    check_writable(out)
+    rows = plot_experiments([Path(f) for f in a.folders], a.x, out)
+    print(f"{len(a.folders)} curves, {len(rows)} points -> {out} and {out.with_suffix('.csv')}")
     return 0
 
 
@@ -351,6 +379,7 @@ def main(argv: list[str] | None = None) -> int:
             "render": _cmd_render,
             "validate": _cmd_validate,
             "bench": _cmd_bench,
+            "plot": _cmd_plot,
         }
         return cmds[args.command](args)
     except ConfigError as exc:

@@ -150,3 +150,23 @@ def test_reproduce_subset_of_experiments(tmp_path):
     assert claims[2] is None and claims[3] is None
     r = run("reproduce", "--only", "memetic", "--out", str(tmp_path / "bad"))
     assert r.returncode == 2 and "--only" in r.stderr
+
+
+def test_reproduce_passes_its_execution_options_on(tmp_path, monkeypatch):
+    """reproduce hands --executor/--workers/--chunk-runs/--threads/--pool-size to every experiment."""
+    import memetic_mj.experiments.reproduce as rep
+
+    seen = []
+    real = rep.train
+    monkeypatch.setattr(rep, "train", lambda spec, out, ctx: seen.append(ctx.ex) or real(spec, out, ctx))
+    args = ["reproduce", "--runs", "2", "--trials-rl", "10", "--trials-pop", "10", "--only", "rl,memetic", "--no-progress"]
+    opts = ["--executor", "processes", "--workers", "2", "--chunk-runs", "1", "--threads", "1", "--pool-size", "7"]
+    assert main([*args, *opts, "--out", str(tmp_path / "p")]) == 0
+    assert len(seen) == 2
+    for ex in seen:
+        assert (ex.executor, ex.workers, ex.chunk_runs, ex.threads, ex.pool_size) == ("processes", 2, 1, 1, 7)
+    assert main([*args, "--out", str(tmp_path / "l")]) == 0
+    for name in ("rl", "memetic"):
+        assert (tmp_path / "p" / name / "curve.csv").read_bytes() == (tmp_path / "l" / name / "curve.csv").read_bytes()
+    r = run(*args, "--executor", "ray", "--ray-address", "127.0.0.1:9", "--out", str(tmp_path / "r"))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "r").exists()

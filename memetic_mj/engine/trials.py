@@ -78,12 +78,14 @@ class Job:
 
 class Client(Protocol):
     """One source of trials. ``outcome``/``length`` are flat int buffers the engine writes into;
-    ``traces`` (rows, S) or ``None``; ``trace_config`` which traces to compute (or ``None``)."""
+    ``traces`` (rows, S) or ``None``; ``trace_config`` which traces to compute (or ``None``);
+    ``visits`` (runs * S,) decision counts per (run, state) the engine adds to, or ``None``."""
 
     outcome: np.ndarray
     length: np.ndarray
     traces: np.ndarray | None
     trace_config: TraceConfig | None
+    visits: np.ndarray | None
 
     def start(self) -> list[Job]: ...
 
@@ -140,6 +142,7 @@ class Engine:
         self.groups = [SlotTraces(m, task.n_states, cfg) for cfg in configs]
         self.client_group = np.array([configs.index(c.trace_config) if c.trace_config is not None else -1 for c in clients])
         self.one_group = len(configs) == 1 and (self.client_group == 0).all()
+        self.counting = [c for c, client in enumerate(clients) if getattr(client, "visits", None) is not None]
         for c, client in enumerate(clients):
             self._enqueue(c, client.start())
         self._fill()
@@ -281,6 +284,10 @@ class Engine:
         for g, tr in enumerate(self.groups):
             sel = self._in_group(ids, g)
             tr.visit(ids[sel], t[sel], states[sel])
+        for c in self.counting:
+            sel = slice(None) if len(self.clients) == 1 else self.slot_client[ids] == c
+            v = self.clients[c].visits
+            v += np.bincount(self.slot_run[ids[sel]] * self.task.n_states + states[sel], minlength=len(v))
         actions = self.slot_table[ids, states]
         if self.per_step_jobs:
             per_step = self.slot_per_step[ids]

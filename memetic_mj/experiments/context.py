@@ -74,12 +74,16 @@ class RunContext:
     ex: ExecConfig = field(default_factory=ExecConfig)
     progress: bool | None = None
     log: object = _stderr_log
+    outer: object = None  # an overall progress bar that every bar of this context feeds instead
 
     def validate(self) -> RunContext:
         self.ex.validate()
         return self
 
     def bar(self, total: int, desc: str, unit: str = "trial"):
+        """A progress bar (tqdm), or a view of the overall bar when the context has one."""
+        if self.outer is not None:
+            return _Feed(self.outer, desc)
         from tqdm.auto import tqdm
 
         disable = None if self.progress is None else not self.progress  # None: a terminal only
@@ -88,4 +92,27 @@ class RunContext:
     def prefixed(self, prefix: str) -> RunContext:
         """The same context, its log lines prefixed (e.g. with an experiment's name)."""
         log = self.log
-        return RunContext(self.ex, self.progress, lambda msg: log(f"{prefix}: {msg}"))
+        return RunContext(self.ex, self.progress, lambda msg: log(f"{prefix}: {msg}"), self.outer)
+
+    def with_outer(self, outer) -> RunContext:
+        return RunContext(self.ex, self.progress, self.log, outer)
+
+
+class _Feed:
+    """Counts into an overall bar, under one experiment's name."""
+
+    def __init__(self, outer, desc: str):
+        self.outer, self.desc = outer, desc
+
+    def __enter__(self):
+        self.outer.set_description_str(self.desc)
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def update(self, n: int = 1) -> None:
+        self.outer.update(n)
+
+    def set_postfix_str(self, s: str) -> None:
+        self.outer.set_postfix_str(s)

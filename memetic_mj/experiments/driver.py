@@ -36,6 +36,7 @@ class LearnerClient:
         self.trace_config = self.algo.trace_config(self.cfg)
         self.traces = np.zeros((r * self.m, self.cfg.task.n_states)) if self.trace_config is not None else None
         self.step = np.zeros(r, dtype=np.int64)
+        self.visits = np.zeros(r * self.cfg.task.n_states, dtype=np.int64)  # decisions per (run, state)
 
     def _ask(self, runs: np.ndarray) -> list[Job]:
         a = self.algo.ask(self.cfg, self.state, runs, self.rngs.subset(runs))
@@ -82,7 +83,8 @@ class LearnerClient:
         """Per-run results: ``outcome``/``length`` (runs, steps, population, k) and the policies."""
         shape = (len(self.rngs), self.spec.steps, self.spec.population, self.spec.trials_per_step)
         out = {"outcome": self.outcome.reshape(shape), "length": self.length.reshape(shape)}
-        return out | self.algo.policies(self.cfg, self.state)
+        visits = {"visits": self.visits.reshape(len(self.rngs), -1)}
+        return out | self.algo.policies(self.cfg, self.state) | visits
 
 
 def run_learner(

@@ -9,7 +9,11 @@ Outputs in the experiment folder (each written atomically; ``config.json`` last)
   (runs, steps, population, trials per evaluation) for every learner;
 * ``policies.npz`` - the learned ``tables`` (runs, population, states) and each run's ``best``
   (runs, states), with the learner's extras (scores, fitness, action values);
-* ``curve.png`` - the plot.
+* ``curve.png`` - the plot; ``policy.png`` - run 0's best table, the share of runs choosing left
+  and the visits of each of the 64 cells.
+
+A rerun on a finished folder writes nothing, except a derived file (curve, plots) that is
+missing, which is made again from the saved arrays.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import numpy as np
 
 from memetic_mj.analysis.curves import curve
 from memetic_mj.analysis.plotting import plot_curves, series_from_rows
+from memetic_mj.analysis.policy_plot import plot_policy
 from memetic_mj.experiments.context import RunContext
 from memetic_mj.experiments.execution import Checkpoints, execute
 from memetic_mj.experiments.spec import ExperimentSpec
@@ -45,10 +50,39 @@ def curve_rows(spec: ExperimentSpec, arrays: dict[str, np.ndarray]) -> list[dict
     return curve(arrays["outcome"], arrays["length"], spec.trials_per_step, spec.population, block, algo.generational)
 
 
+DERIVED = ("curve.csv", "curve.png", "policy.png")
+
+
+def write_derived(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray], only_missing: bool = False) -> list[str]:
+    """The files computed from runs.npz and policies.npz: the curve (CSV and plot) and the
+    policy picture. Returns the names written."""
+    todo = [f for f in DERIVED if not (only_missing and (out / f).is_file())]
+    rows = curve_rows(spec, arrays)
+    if "curve.csv" in todo:
+        write_csv(out / "curve.csv", rows)
+    if "curve.png" in todo:
+        plot_curves(
+            out / "curve.png",
+            [series_from_rows(rows, "trials_per_robot", f"{spec.learner} ({spec.runs} runs)", "o")],
+            xlabel="trials per robot",
+            title=f"{spec.algo.title}, {spec.backend} backend (mean of {spec.runs} runs, 95% CI)",
+        )
+    if "policy.png" in todo:
+        plot_policy(
+            out / "policy.png",
+            arrays["best"],
+            spec.algo.confidence(arrays),
+            arrays.get("visits"),
+            spec.config.task.n_bins,
+            f"{spec.algo.title}, {spec.backend} backend, {spec.runs} runs x {spec.trials} trials per robot",
+        )
+    return todo
+
+
 def save_experiment(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray], elapsed_s: float | None = None):
+    """Write every output; ``config.json`` (status complete) last, once everything is in place."""
     meta = spec.meta() | {"command": sys.argv, "elapsed_s": elapsed_s, "status": "complete"}
     check_out_dir(out, meta)
-    rows = curve_rows(spec, arrays)
     write_npz(out / "runs.npz", **{k: arrays[k] for k in RAW})
     policies = {k: v for k, v in arrays.items() if k not in RAW}
     write_npz(
@@ -59,21 +93,15 @@ def save_experiment(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarra
         n_bins=np.array(spec.config.task.n_bins),
         steer_deg=np.array(spec.config.task.steer_deg),
     )
-    write_csv(out / "curve.csv", rows)
-    write_json(out / "config.json", meta)  # last: "complete" only once everything is in place
-    plot_curves(
-        out / "curve.png",
-        [series_from_rows(rows, "trials_per_robot", f"{spec.learner} ({spec.runs} runs)", "o")],
-        xlabel="trials per robot",
-        title=f"{spec.algo.title}, {spec.backend} backend (mean of {spec.runs} runs, 95% CI)",
-    )
-    return rows
+    write_derived(out, spec, arrays)
+    write_json(out / "config.json", meta)
+    return curve_rows(spec, arrays)
 
 
 def is_complete(out: Path, meta: dict[str, Any]) -> bool:
     """``out`` holds this experiment's finished results."""
     cfg = out / "config.json"
-    if not all((out / f).is_file() for f in ("config.json", "runs.npz", "policies.npz", "curve.csv")):
+    if not all((out / f).is_file() for f in ("config.json", "runs.npz", "policies.npz")):
         return False
     try:
         old = json.loads(cfg.read_text())
@@ -102,8 +130,14 @@ def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> lis
     meta = spec.meta()
     check_out_dir(out, meta)
     if is_complete(out, meta):
-        ctx.log(f"{out} already holds this experiment's results; nothing to do")
-        return curve_rows(spec, load_arrays(out))
+        try:
+            arrays = load_arrays(out)
+        except Exception as exc:  # truncated or corrupt: train again
+            ctx.log(f"{out}: saved arrays unreadable ({type(exc).__name__}); training again")
+        else:
+            repaired = write_derived(out, spec, arrays, only_missing=True)
+            ctx.log(f"{out}: repaired {', '.join(repaired)}" if repaired else f"{out} already holds this experiment's results")
+            return curve_rows(spec, arrays)
     write_json(out / "config.json", meta | {"command": sys.argv, "status": "running"})
     t0 = time.perf_counter()
     with ctx.bar(spec.runs * spec.trials_per_run, f"{spec.learner}/{spec.backend}") as bar:

@@ -84,14 +84,20 @@ def experiment_specs(backend: str, runs: int, seed: int, cfg: Config, trials_rl:
 
 
 def run_all(specs: dict[str, ExperimentSpec], out: Path, ctx: RunContext) -> dict[str, Loaded]:
+    """Train (or load) every experiment, under one overall progress bar (all runs' trials)."""
     loaded = {}
-    for name, spec in specs.items():
-        sub = out / name
-        sctx = ctx.prefixed(name)
-        sctx.log(f"{spec.learner}, {spec.runs} runs x {spec.trials} trials per robot")
-        t0 = time.perf_counter()
-        train(spec, sub, sctx)
-        sctx.log(f"done in {time.perf_counter() - t0:.0f} s")
+    total = sum(s.runs * s.trials_per_run for s in specs.values())
+    with ctx.bar(total, "reproduce") as overall:
+        for name, spec in specs.items():
+            sub = out / name
+            sctx = ctx.prefixed(name).with_outer(overall)
+            sctx.log(f"{spec.learner}, {spec.runs} runs x {spec.trials} trials per robot")
+            t0 = time.perf_counter()
+            done = getattr(overall, "n", 0)
+            train(spec, sub, sctx)
+            if hasattr(overall, "update"):  # a loaded experiment counts as done
+                overall.update(done + spec.runs * spec.trials_per_run - getattr(overall, "n", 0))
+            sctx.log(f"done in {time.perf_counter() - t0:.0f} s")
         with np.load(sub / "runs.npz") as z:
             loaded[name] = Loaded(spec, per_step_success(z["outcome"]))
     return loaded

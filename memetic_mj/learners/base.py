@@ -112,6 +112,14 @@ class Learner:
     def policies(self, cfg, state: dict) -> dict[str, np.ndarray]:
         raise NotImplementedError
 
+    def confidence(self, policies: dict[str, np.ndarray]) -> np.ndarray | None:
+        """(R, S) confidence in [0, 1] of each run's best table's actions, from saved policies
+        (default: the best individual's scores, the one with the highest total score), or None."""
+        scores = policies.get("scores")
+        if scores is None or scores.ndim != 3:
+            return None
+        return scores[np.arange(len(scores)), scores.sum(axis=2).argmax(axis=1)]
+
 
 def random_tables(rng: Rng, shape: tuple[int, ...]) -> np.ndarray:
     """Policy tables with each action drawn left/right with probability 1/2 (int8 0/1)."""

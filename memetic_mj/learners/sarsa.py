@@ -111,6 +111,10 @@ class Sarsa(Learner):
         reward = told.feedback[acted, 0]  # terminal: Q(S', .) = 0
         td_update(state["q"], state["z"], r, state["prev_state"][r], state["prev_action"][r], reward, sc.alpha, sc.gamma * sc.lam)
 
+    def confidence(self, policies):
+        q = policies.get("q")
+        return None if q is None else np.clip(np.abs(q[..., RIGHT] - q[..., LEFT]), 0.0, 1.0)
+
     def policies(self, cfg, state):
         q = state["q"]
         greedy = np.where(q[..., RIGHT] > q[..., LEFT], RIGHT, LEFT).astype(np.int8)  # ties: left

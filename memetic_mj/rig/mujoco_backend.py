@@ -12,6 +12,7 @@ reported as diverged: the engine ends its trial as a flagged failure.
 from __future__ import annotations
 
 import os
+import time
 
 import numpy as np
 
@@ -32,6 +33,7 @@ class MujocoBackend(Observable):
         self.threads = threads or os.cpu_count() or 1
         self.batch = None
         self.n = 0
+        self.physics_s = 0.0  # wall time spent inside Batch.step (the machine's physics cost)
 
     def allocate(self, n: int) -> None:
         """A fleet of ``n`` simulations (a new ``Batch`` if the size changes)."""
@@ -103,12 +105,14 @@ class MujocoBackend(Observable):
         per_substep = any(o.substeps for o in getattr(self, "observers", ()))
         for _ in range(self.layout.nsub if per_substep else 1):
             go = ids[~failed]
+            t0 = time.perf_counter()
             try:
                 self.batch.step(
                     ids=go, nstep=1 if per_substep else self.layout.nsub, stage=mujoco.mjtStage.mjSTAGE_VEL
                 )
             except batch.SimulationError as exc:
                 failed |= np.isin(ids, np.asarray(exc.ids))
+            self.physics_s += time.perf_counter() - t0
             if per_substep:
                 self._notify("on_substep", ids[~failed])
         return failed

@@ -91,26 +91,35 @@ def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int, control_
     g, h = sample_start(rng, (n,), cfg.task)
 
     def closed():
+        """Physics steps/s of the closed loop, of the Batch.step calls inside it (the same
+        physics, open loop: no Python between substeps), and the share of rig slots driving."""
         eng = Engine(mj, cfg.task, n)
+        mj.physics_s = 0.0
         t0 = time.perf_counter()
         stats = eng.run([RandomTableStream(cfg, n, np.random.default_rng(1))], max_control_steps=control_steps)
-        return stats.rig_steps * nsub / (time.perf_counter() - t0)
+        wall = time.perf_counter() - t0
+        steps = stats.rig_steps * nsub
+        return steps / wall, steps / mj.physics_s, stats.rig_steps / (n * control_steps)
 
     def one_batch():
         t0 = time.perf_counter()
         res = run_trials(mj, tables, g, h, cfg.task, cfg.rl)
         return res.length.sum() * nsub / (time.perf_counter() - t0)
 
-    def open_loop(k_steps: int = 30):
+    def open_straight(k_steps: int = 30):
         mj.allocate(n)
         mj.reset(np.arange(n), start_pose(g, h, mj.geom, cfg.task))
         t0 = time.perf_counter()
         mj.batch.step(nstep=k_steps * nsub, stage=mujoco.mjtStage.mjSTAGE_VEL)
         return n * k_steps * nsub / (time.perf_counter() - t0)
 
+    runs = [closed() for _ in range(repeats)]
+    best = max(runs)  # the repeat with the fastest closed loop, its physics timed inside it
     return {
-        "closed_loop": _best(closed, repeats),
-        "open_loop": _best(open_loop, repeats),
+        "closed_loop": best[0],
+        "open_loop": best[1],
+        "slot_utilization": best[2],
+        "open_loop_straight": _best(open_straight, repeats),
         "one_batch_closed_loop": _best(one_batch, repeats),
         "rigs": n,
         "control_steps": control_steps,
@@ -218,14 +227,15 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     reps = 1 if quick else 2
     n_kin = 5000
     log("kinematic engine ...")
-    r["kinematic_robot_steps_per_s_N5000"] = kinematic_steps_per_s(cfg, n_kin, reps)
+    kinematic_steps_per_s(cfg, n_kin, 1)  # warm-up: the first run in a process is slower
+    r["kinematic_robot_steps_per_s_N5000"] = kinematic_steps_per_s(cfg, n_kin, reps + 1)
     n_mj, k_mj = (50, 60) if quick else (200, 400)
     for th in (1, 2):
         log(f"MuJoCo batch, {th} thread(s), N={n_mj}, {k_mj} control steps ...")
         r[f"mujoco_threads{th}"] = mujoco_steps_per_s(cfg, n_mj, th, reps, k_mj)
-        r[f"mujoco_threads{th}"]["closed_over_open"] = (
-            r[f"mujoco_threads{th}"]["closed_loop"] / r[f"mujoco_threads{th}"]["open_loop"]
-        )
+        x = r[f"mujoco_threads{th}"]
+        x["closed_over_open"] = x["closed_loop"] / x["open_loop"]
+        x["closed_over_open_straight"] = x["closed_loop"] / x["open_loop_straight"]
     log("dm-control env.step loop ...")
     r["dm_control_env_step_physics_steps_per_s"] = dm_control_steps_per_s(cfg, 1.0 if quick else 3.0)
     best_closed = max(r["mujoco_threads1"]["closed_loop"], r["mujoco_threads2"]["closed_loop"])
@@ -259,15 +269,22 @@ def format_table(r: dict) -> str:
         rows.append(
             (
                 f"MuJoCo closed loop, {th} thread(s)",
-                f"{x['closed_loop']:,.0f} physics steps/s ({x['closed_over_open']:.2f} of open loop)",
+                f"{x['closed_loop']:,.0f} physics steps/s ({x['closed_over_open']:.3f} of open loop; "
+                f"{x['slot_utilization']:.3f} of slot-steps driving)",
             )
         )
-        rows.append((f"MuJoCo Batch.step open loop, {th} thread(s)", f"{x['open_loop']:,.0f} physics steps/s"))
+        rows.append((f"MuJoCo Batch.step, same physics, {th} thread(s)", f"{x['open_loop']:,.0f} physics steps/s"))
+        rows.append(
+            (
+                f"MuJoCo Batch.step rolling straight, {th} thread(s)",
+                f"{x['open_loop_straight']:,.0f} physics steps/s (closed loop: {x['closed_over_open_straight']:.2f} of it)",
+            )
+        )
         rows.append(
             (
                 f"MuJoCo one batch of one trial per rig, {th} thread(s)",
                 f"{x['one_batch_closed_loop']:,.0f} physics steps/s "
-                f"({x['one_batch_closed_loop'] / x['open_loop']:.2f} of open loop)",
+                f"({x['one_batch_closed_loop'] / x['open_loop_straight']:.2f} of rolling straight)",
             )
         )
     rows.append(

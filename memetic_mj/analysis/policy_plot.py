@@ -1,0 +1,66 @@
+"""``policy.png``: what a learner learned, as pictures of the 8 x 8 state table.
+
+Three panels over the (hitch bin, goal bin) grid of the paper's 64 states:
+
+1. run 0's best policy: left / right by colour, the learner's confidence in the action (its
+   score, |Q(left) - Q(right)| for SARSA; none for the GA) by shade;
+2. across runs, the fraction of best policies choosing "left" in each cell;
+3. how often each cell was visited: the share of all decisions of the training taken there.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from memetic_mj.analysis.plotting import pyplot, save_figure
+from memetic_mj.rig.task import LEFT
+
+
+def policy_grids(best: np.ndarray, confidence: np.ndarray | None, visits: np.ndarray | None, n_bins: int) -> dict:
+    """The arrays behind the three panels, each (n_bins, n_bins) with rows = hitch bins."""
+    shape = (n_bins, n_bins)
+    out = {
+        "run0_left": (best[0] == LEFT).reshape(shape),
+        "run0_confidence": (np.ones(best.shape[1]) if confidence is None else confidence[0]).reshape(shape),
+        "left_fraction": (best == LEFT).mean(axis=0).reshape(shape),
+    }
+    if visits is not None:
+        v = visits.sum(axis=0).astype(float)
+        out["visit_share"] = (v / max(v.sum(), 1)).reshape(shape)
+    return out
+
+
+def plot_policy(path: Path, best, confidence, visits, n_bins: int, title: str) -> None:
+    plt = pyplot()
+    from matplotlib.colors import LogNorm
+
+    g = policy_grids(best, confidence, visits, n_bins)
+    edges = np.linspace(-90, 90, n_bins + 1)
+    ticks = np.arange(n_bins + 1) - 0.5
+    fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.6), dpi=100)
+    rgba = np.zeros((n_bins, n_bins, 4))
+    rgba[..., :3] = np.where(g["run0_left"][..., None], [0.13, 0.4, 0.85], [0.85, 0.2, 0.15])
+    rgba[..., 3] = 0.15 + 0.85 * np.clip(g["run0_confidence"], 0, 1)
+    panels = [
+        (rgba, None, "run 0's best policy\n(blue left, red right; shade = confidence)"),
+        (g["left_fraction"], dict(cmap="coolwarm_r", vmin=0, vmax=1), f"fraction of {len(best)} runs choosing left"),
+    ]
+    if "visit_share" in g:
+        share = np.maximum(g["visit_share"], 1e-6)
+        panels.append((share, dict(cmap="viridis", norm=LogNorm(vmin=1e-5, vmax=1)), "share of all decisions per cell"))
+    for ax, (img, kw, name) in zip(axes, panels, strict=False):
+        im = ax.imshow(img, origin="lower", **(kw or {}))
+        if kw is not None:
+            fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+        ax.set_title(name, fontsize=9)
+    if "visit_share" not in g:
+        axes[2].text(0.5, 0.5, "visits not recorded\n(results older than this figure)", ha="center", va="center")
+    for ax in axes:
+        ax.set_xticks(ticks, [f"{e:.0f}" for e in edges], fontsize=7)
+        ax.set_yticks(ticks, [f"{e:.0f}" for e in edges], fontsize=7)
+        ax.set_xlabel("goal angle (deg)")
+        ax.set_ylabel("hitch angle (deg)")
+    fig.suptitle(title, fontsize=10)
+    save_figure(fig, path)

@@ -1,0 +1,98 @@
+"""``memetic-mj plot``: overlay the learning curves of any experiment folders.
+
+Each folder's ``curve.csv`` becomes one curve with its 95% band; its legend names the learner
+and backend from ``config.json``, and the settings that differ between the folders (seed,
+runs, a config key, ...). The CSV behind the figure is written beside it.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+from memetic_mj.analysis.plotting import plot_curves
+from memetic_mj.config import ConfigError
+from memetic_mj.results_io import write_csv
+
+X_AXES = ("trials_per_robot", "total_trials", "generation", "fleet_time_s")
+_IGNORED = ("command", "elapsed_s", "status", "memetic_mj_version", "outcome_codes", "learner", "backend", "generations")
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        out |= _flat(v, key + ".") if isinstance(v, dict) else {key: v}
+    return out
+
+
+def _number(text: str):
+    """A CSV value as it was written: an int stays an int."""
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+def read_experiment(folder: Path) -> tuple[dict, list[dict]]:
+    """(config.json, rows of curve.csv) of an experiment folder; clear errors otherwise."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ConfigError(f"{folder}: not a folder" if folder.exists() else f"{folder}: no such folder")
+    cfg_file, curve_file = folder / "config.json", folder / "curve.csv"
+    if not curve_file.is_file():
+        raise ConfigError(f"{folder}: no curve.csv (not a finished experiment folder)")
+    try:
+        meta = json.loads(cfg_file.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{folder}: no config.json beside curve.csv") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{cfg_file}: unreadable ({type(exc).__name__})") from None
+    try:
+        with open(curve_file, newline="") as f:
+            rows = list(csv.DictReader(f))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise ConfigError(f"{curve_file}: unreadable ({type(exc).__name__})") from None
+    if not rows or "success_rate" not in rows[0]:
+        raise ConfigError(f"{curve_file}: no curve rows")
+    return meta, rows
+
+
+def labels(metas: list[dict]) -> list[str]:
+    """Learner and backend of each experiment, and the settings that differ between them."""
+    flats = [_flat({k: v for k, v in m.items() if k not in _IGNORED}) for m in metas]
+    shared = sorted(set.intersection(*(set(f) for f in flats)))  # keys of one learner's section only: no
+    differ = [k for k in shared if len({json.dumps(f[k], sort_keys=True) for f in flats}) > 1]
+    out = []
+    for m, f in zip(metas, flats, strict=True):
+        extra = ", ".join(f"{k.removeprefix('config.')}={f.get(k)}" for k in differ)
+        out.append(f"{m.get('learner', '?')}, {m.get('backend', '?')}" + (f", {extra}" if extra else ""))
+    return out
+
+
+def plot_experiments(folders: list[Path], x: str, out: Path) -> list[dict]:
+    """Overlay the curves of ``folders`` on the axis ``x``; write ``out`` (PNG) and the CSV beside it."""
+    if x not in X_AXES:
+        raise ConfigError(f"--x must be one of {', '.join(X_AXES)}, got '{x}'")
+    if Path(out).suffix.lower() != ".png":
+        raise ConfigError(f"--out {out}: the figure must be a .png file")
+    read = [read_experiment(Path(f)) for f in folders]
+    for f, (meta, rows) in zip(folders, read, strict=True):
+        if x not in rows[0]:
+            have = ", ".join(k for k in X_AXES if k in rows[0])
+            raise ConfigError(f"{f}: its curve has no '{x}' axis ({meta.get('learner', '?')}: {have})")
+    names = labels([m for m, _ in read])
+    series, table = [], []
+    for folder, name, (meta, rows) in zip(folders, names, read, strict=True):
+        pts = [(_number(r[x]), float(r["success_rate"]), float(r["ci95_low"]), float(r["ci95_high"]), r["runs"]) for r in rows]
+        series.append(
+            {"x": [p[0] for p in pts], "y": [p[1] for p in pts], "lo": [p[2] for p in pts], "hi": [p[3] for p in pts], "label": name}
+        )
+        table += [
+            {"folder": str(folder), "label": name, x: p[0], "success_rate": p[1], "ci95_low": p[2], "ci95_high": p[3], "runs": p[4]}
+            for p in pts
+        ]
+    plot_curves(Path(out), series, xlabel=x.replace("_", " "), title=f"{len(series)} experiments (mean over runs, 95% CI)")
+    write_csv(Path(out).with_suffix(".csv"), table)
+    return table
