@@ -29,6 +29,24 @@ def check(cond: bool, msg: str) -> None:
         raise ConfigError(msg)
 
 
+def check_range(name: str, value, lo=None, hi=None, lo_open: bool = False, hi_open: bool = False, integer: bool = False):
+    """``value`` is a finite number (an int if ``integer``) within [lo, hi] (open ends as asked);
+    otherwise a :class:`ConfigError` naming ``name`` and showing the bad value ("got inf")."""
+    kind = "an integer" if integer else "a number"
+    if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)):
+        raise ConfigError(f"{name} must be {kind}, got {value!r}")
+    if not math.isfinite(value):
+        raise ConfigError(f"{name} must be a finite number, got {value!r}")
+    below = lo is not None and (value <= lo if lo_open else value < lo)
+    above = hi is not None and (value >= hi if hi_open else value > hi)
+    if below or above:
+        left = "-inf" if lo is None else f"{lo:g}"
+        right = "inf" if hi is None else f"{hi:g}"
+        interval = f"{'(' if lo_open or lo is None else '['}{left}, {right}{')' if hi_open or hi is None else ']'}"
+        raise ConfigError(f"{name} must be in {interval}, got {value!r}")
+    return value
+
+
 @dataclass(frozen=True)
 class TaskConfig:
     """The trailer-backing task (Sec. 3). Geometry is *not* here: it is read from the model."""
@@ -61,28 +79,27 @@ class TaskConfig:
     """RK4 substeps per control step for the trailer angle in the kinematic backend."""
 
     def validate(self) -> TaskConfig:
-        check(self.model_file.is_file(), f"task.model_path: no such file: {self.model_path}")
-        check(0 < self.speed_mps <= 10, "task.speed_mps must be in (0, 10]")
-        check(0 < self.control_period_s <= 2, "task.control_period_s must be in (0, 2]")
-        check(0 < self.goal_radius_m, "task.goal_radius_m must be > 0")
+        f = self.model_file
+        if f.is_dir():
+            raise ConfigError(f"task.model_path: {self.model_path} is a folder, not an MJCF file")
+        check(f.is_file(), f"task.model_path: no such file: {self.model_path}")
+        check_range("task.speed_mps", self.speed_mps, 0, 10, lo_open=True)
+        check_range("task.control_period_s", self.control_period_s, 0, 2, lo_open=True)
+        check_range("task.goal_radius_m", self.goal_radius_m, 0, 1000, lo_open=True)
+        check_range("task.start_distance_m", self.start_distance_m, 0, 1000, lo_open=True)
         check(
             self.start_distance_m > self.goal_radius_m,
-            "task.start_distance_m must exceed task.goal_radius_m (the rig would start inside the goal)",
+            f"task.start_distance_m ({self.start_distance_m}) must exceed task.goal_radius_m ({self.goal_radius_m}): "
+            "the rig would start inside the goal",
         )
-        check(
-            0 <= self.start_goal_angle_deg < self.max_goal_angle_deg,
-            "task.start_goal_angle_deg must be in [0, max_goal_angle_deg) (start past the failure limit)",
-        )
-        check(
-            0 <= self.start_hitch_angle_deg < self.max_hitch_angle_deg,
-            "task.start_hitch_angle_deg must be in [0, max_hitch_angle_deg) (start past the failure limit)",
-        )
-        check(0 < self.max_hitch_angle_deg <= 90, "task.max_hitch_angle_deg must be in (0, 90]")
-        check(0 < self.max_goal_angle_deg <= 90, "task.max_goal_angle_deg must be in (0, 90]")
-        check(2 <= self.n_bins <= 64, "task.n_bins must be in [2, 64]")
-        check(0 < self.steer_deg < 60, "task.steer_deg must be in (0, 60)")
-        check(1 <= self.max_steps <= 60_000, "task.max_steps must be in [1, 60000]")
-        check(1 <= self.kinematic_substeps <= 100, "task.kinematic_substeps must be in [1, 100]")
+        check_range("task.max_hitch_angle_deg", self.max_hitch_angle_deg, 0, 90, lo_open=True)
+        check_range("task.max_goal_angle_deg", self.max_goal_angle_deg, 0, 90, lo_open=True)
+        check_range("task.start_goal_angle_deg", self.start_goal_angle_deg, 0, self.max_goal_angle_deg, hi_open=True)
+        check_range("task.start_hitch_angle_deg", self.start_hitch_angle_deg, 0, self.max_hitch_angle_deg, hi_open=True)
+        check_range("task.n_bins", self.n_bins, 2, 64, integer=True)
+        check_range("task.steer_deg", self.steer_deg, 0, 60, lo_open=True, hi_open=True)
+        check_range("task.max_steps", self.max_steps, 1, 60_000, integer=True)
+        check_range("task.kinematic_substeps", self.kinematic_substeps, 1, 100, integer=True)
         return self
 
     @property
@@ -116,7 +133,9 @@ def build_section(cls: type, section: str, values: Any) -> Any:
         if isinstance(default, float) and isinstance(val, int) and not isinstance(val, bool):
             val = float(val)
         if type(val) is not type(default):
-            raise ConfigError(f"'{section}.{key}' must be {type(default).__name__}, got {type(val).__name__}")
+            raise ConfigError(f"'{section}.{key}' must be {type(default).__name__}, got {type(val).__name__} {val!r}")
+        if isinstance(val, float) and not math.isfinite(val):
+            raise ConfigError(f"'{section}.{key}' must be a finite number, got {val!r}")
         kwargs[key] = val
     return cls(**kwargs)
 
@@ -124,9 +143,13 @@ def build_section(cls: type, section: str, values: Any) -> Any:
 def read_toml(path: str | Path) -> dict[str, Any]:
     """The tables of a TOML file; a missing or malformed file is a :class:`ConfigError`."""
     p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"config file {p} is a folder, not a TOML file")
     if not p.is_file():
         raise ConfigError(f"config file not found: {p}")
     try:
-        return tomllib.loads(p.read_text())
+        return tomllib.loads(p.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"config file {p} is not UTF-8 text (byte {exc.start}); TOML files are UTF-8") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config file {p} is not valid TOML: {exc}") from None

@@ -73,7 +73,7 @@ def test_reproduce_tiny(tmp_path):
         (["train", "rl", "--backend", "bullet"], "invalid choice: 'bullet'"),
         (["train", "rl", "--runs", "0"], "positive integer"),
         (["train", "rl", "--trials", "-3"], "positive integer"),
-        (["train", "ga", "--population", "1", "--runs", "1", "--trials", "1"], "ga.population must be >= 2"),
+        (["train", "ga", "--population", "1", "--runs", "1", "--trials", "1"], "ga.population must be in [2, 100000], got 1"),
         (["train", "ga", "--fitness-trials", "0"], "positive integer"),
         (["train", "rl", "--config", "/nonexistent.toml"], "config file not found"),
     ],

@@ -19,7 +19,8 @@ ARGS = ["--runs", "3", "--no-progress"]
 def folders(tmp_path_factory):
     d = tmp_path_factory.mktemp("exp")
     out = {}
-    for name, extra in (("rl", ["--trials", "20"]), ("memetic", ["--trials", "6", "--population", "6"]), ("rl2", ["--trials", "20", "--seed", "4"])):
+    runs = {"rl": ["--trials", "20"], "memetic": ["--trials", "6", "--population", "6"], "rl2": ["--trials", "20", "--seed", "4"]}
+    for name, extra in runs.items():
         learner = name.rstrip("2")
         assert main(["train", learner, *ARGS, *extra, "--out", str(d / name)]) == 0
         out[name] = d / name

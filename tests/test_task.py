@@ -117,7 +117,7 @@ def test_config_rejects_bad_values(tmp_path):
         config_from_dict({"task": {"speed_mps": -1.0}})
     with pytest.raises(ConfigError, match="inside the goal"):
         config_from_dict({"task": {"start_distance_m": 0.5}})
-    with pytest.raises(ConfigError, match="failure limit"):
+    with pytest.raises(ConfigError, match=r"start_hitch_angle_deg must be in \[0, 90\), got 95.0"):
         config_from_dict({"task": {"start_hitch_angle_deg": 95.0}})
     with pytest.raises(ConfigError, match="must be int"):
         config_from_dict({"task": {"n_bins": 8.5}})

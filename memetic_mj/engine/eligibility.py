@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from memetic_mj.config import check
+from memetic_mj.config import check, check_range
 
 RENORM_STEPS = 256
 
@@ -38,9 +38,9 @@ class TraceConfig:
     """'every_step': each control step spent in a state adds I; 'on_entry': only entering a new state."""
 
     def validate(self) -> TraceConfig:
-        check(0 < self.increment <= 1, "rl.increment must be in (0, 1]")
-        check(0 < self.decay <= 1, "rl.decay must be in (0, 1]")
-        check(self.mode in ("every_step", "on_entry"), "rl.mode must be 'every_step' or 'on_entry'")
+        check_range("rl.increment", self.increment, 0, 1, lo_open=True)
+        check_range("rl.decay", self.decay, 0, 1, lo_open=True)
+        check(self.mode in ("every_step", "on_entry"), f"rl.mode must be 'every_step' or 'on_entry', got {self.mode!r}")
         return self
 
 

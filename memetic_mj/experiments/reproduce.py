@@ -98,8 +98,8 @@ def run_all(specs: dict[str, ExperimentSpec], out: Path, ctx: RunContext) -> dic
             if hasattr(overall, "update"):  # a loaded experiment counts as done
                 overall.update(done + spec.runs * spec.trials_per_run - getattr(overall, "n", 0))
             sctx.log(f"done in {time.perf_counter() - t0:.0f} s")
-        with np.load(sub / "runs.npz") as z:
-            loaded[name] = Loaded(spec, per_step_success(z["outcome"]))
+            with np.load(sub / "runs.npz") as z:
+                loaded[name] = Loaded(spec, per_step_success(z["outcome"]))
     return loaded
 
 

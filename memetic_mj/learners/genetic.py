@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from memetic_mj.config import check
+from memetic_mj.config import check_range
 from memetic_mj.learners.base import Ask, Learner, Told, random_tables
 from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
@@ -38,11 +38,11 @@ class GAConfig:
     """Per-locus probability of flipping the allele after crossover."""
 
     def validate(self) -> GAConfig:
-        check(self.population >= 2, "ga.population must be >= 2")
-        check(self.fitness_trials >= 1, "ga.fitness_trials must be >= 1")
-        check(self.fitness_bonus > 0, "ga.fitness_bonus must be > 0")
-        check(0 <= self.elite_fraction < 1, "ga.elite_fraction must be in [0, 1)")
-        check(0 <= self.mutation_rate <= 1, "ga.mutation_rate must be in [0, 1]")
+        check_range("ga.population", self.population, 2, 100_000, integer=True)
+        check_range("ga.fitness_trials", self.fitness_trials, 1, 100_000, integer=True)
+        check_range("ga.fitness_bonus", self.fitness_bonus, 0, 1e6, lo_open=True)
+        check_range("ga.elite_fraction", self.elite_fraction, 0, 1, hi_open=True)
+        check_range("ga.mutation_rate", self.mutation_rate, 0, 1)
         return self
 
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from memetic_mj.config import check
+from memetic_mj.config import check, check_range
 from memetic_mj.engine.eligibility import apply_feedback
 from memetic_mj.learners.base import Ask, Learner, Told, random_tables
 from memetic_mj.rig.task import sample_start
@@ -38,11 +38,11 @@ class MemeticConfig:
     """Score of a locus after imitation: 'keep' own score, 'donor' copy the donor's, 'reset' to 0."""
 
     def validate(self) -> MemeticConfig:
-        check(self.population >= 2, "memetic.population must be >= 2")
-        check(self.allele_bonus > 0, "memetic.allele_bonus must be > 0")
+        check_range("memetic.population", self.population, 2, 100_000, integer=True)
+        check_range("memetic.allele_bonus", self.allele_bonus, 0, 1e6, lo_open=True)
         check(
             self.imitated_score in ("keep", "donor", "reset"),
-            "memetic.imitated_score must be 'keep', 'donor' or 'reset'",
+            f"memetic.imitated_score must be 'keep', 'donor' or 'reset', got {self.imitated_score!r}",
         )
         return self
 

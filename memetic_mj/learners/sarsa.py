@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from memetic_mj.config import check
+from memetic_mj.config import check_range
 from memetic_mj.learners.base import Ask, Learner, Told
 from memetic_mj.rig.task import LEFT, RIGHT, sample_start
 from memetic_mj.rng import uniform
@@ -43,10 +43,10 @@ class SarsaConfig:
     """Discount per step (1: undiscounted, the reward comes only at the end)."""
 
     def validate(self) -> SarsaConfig:
-        check(0 < self.alpha <= 1, "sarsa.alpha must be in (0, 1]")
-        check(0 <= self.lam <= 1, "sarsa.lam must be in [0, 1]")
-        check(0 <= self.epsilon <= 1, "sarsa.epsilon must be in [0, 1]")
-        check(0 < self.gamma <= 1, "sarsa.gamma must be in (0, 1]")
+        check_range("sarsa.alpha", self.alpha, 0, 1, lo_open=True)
+        check_range("sarsa.lam", self.lam, 0, 1)
+        check_range("sarsa.epsilon", self.epsilon, 0, 1)
+        check_range("sarsa.gamma", self.gamma, 0, 1, lo_open=True)
         return self
 
 

@@ -84,15 +84,12 @@ def plot_experiments(folders: list[Path], x: str, out: Path) -> list[dict]:
             raise ConfigError(f"{f}: its curve has no '{x}' axis ({meta.get('learner', '?')}: {have})")
     names = labels([m for m, _ in read])
     series, table = [], []
-    for folder, name, (meta, rows) in zip(folders, names, read, strict=True):
+    for folder, name, (_, rows) in zip(folders, names, read, strict=True):
         pts = [(_number(r[x]), float(r["success_rate"]), float(r["ci95_low"]), float(r["ci95_high"]), r["runs"]) for r in rows]
-        series.append(
-            {"x": [p[0] for p in pts], "y": [p[1] for p in pts], "lo": [p[2] for p in pts], "hi": [p[3] for p in pts], "label": name}
-        )
-        table += [
-            {"folder": str(folder), "label": name, x: p[0], "success_rate": p[1], "ci95_low": p[2], "ci95_high": p[3], "runs": p[4]}
-            for p in pts
-        ]
+        xs, ys, lo, hi = ([p[i] for p in pts] for i in range(4))
+        series.append({"x": xs, "y": ys, "lo": lo, "hi": hi, "label": name})
+        keys = (x, "success_rate", "ci95_low", "ci95_high", "runs")
+        table += [{"folder": str(folder), "label": name} | dict(zip(keys, p, strict=True)) for p in pts]
     plot_curves(Path(out), series, xlabel=x.replace("_", " "), title=f"{len(series)} experiments (mean over runs, 95% CI)")
     write_csv(Path(out).with_suffix(".csv"), table)
     return table
