@@ -15,7 +15,7 @@ from memetic_mj.config import ConfigError
 from memetic_mj.experiments.context import EXECUTORS, ExecConfig, RunContext
 from memetic_mj.gl import GL_HELP
 from memetic_mj.learners import REGISTRY, load_config, with_options
-from memetic_mj.results_io import check_writable
+from memetic_mj.results_io import check_output_dir, check_output_file
 from memetic_mj.rig import BACKENDS, DEFAULT_BACKEND
 
 EPILOG_TRAIN = """\
@@ -48,6 +48,28 @@ def _positive_int(text: str) -> int:
     if v < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
     return v
+
+
+def _at_least(lo: int):
+    """An argparse type: an integer >= lo."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got '{text}'") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"must be at least {lo}, got {v}")
+        return v
+
+    return parse
+
+
+def _path(text: str) -> str:
+    """An argparse type: a path, not empty."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must not be empty")
+    return text
 
 
 def _seed(text: str) -> int:
@@ -131,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--population", type=_positive_int, help="GA / memetic population (default 50)")
     t.add_argument("--seed", type=_seed, default=0, help="experiment seed; run i uses SeedSequence(seed).spawn(runs)[i]")
     t.add_argument("--config", metavar="FILE.toml", help="task and learner settings (defaults: README table)")
-    t.add_argument("--out", metavar="DIR", help="output folder (default runs/<learner>-<backend>-seed<S>)")
+    t.add_argument("--out", type=_path, metavar="DIR", help="output folder (default runs/<learner>-<backend>-seed<S>)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_exec_args(t)
 
@@ -157,7 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
         "rl,ga_k1,ga_k5,ga_k10,memetic,sarsa; rl is required); claims needing a missing one are 'not evaluated'",
     )
     r.add_argument("--config", metavar="FILE.toml", help="task and learner settings")
-    r.add_argument("--out", metavar="DIR", help="output folder (default results/<backend>)")
+    r.add_argument("--out", type=_path, metavar="DIR", help="output folder (default results/<backend>)")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     _add_exec_args(r)
 
@@ -183,8 +205,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--size", default="640x480", metavar="WxH", help="per-camera frame size, multiples of 16")
     d.add_argument("--fps", type=_positive_int, default=30)
     d.add_argument("--config", metavar="FILE.toml", help="task settings (default: those saved with the policy)")
-    d.add_argument("--out", required=True, metavar="FILE.mp4")
-    d.add_argument("--still", metavar="FILE.png", help="also save one frame (60%% into the first trial) as a PNG")
+    d.add_argument("--out", type=_path, required=True, metavar="FILE.mp4")
+    d.add_argument("--still", type=_path, metavar="FILE.png", help="also save one frame (60%% into the first trial) as a PNG")
     d.add_argument("--no-progress", action="store_true")
 
     pl = sub.add_parser(
@@ -203,7 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("trials_per_robot", "total_trials", "generation", "fleet_time_s"),
         help="the x axis (default trials_per_robot; generation only for generational learners)",
     )
-    pl.add_argument("--out", default="comparison.png", metavar="F.png", help="the figure (default comparison.png)")
+    pl.add_argument("--out", type=_path, default="comparison.png", metavar="F.png", help="the figure (default comparison.png)")
 
     b = sub.add_parser(
         "bench",
@@ -212,7 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
         "env.step loop (1 and 2 threads); trials/s per learner and backend; the processes executor's speed-up; "
         "memory of a 5,000-rig MuJoCo batch. Takes a few minutes.",
     )
-    b.add_argument("--json", metavar="FILE", help="also write the numbers as JSON")
+    b.add_argument("--json", type=_path, metavar="FILE", help="also write the numbers as JSON")
     b.add_argument("--quick", action="store_true", help="smaller measurements (a smoke test, not for quoting)")
 
     v = sub.add_parser(
@@ -222,12 +244,14 @@ def build_parser() -> argparse.ArgumentParser:
         "a short horizon from states sampled in closed-loop trials, and success-rate agreement of random and "
         "learned tables on shared start states. Writes validation.json and plots to --out.",
     )
-    v.add_argument("--out", metavar="DIR", default="results/validation", help="output folder (default results/validation)")
+    v.add_argument(
+        "--out", type=_path, metavar="DIR", default="results/validation", help="output folder (default results/validation)"
+    )
     v.add_argument("--config", metavar="FILE.toml", help="task settings")
     v.add_argument("--seed", type=_seed, default=0)
-    v.add_argument("--states", type=_positive_int, default=256, help="closed-loop states for the horizon test (>= 200)")
-    v.add_argument("--tables", type=_positive_int, default=12, help="policy tables for the success test (>= 10)")
-    v.add_argument("--starts", type=_positive_int, default=600, help="shared start states per table (>= 500)")
+    v.add_argument("--states", type=_at_least(200), default=256, help="closed-loop states for the horizon test (>= 200)")
+    v.add_argument("--tables", type=_at_least(10), default=12, help="policy tables for the success test (>= 10)")
+    v.add_argument("--starts", type=_at_least(500), default=600, help="shared start states per table (>= 500)")
     v.add_argument("--learning", action="store_true", help="also compare RL learning curves on both backends (long)")
     v.add_argument("--learning-runs", type=_positive_int, default=20)
     v.add_argument("--learning-trials", type=_positive_int, default=1000)
@@ -257,14 +281,19 @@ def _cmd_train(a) -> int:
 
 
 def _cmd_reproduce(a) -> int:
-    from memetic_mj.experiments.reproduce import EXPERIMENTS, reproduce
+    from memetic_mj.experiments.reproduce import EXPERIMENTS, budget_floor, experiment_specs, reproduce
 
     cfg = load_config(a.config)
     out = Path(a.out) if a.out else Path("results") / a.backend
     only = a.only.split(",") if a.only else None
     if only and (set(only) - set(EXPERIMENTS) or "rl" not in only):
         raise ConfigError(f"--only takes a comma list of {','.join(EXPERIMENTS)} including rl; got {a.only}")
-    check_writable(out)
+    specs = experiment_specs(a.backend, a.runs, a.seed, cfg, a.trials_rl, a.trials_pop)
+    for budget, floor in budget_floor({k: v for k, v in specs.items() if not only or k in only}).items():
+        if getattr(a, budget) < floor:
+            flag = "--" + budget.replace("_", "-")
+            raise ConfigError(f"{flag} must be at least {floor} (one step of every experiment), got {getattr(a, budget)}")
+    check_output_dir(out, "--out")
     ctx = _context(a)
     ctx = RunContext(ctx.ex, ctx.progress, lambda msg: print(f"reproduce: {msg}", file=sys.stderr))
     claims = reproduce(a.backend, a.runs, out, a.seed, cfg, a.trials_rl, a.trials_pop, ctx=ctx, only=only)
@@ -278,8 +307,7 @@ def _cmd_reproduce(a) -> int:
 def _cmd_plot(a) -> int:
     from memetic_mj.tools.plot import plot_experiments
 
-    out = Path(a.out)
-    check_writable(out)
+    out = check_output_file(a.out, "--out", ".png")
     rows = plot_experiments([Path(f) for f in a.folders], a.x, out)
     print(f"{len(a.folders)} curves, {len(rows)} points -> {out} and {out.with_suffix('.csv')}")
     return 0
@@ -290,12 +318,17 @@ def _cmd_render(a) -> int:
 
     import numpy as np
 
-    from memetic_mj.tools.render import load_policy, parse_size, render_video, simulate
+    from memetic_mj.rig.physics import model_layout_geometry
+    from memetic_mj.tools.render import check_frame_size, load_policy, parse_size, render_video, simulate
 
     width, height = parse_size(a.size)
+    check_output_file(a.out, "--out", ".mp4")
+    if a.still:
+        check_output_file(a.still, "--still", ".png")
     task = load_config(a.config).task if a.config else None
     rng = np.random.default_rng(a.seed)
     table, task, label = load_policy(a.policy, a.run, task, rng)
+    check_frame_size(model_layout_geometry(task)[0], width, height)
     episodes = simulate(task, table, a.episodes, rng)
     t0 = time.perf_counter()
     n = render_video(
@@ -324,7 +357,7 @@ def _cmd_bench(a) -> int:
     from memetic_mj.tools.bench import format_table, run_bench
 
     if a.json:
-        check_writable(Path(a.json))
+        check_output_file(a.json, "--json")
     r = run_bench(Config().validate(), quick=a.quick, log=lambda m: print(f"bench: {m}", file=sys.stderr))
     print(format_table(r))
     if a.json:
@@ -333,7 +366,7 @@ def _cmd_bench(a) -> int:
 
 
 def _cmd_validate(a) -> int:
-    from memetic_mj.tools.validation import ValidationConfig, validate
+    from memetic_mj.tools.validation import VALIDATION_FILES, ValidationConfig, validate
 
     cfg = load_config(a.config)
     vc = ValidationConfig(
@@ -346,8 +379,9 @@ def _cmd_validate(a) -> int:
         learning_trials=a.learning_trials,
         threads=a.threads,
     )
-    out = Path(a.out)
-    check_writable(out)
+    out = check_output_dir(a.out, "--out")
+    for name in VALIDATION_FILES:  # each target checked before minutes of simulation
+        check_output_file(out / name, "--out")
     r = validate(cfg, out, vc, progress=lambda msg: print(f"validate: {msg}", file=sys.stderr))
     keys = [k for k in r if k.startswith(("horizon_", "success_rate_diff", "rl_curve_diff"))]
     print("\n".join(f"{k} = {r[k]:.4g}" for k in keys))
@@ -384,6 +418,10 @@ def main(argv: list[str] | None = None) -> int:
         return cmds[args.command](args)
     except ConfigError as exc:
         print(f"memetic-mj: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a full disk, a missing or read-only folder, ...: one line, exit 2
+        where = f": {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"memetic-mj: error: {exc.strerror or exc}{where} (nothing already saved was changed)", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("memetic-mj: interrupted; nothing partial was written", file=sys.stderr)

@@ -19,6 +19,7 @@ missing, which is made again from the saved arrays.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -29,10 +30,11 @@ import numpy as np
 from memetic_mj.analysis.curves import curve
 from memetic_mj.analysis.plotting import plot_curves, series_from_rows
 from memetic_mj.analysis.policy_plot import plot_policy
+from memetic_mj.config import ConfigError
 from memetic_mj.experiments.context import RunContext
 from memetic_mj.experiments.execution import Checkpoints, execute
 from memetic_mj.experiments.spec import ExperimentSpec
-from memetic_mj.results_io import check_out_dir, check_writable, identity, write_csv, write_json, write_npz
+from memetic_mj.results_io import check_out_dir, check_output_dir, identity, load_json, load_npz, write_csv, write_json, write_npz
 
 POLICY_LAYOUT = (
     "state = hitch_bin * n_bins + goal_bin, bins of equal width over (-90, 90) deg; action 0 = steer left "
@@ -104,20 +106,41 @@ def is_complete(out: Path, meta: dict[str, Any]) -> bool:
     if not all((out / f).is_file() for f in ("config.json", "runs.npz", "policies.npz")):
         return False
     try:
-        old = json.loads(cfg.read_text())
-    except (OSError, json.JSONDecodeError):
+        old = load_json(cfg)
+    except ConfigError:
         return False
     return old.get("status") == "complete" and identity(old) == identity(json.loads(json.dumps(meta)))
 
 
 def load_arrays(out: Path) -> dict[str, np.ndarray]:
     """The per-run arrays of a finished experiment folder."""
-    arrays = {}
-    with np.load(out / "runs.npz") as z:
-        arrays |= {k: z[k] for k in z.files}
-    with np.load(out / "policies.npz") as z:
-        arrays |= {k: z[k] for k in z.files if z[k].ndim >= 2}
-    return arrays
+    arrays = load_npz(out / "runs.npz")
+    return arrays | {k: v for k, v in load_npz(out / "policies.npz").items() if v.ndim >= 2}
+
+
+def available_memory_bytes() -> int:
+    """Memory the system can give this process now (MemAvailable), or total physical memory."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def check_memory(spec: ExperimentSpec, ex) -> None:
+    """Refuse, before anything is written, an experiment that cannot fit in memory."""
+    local = ex.executor == "local"
+    chunk = ex.chunk_runs or (spec.runs if local else -(-spec.runs // ex.n_workers()))
+    need = spec.memory_bytes(chunk, 1 if local else ex.n_workers())
+    have = available_memory_bytes()
+    if need > 0.9 * have:
+        raise ConfigError(
+            f"this experiment needs about {need / 2**30:.1f} GiB of memory ({spec.runs} runs x {spec.trials_per_run} "
+            f"trials per run), more than the {have / 2**30:.1f} GiB available; use fewer runs or a smaller budget"
+        )
 
 
 def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> list[dict[str, Any]]:
@@ -126,15 +149,17 @@ def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> lis
     ctx = (ctx or RunContext()).validate()
     spec.validate()
     ctx.ex.preflight()
-    check_writable(out)
+    check_output_dir(out)
+    check_memory(spec, ctx.ex)
     meta = spec.meta()
     check_out_dir(out, meta)
     if is_complete(out, meta):
         try:
             arrays = load_arrays(out)
-        except Exception as exc:  # truncated or corrupt: train again
-            ctx.log(f"{out}: saved arrays unreadable ({type(exc).__name__}); training again")
+        except ConfigError as exc:  # truncated or corrupt: train again
+            ctx.log(f"{exc}; training again")
         else:
+            Checkpoints(out, meta).clear()  # left over from an interrupted save
             repaired = write_derived(out, spec, arrays, only_missing=True)
             ctx.log(f"{out}: repaired {', '.join(repaired)}" if repaired else f"{out} already holds this experiment's results")
             return curve_rows(spec, arrays)

@@ -19,7 +19,6 @@ claim is decided by a stated test over runs at stated x positions (see :mod:`mem
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,7 +33,7 @@ from memetic_mj.experiments.context import RunContext
 from memetic_mj.experiments.experiment import train
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.learners import Config
-from memetic_mj.results_io import write_csv
+from memetic_mj.results_io import load_json, write_csv
 
 SERIES = {
     "rl": ("RL (eligibility traces)", "o"),
@@ -70,17 +69,36 @@ class Loaded:
         return self.success[:, sel].mean(axis=1)
 
 
-EXPERIMENTS = ("rl", "ga_k1", "ga_k5", "ga_k10", "memetic", "sarsa")
+# name: (learner, which budget, seed offset, config overrides by section)
+EXPERIMENTS = {
+    "rl": ("rl", "trials_rl", 0, {}),
+    "ga_k1": ("ga", "trials_pop", 1, {"ga": {"fitness_trials": 1}}),
+    "ga_k5": ("ga", "trials_pop", 2, {"ga": {"fitness_trials": 5}}),
+    "ga_k10": ("ga", "trials_pop", 3, {"ga": {"fitness_trials": 10}}),
+    "memetic": ("memetic", "trials_pop", 4, {}),
+    "sarsa": ("sarsa", "trials_rl", 5, {}),
+}
 
 
 def experiment_specs(backend: str, runs: int, seed: int, cfg: Config, trials_rl: int, trials_pop: int):
-    specs = {"rl": ExperimentSpec("rl", backend, runs, trials_rl, seed, cfg)}
-    for i, k in enumerate((1, 5, 10)):
-        c = dataclasses.replace(cfg, ga=dataclasses.replace(cfg.ga, fitness_trials=k))
-        specs[f"ga_k{k}"] = ExperimentSpec("ga", backend, runs, trials_pop, seed + 1 + i, c)
-    specs["memetic"] = ExperimentSpec("memetic", backend, runs, trials_pop, seed + 4, cfg)
-    specs["sarsa"] = ExperimentSpec("sarsa", backend, runs, trials_rl, seed + 5, cfg)
+    budgets = {"trials_rl": trials_rl, "trials_pop": trials_pop}
+    specs = {}
+    for name, (learner, budget, offset, over) in EXPERIMENTS.items():
+        c = cfg
+        for section, values in over.items():
+            c = dataclasses.replace(c, **{section: dataclasses.replace(getattr(c, section), **values)})
+        specs[name] = ExperimentSpec(learner, backend, runs, budgets[budget], seed + offset, c)
     return specs
+
+
+def budget_floor(specs: dict[str, ExperimentSpec]) -> dict[str, int]:
+    """The smallest value of each budget (trials_rl, trials_pop) that gives every experiment
+    using it at least one step."""
+    floor: dict[str, int] = {}
+    for name, spec in specs.items():
+        budget = EXPERIMENTS[name][1]
+        floor[budget] = max(floor.get(budget, 1), spec.trials_per_step)
+    return floor
 
 
 def run_all(specs: dict[str, ExperimentSpec], out: Path, ctx: RunContext) -> dict[str, Loaded]:
@@ -195,7 +213,6 @@ def reproduce(
     """Run (or load) the study's experiments into sub-folders of ``out``, then write the figures
     and the claims report. ``ctx`` (execution settings, progress, log) is used for every one."""
     ctx = (ctx or RunContext()).validate()
-    t0 = time.perf_counter()
     specs = experiment_specs(backend, runs, seed, cfg, trials_rl, trials_pop)
     if only:
         unknown = sorted(set(only) - set(specs))
@@ -208,6 +225,9 @@ def reproduce(
     loaded = run_all(specs, out, ctx)
     figures(loaded, out, backend)
     claims = evaluate_claims(loaded)
-    trained_s = {n: json.loads((out / n / "config.json").read_text()).get("elapsed_s") for n in loaded}
-    write_claims(out, claims, backend, runs, {n: e.spec for n, e in loaded.items()}, time.perf_counter() - t0, trained_s)
+    trained_s = {n: load_json(out / n / "config.json").get("elapsed_s") for n in loaded}
+    # the time recorded is the experiments' training time, so a rerun that loads them all
+    # rewrites nothing
+    total_s = sum(v for v in trained_s.values() if v)
+    write_claims(out, claims, backend, runs, {n: e.spec for n, e in loaded.items()}, total_s, trained_s)
     return claims

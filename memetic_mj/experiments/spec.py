@@ -63,6 +63,22 @@ class ExperimentSpec:
     def trials_per_run(self) -> int:
         return self.population * self.steps * self.trials_per_step
 
+    def memory_bytes(self, chunk_runs: int | None = None, concurrent: int = 1) -> int:
+        """A generous estimate of the memory training needs: the per-trial outcomes of all runs
+        (twice, while chunks are merged), and per chunk in flight the learner's state, traces,
+        rig slots and random streams."""
+        r, s = self.runs, self.config.task.n_states
+        per_trial = 3  # outcome int8 + length uint16
+        m = self.population * self.trials_per_step  # trials per run per step
+        c = min(chunk_runs or r, r)
+        chunk = c * (
+            self.trials_per_run * per_trial
+            + self.population * s * (1 + 8) * 2  # tables, scores (and their next generation)
+            + m * s * (8 + 9) + m * 200  # traces buffer; engine slots (table, traces, bookkeeping)
+            + s * 16 + 2 * self.config.task.max_steps * 8 + 4096  # visits, per-step draws, a stream
+        )
+        return 2 * r * self.trials_per_run * per_trial + min(concurrent, -(-r // c)) * chunk + r * 1024
+
     def meta(self) -> dict[str, Any]:
         geom = load_geometry(str(self.config.task.model_file))
         c = self.config

@@ -37,13 +37,15 @@ def load_model(path: str | Path):
     import mujoco
 
     p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"model file {p} is a folder, not an MJCF file")
     if not p.is_file():
         raise ConfigError(f"model file not found: {p}")
     try:
         return mujoco.MjModel.from_xml_path(str(p))
     except ValueError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "compile error"
-        raise ConfigError(f"model file {p} does not compile: {first}") from None
+        text = "; ".join(line.strip() for line in str(exc).strip().splitlines() if line.strip()) or "compile error"
+        raise ConfigError(f"model file {p} does not compile: {text}") from None
 
 
 def _require(model, kind: str, names: tuple[str, ...], path: str | Path) -> None:

@@ -12,7 +12,6 @@ by side.
 
 from __future__ import annotations
 
-import json
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -25,7 +24,7 @@ from memetic_mj.engine.trials import run_trials
 from memetic_mj.gl import GL_HELP
 from memetic_mj.learners import config_from_dict
 from memetic_mj.learners.base import random_tables
-from memetic_mj.results_io import publish
+from memetic_mj.results_io import load_json, load_npz, publish
 from memetic_mj.rig.mujoco_backend import MujocoBackend
 from memetic_mj.rig.observers import BackendObserver
 from memetic_mj.rig.physics import model_layout_geometry
@@ -112,16 +111,21 @@ def load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.G
             table = np.full(task.n_states, LEFT if policy == "left" else 1 - LEFT, dtype=np.int8)
         return table, task, f"{policy} policy"
     d = Path(policy)
+    if not d.is_dir():
+        what = "is a file, not" if d.exists() else "is neither random, left, right nor"
+        raise ConfigError(f"--policy {policy} {what} a train output folder")
     pf, cf = d / "policies.npz", d / "config.json"
-    if not pf.is_file() or not cf.is_file():
+    if not pf.exists() or not cf.exists():
         raise ConfigError(f"--policy {policy}: expected a train output folder with policies.npz and config.json")
+    meta = load_json(cf, "--policy")
+    arrays = load_npz(pf, "--policy")
     try:
-        meta = json.loads(cf.read_text())
         saved_task = config_from_dict({"task": meta["config"]["task"]}).task
-        with np.load(pf) as z:
-            tables = z["best"] if "best" in z else z["tables"]
-    except (KeyError, ValueError, OSError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"--policy {policy}: unreadable policy files ({exc})") from None
+    except (KeyError, TypeError):
+        raise ConfigError(f"--policy {policy}: {cf} holds no task config (not written by memetic-mj train)") from None
+    tables = arrays.get("best", arrays.get("tables"))
+    if tables is None:
+        raise ConfigError(f"--policy {policy}: {pf} holds no policy tables ('best' or 'tables')")
     if task is not None and task.n_states != saved_task.n_states:
         raise ConfigError(f"--policy {policy}: tables have {saved_task.n_states} states, the --config task has {task.n_states}")
     task = task or saved_task
@@ -142,13 +146,24 @@ def parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def check_frame_size(model, width: int, height: int) -> None:
+    """A frame must fit the model's offscreen buffer (``<visual><global offwidth offheight>``)."""
+    ow, oh = int(model.vis.global_.offwidth), int(model.vis.global_.offheight)
+    if width > ow or height > oh:
+        raise ConfigError(
+            f"--size {width}x{height} is larger than the model's offscreen buffer {ow}x{oh} "
+            "(raise offwidth/offheight in <visual><global> of the model, e.g. models/common/visual.xml)"
+        )
+
+
 def make_renderer(model, width: int, height: int):
     import mujoco
 
+    check_frame_size(model, width, height)
     try:
         return mujoco.Renderer(model, height=height, width=width)
     except ValueError as exc:
-        raise ConfigError(str(exc).splitlines()[0]) from None
+        raise ConfigError(" ".join(str(exc).split())) from None
     except Exception as exc:  # no usable GL: missing libraries, bad MUJOCO_GL, no device
         gl = os.environ.get("MUJOCO_GL", "")
         raise ConfigError(f"no OpenGL for offscreen rendering (MUJOCO_GL={gl!r}: {type(exc).__name__}); {GL_HELP}") from None

@@ -33,6 +33,8 @@ from memetic_mj.rig.mujoco_backend import MujocoBackend
 from memetic_mj.rig.task import Pose, observe, sample_start, steer_command, trailer_rear_xy, wrap_angle
 from memetic_mj.rng import RunRngs
 
+VALIDATION_FILES = ("validation.json", "error_vs_horizon.png", "success_agreement.png", "trajectories.png", "rl_curves.png")
+
 
 @dataclass(frozen=True)
 class ValidationConfig:
