@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 MJ := $(BIN)/memetic-mj
 VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 
-.PHONY: reproduce test lint bench validate mujoco videos calibrate clean
+.PHONY: reproduce test lint bench validate mujoco videos calibrate mutants clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -41,6 +41,11 @@ bench: $(STAMP)
 
 calibrate: $(STAMP)
 	$(BIN)/python benchmarks/calibrate_fig2.py --runs 100 --trials 1000 --out results/calibration/fig2_calibration.csv
+
+mutants: $(STAMP)
+	rm -rf mutants
+	$(BIN)/mutmut run --max-children 2 > /dev/null || true
+	$(BIN)/python benchmarks/mutation_report.py --out results/mutation/mutation.json
 
 clean:
 	rm -rf $(VENV)

@@ -104,3 +104,145 @@ def test_imitated_score_modes_on_an_imitator_with_its_own_score(mode):
     expect = {"keep": 0.4, "reset": 0.0, "donor": 0.9}[mode]
     assert_allclose(s[took_donor, 0, 0], expect)
     assert_allclose(s[:, 1, 0], 0.9)  # the successful individual is untouched
+
+
+# The claims as the report states them: every comparison, where it is made, and on what numbers.
+SPEC = {
+    1: ("Fig. 2", "RL passes 90% success in fewer than 500 trials", [("trial 500", None)]),
+    2: (
+        "Fig. 3",
+        "GA: 10- and 5-trial fitness differ only slightly per generation, and more trials per evaluation need fewer generations",
+        [(f"generation {g}", "|GA k=10 - GA k=5| small") for g in (5, 10, 20, 40)]
+        + [(f"generation {g}", c) for g in (5, 10, 20) for c in ("GA k=10 > GA k=1", "GA k=5 > GA k=1")],
+    ),
+    3: (
+        "Fig. 4",
+        "GA per trials per robot: 1-trial fitness beats 5 and 10",
+        [(f"{x} trials per robot", c) for x in (50, 100, 250, 500) for c in ("GA k=1 > GA k=5", "GA k=1 > GA k=10")],
+    ),
+    4: (
+        "Fig. 5",
+        "per total trials, RL beats GA and memetic learning",
+        [(f"{x} total trials", c) for x in (250, 500, 1000) for c in ("RL > GA k=1", "RL > memetic")],
+    ),
+    5: (
+        "Fig. 6",
+        "per trials per robot, GA and memetic learning beat RL",
+        [(f"{x} trials per robot", c) for x in (50, 100, 300) for c in ("GA k=1 > RL", "memetic > RL")],
+    ),
+    6: (
+        "Figs. 5-6",
+        "memetic learning starts slower than the GA (about the first 30 trials per robot), then surpasses it and stays "
+        "better to at least 300 trials per robot",
+        [(f"{x} trials per robot", "GA k=1 > memetic") for x in (10, 20)]
+        + [(f"{x} trials per robot", "memetic > GA k=1") for x in (100, 200, 300)],
+    ),
+}
+
+
+def _window(rate, end, width):
+    """The stated per-run value at ``end``: the mean success over steps end - width < t <= end."""
+    t = np.arange(int(end - width) + 1, int(end) + 1)
+    return float(np.clip(rate(t), 0, 1).mean())
+
+
+def test_the_report_states_each_claim_and_where_it_is_tested(cfg):
+    claims = evaluate_claims(world(cfg, PAPER))
+    for c in claims:
+        figure, text, checks = SPEC[c["id"]]
+        assert (c["figure"], c["claim"]) == (figure, text)
+        got = [(ch["at"], ch["comparison"]) for ch in c["checks"]]
+        assert got[1:] == checks[1:] if c["id"] == 1 else got == checks
+    rl = claims[0]["checks"][0]
+    assert rl["comparison"].startswith("RL success over trials 491-500 > 0.90")
+
+
+def test_the_reported_numbers_are_the_stated_windows(cfg):
+    """Each compared mean is the window the claim states: 10 trials per robot, 100 total trials
+    (2 generations of 50 for the population learners), or one generation."""
+    claims = {c["id"]: c for c in evaluate_claims(world(cfg, PAPER))}
+    r = PAPER
+    rl, g1, me = r["rl"], r["ga_k1"], r["memetic"]
+    c1 = claims[1]["checks"][0]
+    assert c1["mean"] == pytest.approx(_window(rl, 500, 10), abs=1e-4)
+    ex = {ch["at"] + ch["comparison"]: ch for c in claims.values() for ch in c["checks"]}
+    assert ex["300 trials per robotGA k=1 > RL"]["mean_b"] == pytest.approx(_window(rl, 300, 10), abs=1e-4)
+    assert ex["20 trials per robotGA k=1 > memetic"]["mean_b"] == pytest.approx(_window(me, 20, 10), abs=1e-4)
+    assert ex["250 total trialsRL > GA k=1"]["mean_a"] == pytest.approx(_window(rl, 250, 100), abs=1e-4)
+    assert ex["250 total trialsRL > GA k=1"]["mean_b"] == pytest.approx(_window(g1, 5, 2), abs=1e-4)
+    assert ex["1000 total trialsRL > memetic"]["mean_b"] == pytest.approx(_window(me, 20, 2), abs=1e-4)
+    assert ex["generation 5GA k=10 > GA k=1"]["mean_a"] == pytest.approx(_window(r["ga_k10"], 5, 1), abs=1e-4)
+    assert ex["50 trials per robotGA k=1 > GA k=5"]["mean_b"] == pytest.approx(_window(r["ga_k5"], 10, 2), abs=1e-4)
+    eq = ex["generation 40|GA k=10 - GA k=5| small"]
+    assert eq["diff"] == 0.0 and eq["ci90"] == [0.0, 0.0]
+    for ch in ex.values():
+        if "p" in ch:  # one-sided bootstrap, 10,000 resamples: a clear difference gives p = 1 / 10001
+            assert ch["p"] == pytest.approx(1 / 10001, rel=1e-3)
+
+
+def test_claim_one_needs_the_lower_bound_above_0_90(cfg):
+    for level, holds in ((0.905, True), (0.895, False)):
+        rates = dict(PAPER, rl=lambda t, v=level: np.full(t.shape, v))
+        c = evaluate_claims(world(cfg, rates))[0]
+        assert c["holds"] is holds
+        assert c["checks"][0]["lower_bound_95"] == pytest.approx(level, abs=1e-9)
+    first = evaluate_claims(world(cfg, PAPER))[0]["checks"][0]
+    assert first["first_block_mean_ge_0.90"] == 310  # 0.3 + 0.002 t averages 0.891 over (290, 300], 0.911 next
+    assert first["final_block_mean"] == pytest.approx(0.99)
+
+
+def test_equivalence_margin_is_five_points(cfg):
+    for gap, holds in ((0.04, True), (0.06, False)):
+        rates = dict(PAPER, ga_k10=lambda g, d=gap: PAPER["ga_k5"](g) + d)
+        c2 = evaluate_claims(world(cfg, rates))[1]
+        eq = [ch for ch in c2["checks"] if "ci90" in ch]
+        assert all(ch["holds"] is holds for ch in eq)
+
+
+def test_bootstrap_defaults_and_p_values():
+    from memetic_mj.analysis.stats import bootstrap_diff, bootstrap_lower_bound
+
+    hi, lo = np.linspace(0.6, 0.9, 30), np.linspace(0.1, 0.4, 30)
+    assert bootstrap_diff(hi, lo) == bootstrap_diff(hi, lo, n_boot=10000, seed=0, level=0.90)
+    assert bootstrap_lower_bound(hi) == bootstrap_lower_bound(hi, level=0.95, n_boot=10000, seed=0)
+    t = bootstrap_diff(np.ones(5), np.zeros(5), n_boot=99)
+    assert t["diff"] == 1.0 and t["ci"] == (1.0, 1.0) and t["p"] == pytest.approx(1 / 100)
+    assert bootstrap_diff(np.zeros(5), np.ones(5), n_boot=99)["p"] == 1.0
+    same = bootstrap_diff(np.full(5, 0.3), np.full(5, 0.3), n_boot=99)
+    assert same["p"] == 1.0 and same["diff"] == 0.0  # ties count against H1
+    wide = bootstrap_diff(hi, lo, level=0.99)["ci"]
+    narrow = bootstrap_diff(hi, lo, level=0.5)["ci"]
+    assert wide[0] < narrow[0] < narrow[1] < wide[1]
+    d = bootstrap_diff(hi, lo)
+    assert d["ci"][0] < 0.5 < d["ci"][1] and d["diff"] == pytest.approx(0.5)
+    assert bootstrap_lower_bound(np.array([0.0, 1.0] * 20), level=0.95) < 0.5 < bootstrap_lower_bound(np.ones(40) * 0.6)
+    assert bootstrap_lower_bound(np.array([0.0, 1.0] * 20), level=0.5) == pytest.approx(0.5, abs=0.03)
+
+
+def test_mean_ci95_by_hand():
+    from memetic_mj.analysis.curves import block_means, mean_ci95
+
+    v = np.array([[0.2, 1.0], [0.4, 1.0], [0.9, 1.0]])
+    mean, lo, hi = mean_ci95(v)
+    sd = np.std([0.2, 0.4, 0.9], ddof=1)
+    assert_allclose(mean, [0.5, 1.0])
+    assert_allclose(lo, [0.5 - 1.96 * sd / np.sqrt(3), 1.0])
+    assert_allclose(hi, [min(1.0, 0.5 + 1.96 * sd / np.sqrt(3)), 1.0])
+    one = mean_ci95(np.array([[0.3, 0.7]]))
+    assert_allclose(one, [[0.3, 0.7]] * 3)  # a single run: no interval
+    assert_allclose(mean_ci95(np.array([[0.0], [0.0], [0.1]]))[1], [0.0])  # clipped at 0
+    x = np.arange(14, dtype=float)[None]
+    assert_allclose(block_means(x, 5), [[2.0, 7.0]])  # the partial last block is dropped
+
+
+def test_curve_counts_capped_and_diverged_and_blocks():
+    outcome = np.full((2, 4, 1, 1), Outcome.SUCCESS, dtype=np.int8)
+    outcome[0, 0] = Outcome.CAPPED
+    outcome[1, 3] = Outcome.DIVERGED
+    length = np.arange(8, dtype=np.uint16).reshape(2, 4, 1, 1)
+    rows = curve(outcome, length, trials_per_step=1, population=1, block=2, generations=False)
+    assert [r["trials_per_robot"] for r in rows] == [2, 4] and "generation" not in rows[0]
+    assert [r["capped"] for r in rows] == [1, 0] and [r["diverged"] for r in rows] == [0, 1]
+    assert_allclose([r["success_rate"] for r in rows], [0.75, 0.75])
+    assert_allclose([r["mean_length_steps"] for r in rows], [np.mean([0, 1, 4, 5]), np.mean([2, 3, 6, 7])])
+    assert [r["runs"] for r in rows] == [2, 2]

@@ -60,6 +60,14 @@ def test_reproduce_tiny(tmp_path):
     claims = json.loads((out / "claims.json").read_text())["claims"]
     assert [c["id"] for c in claims] == [1, 2, 3, 4, 5, 6]
     assert "sarsa" in {row.split(",")[0] for row in (out / "fig2.csv").read_text().splitlines()[1:]}
+    md = (out / "CLAIMS.md").read_text()
+    word = {True: "**holds**", False: "**does not hold**", None: "not evaluated"}
+    for c in claims:  # the report says what claims.json says, claim by claim and check by check
+        assert f"## {c['id']}. {c['claim']} ({c['figure']}): {word[c['holds']]}" in md
+        for ch in c["checks"]:
+            assert f"{ch['comparison']} at {ch['at']}" in md or ch["comparison"] in md
+            if "p" in ch:
+                assert f"means {ch['mean_a']:.3f} vs {ch['mean_b']:.3f}, p = {ch['p']:.2g}" in md
     mtime = (out / "rl" / "runs.npz").stat().st_mtime_ns
     assert main(["reproduce", "--runs", "3", "--trials-rl", "20", "--trials-pop", "10", "--out", str(out), "--no-progress"]) == 0
     assert (out / "rl" / "runs.npz").stat().st_mtime_ns == mtime  # complete experiments are loaded, not rerun

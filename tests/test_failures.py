@@ -6,7 +6,6 @@ import os
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from memetic_mj.cli import main
@@ -164,7 +163,8 @@ def test_messages_say_what_is_wrong(tmp_path):
     r = cli("render", "--policy", "left", "--size", "100000x100000", "--out", str(tmp_path / "v.mp4"))
     one_line_exit_2(r, "offscreen buffer")
     model = tmp_path / "broken.xml"
-    model.write_text("<mujoco>\n<worldbody>\n<body name='b'>\n<geom type='sphere'/>\n</body>\n<nonsense/>\n</worldbody>\n</mujoco>\n")
+    xml = "<mujoco>\n<worldbody>\n<body name='b'>\n<geom type='sphere'/>\n</body>\n<nonsense/>\n</worldbody>\n</mujoco>\n"
+    model.write_text(xml)
     f = tmp_path / "m.toml"
     f.write_text(f"[task]\nmodel_path = '{model}'\n")
     r = cli("train", "rl", "--config", str(f), *TINY, "--out", str(tmp_path / "o"))

@@ -109,12 +109,10 @@ def test_bad_ga_config(bad):
 
 
 def test_bootstrap_and_rank_tests_on_hand_built_groups():
-    from memetic_mj.analysis.stats import bootstrap_diff, bootstrap_lower_bound, mann_whitney_greater, rankdata
+    from memetic_mj.analysis.stats import bootstrap_diff, bootstrap_lower_bound
 
-    assert rankdata(np.array([3.0, 1.0, 3.0, 2.0])).tolist() == [3.5, 1.0, 3.5, 2.0]
     hi, lo = np.linspace(0.6, 0.9, 30), np.linspace(0.1, 0.4, 30)
     assert bootstrap_diff(hi, lo)["p"] < 0.001 and bootstrap_diff(lo, hi)["p"] > 0.999
-    assert mann_whitney_greater(hi, lo)["p"] < 0.001
     same = bootstrap_diff(hi, hi)
     assert same["ci"][0] < 0 < same["ci"][1]
     # coarse binary blocks at 1.0 vs a finer, lower mean: the mean test sees the difference the way

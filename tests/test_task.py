@@ -145,3 +145,53 @@ def test_model_without_required_sites_is_rejected(tmp_path):
         load_model(broken)
     with pytest.raises(ConfigError, match="not found"):
         load_model(tmp_path / "none.xml")
+
+
+BOUNDS = [  # (section, key, accepted, rejected, message)
+    ("task", "speed_mps", [10.0, 0.01], [0.0, 10.5], "task.speed_mps must be in (0, 10], got {}"),
+    ("task", "control_period_s", [2.0], [0.0, 2.5], "task.control_period_s must be in (0, 2], got {}"),
+    ("task", "goal_radius_m", [7.5], [0.0, 1000.5], "task.goal_radius_m must be in (0, 1000], got {}"),
+    ("task", "max_hitch_angle_deg", [90.0, 50.0], [0.0, 90.5], "task.max_hitch_angle_deg must be in (0, 90], got {}"),
+    ("task", "max_goal_angle_deg", [90.0, 20.0], [0.0, 91.0], "task.max_goal_angle_deg must be in (0, 90], got {}"),
+    ("task", "start_goal_angle_deg", [0.0, 89.0], [-1.0, 90.0], "task.start_goal_angle_deg must be in [0, 90), got {}"),
+    ("task", "n_bins", [2, 64], [1, 65], "task.n_bins must be in [2, 64], got {}"),
+    ("task", "steer_deg", [59.0], [0.0, 60.0], "task.steer_deg must be in (0, 60), got {}"),
+    ("task", "max_steps", [1, 60000], [0, 60001], "task.max_steps must be in [1, 60000], got {}"),
+    ("task", "kinematic_substeps", [1, 100], [0, 101], "task.kinematic_substeps must be in [1, 100], got {}"),
+    ("rl", "increment", [1.0], [0.0, 1.5], "rl.increment must be in (0, 1], got {}"),
+    ("rl", "decay", [1.0], [0.0, 1.01], "rl.decay must be in (0, 1], got {}"),
+    ("ga", "population", [2, 100000], [1, 100001], "ga.population must be in [2, 100000], got {}"),
+    ("ga", "fitness_trials", [1], [0], "ga.fitness_trials must be in [1, 100000], got {}"),
+    ("ga", "fitness_bonus", [1e6], [0.0, 2e6], "ga.fitness_bonus must be in (0, 1e+06], got {}"),
+    ("ga", "elite_fraction", [0.0, 0.9], [1.0, -0.1], "ga.elite_fraction must be in [0, 1), got {}"),
+    ("ga", "mutation_rate", [0.0, 1.0], [-0.1, 1.1], "ga.mutation_rate must be in [0, 1], got {}"),
+    ("memetic", "population", [2], [1], "memetic.population must be in [2, 100000], got {}"),
+    ("memetic", "allele_bonus", [1e6], [0.0], "memetic.allele_bonus must be in (0, 1e+06], got {}"),
+    ("sarsa", "alpha", [1.0], [0.0], "sarsa.alpha must be in (0, 1], got {}"),
+    ("sarsa", "lam", [0.0, 1.0], [1.5], "sarsa.lam must be in [0, 1], got {}"),
+    ("sarsa", "gamma", [1.0], [0.0], "sarsa.gamma must be in (0, 1], got {}"),
+]
+
+
+@pytest.mark.parametrize("section,key,ok,bad,message", BOUNDS)
+def test_every_bound_and_its_message(section, key, ok, bad, message):
+    for v in ok:
+        config_from_dict({section: {key: v}})
+    for v in bad:
+        with pytest.raises(ConfigError) as e:
+            config_from_dict({section: {key: v}})
+        assert str(e.value) == message.format(repr(v))
+
+
+def test_choices_and_types_are_named():
+    for section, key, bad, msg in (
+        ("rl", "mode", "often", "rl.mode must be 'every_step' or 'on_entry', got 'often'"),
+        ("memetic", "imitated_score", "copy", "memetic.imitated_score must be 'keep', 'donor' or 'reset', got 'copy'"),
+    ):
+        with pytest.raises(ConfigError) as e:
+            config_from_dict({section: {key: bad}})
+        assert str(e.value) == msg
+    with pytest.raises(ConfigError, match=r"'ga.population' must be int, got str 'x'"):
+        config_from_dict({"ga": {"population": "x"}})
+    with pytest.raises(ConfigError, match="task.speed_mps must be a number, got 'fast'"):
+        TaskConfig(speed_mps="fast").validate()
