@@ -60,8 +60,46 @@ def test_each_claims_verdict_follows_the_numbers(cfg, rates, verdict):
 def test_a_claim_beyond_the_budget_is_not_evaluated(cfg):
     w = world(cfg, PAPER)
     short = {k: Loaded(v.spec, v.success[:, : max(1, v.success.shape[1] // 10)]) for k, v in w.items()}
-    claims = {c["id"]: c["holds"] for c in evaluate_claims(short)}
-    assert claims[6] is None and claims[5] is None
+    claims = {c["id"]: c for c in evaluate_claims(short)}
+    assert claims[6]["holds"] is None and claims[5]["holds"] is None
+    late = claims[5]["checks"][-1]  # 300 trials per robot: beyond RL's 100 here
+    assert late == {"comparison": "memetic > RL", "at": "300 trials per robot", "evaluated": False, "holds": None}
+
+
+TESTS = {  # how each claim is decided, as the report says it
+    1: "one-sided 95% bootstrap lower confidence bound of the mean over runs > 0.90",
+    2: "equivalence: 90% bootstrap CI of the k=10 - k=5 difference within +-0.05; k=10 and k=5 beat k=1 per "
+    "generation (bootstrap, one-sided)",
+    3: "bootstrap test of the mean difference, one-sided, window of 10 trials per robot",
+    4: "bootstrap test of the mean difference, one-sided, window of 100 total trials",
+    5: "bootstrap test of the mean difference, one-sided, window of 10 trials per robot",
+    6: "bootstrap test of the mean difference, one-sided, window of 10 trials per robot: GA > memetic at 10 and 20; "
+    "memetic > GA at 100, 200 and 300",
+}
+
+
+def test_each_claim_states_its_test(cfg):
+    for c in evaluate_claims(world(cfg, PAPER)):
+        assert c["test"] == TESTS[c["id"]]
+
+
+def test_numbers_are_rounded_to_four_places(cfg):
+    rates = dict(PAPER, rl=lambda t: np.full(t.shape, 0.9512345678), ga_k1=lambda t: np.full(t.shape, 0.123456789))
+    claims = {c["id"]: c for c in evaluate_claims(world(cfg, rates))}
+    c1 = claims[1]["checks"][0]
+    assert (c1["mean"], c1["final_block_mean"]) == (0.9512, 0.9512)
+    assert c1["lower_bound_95"] == round(c1["lower_bound_95"], 4)
+    c5 = claims[5]["checks"][0]
+    assert (c5["mean_a"], c5["mean_b"]) == (0.1235, 0.9512)
+    rates = dict(PAPER, ga_k10=lambda g: PAPER["ga_k5"](g) + 0.0123456)
+    eq = next(ch for ch in evaluate_claims(world(cfg, rates))[1]["checks"] if "ci90" in ch)
+    assert eq["diff"] == 0.0123 and eq["ci90"] == [0.0123, 0.0123]
+
+
+def test_claim_one_is_read_at_trial_500(cfg):
+    rates = dict(PAPER, rl=lambda t: np.minimum(0.5 + 0.0008 * t, 1.0))  # still rising at 500
+    c1 = evaluate_claims(world(cfg, rates))[0]["checks"][0]
+    assert c1["mean"] == pytest.approx(_window(rates["rl"], 500, 10), abs=1e-4)
 
 
 def test_curve_axes_on_a_hand_built_population():

@@ -46,10 +46,13 @@ def test_train_population_learners(tmp_path, learner, extra):
     assert pol["tables"].shape == (2, 6, 64) and pol["best"].shape == (2, 64)
 
 
-def test_train_on_mujoco_backend(tmp_path):
+@pytest.mark.parametrize("learner", ["rl", "sarsa"])
+def test_train_on_mujoco_backend(tmp_path, learner):
     out = tmp_path / "mj"
-    assert main(["train", "rl", "--backend", "mujoco", "--runs", "2", "--trials", "2", "--out", str(out), "--no-progress"]) == 0
+    args = ["train", learner, "--backend", "mujoco", "--runs", "2", "--trials", "2", "--out", str(out), "--no-progress"]
+    assert main(args) == 0
     assert json.loads((out / "config.json").read_text())["backend"] == "mujoco"
+    assert np.load(out / "runs.npz")["outcome"].shape == (2, 2, 1, 1)
 
 
 def test_reproduce_tiny(tmp_path):
