@@ -62,6 +62,9 @@ def test_a_claim_beyond_the_budget_is_not_evaluated(cfg):
     short = {k: Loaded(v.spec, v.success[:, : max(1, v.success.shape[1] // 10)]) for k, v in w.items()}
     claims = {c["id"]: c for c in evaluate_claims(short)}
     assert claims[6]["holds"] is None and claims[5]["holds"] is None
+    partial = {k: v for k, v in w.items() if k not in ("ga_k5", "memetic")}  # reproduce --only rl,ga_k1,ga_k10
+    held = {c["id"]: c["holds"] for c in evaluate_claims(partial)}
+    assert held[2] is None and held[4] is None and held[6] is None and held[1] is True
     late = claims[5]["checks"][-1]  # 300 trials per robot: beyond RL's 100 here
     assert late == {"comparison": "memetic > RL", "at": "300 trials per robot", "evaluated": False, "holds": None}
 
@@ -94,6 +97,13 @@ def test_numbers_are_rounded_to_four_places(cfg):
     rates = dict(PAPER, ga_k10=lambda g: PAPER["ga_k5"](g) + 0.0123456)
     eq = next(ch for ch in evaluate_claims(world(cfg, rates))[1]["checks"] if "ci90" in ch)
     assert eq["diff"] == 0.0123 and eq["ci90"] == [0.0123, 0.0123]
+
+
+def test_claim_one_reports_the_rl_curve_blocks(cfg):
+    rates = dict(PAPER, rl=lambda t: 0.35 + 0.0006 * t)  # rising to the end
+    c1 = evaluate_claims(world(cfg, rates))[0]["checks"][0]
+    assert c1["first_block_mean_ge_0.90"] == 930  # 0.35 + 0.0006 t averages >= 0.90 first over (920, 930]
+    assert c1["final_block_mean"] == round(0.35 + 0.0006 * 995.5, 4)
 
 
 def test_claim_one_is_read_at_trial_500(cfg):
@@ -191,6 +201,8 @@ def test_the_report_states_each_claim_and_where_it_is_tested(cfg):
         assert (c["figure"], c["claim"]) == (figure, text)
         got = [(ch["at"], ch["comparison"]) for ch in c["checks"]]
         assert got[1:] == checks[1:] if c["id"] == 1 else got == checks
+        assert c["checks"][0]["at"] == checks[0][0]
+        assert all("p" in ch for ch in c["checks"]) == (c["id"] >= 3)
     rl = claims[0]["checks"][0]
     assert rl["comparison"].startswith("RL success over trials 491-500 > 0.90")
 

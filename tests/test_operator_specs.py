@@ -52,8 +52,12 @@ def test_ga_operators_draw_order():
     u = np.random.default_rng(4).random((5, 2))
     a0, b0 = np.floor(u[:, 0] * 7).astype(int) + 1, np.floor(u[:, 1] * 6).astype(int) + 1
     b0 = np.where(b0 >= a0, b0 + 1, b0)
-    assert_array_equal(a, np.minimum(a0, b0)) and a.dtype == np.int64
+    assert_array_equal(a, np.minimum(a0, b0))
     assert_array_equal(b, np.maximum(a0, b0))
+    assert a.dtype == np.int64 and b.dtype == np.int64
+    # an even number of children: 2 elites of 10 leave 8, in 4 pairs
+    cfg2 = GAConfig(population=10, elite_fraction=0.2)
+    assert _consumed(lambda r: next_generation(r, tables, fit, cfg2), np.random.default_rng(3)) == 10 + 8 + 8 + 64
 
 
 def test_children_are_two_point_crossovers_of_their_own_run():
@@ -102,8 +106,8 @@ def test_ga_tell_fitness_next_generation_and_best(cfg):
 
 
 def test_memetic_best_is_each_runs_highest_total_score(cfg):
-    tables = np.arange(2 * 3 * 4).reshape(2, 3, 4) % 2
-    scores = np.zeros((2, 3, 4))
+    tables = (np.random.default_rng(0).random((2, 3, 64)) < 0.5).astype(np.int8)
+    scores = np.zeros((2, 3, 64))
     scores[0, 2] = 0.5
     scores[1, 1] = 0.5
     pol = MEMETIC.policies(cfg, {"tables": tables, "scores": scores})
@@ -174,20 +178,28 @@ def test_curve_of_a_population_and_rl_curve():
         "generation", "trials_per_robot", "total_trials", "success_rate", "ci95_low", "ci95_high",
         "runs", "capped", "diverged", "mean_length_steps",
     ]  # fmt: skip
+    length = np.arange(16, dtype=np.uint16).reshape(2, 4, 2, 1)
+    rows = curve(outcome, length, trials_per_step=1, population=2, block=2, generations=True)
+    assert [r["mean_length_steps"] for r in rows] == [np.mean([0, 1, 2, 3, 8, 9, 10, 11]), np.mean([4, 5, 6, 7, 12, 13, 14, 15])]
     rl = np.full((3, 20, 1, 1), Outcome.SUCCESS, np.int8)
     rl[:, :10] = Outcome.JACKKNIFE
     got = rl_curve(rl, np.ones(rl.shape, np.uint16))
     assert [r["trials_per_robot"] for r in got] == [10, 20] and [r["success_rate"] for r in got] == [0.0, 1.0]
+    assert [r["total_trials"] for r in got] == [10, 20] and "generation" not in got[0]
 
 
 def test_bootstrap_resamples_every_run():
     lone = np.array([1.0] + [0.0] * 9)  # only run 0 succeeds
     assert bootstrap_lower_bound(lone, level=0.05) > 0
     assert bootstrap_diff(lone, np.zeros(10))["ci"][1] > 0
-    a = np.linspace(0, 1, 101)
-    d = bootstrap_diff(a, np.zeros(101))
+    assert bootstrap_diff(np.zeros(10), lone)["ci"][0] < 0  # b's run 0 is drawn too
+    a = np.linspace(0, 10, 11)
+    d = bootstrap_diff(a, np.zeros(11), level=0.5)
     lo, hi = d["ci"]
-    assert hi - lo > 0.05 and abs((d["diff"] - lo) - (hi - d["diff"])) < 0.02  # per-resample means, central
+    assert hi - lo > 0.5 and abs((d["diff"] - lo) - (hi - d["diff"])) < 0.15  # the central interval
+    one = np.subtract(*bootstrap_diff(a, np.zeros(11))["ci"][::-1])
+    two = np.subtract(*bootstrap_diff(a, a)["ci"][::-1])
+    assert two > 1.2 * one  # both groups are resampled: their spreads add
 
 
 def test_config_integers_and_choices():

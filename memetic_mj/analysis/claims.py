@@ -181,7 +181,8 @@ def _fmt(c: dict) -> str:  # pragma: no mutate block (report wording; CLAIMS.md 
     )
 
 
-def write_claims(  # pragma: no mutate block (report layout; checked end to end by the CLI tests)
+# pragma: no mutate start (report layout; checked end to end by the CLI tests)
+def write_claims(
     out: Path, claims: list[dict], backend: str, runs: int, specs: dict, elapsed_s: float, trained_s: dict | None = None
 ) -> None:
     meta = {
@@ -231,3 +232,4 @@ def write_claims(  # pragma: no mutate block (report layout; checked end to end 
         ]
     lines += [""]
     atomic_write_bytes(out / "CLAIMS.md", "\n".join(lines).encode())
+# pragma: no mutate end
