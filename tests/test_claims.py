@@ -63,8 +63,9 @@ def test_a_claim_beyond_the_budget_is_not_evaluated(cfg):
     claims = {c["id"]: c for c in evaluate_claims(short)}
     assert claims[6]["holds"] is None and claims[5]["holds"] is None
     partial = {k: v for k, v in w.items() if k not in ("ga_k5", "memetic")}  # reproduce --only rl,ga_k1,ga_k10
-    held = {c["id"]: c["holds"] for c in evaluate_claims(partial)}
-    assert held[2] is None and held[4] is None and held[6] is None and held[1] is True
+    pc = {c["id"]: c for c in evaluate_claims(partial)}
+    assert [pc[i]["holds"] for i in (1, 2, 4, 6)] == [True, None, None, None]
+    assert not any(ch["evaluated"] for ch in pc[2]["checks"] if "k=5" in ch["comparison"])
     late = claims[5]["checks"][-1]  # 300 trials per robot: beyond RL's 100 here
     assert late == {"comparison": "memetic > RL", "at": "300 trials per robot", "evaluated": False, "holds": None}
 

@@ -79,3 +79,13 @@ def test_memetic_is_deterministic_and_uses_the_rl_update(cfg, geom):
     assert_allclose(a["scores"], b["scores"])
     assert a["outcome"].shape == (2, 4, 5, 1)
     assert (a["scores"] >= 0).all() and (a["scores"] <= 1).all() and a["scores"].max() > 0
+
+
+def test_donors_worked_out_only_where_needed_are_the_same_donors():
+    rng = np.random.default_rng(7)
+    scores = rng.random((3, 6, 10))
+    where = rng.random((3, 6, 10)) < 0.3
+    full = choose_donors(np.random.default_rng(1), scores, 0.05)
+    part = choose_donors(np.random.default_rng(1), scores, 0.05, where=where)
+    assert_array_equal(part[where], full[where])
+    assert (part[~where] == 0).all()

@@ -67,7 +67,6 @@ class Job:
     dest: int
     trace_row: int = 0
     run: int = 0
-    key: object = None
     started: int = 0  # engine bookkeeping: trials handed to slots so far
     id: int = -1  # engine bookkeeping: index in the engine's job list
 

@@ -47,13 +47,21 @@ class MemeticConfig:
         return self
 
 
-def choose_donors(rng: Rng, scores: np.ndarray, bonus: float) -> np.ndarray:
+def choose_donors(rng: Rng, scores: np.ndarray, bonus: float, where: np.ndarray | None = None) -> np.ndarray:
     """For every (run, individual, locus), a donor index drawn over the run's individuals with
-    probability proportional to the donor's score at that locus + ``bonus``. (R, P, L) -> (R, P, L)."""
+    probability proportional to the donor's score at that locus + ``bonus``. (R, P, L) -> (R, P, L).
+
+    A uniform is drawn for every entry either way (the draw order never changes); with
+    ``where`` (a mask of the same shape) donors are worked out only there (0 elsewhere)."""
     w = scores + bonus
     cum = np.cumsum(w, axis=1)  # over donors
     u = uniform(rng, scores.shape) * cum[:, -1:, :]
-    donors = (cum[:, None, :, :] <= u[:, :, None, :]).sum(axis=2)
+    if where is None:
+        donors = (cum[:, None, :, :] <= u[:, :, None, :]).sum(axis=2)
+    else:
+        donors = np.zeros(scores.shape, dtype=np.int64)
+        r, i, loc = np.nonzero(where)
+        donors[r, i, loc] = (cum[r, :, loc] <= u[r, i, loc][:, None]).sum(axis=1)
     return np.minimum(donors, scores.shape[1] - 1)
 
 
@@ -62,8 +70,8 @@ def imitate(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Imitation by splicing for the ``failed`` (R, P) individuals; returns new (tables, scores)."""
     retain = uniform(rng, scores.shape) < np.maximum(scores, 0.0)
-    donors = choose_donors(rng, scores, cfg.allele_bonus)
     replace = failed[..., None] & ~retain
+    donors = choose_donors(rng, scores, cfg.allele_bonus, where=replace)
     r, _, n_loci = tables.shape
     runs = np.arange(r)[:, None, None]
     loci = np.arange(n_loci)[None, None, :]
