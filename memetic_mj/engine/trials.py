@@ -136,6 +136,8 @@ class Engine:
         self.per_step_jobs = False  # has any job without tables started?
         self.t = np.zeros(m, dtype=np.int64)
         self.diverged = np.zeros(m, dtype=bool)
+        self.any_diverged = False  # skip the divergence override while no rig has diverged
+        self.max_t_seen = 0  # an upper bound of every slot's t: skip the cap check below max_steps
         # one trace store per distinct trace config; client_group[c] = its store, or -1
         configs = list(dict.fromkeys(c.trace_config for c in clients if c.trace_config is not None))
         self.groups = [SlotTraces(m, task.n_states, cfg) for cfg in configs]
@@ -163,8 +165,12 @@ class Engine:
             actions = self._act(ids, states, t)
             if self.on_step is not None:
                 self.on_step(step, ids, states, actions)
-            self.diverged[ids] = be.step(ids, steer_command(actions, task))
+            div = be.step(ids, steer_command(actions, task))
+            if div.any() or self.any_diverged:
+                self.diverged[ids] = div
+                self.any_diverged = bool(self.diverged.any())
             self.t[ids] = t + 1
+            self.max_t_seen = max(self.max_t_seen, step + 1)  # no trial is older than the engine
             step += 1
             self.stats.control_steps += 1
             self.stats.rig_steps += len(ids)
@@ -219,7 +225,9 @@ class Engine:
         self.backend.reset(used, start_pose(np.concatenate(goal), np.concatenate(hitch), self.backend.geom, self.task))
         self.active[used] = True
         self.t[used] = 0
-        self.diverged[used] = False
+        if self.any_diverged:
+            self.diverged[used] = False
+            self.any_diverged = bool(self.diverged.any())
         for g, tr in enumerate(self.groups):
             tr.start(used[self._in_group(used, g)])
         self.stats.trials += at
@@ -236,8 +244,10 @@ class Engine:
         task = self.task
         hitch, goal, dist = observe(*self.backend.observe(ids))
         out = classify(hitch, goal, dist, task)
-        out[self.diverged[ids]] = _DIVERGED
-        out[(t >= task.max_steps) & (out == _RUNNING)] = _CAPPED
+        if self.any_diverged:
+            out[self.diverged[ids]] = _DIVERGED
+        if self.max_t_seen >= task.max_steps:
+            out[(t >= task.max_steps) & (out == _RUNNING)] = _CAPPED
         return out, state_index(hitch, goal, task.n_bins)
 
     def _fill(self) -> None:
@@ -255,7 +265,7 @@ class Engine:
         self.active[ids] = False
         cl = self.slot_client[ids]
         for c in np.unique(cl) if len(self.clients) > 1 else (0,):
-            sel = cl == c
+            sel = cl == c if len(self.clients) > 1 else slice(None)
             client, sid = self.clients[c], ids[sel]
             dest = self.slot_dest[sid]
             client.outcome[dest] = out[sel]
