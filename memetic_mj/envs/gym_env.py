@@ -110,14 +110,28 @@ class _Rigs:
         return renderer.frame(qpos, np.array(self.paths[i]))
 
 
-def _renderer(task: TaskConfig, width: int, height: int):
-    from memetic_mj.rig.physics import model_layout_geometry
-    from memetic_mj.tools.render import FrameMaker
+class _Renders:
+    """rgb_array rendering through one offscreen renderer, made on first use."""
 
-    return FrameMaker(model_layout_geometry(task)[0], width, height, "follow")
+    _renderer = None
+
+    def _frames(self, ids) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            from memetic_mj.rig.physics import model_layout_geometry
+            from memetic_mj.tools.render import FrameMaker
+
+            self._renderer = FrameMaker(model_layout_geometry(self.task)[0], *self.size, "follow")
+        return np.stack([self.rigs.frame(i, self._renderer) for i in ids])
+
+    def _close_renderer(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
 
-class TruckTrailerEnv(gym.Env):
+class TruckTrailerEnv(_Renders, gym.Env):
     """One rig backing its trailer to the goal (see the module docstring)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -137,7 +151,6 @@ class TruckTrailerEnv(gym.Env):
         self.action_space = spaces.Discrete(2)
         self.render_mode, self.size = render_mode, (width, height)
         self.metadata = dict(self.metadata, render_fps=int(round(1 / self.task.control_period_s)))
-        self._renderer = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -151,19 +164,14 @@ class TruckTrailerEnv(gym.Env):
         return obs[0], float(reward[0]), bool(term[0]), bool(trunc[0]), {"outcome": OUTCOME_NAMES[int(out[0])]}
 
     def render(self):
-        if self.render_mode != "rgb_array":
-            return None
-        if self._renderer is None:
-            self._renderer = _renderer(self.task, *self.size)
-        return self.rigs.frame(0, self._renderer)
+        frames = self._frames([0])
+        return None if frames is None else frames[0]
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._close_renderer()
 
 
-class TruckTrailerVectorEnv(VectorEnv):
+class TruckTrailerVectorEnv(_Renders, VectorEnv):
     """N rigs on one batched backend, autoreset NEXT_STEP (see the module docstring)."""
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -191,7 +199,6 @@ class TruckTrailerVectorEnv(VectorEnv):
         self._rngs = [seeding.np_random()[0] for _ in range(num_envs)]
         self._ended = np.zeros(num_envs, dtype=bool)
         self._obs = None
-        self._renderer = None
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         if seed is not None:
@@ -225,13 +232,7 @@ class TruckTrailerVectorEnv(VectorEnv):
         return self._obs.copy(), reward, term, trunc, {"outcome": outcome.astype(str)}
 
     def render(self):
-        if self.render_mode != "rgb_array":
-            return None
-        if self._renderer is None:
-            self._renderer = _renderer(self.task, *self.size)
-        return np.stack([self.rigs.frame(i, self._renderer) for i in range(self.num_envs)])
+        return self._frames(range(self.num_envs))
 
     def close_extras(self, **kwargs):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._close_renderer()
