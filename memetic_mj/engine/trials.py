@@ -31,9 +31,9 @@ import numpy as np
 from memetic_mj.config import TaskConfig
 from memetic_mj.engine.eligibility import SlotTraces, TraceConfig
 from memetic_mj.rig.geometry import Geometry
-from memetic_mj.rig.task import Outcome, Pose, classify, observe, start_pose, state_index, steer_command
+from memetic_mj.rig.task import Outcome, Pose, observe, start_pose, state_index, steer_command, trial_outcome
 
-_RUNNING, _CAPPED, _DIVERGED = int(Outcome.RUNNING), int(Outcome.CAPPED), int(Outcome.DIVERGED)
+_RUNNING = int(Outcome.RUNNING)
 
 
 class Backend(Protocol):
@@ -243,11 +243,14 @@ class Engine:
         """(outcome codes, states) of slots ``ids``, ``t`` steps into their trials."""
         task = self.task
         hitch, goal, dist = observe(*self.backend.observe(ids))
-        out = classify(hitch, goal, dist, task)
-        if self.any_diverged:
-            out[self.diverged[ids]] = _DIVERGED
-        if self.max_t_seen >= task.max_steps:
-            out[(t >= task.max_steps) & (out == _RUNNING)] = _CAPPED
+        out = trial_outcome(
+            hitch,
+            goal,
+            dist,
+            task,
+            t=t if self.max_t_seen >= task.max_steps else None,
+            diverged=self.diverged[ids] if self.any_diverged else None,
+        )
         return out, state_index(hitch, goal, task.n_bins)
 
     def _fill(self) -> None:

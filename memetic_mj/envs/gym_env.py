@@ -30,7 +30,7 @@ from gymnasium.vector.utils import batch_space
 from memetic_mj.config import TaskConfig
 from memetic_mj.learners import load_config
 from memetic_mj.rig import make_backend
-from memetic_mj.rig.task import Outcome, Pose, classify, observe, sample_start, start_pose, state_index, steer_command
+from memetic_mj.rig.task import Outcome, Pose, observe, sample_start, start_pose, state_index, steer_command, trial_outcome
 
 OUTCOME_NAMES = {int(o): o.name.lower() for o in Outcome}
 _FAILED = (Outcome.JACKKNIFE, Outcome.MISSED_GOAL, Outcome.DIVERGED)
@@ -86,9 +86,7 @@ class _Rigs:
         diverged = self.backend.step(ids, steer_command(np.asarray(actions), self.task))
         self.t[ids] += 1
         obs, hitch, goal, dist = self.observe(ids)
-        out = classify(hitch, goal, dist, self.task)
-        out[diverged] = Outcome.DIVERGED
-        out[(self.t[ids] >= self.task.max_steps) & (out == Outcome.RUNNING)] = Outcome.CAPPED
+        out = trial_outcome(hitch, goal, dist, self.task, t=self.t[ids], diverged=diverged)
         reward = np.where(out == Outcome.SUCCESS, 1.0, np.where(np.isin(out, _FAILED), -1.0, 0.0))
         terminated = (out != Outcome.RUNNING) & (out != Outcome.CAPPED)
         truncated = out == Outcome.CAPPED

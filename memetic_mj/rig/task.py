@@ -42,6 +42,7 @@ class Outcome(IntEnum):
 
 
 _SUCCESS, _JACKKNIFE, _MISSED_GOAL = int(Outcome.SUCCESS), int(Outcome.JACKKNIFE), int(Outcome.MISSED_GOAL)
+_RUNNING, _CAPPED, _DIVERGED = int(Outcome.RUNNING), int(Outcome.CAPPED), int(Outcome.DIVERGED)
 
 
 @dataclass
@@ -144,4 +145,17 @@ def classify(hitch: np.ndarray, goal: np.ndarray, dist: np.ndarray, task: TaskCo
     out[np.abs(goal) > math.radians(task.max_goal_angle_deg)] = _MISSED_GOAL
     out[np.abs(hitch) > math.radians(task.max_hitch_angle_deg)] = _JACKKNIFE
     out[np.asarray(dist) <= task.goal_radius_m] = _SUCCESS
+    return out
+
+
+def trial_outcome(hitch, goal, dist, task: TaskConfig, t=None, diverged=None) -> np.ndarray:
+    """Outcome of each rig's trial as it stands: :func:`classify`, then a diverged simulation is
+    a DIVERGED failure whatever it looks like, and a trial still running after ``t`` >=
+    ``task.max_steps`` control steps is CAPPED. ``t``/``diverged`` may be left out when no rig
+    can be capped or diverged yet."""
+    out = classify(hitch, goal, dist, task)
+    if diverged is not None:
+        out[diverged] = _DIVERGED
+    if t is not None:
+        out[(np.asarray(t) >= task.max_steps) & (out == _RUNNING)] = _CAPPED
     return out
