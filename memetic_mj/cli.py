@@ -129,9 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
         "config.json, curve.csv, runs.npz, policies.npz and curve.png to --out.",
         epilog=EPILOG_TRAIN.format(
             sections=", ".join(f"[{k}]" for k in ("task", *dict.fromkeys(s for lr in REGISTRY.values() for s in lr.sections))),
-            learners="\n".join(
-                f"  {n:<8} {lr.title} (default --trials {lr.default_trials})" for n, lr in REGISTRY.items()
-            ),
+            learners="\n".join(f"  {n:<8} {lr.title} (default --trials {lr.default_trials})" for n, lr in REGISTRY.items()),
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -75,8 +75,10 @@ class TaskConfig:
     """Bicycle-equivalent steering angle of the two actions, left = +x, right = -x (deg)."""
     max_steps: int = 1000
     """Safety cap on control steps per trial; capped trials are counted separately."""
+    kinematic_integrator: str = "exact"
+    """Kinematic backend's hitch-angle integrator: "exact" (closed form) or "rk4" (the first wave's)."""
     kinematic_substeps: int = 4
-    """RK4 substeps per control step for the trailer angle in the kinematic backend."""
+    """RK4 substeps per control step for the trailer angle (integrator "rk4" only)."""
 
     def validate(self) -> TaskConfig:
         f = self.model_file
@@ -99,6 +101,10 @@ class TaskConfig:
         check_range("task.n_bins", self.n_bins, 2, 64, integer=True)
         check_range("task.steer_deg", self.steer_deg, 0, 60, lo_open=True, hi_open=True)
         check_range("task.max_steps", self.max_steps, 1, 60_000, integer=True)
+        check(
+            self.kinematic_integrator in ("exact", "rk4"),
+            f"task.kinematic_integrator must be 'exact' or 'rk4', got {self.kinematic_integrator!r}",
+        )
         check_range("task.kinematic_substeps", self.kinematic_substeps, 1, 100, integer=True)
         return self
 

@@ -4,16 +4,17 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 from numpy.testing import assert_allclose
 
-from memetic_mj.rig.kinematic import kinematic_step
-from memetic_mj.rig.task import Pose, trailer_rear_xy
+from memetic_mj.rig.kinematic import KinematicBackend, kinematic_step
+from memetic_mj.rig.task import Pose, classify, observe, state_index, steer_command, trailer_rear_xy
 
 
-def roll(state, steer, v, t_total, geom, dt=0.1, substeps=4):
+def roll(state, steer, v, t_total, geom, dt=0.1, substeps=4, integrator="exact"):
     st = np.array(state, float)
     for _ in range(int(round(t_total / dt))):
-        st = kinematic_step(st, np.asarray(steer), v, dt, geom, substeps)
+        st = kinematic_step(st, np.asarray(steer), v, dt, geom, substeps, integrator)
     return st
 
 
@@ -63,8 +64,8 @@ def test_off_axle_hitch_equilibrium(geom):
 
 def test_backing_is_unstable_and_rk4_converges(geom):
     start = [[0.0, 0.0, 0.05, 0.0]]
-    coarse = roll(start, 0.0, -0.5, 3.0, geom, substeps=1)
-    fine = roll(start, 0.0, -0.5, 3.0, geom, substeps=64)
+    coarse = roll(start, 0.0, -0.5, 3.0, geom, substeps=1, integrator="rk4")
+    fine = roll(start, 0.0, -0.5, 3.0, geom, substeps=64, integrator="rk4")
     assert_allclose(coarse, fine, atol=1e-6)
     # Backing straight, a small hitch angle grows (the open-loop instability of the task).
     assert abs(fine[0, 2] - fine[0, 3]) > 0.05
@@ -83,3 +84,85 @@ def test_trailer_rear_point(geom):
     back = geom.trailer_length_m + geom.rear_overhang_m
     expect = [1.0 - geom.hitch_offset_m * math.cos(0.4), 2.0 - geom.hitch_offset_m * math.sin(0.4) - back]
     assert_allclose(trailer_rear_xy(pose, geom)[0], expect, atol=1e-12)
+
+
+def _random_rollout(geom, rng, v, n=40, steps=100):
+    """Random states (hitch angles up to +-6 rad, past pi) and per-step steers: full lock, tiny
+    (the series branch) and zero."""
+    st0 = np.column_stack([rng.normal(size=n), rng.normal(size=n), rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)])
+    steer = rng.choice([-0.5236, 0.5236, 0.2, -1e-9, 0.0], size=(steps, n))
+    return st0, steer
+
+
+@pytest.mark.parametrize("v", [-0.5, 0.7])
+@pytest.mark.parametrize("offset", [None, 0.0, 0.3])
+def test_exact_step_matches_a_fine_step_reference(geom, rng, v, offset):
+    """The closed-form step equals RK4 on 400 substeps per control step (global error ~1e-14)
+    to 1e-9 rad over 100 control steps; RK4 on the old 4 substeps is ~1e-10 away."""
+    g = geom if offset is None else dataclasses.replace(geom, hitch_offset_m=offset)
+    st0, steer = _random_rollout(g, rng, v)
+    exact, fine = st0.copy(), st0.copy()
+    for k in range(len(steer)):
+        exact = kinematic_step(exact, steer[k], v, 0.1, g)
+        fine = kinematic_step(fine, steer[k], v, 0.1, g, substeps=400, integrator="rk4")
+    assert np.abs(exact - fine).max() <= 1e-9
+
+
+def test_exact_on_axle_straight_backing_is_the_closed_form(geom):
+    """M = 0, omega = 0: beta' = (|v| / D) sin(beta), so tan(beta/2) grows as exp(|v| t / D)."""
+    g = dataclasses.replace(geom, hitch_offset_m=0.0)
+    beta0, v, t = 0.2, -0.5, 3.0
+    st = roll([[0.0, 0.0, beta0, 0.0]], 0.0, v, t, g)
+    beta = st[0, 2] - st[0, 3]
+    assert_allclose(math.tan(beta / 2), math.tan(beta0 / 2) * math.exp(-v * t / g.trailer_length_m), rtol=1e-12)
+
+
+def test_compiled_backend_equals_the_exact_step_and_the_task_observation(cfg, geom, rng):
+    """The backend's compiled step and observation agree with :func:`kinematic_step` and
+    :func:`memetic_mj.rig.task.observe` / ``classify`` / ``state_index`` (to rounding), also
+    across a mid-run reset of some rigs."""
+    task = cfg.task
+    st0, _ = _random_rollout(geom, rng, -0.5, n=60)
+    actions = rng.integers(0, 2, size=(100, 60)).astype(np.int8)
+    be = KinematicBackend(task, geom)
+    be.allocate(60)
+    ids = np.arange(60)
+    be.reset(ids, Pose(st0[:, :2], st0[:, 2], st0[:, 3]))
+    ref = st0.copy()
+    for k in range(100):
+        if k == 50:  # restart a third of the rigs
+            sub = ids[::3]
+            be.reset(sub, Pose(st0[sub, :2], st0[sub, 2], st0[sub, 3]))
+            ref[sub] = st0[sub]
+        be.step_actions(ids, actions[k])
+        ref = kinematic_step(ref, steer_command(actions[k], task), -task.speed_mps, task.control_period_s, geom)
+    assert np.abs(be.state - ref).max() <= 1e-11
+    h, g, d = be.observe_task(ids)
+    h2, g2, d2 = observe(*be.observe(ids))
+    assert_allclose(np.column_stack([h, g, d]), np.column_stack([h2, g2, d2]), atol=1e-12)
+    out, states = be.observe_states(ids)
+    np.testing.assert_array_equal(out, classify(h2, g2, d2, task))
+    np.testing.assert_array_equal(states, state_index(h2, g2, task.n_bins))
+    assert len(set(out.tolist())) > 1 and len(set(states.tolist())) > 5  # the comparison is not vacuous
+    with pytest.raises(ValueError):
+        be.state[0, 0] = 1.0  # the state moves only by reset and step
+
+
+def test_backend_integrators_agree_and_rk4_is_kept(cfg, geom, rng):
+    """Integrator "rk4" (the first wave's) stays available and is ~1e-10 from "exact"."""
+    from memetic_mj.config import TaskConfig
+
+    st0, _ = _random_rollout(geom, rng, -0.5, n=30)
+    actions = rng.integers(0, 2, size=(60, 30))
+    states = []
+    for integ in ("exact", "rk4"):
+        task = dataclasses.replace(cfg.task, kinematic_integrator=integ)
+        be = KinematicBackend(task, geom)
+        be.allocate(30)
+        be.reset(np.arange(30), Pose(st0[:, :2], st0[:, 2], st0[:, 3]))
+        for a in actions:
+            be.step_actions(np.arange(30), a)
+        states.append(be.state.copy())
+    gap = np.abs(states[0] - states[1]).max()
+    assert 0 < gap < 1e-8
+    assert TaskConfig().kinematic_integrator == "exact"

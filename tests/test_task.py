@@ -158,6 +158,7 @@ BOUNDS = [  # (section, key, accepted, rejected, message)
     ("task", "steer_deg", [59.0], [0.0, 60.0], "task.steer_deg must be in (0, 60), got {}"),
     ("task", "max_steps", [1, 60000], [0, 60001], "task.max_steps must be in [1, 60000], got {}"),
     ("task", "kinematic_substeps", [1, 100], [0, 101], "task.kinematic_substeps must be in [1, 100], got {}"),
+    ("task", "kinematic_integrator", ["exact", "rk4"], ["euler"], "task.kinematic_integrator must be 'exact' or 'rk4', got {}"),
     ("rl", "increment", [1.0], [0.0, 1.5], "rl.increment must be in (0, 1], got {}"),
     ("rl", "decay", [1.0], [0.0, 1.01], "rl.decay must be in (0, 1], got {}"),
     ("ga", "population", [2, 100000], [1, 100001], "ga.population must be in [2, 100000], got {}"),

@@ -232,4 +232,6 @@ def write_claims(
         ]
     lines += [""]
     atomic_write_bytes(out / "CLAIMS.md", "\n".join(lines).encode())
+
+
 # pragma: no mutate end

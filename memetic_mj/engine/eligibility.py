@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from memetic_mj.config import check, check_range
@@ -78,23 +79,40 @@ class SlotTraces:
 
     def visit(self, ids: np.ndarray, t: np.ndarray, states: np.ndarray) -> None:
         """Step ``t`` of slots ``ids`` in ``states``: decay all their traces, raise the visited one."""
-        k = t - self.t0[ids]
-        renorm = k >= RENORM_STEPS
-        if renorm.any():
-            r = ids[renorm]
-            self.scaled[r] *= self._pow[k[renorm] + 1][:, None]
-            self.t0[r] = t[renorm]
-            k = np.where(renorm, 0, k)
-        if self.cfg.mode == "on_entry":
-            entered = states != self.prev[ids]
-            self.prev[ids] = states
-            ids, states, k = ids[entered], states[entered], k[entered]
-        true = self.scaled[ids, states] * self._pow[k + 1]
-        self.scaled[ids, states] = np.minimum(true + self.cfg.increment, 1.0) * self._inv[k + 1]
+        _visit_kernel(
+            self.scaled,
+            self.prev,
+            self.t0,
+            np.ascontiguousarray(ids, dtype=np.int64),
+            np.ascontiguousarray(t, dtype=np.int64),
+            np.ascontiguousarray(states, dtype=np.int64),
+            self._pow,
+            self._inv,
+            float(self.cfg.increment),
+            self.cfg.mode == "on_entry",
+        )
 
     def final(self, ids: np.ndarray, t: np.ndarray) -> np.ndarray:
         """True traces of slots ``ids`` whose trials ended after ``t`` steps (last raise at t - 1)."""
         return self.scaled[ids] * self._pow[t - 1 - self.t0[ids] + 1][:, None]
+
+
+@numba.njit(cache=True, nogil=True)
+def _visit_kernel(scaled, prev, t0, ids, t, states, pow_, inv, increment, on_entry):  # pragma: no cover - compiled
+    for j in range(ids.shape[0]):
+        i, s = ids[j], states[j]
+        k = t[j] - t0[i]
+        if k >= RENORM_STEPS:  # fold the decay so far into the stored traces
+            scaled[i, :] *= pow_[k + 1]
+            t0[i] = t[j]
+            k = 0
+        if on_entry:
+            entered = s != prev[i]
+            prev[i] = s
+            if not entered:
+                continue
+        true = scaled[i, s] * pow_[k + 1]
+        scaled[i, s] = min(true + increment, 1.0) * inv[k + 1]
 
 
 def apply_feedback(

@@ -26,12 +26,22 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Protocol
 
+import numba
 import numpy as np
 
 from memetic_mj.config import TaskConfig
 from memetic_mj.engine.eligibility import SlotTraces, TraceConfig
 from memetic_mj.rig.geometry import Geometry
-from memetic_mj.rig.task import Outcome, Pose, observe, start_pose, state_index, steer_command, trial_outcome
+from memetic_mj.rig.task import (
+    Outcome,
+    Pose,
+    apply_limits,
+    classify,
+    observe,
+    start_pose,
+    state_index,
+    steer_command,
+)
 
 _RUNNING = int(Outcome.RUNNING)
 
@@ -120,6 +130,10 @@ class Engine:
         """Run until every client is done (or for ``max_control_steps``, leaving trials unfinished)."""
         task, m, be = self.task, self.m, self.backend
         be.allocate(m)
+        # backends may observe the task and step discrete actions in one compiled pass
+        self._observe_states = getattr(be, "observe_states", None)
+        self._observe = getattr(be, "observe_task", None) or (lambda ids: observe(*be.observe(ids)))
+        self._step = getattr(be, "step_actions", None) or (lambda ids, a: be.step(ids, steer_command(a, task)))
         self.clients = clients
         self.queue: deque[Job] = deque()
         self.jobs: list[Job | None] = []
@@ -165,7 +179,7 @@ class Engine:
             actions = self._act(ids, states, t)
             if self.on_step is not None:
                 self.on_step(step, ids, states, actions)
-            div = be.step(ids, steer_command(actions, task))
+            div = self._step(ids, actions)
             if div.any() or self.any_diverged:
                 self.diverged[ids] = div
                 self.any_diverged = bool(self.diverged.any())
@@ -242,19 +256,23 @@ class Engine:
     def _classify(self, ids: np.ndarray, t: np.ndarray):
         """(outcome codes, states) of slots ``ids``, ``t`` steps into their trials."""
         task = self.task
-        hitch, goal, dist = observe(*self.backend.observe(ids))
-        out = trial_outcome(
-            hitch,
-            goal,
-            dist,
+        if self._observe_states is not None:
+            out, states = self._observe_states(ids)
+        else:
+            hitch, goal, dist = self._observe(ids)
+            out, states = classify(hitch, goal, dist, task), state_index(hitch, goal, task.n_bins)
+        out = apply_limits(
+            out,
             task,
             t=t if self.max_t_seen >= task.max_steps else None,
             diverged=self.diverged[ids] if self.any_diverged else None,
         )
-        return out, state_index(hitch, goal, task.n_bins)
+        return out, states
 
     def _fill(self) -> None:
         """Start queued trials in every free slot (in lockstep: only once all are free)."""
+        if not self.queue:
+            return
         free = np.flatnonzero(~self.active)
         if self.lockstep and len(free) < self.m:
             return
@@ -276,16 +294,21 @@ class Engine:
             g = self.client_group[c]
             if g >= 0:
                 client.traces[self.slot_trace_row[sid]] = self.groups[g].final(sid, t[sel])
-        jobs, counts = np.unique(self.slot_job[ids], return_counts=True)
-        self.job_remaining[jobs] -= counts
+        sj = self.slot_job[ids]
+        lo = sj.min()
+        per_job = np.bincount(sj - lo)  # job ids in flight span a short range: no sort needed
+        jobs = np.flatnonzero(per_job)
+        self.job_remaining[jobs + lo] -= per_job[jobs]
+        jobs += lo
         self._completed(jobs[self.job_remaining[jobs] == 0])
 
     def _completed(self, jobs: np.ndarray) -> None:
         """Tell each client of its finished ``jobs`` (ascending ids) and queue what it has next."""
         if not jobs.size:
             return
-        for c in np.unique(self.job_client[jobs]):
-            mine = jobs[self.job_client[jobs] == c]
+        owners = self.job_client[jobs]
+        for c in (owners[0],) if len(self.clients) == 1 else np.unique(owners):
+            mine = jobs if len(self.clients) == 1 else jobs[owners == c]
             finished = [self.jobs[j] for j in mine]
             for j in mine:
                 self.jobs[j] = None
@@ -298,8 +321,7 @@ class Engine:
             tr.visit(ids[sel], t[sel], states[sel])
         for c in self.counting:
             sel = slice(None) if len(self.clients) == 1 else self.slot_client[ids] == c
-            v = self.clients[c].visits
-            v += np.bincount(self.slot_run[ids[sel]] * self.task.n_states + states[sel], minlength=len(v))
+            _count_kernel(self.clients[c].visits, self.slot_run[ids[sel]] * self.task.n_states + states[sel])
         actions = self.slot_table[ids, states]
         if self.per_step_jobs:
             per_step = self.slot_per_step[ids]
@@ -308,6 +330,12 @@ class Engine:
                 sel = per_step & (cl == c)
                 actions[sel] = self.clients[c].act(self.slot_run[ids[sel]], t[sel], states[sel])
         return actions
+
+
+@numba.njit(cache=True, nogil=True)
+def _count_kernel(counts, index):  # pragma: no cover - compiled
+    for i in index:
+        counts[i] += 1
 
 
 @dataclass

@@ -7,9 +7,11 @@ passed once to ``train`` and ``reproduce`` instead of threading each option thro
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import socket
 import sys
+import threading
 from dataclasses import dataclass, field
 
 from memetic_mj.config import ConfigError
@@ -75,6 +77,7 @@ class RunContext:
     progress: bool | None = None
     log: object = _stderr_log
     outer: object = None  # an overall progress bar that every bar of this context feeds instead
+    pool: object = None  # a shared WorkerPool for the processes executor (reproduce), or None
 
     def validate(self) -> RunContext:
         self.ex.validate()
@@ -92,27 +95,32 @@ class RunContext:
     def prefixed(self, prefix: str) -> RunContext:
         """The same context, its log lines prefixed (e.g. with an experiment's name)."""
         log = self.log
-        return RunContext(self.ex, self.progress, lambda msg: log(f"{prefix}: {msg}"), self.outer)
+        return dataclasses.replace(self, log=lambda msg: log(f"{prefix}: {msg}"))
 
     def with_outer(self, outer) -> RunContext:
-        return RunContext(self.ex, self.progress, self.log, outer)
+        return dataclasses.replace(self, outer=outer)
 
 
 class _Feed:
     """Counts into an overall bar, under one experiment's name."""
 
+    _lock = threading.Lock()  # experiments may run at once (reproduce), in threads
+
     def __init__(self, outer, desc: str):
         self.outer, self.desc = outer, desc
 
     def __enter__(self):
-        self.outer.set_description_str(self.desc)
+        with self._lock:
+            self.outer.set_description_str(self.desc)
         return self
 
     def __exit__(self, *exc):
         return False
 
     def update(self, n: int = 1) -> None:
-        self.outer.update(n)
+        with self._lock:
+            self.outer.update(n)
 
     def set_postfix_str(self, s: str) -> None:
-        self.outer.set_postfix_str(s)
+        with self._lock:
+            self.outer.set_postfix_str(s)

@@ -16,6 +16,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import threading
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -79,8 +80,9 @@ def _trials(spec, a: int, b: int) -> int:
     return (b - a) * spec.trials_per_run
 
 
-def execute(spec, out: Path, ex: ExecConfig, meta: dict, bar, log) -> dict[str, np.ndarray]:
-    """Compute (or load) every chunk of ``spec`` and return the merged per-run arrays."""
+def execute(spec, out: Path, ex: ExecConfig, meta: dict, bar, log, shared=None) -> dict[str, np.ndarray]:
+    """Compute (or load) every chunk of ``spec`` and return the merged per-run arrays (with the
+    processes executor, in the :class:`WorkerPool` ``shared`` if given)."""
     ex.validate()
     if ex.chunk_runs:
         size = ex.chunk_runs
@@ -113,7 +115,7 @@ def execute(spec, out: Path, ex: ExecConfig, meta: dict, bar, log) -> dict[str, 
     if ex.threads is None:
         ex = dataclasses.replace(ex, threads=1)  # one core per worker process or Ray task
     if ex.executor == "processes":
-        _run_processes(spec, missing, ex, bar, finished, log)
+        _run_processes(spec, missing, ex, bar, finished, log, shared)
     else:
         _run_ray(spec, missing, ex, bar, finished, log)
     return _merge(results, bounds)
@@ -124,33 +126,78 @@ def _merge(results: dict, bounds: list[tuple[int, int]]) -> dict[str, np.ndarray
     return {k: np.concatenate([results[ab][k] for ab in bounds], axis=0) for k in results[bounds[0]]}
 
 
-def _run_processes(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
-    import multiprocessing as mp
+class WorkerPool:
+    """Worker processes that several experiments' chunks share: ``reproduce`` runs its
+    experiments at once through one pool, so no core idles while one experiment finishes. A
+    pool that breaks (a worker died) is replaced on the next submit."""
 
+    def __init__(self, workers: int):
+        self.workers = workers
+        self._pool: ProcessPoolExecutor | None = None
+        self._lock = threading.Lock()
+
+    def submit(self, fn, *args):
+        """(the pool it went to, its future)."""
+        import multiprocessing as mp
+
+        with self._lock:
+            if self._pool is None:
+                self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"))
+            return self._pool, self._pool.submit(fn, *args)
+
+    def broken(self, pool: ProcessPoolExecutor) -> None:
+        with self._lock:
+            if self._pool is pool:
+                self._pool = None
+        pool.shutdown(wait=False, cancel_futures=True)
+
+    def close(self) -> None:
+        with self._lock:
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _run_processes(spec, missing, ex: ExecConfig, bar, finished, log, shared: WorkerPool | None = None) -> None:
     todo = list(missing)
     retries = 0
-    while todo:
-        with ProcessPoolExecutor(max_workers=min(ex.n_workers(), len(todo)), mp_context=mp.get_context("spawn")) as pool:
-            futures = {pool.submit(run_chunk, spec, *ab, ex): ab for ab in todo}
+    own = shared is None
+    pool = shared or WorkerPool(min(ex.n_workers(), len(todo)))
+    try:
+        while todo:
+            futures = {}
+            for ab in todo:
+                p, f = pool.submit(run_chunk, spec, *ab, ex)
+                futures[f] = (ab, p)
             broken = False
             pending = set(futures)
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for f in done:
-                    ab = futures[f]
+                    ab, p = futures[f]
                     try:
                         arrays = f.result()
                     except BrokenProcessPool:
                         broken = True
+                        pool.broken(p)
                         continue
                     finished(ab, arrays)
                     todo.remove(ab)
                     bar.update(_trials(spec, *ab))
-        if broken and todo:
-            retries += 1
-            if retries > MAX_RETRIES:
-                raise RuntimeError(f"worker processes kept dying; {len(todo)} chunks not computed")
-            log(f"a worker process died; recomputing {len(todo)} unfinished chunk(s)")
+            if broken and todo:
+                retries += 1
+                if retries > MAX_RETRIES:
+                    raise RuntimeError(f"worker processes kept dying; {len(todo)} chunks not computed")
+                log(f"a worker process died; recomputing {len(todo)} unfinished chunk(s)")
+    finally:
+        if own:
+            pool.close()
 
 
 def _run_ray(spec, missing, ex: ExecConfig, bar, finished, log) -> None:

@@ -166,7 +166,7 @@ def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> lis
     write_json(out / "config.json", meta | {"command": sys.argv, "status": "running"})
     t0 = time.perf_counter()
     with ctx.bar(spec.runs * spec.trials_per_run, f"{spec.learner}/{spec.backend}") as bar:
-        arrays = execute(spec, out, ctx.ex, meta, bar, ctx.log)
+        arrays = execute(spec, out, ctx.ex, meta, bar, ctx.log, ctx.pool)
     rows = save_experiment(out, spec, arrays, round(time.perf_counter() - t0, 2))
     Checkpoints(out, meta).clear()
     return rows

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +31,7 @@ from memetic_mj.analysis.curves import mean_ci95, per_step_success
 from memetic_mj.analysis.plotting import plot_curves
 from memetic_mj.config import ConfigError
 from memetic_mj.experiments.context import RunContext
+from memetic_mj.experiments.execution import WorkerPool
 from memetic_mj.experiments.experiment import train
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.learners import Config
@@ -102,23 +104,74 @@ def budget_floor(specs: dict[str, ExperimentSpec]) -> dict[str, int]:
 
 
 def run_all(specs: dict[str, ExperimentSpec], out: Path, ctx: RunContext) -> dict[str, Loaded]:
-    """Train (or load) every experiment, under one overall progress bar (all runs' trials)."""
-    loaded = {}
+    """Train (or load) every experiment, under one overall progress bar (all runs' trials).
+
+    With the processes executor the experiments run at once, their chunks sharing one pool of
+    workers (largest first), so a core never idles while one experiment's last chunk finishes;
+    a single-robot learner's runs then form one chunk (its time is its sequential control
+    steps, which splitting its runs does not shorten). Results never depend on any of this."""
     total = sum(s.runs * s.trials_per_run for s in specs.values())
     with ctx.bar(total, "reproduce") as overall:
-        for name, spec in specs.items():
-            sub = out / name
-            sctx = ctx.prefixed(name).with_outer(overall)
-            sctx.log(f"{spec.learner}, {spec.runs} runs x {spec.trials} trials per robot")
-            t0 = time.perf_counter()
-            done = getattr(overall, "n", 0)
-            train(spec, sub, sctx)
-            if hasattr(overall, "update"):  # a loaded experiment counts as done
-                overall.update(done + spec.runs * spec.trials_per_run - getattr(overall, "n", 0))
-            sctx.log(f"done in {time.perf_counter() - t0:.0f} s")
-            with np.load(sub / "runs.npz") as z:
-                loaded[name] = Loaded(spec, per_step_success(z["outcome"]))
+        if ctx.ex.executor != "processes" or len(specs) < 2:
+            for name, spec in specs.items():
+                _train_one(name, spec, out, ctx, overall)
+        else:
+            order = sorted(specs, key=lambda n: -_cost(specs[n]))
+            with WorkerPool(ctx.ex.n_workers()) as pool, ThreadPoolExecutor(len(specs)) as threads:
+                futures = {}
+                for name in order:  # submitted largest first: the pool's queue is first come, first served
+                    spec = specs[name]
+                    ex = ctx.ex
+                    if ex.chunk_runs is None and spec.population == 1:
+                        ex = dataclasses.replace(ex, chunk_runs=spec.runs)
+                    sctx = dataclasses.replace(ctx, ex=ex, pool=pool)
+                    futures[name] = threads.submit(_train_one, name, spec, out, sctx, overall)
+                    time.sleep(0.05)  # keep the submission order in the shared queue
+                for f in futures.values():
+                    f.result()
+    loaded = {}
+    for name, spec in specs.items():
+        with np.load(out / name / "runs.npz") as z:
+            loaded[name] = Loaded(spec, per_step_success(z["outcome"]))
     return loaded
+
+
+def _cost(spec: ExperimentSpec) -> float:
+    """A rough relative time of one chunk (for the order of submission only): a population
+    learner's chunk time grows with its trials, a single robot's with its sequential trials."""
+    if spec.population == 1:
+        return 1200.0 * spec.trials_per_run
+    return spec.runs * spec.trials_per_run / (2 * spec.trials_per_step**0.5)  # longer jobs stream better
+
+
+class _Counting:
+    """An overall bar's view that counts one experiment's updates."""
+
+    def __init__(self, outer):
+        self.outer, self.n = outer, 0
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        if hasattr(self.outer, "update"):
+            self.outer.update(n)
+
+    def set_description_str(self, s: str) -> None:
+        if hasattr(self.outer, "set_description_str"):
+            self.outer.set_description_str(s)
+
+    def set_postfix_str(self, s: str) -> None:
+        if hasattr(self.outer, "set_postfix_str"):
+            self.outer.set_postfix_str(s)
+
+
+def _train_one(name: str, spec: ExperimentSpec, out: Path, ctx: RunContext, overall) -> None:
+    view = _Counting(overall)
+    sctx = ctx.prefixed(name).with_outer(view)
+    sctx.log(f"{spec.learner}, {spec.runs} runs x {spec.trials} trials per robot")
+    t0 = time.perf_counter()
+    train(spec, out / name, sctx)
+    view.update(spec.runs * spec.trials_per_run - view.n)  # a loaded experiment counts as done
+    sctx.log(f"done in {time.perf_counter() - t0:.0f} s")
 
 
 def _series(name: str, e: Loaded, x: np.ndarray, ends: np.ndarray, width: float) -> dict:

@@ -74,8 +74,11 @@ class ExperimentSpec:
         chunk = c * (
             self.trials_per_run * per_trial
             + self.population * s * (1 + 8) * 2  # tables, scores (and their next generation)
-            + m * s * (8 + 9) + m * 200  # traces buffer; engine slots (table, traces, bookkeeping)
-            + s * 16 + 2 * self.config.task.max_steps * 8 + 4096  # visits, per-step draws, a stream
+            + m * s * (8 + 9)
+            + m * 200  # traces buffer; engine slots (table, traces, bookkeeping)
+            + s * 16
+            + 2 * self.config.task.max_steps * 8
+            + 4096  # visits, per-step draws, a stream
         )
         return 2 * r * self.trials_per_run * per_trial + min(concurrent, -(-r // c)) * chunk + r * 1024
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from memetic_mj.config import check_range
@@ -62,10 +63,48 @@ def epsilon_greedy(q: np.ndarray, u: np.ndarray, epsilon: float) -> np.ndarray:
 def td_update(q, z, runs, s, a, target, alpha, gamma_lambda) -> None:
     """One SARSA(lambda) update of runs ``runs`` in place: delta = target - Q(s, a), replacing
     trace z(s, a) = 1, Q += alpha delta z, z *= gamma lambda."""
-    delta = target - q[runs, s, a]
-    z[runs, s, a] = 1.0
-    q[runs] += alpha * delta[:, None, None] * z[runs]
-    z[runs] *= gamma_lambda
+    _td_kernel(q, z, _i64(runs), _i64(s), _i64(a), np.ascontiguousarray(target, dtype=float), float(alpha), float(gamma_lambda))
+
+
+def _i64(x) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=np.int64)
+
+
+@numba.njit(cache=True, nogil=True)
+def _td_run(q, z, r, s, a, target, alpha, gamma_lambda):  # pragma: no cover - compiled
+    step = alpha * (target - q[r, s, a])
+    z[r, s, a] = 1.0
+    for i in range(q.shape[1]):
+        for k in range(q.shape[2]):
+            q[r, i, k] += step * z[r, i, k]
+            z[r, i, k] *= gamma_lambda
+
+
+@numba.njit(cache=True, nogil=True)
+def _td_kernel(q, z, runs, s, a, target, alpha, gamma_lambda):  # pragma: no cover - compiled
+    for j in range(runs.shape[0]):
+        _td_run(q, z, runs[j], s[j], a[j], target[j], alpha, gamma_lambda)
+
+
+@numba.njit(cache=True, nogil=True)
+def _act_kernel(q, z, u, prev_s, prev_a, runs, t, states, epsilon, alpha, gamma, gamma_lambda, actions):  # pragma: no cover
+    """:func:`epsilon_greedy` from each run's current Q, then the TD update of its previous pair."""
+    for j in range(runs.shape[0]):
+        r, s = runs[j], states[j]
+        u0, u1 = u[r, t[j], 0], u[r, t[j], 1]
+        coin = LEFT if u1 < 0.5 else RIGHT
+        if u0 < epsilon:
+            act = coin
+        elif q[r, s, LEFT] > q[r, s, RIGHT]:
+            act = LEFT
+        elif q[r, s, RIGHT] > q[r, s, LEFT]:
+            act = RIGHT
+        else:
+            act = coin
+        if t[j] > 0:  # the first step has no previous pair to update
+            _td_run(q, z, r, prev_s[r], prev_a[r], gamma * q[r, s, act], alpha, gamma_lambda)
+        prev_s[r], prev_a[r] = s, act
+        actions[j] = act
 
 
 class Sarsa(Learner):
@@ -94,14 +133,11 @@ class Sarsa(Learner):
 
     def act(self, cfg, state, runs, t, states):
         sc = cfg.sarsa
-        q = state["q"]
-        actions = epsilon_greedy(q[runs, states], state["u"][runs, t], sc.epsilon)
-        later = t > 0  # the first step has no previous pair to update
-        if later.any():
-            r = runs[later]
-            target = sc.gamma * q[r, states[later], actions[later]]
-            td_update(q, state["z"], r, state["prev_state"][r], state["prev_action"][r], target, sc.alpha, sc.gamma * sc.lam)
-        state["prev_state"][runs], state["prev_action"][runs] = states, actions
+        actions = np.empty(len(runs), dtype=np.int8)
+        _act_kernel(
+            state["q"], state["z"], state["u"], state["prev_state"], state["prev_action"],
+            _i64(runs), _i64(t), _i64(states), sc.epsilon, sc.alpha, sc.gamma, sc.gamma * sc.lam, actions,
+        )  # fmt: skip
         return actions
 
     def tell(self, cfg, state, runs, rngs, told: Told, last):

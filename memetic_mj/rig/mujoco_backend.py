@@ -107,9 +107,7 @@ class MujocoBackend(Observable):
             go = ids[~failed]
             t0 = time.perf_counter()
             try:
-                self.batch.step(
-                    ids=go, nstep=1 if per_substep else self.layout.nsub, stage=mujoco.mjtStage.mjSTAGE_VEL
-                )
+                self.batch.step(ids=go, nstep=1 if per_substep else self.layout.nsub, stage=mujoco.mjtStage.mjSTAGE_VEL)
             except batch.SimulationError as exc:
                 failed |= np.isin(ids, np.asarray(exc.ids))
             self.physics_s += time.perf_counter() - t0

@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 from enum import IntEnum
 
+import numba
 import numpy as np
 
 from memetic_mj.config import TaskConfig
@@ -96,15 +97,38 @@ def bin_edges_rad(n_bins: int) -> np.ndarray:
     return np.linspace(-np.pi / 2, np.pi / 2, n_bins + 1)
 
 
+@numba.njit(cache=True, nogil=True)
+def _bin(a, n_bins):  # pragma: no cover - compiled
+    b = np.floor((a + math.pi / 2) * (n_bins / math.pi))
+    return 0 if not b >= 0 else (n_bins - 1 if b > n_bins - 1 else int(b))  # NaN -> 0
+
+
+@numba.njit(cache=True, nogil=True)
+def _bin_kernel(hitch, goal, n_bins, hitch_bin, goal_bin):  # pragma: no cover - compiled
+    for i in range(hitch.shape[0]):
+        hitch_bin[i] = _bin(hitch[i], n_bins)
+        goal_bin[i] = _bin(goal[i], n_bins)
+
+
+def _flat(*arrays):
+    arrays = np.broadcast_arrays(*(np.asarray(a, float) for a in arrays))
+    return arrays[0].shape, [np.ascontiguousarray(a).ravel() for a in arrays]
+
+
 def angle_bin(angle: np.ndarray, n_bins: int) -> np.ndarray:
     """Bin of each angle: equal bins over (-90, 90) deg, lower edge inclusive, clipped at the ends."""
-    b = np.floor((np.asarray(angle) + np.pi / 2) * (n_bins / np.pi)).astype(np.int64)
-    return np.minimum(np.maximum(b, 0), n_bins - 1)
+    shape, (a,) = _flat(angle)
+    out = np.empty(a.shape, dtype=np.int64)
+    _bin_kernel(a, a, int(n_bins), out, out)
+    return out.reshape(shape)
 
 
 def state_index(hitch: np.ndarray, goal: np.ndarray, n_bins: int) -> np.ndarray:
     """Discrete state: hitch_bin * n_bins + goal_bin (64 states for the paper's 8 bins)."""
-    return angle_bin(hitch, n_bins) * n_bins + angle_bin(goal, n_bins)
+    shape, (h, g) = _flat(hitch, goal)
+    hb, gb = np.empty(h.shape, dtype=np.int64), np.empty(h.shape, dtype=np.int64)
+    _bin_kernel(h, g, int(n_bins), hb, gb)
+    return (hb * n_bins + gb).reshape(shape)
 
 
 def steer_command(actions: np.ndarray, task: TaskConfig) -> np.ndarray:
@@ -139,13 +163,27 @@ def start_pose(goal: np.ndarray, hitch: np.ndarray, geom: Geometry, task: TaskCo
     return Pose(axle, truck_yaw, trailer_yaw)
 
 
+@numba.njit(cache=True, nogil=True)
+def _classify_kernel(hitch, goal, dist, max_hitch, max_goal, radius, out):  # pragma: no cover - compiled
+    for i in range(dist.shape[0]):
+        if dist[i] <= radius:
+            out[i] = _SUCCESS
+        elif abs(hitch[i]) > max_hitch:
+            out[i] = _JACKKNIFE
+        elif abs(goal[i]) > max_goal:
+            out[i] = _MISSED_GOAL
+        else:
+            out[i] = _RUNNING
+
+
 def classify(hitch: np.ndarray, goal: np.ndarray, dist: np.ndarray, task: TaskConfig) -> np.ndarray:
-    """Outcome code of each rig's current state; success takes precedence over failure."""
-    out = np.zeros(np.shape(dist), dtype=np.int8)  # RUNNING
-    out[np.abs(goal) > math.radians(task.max_goal_angle_deg)] = _MISSED_GOAL
-    out[np.abs(hitch) > math.radians(task.max_hitch_angle_deg)] = _JACKKNIFE
-    out[np.asarray(dist) <= task.goal_radius_m] = _SUCCESS
-    return out
+    """Outcome code of each rig's current state; success takes precedence over failure, a
+    jackknife over a missed goal."""
+    shape, (h, g, d) = _flat(hitch, goal, dist)
+    out = np.empty(d.shape, dtype=np.int8)
+    max_h, max_g = math.radians(task.max_hitch_angle_deg), math.radians(task.max_goal_angle_deg)
+    _classify_kernel(h, g, d, max_h, max_g, float(task.goal_radius_m), out)
+    return out.reshape(shape)
 
 
 def trial_outcome(hitch, goal, dist, task: TaskConfig, t=None, diverged=None) -> np.ndarray:
@@ -153,9 +191,31 @@ def trial_outcome(hitch, goal, dist, task: TaskConfig, t=None, diverged=None) ->
     a DIVERGED failure whatever it looks like, and a trial still running after ``t`` >=
     ``task.max_steps`` control steps is CAPPED. ``t``/``diverged`` may be left out when no rig
     can be capped or diverged yet."""
-    out = classify(hitch, goal, dist, task)
+    return apply_limits(classify(hitch, goal, dist, task), task, t, diverged)
+
+
+def apply_limits(out: np.ndarray, task: TaskConfig, t=None, diverged=None) -> np.ndarray:
+    """The second half of :func:`trial_outcome`, on :func:`classify` codes ``out`` (in place)."""
     if diverged is not None:
         out[diverged] = _DIVERGED
     if t is not None:
         out[(np.asarray(t) >= task.max_steps) & (out == _RUNNING)] = _CAPPED
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def classify_states_kernel(hitch, goal, dist, max_hitch, max_goal, radius, n_bins, out, states):  # pragma: no cover
+    """:func:`classify` and :func:`state_index` in one compiled pass (for compiled backends)."""
+    _classify_kernel(hitch, goal, dist, max_hitch, max_goal, radius, out)
+    for i in range(hitch.shape[0]):
+        states[i] = _bin(hitch[i], n_bins) * n_bins + _bin(goal[i], n_bins)
+
+
+def classify_args(task: TaskConfig) -> tuple[float, float, float, int]:
+    """The task's limits as :func:`classify_states_kernel` takes them."""
+    return (
+        math.radians(task.max_hitch_angle_deg),
+        math.radians(task.max_goal_angle_deg),
+        float(task.goal_radius_m),
+        int(task.n_bins),
+    )

@@ -92,7 +92,9 @@ def horizon_errors(mj: MujocoBackend, cfg: Config, qpos, qvel, steps: int, rng: 
     for k in range(steps):
         steer = steer_command(actions[k], task)
         mj.step(ids, steer)
-        kin = kinematic_step(kin, steer, -task.speed_mps, task.control_period_s, geom, task.kinematic_substeps)
+        kin = kinematic_step(
+            kin, steer, -task.speed_mps, task.control_period_s, geom, task.kinematic_substeps, task.kinematic_integrator
+        )
         rear_m, y0m, y1m = mj.observe(ids)
         hm, gm, _ = observe(rear_m, y0m, y1m)
         pose = Pose(kin[:, :2], kin[:, 2], kin[:, 3])
