@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 MJ := $(BIN)/memetic-mj
 VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 
-.PHONY: reproduce test lint bench validate mujoco videos calibrate mutants clean
+.PHONY: reproduce ablate test lint bench validate mujoco videos calibrate mutants clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -38,6 +38,9 @@ videos: $(STAMP)
 
 bench: $(STAMP)
 	$(MJ) bench --json results/bench.json
+
+ablate: $(STAMP)
+	$(MJ) ablate --executor processes
 
 calibrate: $(STAMP)
 	$(BIN)/python benchmarks/calibrate_fig2.py --runs 100 --trials 1000 --out results/calibration/fig2_calibration.csv

@@ -7,11 +7,13 @@ that holds another experiment, ...) ends with one line ``memetic-mj: error: ...`
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
 from memetic_mj import __version__
 from memetic_mj.config import ConfigError
+from memetic_mj.experiments.ablation import VARIANTS
 from memetic_mj.experiments.context import EXECUTORS, ExecConfig, RunContext
 from memetic_mj.gl import GL_HELP
 from memetic_mj.learners import REGISTRY, load_config, with_options
@@ -161,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run RL, the GA with 1-, 5- and 10-trial fitness, and memetic learning (each R runs, "
         "vectorized), then write fig2..fig6 (PNG + CSV), claims.json and CLAIMS.md to --out. Experiments whose "
         "sub-folder already holds complete results are loaded instead of rerun.",
-        epilog="example: memetic-mj reproduce --backend kinematic --runs 100   # about 20 minutes on 2 cores",
+        epilog="example: memetic-mj reproduce --backend kinematic --runs 100 --executor processes   # under 2 minutes on 2 cores",
     )
     r.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND, help=f"simulator (default {DEFAULT_BACKEND})")
     r.add_argument("--runs", type=_positive_int, default=100, help="independent runs per experiment (default 100)")
@@ -180,6 +182,28 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=_path, metavar="DIR", help="output folder (default results/<backend>)")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     _add_exec_args(r)
+
+    ab = sub.add_parser(
+        "ablate",
+        help="rerun the claims under other readings of the paper's open points, side by side",
+        description="For each variant (a reading of a point the paper leaves open), rerun the claim "
+        "experiments it affects at --runs runs on the kinematic backend, load the rest from the default "
+        "study (--base), and tabulate every claim's verdict and key numbers next to the default: "
+        "ablation.json, ABLATION.md and ablation.png in --out. Variants: "
+        + "; ".join(f"{k}: {v.title}" for k, v in VARIANTS.items() if k != "default"),
+        epilog="example: memetic-mj ablate --executor processes   # about 8 minutes on 2 cores",
+    )
+    ab.add_argument("--variants", metavar="LIST", help="comma list of variants (default all)")
+    ab.add_argument("--runs", type=_positive_int, default=100, help="independent runs per experiment (default 100)")
+    ab.add_argument("--seed", type=_seed, default=0, help="the default study's seed (default 0)")
+    ab.add_argument("--trials-rl", type=_positive_int, default=1000, help="RL trials (default 1000)")
+    ab.add_argument("--trials-pop", type=_positive_int, default=500, help="trials per robot, GA and memetic (default 500)")
+    ab.add_argument("--config", metavar="FILE.toml", help="the default's task and learner settings")
+    ab.add_argument("--base", type=_path, default=Path("results/kinematic"), metavar="DIR",
+                    help="the default study's folder, reused where a variant changes nothing (default results/kinematic)")  # fmt: skip
+    ab.add_argument("--out", type=_path, default=Path("results/ablation"), metavar="DIR", help="output folder")
+    ab.add_argument("--no-progress", action="store_true", help="no progress bars")
+    _add_exec_args(ab)
 
     d = sub.add_parser(
         "render",
@@ -302,6 +326,25 @@ def _cmd_reproduce(a) -> int:
     return 0
 
 
+def _cmd_ablate(a) -> int:
+    from memetic_mj.experiments.ablation import ablate, parse_variants
+
+    names = parse_variants(a.variants)
+    cfg = load_config(a.config)
+    out, base = Path(a.out), Path(a.base)
+    check_output_dir(out, "--out")
+    check_output_dir(base, "--base")
+    ctx = _context(a)
+    ctx = dataclasses.replace(ctx, log=lambda msg: print(f"ablate: {msg}", file=sys.stderr))
+    ctx.ex.preflight()
+    result = ablate(names, a.runs, a.seed, cfg, base, out, ctx, a.trials_rl, a.trials_pop)
+    word = {True: "holds", False: "fails", None: "n/e"}
+    for name in result["order"]:
+        print(f"{name:24s} " + " ".join(f"{c['id']}:{word[c['holds']]}" for c in result["variants"][name]["claims"]))
+    print(f"-> {out}/ABLATION.md")
+    return 0
+
+
 def _cmd_plot(a) -> int:
     from memetic_mj.tools.plot import plot_experiments
 
@@ -408,6 +451,7 @@ def main(argv: list[str] | None = None) -> int:
         cmds = {
             "train": _cmd_train,
             "reproduce": _cmd_reproduce,
+            "ablate": _cmd_ablate,
             "render": _cmd_render,
             "validate": _cmd_validate,
             "bench": _cmd_bench,

@@ -134,7 +134,7 @@ def build_section(cls: type, section: str, values: Any) -> Any:
         if key not in known:
             raise ConfigError(f"unknown key '{section}.{key}' (known: {', '.join(known)})")
         default = known[key].default
-        if isinstance(default, bool) or not isinstance(default, (int, float, str)):
+        if not isinstance(default, (bool, int, float, str)):
             raise ConfigError(f"'{section}.{key}' cannot be set")
         if isinstance(default, float) and isinstance(val, int) and not isinstance(val, bool):
             val = float(val)

@@ -89,3 +89,54 @@ def test_donors_worked_out_only_where_needed_are_the_same_donors():
     part = choose_donors(np.random.default_rng(1), scores, 0.05, where=where)
     assert_array_equal(part[where], full[where])
     assert (part[~where] == 0).all()
+
+
+def test_imitation_before_the_flip_never_keeps_a_negatively_scored_allele(cfg):
+    """Variant (b): on signed scores, retention is max(s, 0) and donor weights max(s, 0) + bonus.
+    Individual 0 failed with s = -0.3 on allele 0; individual 1 holds allele 1 at s = 0.9 and
+    individual 2 allele 0 at s = 0.2. It never keeps its allele; it copies allele 1 with
+    probability 0.95 / (0.05 + 0.95 + 0.25)."""
+    from memetic_mj.learners.memetic import imitate_before_flip
+
+    n = 200000
+    signed = np.tile(np.array([-0.3, 0.9, 0.2])[None, :, None], (n, 1, 1))
+    tables = np.tile(np.array([0, 1, 0], dtype=np.int8)[None, :, None], (n, 1, 1))
+    failed = np.zeros((n, 3), dtype=bool)
+    failed[:, 0] = True
+    mc = MemeticConfig(imitate_before_flip=True)
+    new, sc = imitate_before_flip(np.random.default_rng(5), tables, signed, failed, mc)
+    p = 0.95 / 1.25
+    got = new[:, 0, 0].mean()
+    assert abs(got - p) < 4.5 * np.sqrt(p * (1 - p) / n)
+    assert_array_equal(new[:, 1:], tables[:, 1:])
+    assert_allclose(sc[:, 0, 0], 0.3)  # 'keep': the imitator's own |s|
+    assert_allclose(sc[:, 1:, 0], signed[:, 1:, 0])
+    # 'donor' copies max(donor s, 0); 'reset' zeroes
+    new_d, sc_d = imitate_before_flip(
+        np.random.default_rng(5), tables, signed, failed, dataclasses.replace(mc, imitated_score="donor")
+    )
+    want = np.array([0.0, 0.9, 0.2])
+    # the donor index is not returned: recover it from the copied allele where it is unambiguous
+    ones = new_d[:, 0, 0] == 1
+    assert_allclose(sc_d[ones, 0, 0], want[1])
+    assert set(np.round(sc_d[~ones, 0, 0], 6)) <= {0.0, 0.2}
+    _, sc_r = imitate_before_flip(
+        np.random.default_rng(5), tables, signed, failed, dataclasses.replace(mc, imitated_score="reset")
+    )
+    assert_allclose(sc_r[:, 0, 0], 0.0)
+    # the default (imitation after the flip) keeps the flipped allele 1 with probability 0.3 more
+    from memetic_mj.learners.memetic import imitate
+
+    flipped_tables = tables.copy()
+    flipped_tables[:, 0, 0] = 1
+    new_a, _ = imitate(np.random.default_rng(5), flipped_tables, np.abs(signed), failed, MemeticConfig())
+    w = np.array([0.35, 0.95, 0.25])
+    p_a = 0.3 + 0.7 * (w[0] + w[1]) / w.sum()
+    assert abs(new_a[:, 0, 0].mean() - p_a) < 4.5 * np.sqrt(p_a * (1 - p_a) / n)
+
+
+def test_imitate_before_flip_trains_and_differs_from_the_default(cfg):
+    base = train("memetic", cfg, 4, 3, 6)
+    var = train("memetic", dataclasses.replace(cfg, memetic=MemeticConfig(imitate_before_flip=True)), 4, 3, 6)
+    assert (base["tables"] != var["tables"]).any()
+    assert var["scores"].min() >= 0 and var["scores"].max() <= 1

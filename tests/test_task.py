@@ -188,10 +188,14 @@ def test_choices_and_types_are_named():
     for section, key, bad, msg in (
         ("rl", "mode", "often", "rl.mode must be 'every_step' or 'on_entry', got 'often'"),
         ("memetic", "imitated_score", "copy", "memetic.imitated_score must be 'keep', 'donor' or 'reset', got 'copy'"),
+        ("task", "kinematic_integrator", "euler", "task.kinematic_integrator must be 'exact' or 'rk4', got 'euler'"),
     ):
         with pytest.raises(ConfigError) as e:
             config_from_dict({section: {key: bad}})
         assert str(e.value) == msg
+    with pytest.raises(ConfigError, match=r"'memetic.imitate_before_flip' must be bool"):
+        config_from_dict({"memetic": {"imitate_before_flip": "yes"}})
+    assert config_from_dict({"memetic": {"imitate_before_flip": True}}).memetic.imitate_before_flip is True
     with pytest.raises(ConfigError, match=r"'ga.population' must be int, got str 'x'"):
         config_from_dict({"ga": {"population": "x"}})
     with pytest.raises(ConfigError, match="task.speed_mps must be a number, got 'fast'"):

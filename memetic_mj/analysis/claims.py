@@ -52,16 +52,29 @@ def _verdict(checks):
     return all(c["holds"] for c in checks)
 
 
-def evaluate_claims(loaded) -> list[dict]:
+POINTS = ("window", "point")
+
+
+def evaluate_claims(loaded, points: str = "window") -> list[dict]:
+    """The six claims from per-run curves ``loaded`` (name -> experiment). ``points`` "window":
+    a per-run value at x is the mean over the stated window ending at x (10 trials per robot,
+    100 total trials); "point": the single curve point at x (the trial, or the generation,
+    that ends there) - the ablation study's variant (d)."""
+    if points not in POINTS:
+        raise ValueError(f"points must be one of {POINTS}, got {points!r}")
     rl, g1, g5, g10, me = (loaded.get(k) for k in ("rl", "ga_k1", "ga_k5", "ga_k10", "memetic"))
 
     def tpr(e, x, w=10):
+        if points == "point" and e is not None:
+            w = e.spec.trials_per_step
         return e.window(e.tpr, x, w) if e is not None else None
 
     def gen(e, g):
         return e.window(np.arange(1, len(e.tpr) + 1), g, 1) if e is not None else None
 
     def tot(e, x, w=100):
+        if points == "point" and e is not None:
+            w = e.spec.trials_per_step * e.spec.population
         return e.window(e.total, x, w) if e is not None else None
 
     claims = []
@@ -224,11 +237,13 @@ def write_claims(
     lines += ["", "Experiments: " + json.dumps(meta)]
     if trained_s:
         total = sum(v for v in trained_s.values() if v)
+        longest = max((v for v in trained_s.values() if v), default=0)
         lines += [
             "",
-            "Training time (s) per experiment, as recorded in each config.json: "
+            "Training time (s) per experiment, start to end, as recorded in each config.json: "
             + json.dumps(trained_s)
-            + f"; {total:.0f} s in all.",
+            + f"; {total:.0f} s summed, the longest {longest:.0f} s (with the processes executor the "
+            "experiments run at once, so their times overlap).",
         ]
     lines += [""]
     atomic_write_bytes(out / "CLAIMS.md", "\n".join(lines).encode())

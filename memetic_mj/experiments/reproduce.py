@@ -103,18 +103,22 @@ def budget_floor(specs: dict[str, ExperimentSpec]) -> dict[str, int]:
     return floor
 
 
-def run_all(specs: dict[str, ExperimentSpec], out: Path, ctx: RunContext) -> dict[str, Loaded]:
+def run_all(
+    specs: dict[str, ExperimentSpec], out: Path, ctx: RunContext, dirs: dict[str, Path] | None = None
+) -> dict[str, Loaded]:
     """Train (or load) every experiment, under one overall progress bar (all runs' trials).
 
     With the processes executor the experiments run at once, their chunks sharing one pool of
     workers (largest first), so a core never idles while one experiment's last chunk finishes;
     a single-robot learner's runs then form one chunk (its time is its sequential control
-    steps, which splitting its runs does not shorten). Results never depend on any of this."""
+    steps, which splitting its runs does not shorten). Results never depend on any of this.
+    Experiment ``name`` lives in ``dirs[name]`` if given, else ``out / name``."""
+    folder = {n: (dirs or {}).get(n, out / n) for n in specs}
     total = sum(s.runs * s.trials_per_run for s in specs.values())
     with ctx.bar(total, "reproduce") as overall:
         if ctx.ex.executor != "processes" or len(specs) < 2:
             for name, spec in specs.items():
-                _train_one(name, spec, out, ctx, overall)
+                _train_one(name, spec, folder[name], ctx, overall)
         else:
             order = sorted(specs, key=lambda n: -_cost(specs[n]))
             with WorkerPool(ctx.ex.n_workers()) as pool, ThreadPoolExecutor(len(specs)) as threads:
@@ -125,13 +129,13 @@ def run_all(specs: dict[str, ExperimentSpec], out: Path, ctx: RunContext) -> dic
                     if ex.chunk_runs is None and spec.population == 1:
                         ex = dataclasses.replace(ex, chunk_runs=spec.runs)
                     sctx = dataclasses.replace(ctx, ex=ex, pool=pool)
-                    futures[name] = threads.submit(_train_one, name, spec, out, sctx, overall)
+                    futures[name] = threads.submit(_train_one, name, spec, folder[name], sctx, overall)
                     time.sleep(0.05)  # keep the submission order in the shared queue
                 for f in futures.values():
                     f.result()
     loaded = {}
     for name, spec in specs.items():
-        with np.load(out / name / "runs.npz") as z:
+        with np.load(folder[name] / "runs.npz") as z:
             loaded[name] = Loaded(spec, per_step_success(z["outcome"]))
     return loaded
 
@@ -164,12 +168,12 @@ class _Counting:
             self.outer.set_postfix_str(s)
 
 
-def _train_one(name: str, spec: ExperimentSpec, out: Path, ctx: RunContext, overall) -> None:
+def _train_one(name: str, spec: ExperimentSpec, folder: Path, ctx: RunContext, overall) -> None:
     view = _Counting(overall)
     sctx = ctx.prefixed(name).with_outer(view)
     sctx.log(f"{spec.learner}, {spec.runs} runs x {spec.trials} trials per robot")
     t0 = time.perf_counter()
-    train(spec, out / name, sctx)
+    train(spec, folder, sctx)
     view.update(spec.runs * spec.trials_per_run - view.n)  # a loaded experiment counts as done
     sctx.log(f"done in {time.perf_counter() - t0:.0f} s")
 

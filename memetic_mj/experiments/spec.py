@@ -82,6 +82,12 @@ class ExperimentSpec:
         )
         return 2 * r * self.trials_per_run * per_trial + min(concurrent, -(-r // c)) * chunk + r * 1024
 
+    def _task_settings(self) -> dict[str, Any]:
+        task = recorded(self.config.task)
+        if self.backend != "kinematic":
+            task.pop("kinematic_integrator", None)  # a kinematic-backend setting only
+        return task
+
     def meta(self) -> dict[str, Any]:
         geom = load_geometry(str(self.config.task.model_file))
         c = self.config
@@ -93,8 +99,21 @@ class ExperimentSpec:
             "seed": self.seed,
             "population": self.population,
             "generations": self.steps if self.algo.generational else None,
-            "config": {"task": dataclasses.asdict(c.task)} | {s: dataclasses.asdict(getattr(c, s)) for s in self.algo.sections},
+            "config": {"task": self._task_settings()} | {s: recorded(getattr(c, s)) for s in self.algo.sections},
             "geometry": dataclasses.asdict(geom),
             "outcome_codes": OUTCOME_NAMES,
             "memetic_mj_version": __version__,
         }
+
+
+def recorded(params) -> dict[str, Any]:
+    """A params dataclass as config.json records it: every field, except a field added after the
+    first results that is marked ``omit_if_default`` and still at its default (so results that
+    predate it keep their identity and regenerate byte-identically)."""
+    out = {}
+    for f in dataclasses.fields(params):
+        v = getattr(params, f.name)
+        if f.metadata.get("omit_if_default") and v == f.default:
+            continue
+        out[f.name] = v
+    return out

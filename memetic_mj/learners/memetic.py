@@ -11,11 +11,20 @@ copied (it may well be the same allele).
 What happens to the imitator's score at a copied locus is not said in the paper:
 ``imitated_score`` = 'keep' (default: its own score stays), 'donor' (copy the donor's score) or
 'reset' (0).
+
+When imitation happens is not said exactly either. By default it sees the scores after Eq. 3's
+flip, which are never negative, so the retention probability max(s, 0) is s. With
+``imitate_before_flip`` it sees the signed scores after s += e f and before the flip: a locus
+with a negative score is then never kept (retention max(s, 0) = 0), donors are weighted by
+max(s, 0) + allele_bonus and give their alleles as they stand before their own flips. No flip is
+left to do: a score turns negative only on a failure, and a failed individual never keeps such a
+locus. A replaced locus gets, by ``imitated_score``, the imitator's own |s| ('keep'), the
+donor's max(s, 0) ('donor') or 0; every score stays clipped at 1.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -36,6 +45,8 @@ class MemeticConfig:
     """Added to every allele score before proportional selection at a locus."""
     imitated_score: str = "keep"
     """Score of a locus after imitation: 'keep' own score, 'donor' copy the donor's, 'reset' to 0."""
+    imitate_before_flip: bool = field(default=False, metadata={"omit_if_default": True})
+    """Imitate from the signed scores before Eq. 3's flip (a negatively scored allele is never kept)."""
 
     def validate(self) -> MemeticConfig:
         check_range("memetic.population", self.population, 2, 100_000, integer=True)
@@ -43,6 +54,10 @@ class MemeticConfig:
         check(
             self.imitated_score in ("keep", "donor", "reset"),
             f"memetic.imitated_score must be 'keep', 'donor' or 'reset', got {self.imitated_score!r}",
+        )
+        check(
+            isinstance(self.imitate_before_flip, bool),
+            f"memetic.imitate_before_flip must be true or false, got {self.imitate_before_flip!r}",
         )
         return self
 
@@ -53,7 +68,7 @@ def choose_donors(rng: Rng, scores: np.ndarray, bonus: float, where: np.ndarray 
 
     A uniform is drawn for every entry either way (the draw order never changes); with
     ``where`` (a mask of the same shape) donors are worked out only there (0 elsewhere)."""
-    w = scores + bonus
+    w = np.maximum(scores, 0.0) + bonus  # scores are >= 0 unless imitation precedes the flip
     cum = np.cumsum(w, axis=1)  # over donors
     u = uniform(rng, scores.shape) * cum[:, -1:, :]
     if where is None:
@@ -85,6 +100,28 @@ def imitate(
     return new_tables, new_scores
 
 
+def imitate_before_flip(
+    rng: Rng, tables: np.ndarray, signed: np.ndarray, failed: np.ndarray, cfg: MemeticConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Imitation from the ``signed`` scores (after s += e f, before the flip; see the module
+    doc); returns new (tables, scores)."""
+    retain = uniform(rng, signed.shape) < np.maximum(signed, 0.0)
+    replace = failed[..., None] & ~retain
+    donors = choose_donors(rng, signed, cfg.allele_bonus, where=replace)
+    r, _, n_loci = tables.shape
+    runs = np.arange(r)[:, None, None]
+    loci = np.arange(n_loci)[None, None, :]
+    new_tables = np.where(replace, tables[runs, donors, loci], tables).astype(tables.dtype)
+    mag = np.minimum(np.abs(signed), 1.0)
+    if cfg.imitated_score == "keep":
+        at_copy = mag
+    elif cfg.imitated_score == "donor":
+        at_copy = np.minimum(np.maximum(signed[runs, donors, loci], 0.0), 1.0)
+    else:
+        at_copy = np.zeros_like(mag)
+    return new_tables, np.where(replace, at_copy, mag)
+
+
 class Memetic(Learner):
     """Per step (a generation): one trial for each individual, the direct-experience update for
     all, then imitation by the failed. Best individual: the highest total score (ties to the
@@ -111,8 +148,13 @@ class Memetic(Learner):
         return Ask(goal, hitch, state["tables"][runs])
 
     def tell(self, cfg, state, runs, rngs, told: Told, last):
-        scores, tables = apply_feedback(state["scores"][runs], state["tables"][runs], told.traces, told.feedback)
-        state["tables"][runs], state["scores"][runs] = imitate(rngs, tables, scores, ~told.success, cfg.memetic)
+        mc = cfg.memetic
+        if not mc.imitate_before_flip:
+            scores, tables = apply_feedback(state["scores"][runs], state["tables"][runs], told.traces, told.feedback)
+            state["tables"][runs], state["scores"][runs] = imitate(rngs, tables, scores, ~told.success, mc)
+            return
+        signed = state["scores"][runs] + told.traces * np.asarray(told.feedback, float)[..., None]
+        state["tables"][runs], state["scores"][runs] = imitate_before_flip(rngs, state["tables"][runs], signed, ~told.success, mc)
 
     def policies(self, cfg, state):
         tables, scores = state["tables"], state["scores"]

@@ -17,6 +17,8 @@ Timings are wall-clock, best of ``repeats``; nothing here is asserted by a test.
 
 from __future__ import annotations
 
+import dataclasses
+
 import os
 import platform
 import resource
@@ -31,13 +33,19 @@ def _best(fn, repeats: int) -> float:
     return max(fn() for _ in range(repeats))
 
 
-def kinematic_steps_per_s(cfg: Config, n: int, repeats: int) -> float:
+def kinematic_steps_per_s(cfg: Config, n: int, repeats: int, variant: str = "compiled") -> float:
+    """Robot-control-steps/s of the trials engine on ``n`` kinematic rigs (one trial each of a
+    random table, RL traces on). ``variant``: "compiled" (the backend's kernels), "numpy" (the
+    same exact step and observation in NumPy) or "rk4" (the first wave's NumPy RK4)."""
     from memetic_mj.engine.trials import run_trials
     from memetic_mj.learners.base import random_tables
     from memetic_mj.rig import make_backend
     from memetic_mj.rig.task import sample_start
 
-    be = make_backend("kinematic", cfg.task)
+    task = cfg.task if variant != "rk4" else dataclasses.replace(cfg.task, kinematic_integrator="rk4")
+    be = make_backend("kinematic", task)
+    if variant == "numpy":
+        be.exact = False  # the NumPy path of the same exact step
     rng = np.random.default_rng(0)
 
     def once():
@@ -229,6 +237,8 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     log("kinematic engine ...")
     kinematic_steps_per_s(cfg, n_kin, 1)  # warm-up: the first run in a process is slower
     r["kinematic_robot_steps_per_s_N5000"] = kinematic_steps_per_s(cfg, n_kin, reps + 1)
+    for variant in ("numpy", "rk4"):
+        r[f"kinematic_robot_steps_per_s_N5000_{variant}"] = kinematic_steps_per_s(cfg, n_kin, reps + 1, variant)
     n_mj, k_mj = (50, 60) if quick else (200, 400)
     for th in (1, 2):
         log(f"MuJoCo batch, {th} thread(s), N={n_mj}, {k_mj} control steps ...")
@@ -263,6 +273,10 @@ def format_table(r: dict) -> str:
     rows = [
         ("machine", f"{m['cpu']}, {m['cores']} cores, MuJoCo {m['mujoco']}, NumPy {m['numpy']}"),
         ("kinematic engine, N=5,000", f"{r['kinematic_robot_steps_per_s_N5000']:,.0f} robot-control-steps/s"),
+        (
+            "same, the rig's exact step and observation in NumPy / the first wave's NumPy RK4",
+            f"{r['kinematic_robot_steps_per_s_N5000_numpy']:,.0f} / {r['kinematic_robot_steps_per_s_N5000_rk4']:,.0f}",
+        ),
     ]
     for th in (1, 2):
         x = r[f"mujoco_threads{th}"]

@@ -1,0 +1,226 @@
+"""``memetic-mj ablate``: which of the paper's claims survive its own ambiguities.
+
+The paper leaves several mechanisms open and the project has chosen defaults (README, "What the
+paper leaves open"). Each *variant* below changes one reading (or a combination). For each, the
+claim experiments it affects are rerun at full scale on the kinematic backend; every experiment
+a variant does not touch (its learner reads none of the changed settings) is loaded from the
+default study (``results/kinematic``), so the default and each variant share those runs. Then
+the six claims are decided as in ``reproduce`` and tabulated side by side.
+
+Variants are readings of the paper, not tuning: none is chosen for its verdicts, and the task
+stays calibrated against Figure 2 alone (README).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from memetic_mj.analysis.claims import evaluate_claims
+from memetic_mj.config import ConfigError
+from memetic_mj.experiments.context import RunContext
+from memetic_mj.experiments.reproduce import experiment_specs, run_all
+from memetic_mj.learners import Config
+from memetic_mj.results_io import atomic_write_bytes, write_json
+
+CLAIM_EXPERIMENTS = ("rl", "ga_k1", "ga_k5", "ga_k10", "memetic")
+
+
+@dataclass(frozen=True)
+class Variant:
+    title: str
+    why: str
+    overrides: dict = field(default_factory=dict)  # section -> {key: value}
+    points: str = "window"
+
+
+VARIANTS = {
+    "default": Variant("the project's defaults", "the reading the committed study uses"),
+    "a_on_entry": Variant(
+        "(a) eligibility raised only on entering a state",
+        'Sec. 3.1.1 raises a trace "when a state is entered": once per entry, not every step spent there',
+        {"rl": {"mode": "on_entry"}},
+    ),
+    "b_imitate_before_flip": Variant(
+        "(b) imitation before the score flip",
+        "imitation sees the signed scores, so the retention probability max(s, 0) bites; donors weighted max(s, 0) + 0.05",
+        {"memetic": {"imitate_before_flip": True}},
+    ),
+    "c_imitated_donor": Variant(
+        "(c) imitated locus takes the donor's score",
+        "the paper does not say what score a copied allele carries",
+        {"memetic": {"imitated_score": "donor"}},
+    ),
+    "c_imitated_reset": Variant(
+        "(c) imitated locus score reset to 0",
+        "the paper does not say what score a copied allele carries",
+        {"memetic": {"imitated_score": "reset"}},
+    ),
+    "d_point_estimates": Variant(
+        "(d) claims at single curve points",
+        "the figures' curve points may be point estimates at the named positions, not 10-trial window means",
+        points="point",
+    ),
+    "e_on_axle": Variant(
+        "(e) the on-axle reference rig",
+        "the uncalibrated rig (hitch on the rear axle) instead of the calibrated 0.1 m offset",
+        {"task": {"model_path": "truck_trailer_on_axle.xml"}},
+    ),
+    "f_on_entry_before_flip": Variant(
+        "(f) = (a) + (b)",
+        "both literal readings of Sec. 3.1.1 and 3.1.3 at once",
+        {"rl": {"mode": "on_entry"}, "memetic": {"imitate_before_flip": True}},
+    ),
+}
+
+
+def variant_config(cfg: Config, v: Variant) -> Config:
+    for section, values in v.overrides.items():
+        cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), **values)})
+    return cfg.validate()
+
+
+def parse_variants(text: str | None) -> list[str]:
+    """Comma list of variant names ("all" or None: every one); the default always comes first."""
+    names = list(VARIANTS) if not text or text == "all" else [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown or not names:
+        raise ConfigError(f"unknown variant(s) {','.join(unknown) or text!r} (choose from: {', '.join(VARIANTS)})")
+    return ["default"] + [n for n in dict.fromkeys(names) if n != "default"]
+
+
+def plan(names: list[str], runs: int, seed: int, cfg: Config, base: Path, out: Path, trials_rl: int, trials_pop: int):
+    """For each variant: experiment name -> (spec, folder). A variant's experiment whose
+    settings equal the default's is the default's own folder (under ``base``)."""
+    default = experiment_specs("kinematic", runs, seed, cfg, trials_rl, trials_pop)
+    plans = {}
+    for name in names:
+        specs = experiment_specs("kinematic", runs, seed, variant_config(cfg, VARIANTS[name]), trials_rl, trials_pop)
+        plans[name] = {
+            e: (specs[e], base / e if specs[e].meta() == default[e].meta() else out / name / e) for e in CLAIM_EXPERIMENTS
+        }
+    return plans
+
+
+def _key_numbers(claim: dict) -> str:
+    parts = []
+    for c in claim["checks"]:
+        if not c.get("evaluated"):
+            continue
+        if "mean_a" in c:
+            ok = "" if c["holds"] else " x"
+            parts.append(f"{c['at'].split(' ')[0]}: {c['mean_a']:.3f} vs {c['mean_b']:.3f}{ok}")
+        elif "diff" in c:
+            parts.append(f"g{c['at'].split(' ')[-1]}: diff {c['diff']:+.3f}")
+        elif "mean" in c:
+            parts.append(f"{c['mean']:.3f} (LB {c['lower_bound_95']:.3f})")
+    return "; ".join(parts)
+
+
+def ablate(
+    names: list[str],
+    runs: int,
+    seed: int,
+    cfg: Config,
+    base: Path,
+    out: Path,
+    ctx: RunContext,
+    trials_rl: int = 1000,
+    trials_pop: int = 500,
+) -> dict:
+    """Train (or load) every variant's experiments, decide the claims under each, and write
+    ``ablation.json``, ``ABLATION.md`` and ``ablation.png`` to ``out``."""
+    plans = plan(names, runs, seed, cfg, base, out, trials_rl, trials_pop)
+    folders: dict[Path, object] = {}
+    for p in plans.values():
+        for spec, folder in p.values():
+            folders.setdefault(folder, spec)
+    jobs = {str(folder): spec for folder, spec in folders.items()}
+    loaded_all = run_all(jobs, out, ctx, dirs={k: Path(k) for k in jobs})
+    table = {}
+    for name in names:
+        v = VARIANTS[name]
+        loaded = {e: loaded_all[str(folder)] for e, (_, folder) in plans[name].items()}
+        claims = evaluate_claims(loaded, points=v.points)
+        table[name] = {
+            "title": v.title,
+            "why": v.why,
+            "overrides": v.overrides,
+            "points": v.points,
+            "rerun": [e for e, (_, f) in plans[name].items() if f != base / e],
+            "folders": {e: str(f) for e, (_, f) in plans[name].items()},
+            "claims": [
+                {"id": c["id"], "claim": c["claim"], "holds": c["holds"], "key": _key_numbers(c), "checks": c["checks"]}
+                for c in claims
+            ],
+        }
+    result = {"runs": runs, "seed": seed, "backend": "kinematic", "order": names, "variants": table}
+    write_json(out / "ablation.json", result)
+    atomic_write_bytes(out / "ABLATION.md", report(result).encode())
+    plot_ablation(out / "ablation.png", result)
+    return result
+
+
+_WORD = {True: "holds", False: "does not hold", None: "not evaluated"}
+
+
+def report(result: dict) -> str:
+    variants, names = result["variants"], result["order"]
+    ids = [c["id"] for c in variants[names[0]]["claims"]]
+    lines = [
+        "# Ablation: the paper's claims under each reading of its open points",
+        "",
+        f"Kinematic backend, {result['runs']} runs per experiment, seed {result['seed']}. Generated by "
+        "`memetic-mj ablate` (see README); do not edit. Each variant reruns only the experiments whose "
+        "settings it changes and shares the rest with the default.",
+        "",
+        "| claim | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(names),
+    ]
+    for i, cid in enumerate(ids):
+        row = [_WORD[variants[n]["claims"][i]["holds"]] for n in names]
+        lines.append(f"| {cid}. {variants[names[0]]['claims'][i]['claim']} | " + " | ".join(row) + " |")
+    robust = [cid for i, cid in enumerate(ids) if len({variants[n]["claims"][i]["holds"] for n in names}) == 1]
+    lines += [
+        "",
+        f"Same verdict under every variant: claims {', '.join(map(str, robust)) or 'none'}. "
+        f"Verdict depends on the reading: claims {', '.join(str(c) for c in ids if c not in robust) or 'none'}.",
+        "",
+        "## Variants",
+        "",
+    ]
+    for n in names:
+        v = variants[n]
+        rerun = ", ".join(v["rerun"]) or "none (evaluation only, or the default itself)"
+        lines += [f"### {n}: {v['title']}", "", f"{v['why']}. Overrides: `{json.dumps(v['overrides'])}`; "
+                  f"curve points: {v['points']}; rerun: {rerun}.", ""]  # fmt: skip
+        for c in v["claims"]:
+            lines.append(f"- claim {c['id']}: **{_WORD[c['holds']]}** - {c['key']}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def plot_ablation(path: Path, result: dict) -> None:
+    from matplotlib.colors import ListedColormap
+
+    from memetic_mj.analysis.plotting import pyplot, save_figure
+
+    plt = pyplot()
+
+    variants, names = result["variants"], result["order"]
+    ids = [c["id"] for c in variants[names[0]]["claims"]]
+    code = {True: 2, False: 0, None: 1}
+    grid = np.array([[code[variants[n]["claims"][i]["holds"]] for n in names] for i in range(len(ids))])
+    fig, ax = plt.subplots(figsize=(1.3 * len(names) + 2.5, 0.55 * len(ids) + 1.8))
+    ax.imshow(grid, cmap=ListedColormap(["#d9534f", "#cccccc", "#5cb85c"]), vmin=0, vmax=2, aspect="auto")
+    for i in range(len(ids)):
+        for j in range(len(names)):
+            ax.text(j, i, {2: "holds", 0: "fails", 1: "n/e"}[grid[i, j]], ha="center", va="center", fontsize=8)
+    ax.set_xticks(range(len(names)), names, rotation=35, ha="right", fontsize=8)
+    ax.set_yticks(range(len(ids)), [f"claim {c}" for c in ids], fontsize=9)
+    ax.set_title(f"Claims x readings of the paper (kinematic, {result['runs']} runs)", fontsize=10)
+    save_figure(fig, path)

@@ -1,0 +1,94 @@
+"""The ablation study (``memetic-mj ablate``): which experiments each variant reruns, the curve-
+point reading of the claims, and the command end to end at a tiny budget."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from memetic_mj.analysis.claims import evaluate_claims
+from memetic_mj.cli import main
+from memetic_mj.config import ConfigError
+from memetic_mj.experiments.ablation import VARIANTS, parse_variants, plan
+from memetic_mj.experiments.reproduce import Loaded, experiment_specs
+from memetic_mj.learners import Config
+
+
+def test_each_variant_reruns_exactly_the_experiments_whose_settings_it_changes(tmp_path):
+    base, out = tmp_path / "base", tmp_path / "out"
+    p = plan(list(VARIANTS), 4, 0, Config(), base, out, 40, 20)
+    rerun = {n: sorted(e for e, (_, f) in exps.items() if f != base / e) for n, exps in p.items()}
+    assert rerun["default"] == [] and rerun["d_point_estimates"] == []
+    assert rerun["a_on_entry"] == ["memetic", "rl"]  # the learners that read [rl]
+    assert rerun["b_imitate_before_flip"] == rerun["c_imitated_donor"] == ["memetic"]
+    assert rerun["e_on_axle"] == ["ga_k1", "ga_k10", "ga_k5", "memetic", "rl"]  # the task changes
+    assert p["e_on_axle"]["rl"][0].meta()["geometry"]["hitch_offset_m"] == 0.0
+    assert p["default"]["rl"][0].meta()["geometry"]["hitch_offset_m"] == 0.1
+    assert p["f_on_entry_before_flip"]["memetic"][0].config.memetic.imitate_before_flip
+    assert p["f_on_entry_before_flip"]["memetic"][0].config.rl.mode == "on_entry"
+
+
+def test_variant_names_are_checked():
+    assert parse_variants("e_on_axle,a_on_entry") == ["default", "e_on_axle", "a_on_entry"]
+    assert parse_variants(None) == list(VARIANTS)
+    with pytest.raises(ConfigError, match="unknown variant"):
+        parse_variants("a_on_entry,nope")
+
+
+def test_point_estimates_read_single_curve_points():
+    """RL success is 1 on even trials and 0 on odd ones: every 10-trial window mean is 0.5, but
+    the point at trial 500 (even) is 1 in every run."""
+    specs = experiment_specs("kinematic", 20, 0, Config(), 1000, 500)
+    rl = np.tile((np.arange(1, 1001) % 2 == 0).astype(float), (20, 1))
+    loaded = {"rl": Loaded(specs["rl"], rl)}
+    window = evaluate_claims(loaded)[0]["checks"][0]
+    point = evaluate_claims(loaded, points="point")[0]["checks"][0]
+    assert window["mean"] == 0.5 and window["holds"] is False
+    assert point["mean"] == 1.0 and point["holds"] is True
+    with pytest.raises(ValueError):
+        evaluate_claims(loaded, points="median")
+
+
+def test_ablate_end_to_end(tmp_path):
+    base, out = tmp_path / "base", tmp_path / "abl"
+    args = ["ablate", "--runs", "2", "--trials-rl", "20", "--trials-pop", "10", "--base", str(base), "--out", str(out)]
+    assert main([*args, "--variants", "b_imitate_before_flip,d_point_estimates", "--no-progress"]) == 0
+    result = json.loads((out / "ablation.json").read_text())
+    assert result["order"] == ["default", "b_imitate_before_flip", "d_point_estimates"]
+    assert set(result["variants"]) == set(result["order"])
+    assert result["variants"]["b_imitate_before_flip"]["rerun"] == ["memetic"]
+    assert Path(result["variants"]["b_imitate_before_flip"]["folders"]["memetic"]) == out / "b_imitate_before_flip" / "memetic"
+    assert (out / "b_imitate_before_flip" / "memetic" / "runs.npz").is_file()
+    assert not (out / "d_point_estimates").exists()  # evaluation only: nothing trained
+    assert (base / "rl" / "runs.npz").is_file()  # the default study was trained into --base
+    md = (out / "ABLATION.md").read_text()
+    header = next(line for line in md.splitlines() if line.startswith("| claim |"))
+    assert header == "| claim | default | b_imitate_before_flip | d_point_estimates |"
+    word = {True: "holds", False: "does not hold", None: "not evaluated"}
+    rows = [line for line in md.splitlines() if line.startswith("| 1. ")]
+    assert rows and rows[0].endswith(
+        " | ".join(word[result["variants"][n]["claims"][0]["holds"]] for n in result["order"]) + " |"
+    )
+    assert (out / "ablation.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    before = (out / "ablation.json").read_bytes()
+    assert main([*args, "--variants", "b_imitate_before_flip,d_point_estimates", "--no-progress"]) == 0
+    assert (out / "ablation.json").read_bytes() == before  # reruns load, and regenerate identically
+    assert main([*args, "--variants", "x"]) == 2
+
+
+def test_settings_added_later_keep_old_results_identity():
+    """config.json records the kinematic integrator for kinematic experiments only (old RK4
+    results are then not mistaken for exact-step ones), and a later option such as
+    memetic.imitate_before_flip only when it is set (so results that predate it keep their identity)."""
+    import dataclasses
+
+    from memetic_mj.experiments.spec import ExperimentSpec
+    from memetic_mj.learners.memetic import MemeticConfig
+
+    kin = ExperimentSpec("memetic", "kinematic", 2, 10, 0, Config()).meta()["config"]
+    mj = ExperimentSpec("memetic", "mujoco", 2, 10, 0, Config()).meta()["config"]
+    assert kin["task"]["kinematic_integrator"] == "exact" and "kinematic_integrator" not in mj["task"]
+    assert "imitate_before_flip" not in kin["memetic"]
+    on = dataclasses.replace(Config(), memetic=MemeticConfig(imitate_before_flip=True))
+    assert ExperimentSpec("memetic", "kinematic", 2, 10, 0, on).meta()["config"]["memetic"]["imitate_before_flip"] is True
