@@ -199,8 +199,13 @@ def build_parser() -> argparse.ArgumentParser:
     ab.add_argument("--trials-rl", type=_positive_int, default=1000, help="RL trials (default 1000)")
     ab.add_argument("--trials-pop", type=_positive_int, default=500, help="trials per robot, GA and memetic (default 500)")
     ab.add_argument("--config", metavar="FILE.toml", help="the default's task and learner settings")
-    ab.add_argument("--base", type=_path, default=Path("results/kinematic"), metavar="DIR",
-                    help="the default study's folder, reused where a variant changes nothing (default results/kinematic)")  # fmt: skip
+    ab.add_argument(
+        "--base",
+        type=_path,
+        default=Path("results/kinematic"),
+        metavar="DIR",
+        help="the default study's folder, reused where a variant changes nothing (default results/kinematic)",
+    )
     ab.add_argument("--out", type=_path, default=Path("results/ablation"), metavar="DIR", help="output folder")
     ab.add_argument("--no-progress", action="store_true", help="no progress bars")
     _add_exec_args(ab)

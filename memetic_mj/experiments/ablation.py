@@ -196,8 +196,9 @@ def report(result: dict) -> str:
     for n in names:
         v = variants[n]
         rerun = ", ".join(v["rerun"]) or "none (evaluation only, or the default itself)"
-        lines += [f"### {n}: {v['title']}", "", f"{v['why']}. Overrides: `{json.dumps(v['overrides'])}`; "
-                  f"curve points: {v['points']}; rerun: {rerun}.", ""]  # fmt: skip
+        overrides = json.dumps(v["overrides"])
+        detail = f"{v['why']}. Overrides: `{overrides}`; curve points: {v['points']}; rerun: {rerun}."
+        lines += [f"### {n}: {v['title']}", "", detail, ""]
         for c in v["claims"]:
             lines.append(f"- claim {c['id']}: **{_WORD[c['holds']]}** - {c['key']}")
         lines.append("")

@@ -18,7 +18,6 @@ Timings are wall-clock, best of ``repeats``; nothing here is asserted by a test.
 from __future__ import annotations
 
 import dataclasses
-
 import os
 import platform
 import resource
