@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -107,17 +108,20 @@ def plan(names: list[str], runs: int, seed: int, cfg: Config, base: Path, out: P
 
 
 def _key_numbers(claim: dict) -> str:
+    """One claim's checks in a line: each comparison's means at its position (x: fails)."""
     parts = []
     for c in claim["checks"]:
         if not c.get("evaluated"):
             continue
+        at = re.search(r"\d+", c["at"]).group()
         if "mean_a" in c:
             ok = "" if c["holds"] else " x"
-            parts.append(f"{c['at'].split(' ')[0]}: {c['mean_a']:.3f} vs {c['mean_b']:.3f}{ok}")
+            parts.append(f"{c['comparison']} @{at}: {c['mean_a']:.3f} vs {c['mean_b']:.3f}{ok}")
         elif "diff" in c:
-            parts.append(f"g{c['at'].split(' ')[-1]}: diff {c['diff']:+.3f}")
+            ok = "" if c["holds"] else " x"
+            parts.append(f"k10-k5 @{at}: {c['diff']:+.3f} (90% CI {c['ci90'][0]:+.3f}, {c['ci90'][1]:+.3f}){ok}")
         elif "mean" in c:
-            parts.append(f"{c['mean']:.3f} (LB {c['lower_bound_95']:.3f})")
+            parts.append(f"RL @{at}: {c['mean']:.3f} (95% lower bound {c['lower_bound_95']:.3f})")
     return "; ".join(parts)
 
 
