@@ -181,3 +181,21 @@ def test_reproduce_passes_its_execution_options_on(tmp_path, monkeypatch):
         assert (tmp_path / "p" / name / "curve.csv").read_bytes() == (tmp_path / "l" / name / "curve.csv").read_bytes()
     r = run(*args, "--executor", "ray", "--ray-address", "127.0.0.1:9", "--out", str(tmp_path / "r"))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
+
+
+def test_reproduce_runs_experiments_at_once_through_one_pool(tmp_path, monkeypatch):
+    """With the processes executor and no --chunk-runs, every experiment shares one worker pool,
+    a single-robot learner's runs form one chunk, and the results equal a local run's."""
+    import memetic_mj.experiments.reproduce as rep
+
+    seen = {}
+    real = rep.train
+    monkeypatch.setattr(rep, "train", lambda spec, out, ctx: seen.setdefault(spec.learner, ctx) and real(spec, out, ctx))
+    args = ["reproduce", "--runs", "3", "--trials-rl", "10", "--trials-pop", "10", "--only", "rl,memetic", "--no-progress"]
+    assert main([*args, "--executor", "processes", "--workers", "2", "--out", str(tmp_path / "p")]) == 0
+    assert seen["rl"].ex.chunk_runs == 3 and seen["memetic"].ex.chunk_runs is None
+    assert seen["rl"].pool is not None and seen["rl"].pool is seen["memetic"].pool
+    assert main([*args, "--out", str(tmp_path / "l")]) == 0
+    for name in ("rl", "memetic"):
+        for f in ("curve.csv", "runs.npz", "policies.npz"):
+            assert (tmp_path / "p" / name / f).read_bytes() == (tmp_path / "l" / name / f).read_bytes()

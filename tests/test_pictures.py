@@ -93,3 +93,29 @@ def test_plot_bad_input_is_one_clear_error(folders, tmp_path, capsys, args, need
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0]
     json.dumps(err)
+
+
+def test_plots_drawn_from_several_threads_at_once_all_succeed(tmp_path):
+    """reproduce and ablate save experiments from threads; matplotlib's mathtext is not
+    thread-safe, so every drawing function takes one lock (without it this fails reliably)."""
+    import threading
+
+    from memetic_mj.analysis.plotting import plot_curves
+
+    errors = []
+    series = [{"x": [1, 2, 3], "y": [0.1, 0.5, 0.9], "lo": [0, 0.4, 0.8], "hi": [0.2, 0.6, 1.0], "label": r"SARSA($\lambda$)"}]
+
+    def work(i):
+        try:
+            for k in range(3):
+                plot_curves(tmp_path / f"{i}_{k}.png", series, xlabel=rf"$x_{{{k}}}$", title=rf"$\delta^{{{i}}}$")
+        except Exception as exc:  # noqa: BLE001 - any failure of a thread is the finding
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    assert len(list(tmp_path.glob("*.png"))) == 24

@@ -2,10 +2,26 @@
 
 from __future__ import annotations
 
+import functools
 import io
+import threading
 from pathlib import Path
 
 from memetic_mj.results_io import atomic_write_bytes
+
+_LOCK = threading.RLock()
+
+
+def one_at_a_time(plot):
+    """Decorator of every function that draws: matplotlib is not thread-safe, and ``reproduce``
+    and ``ablate`` save experiments from several threads at once."""
+
+    @functools.wraps(plot)
+    def locked(*args, **kwargs):
+        with _LOCK:
+            return plot(*args, **kwargs)
+
+    return locked
 
 
 def pyplot():
@@ -18,6 +34,7 @@ def pyplot():
     return plt
 
 
+@one_at_a_time
 def plot_curves(path: Path, series: list[dict], xlabel: str, title: str, ylabel: str = "success rate") -> None:
     """``series``: dicts with ``x``, ``y``, ``lo``, ``hi``, ``label`` and optional ``marker``."""
     plt = pyplot()

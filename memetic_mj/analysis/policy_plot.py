@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from memetic_mj.analysis.plotting import pyplot, save_figure
+from memetic_mj.analysis.plotting import one_at_a_time, pyplot, save_figure
 from memetic_mj.rig.task import LEFT
 
 
@@ -32,6 +32,7 @@ def policy_grids(best: np.ndarray, confidence: np.ndarray | None, visits: np.nda
     return out
 
 
+@one_at_a_time
 def plot_policy(path: Path, best, confidence, visits, n_bins: int, title: str) -> None:
     plt = pyplot()
     from matplotlib.colors import LogNorm

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from memetic_mj.analysis.claims import evaluate_claims
+from memetic_mj.analysis.plotting import one_at_a_time
 from memetic_mj.config import ConfigError
 from memetic_mj.experiments.context import RunContext
 from memetic_mj.experiments.reproduce import experiment_specs, run_all
@@ -209,6 +210,7 @@ def report(result: dict) -> str:
     return "\n".join(lines)
 
 
+@one_at_a_time
 def plot_ablation(path: Path, result: dict) -> None:
     from matplotlib.colors import ListedColormap
 
