@@ -92,3 +92,29 @@ def test_settings_added_later_keep_old_results_identity():
     assert "imitate_before_flip" not in kin["memetic"]
     on = dataclasses.replace(Config(), memetic=MemeticConfig(imitate_before_flip=True))
     assert ExperimentSpec("memetic", "kinematic", 2, 10, 0, on).meta()["config"]["memetic"]["imitate_before_flip"] is True
+
+
+def test_a_conflicting_folder_is_refused_before_anything_is_trained(tmp_path):
+    """A --base holding another experiment, or a budget below one GA step, exits 2 and writes nothing."""
+    base, out = tmp_path / "base", tmp_path / "abl"
+    (base / "memetic").mkdir(parents=True)
+    (base / "memetic" / "config.json").write_text('{"learner": "ga", "runs": 99}')
+    args = [
+        "ablate",
+        "--runs",
+        "2",
+        "--trials-rl",
+        "10",
+        "--trials-pop",
+        "10",
+        "--base",
+        str(base),
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
+    assert main(args) == 2
+    assert sorted(p.name for p in base.iterdir()) == ["memetic"] and not out.exists()
+    other = tmp_path / "other"
+    small = ["ablate", "--runs", "2", "--trials-rl", "10", "--trials-pop", "3", "--base", str(other), "--out", str(out)]
+    assert main(small) == 2 and not out.exists() and not other.exists()  # GA k=10 needs 10 trials per robot

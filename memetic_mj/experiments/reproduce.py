@@ -35,7 +35,7 @@ from memetic_mj.experiments.execution import WorkerPool
 from memetic_mj.experiments.experiment import train
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.learners import Config
-from memetic_mj.results_io import load_json, write_csv
+from memetic_mj.results_io import check_out_dir, check_output_dir, load_json, write_csv
 
 SERIES = {
     "rl": ("RL (eligibility traces)", "o"),
@@ -114,6 +114,10 @@ def run_all(
     steps, which splitting its runs does not shorten). Results never depend on any of this.
     Experiment ``name`` lives in ``dirs[name]`` if given, else ``out / name``."""
     folder = {n: (dirs or {}).get(n, out / n) for n in specs}
+    for n, spec in specs.items():  # refuse a conflicting folder before any experiment starts
+        spec.validate()
+        check_output_dir(folder[n])
+        check_out_dir(folder[n], spec.meta())
     total = sum(s.runs * s.trials_per_run for s in specs.values())
     with ctx.bar(total, "reproduce") as overall:
         if ctx.ex.executor != "processes" or len(specs) < 2:
