@@ -4,14 +4,11 @@ point reading of the claims, and the command end to end at a tiny budget."""
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from memetic_mj.analysis.claims import evaluate_claims
 from memetic_mj.cli import main
 from memetic_mj.config import ConfigError
 from memetic_mj.experiments.ablation import VARIANTS, parse_variants, plan
-from memetic_mj.experiments.reproduce import Loaded, experiment_specs
 from memetic_mj.learners import Config
 
 
@@ -34,20 +31,6 @@ def test_variant_names_are_checked():
     assert parse_variants(None) == list(VARIANTS)
     with pytest.raises(ConfigError, match="unknown variant"):
         parse_variants("a_on_entry,nope")
-
-
-def test_point_estimates_read_single_curve_points():
-    """RL success is 1 on even trials and 0 on odd ones: every 10-trial window mean is 0.5, but
-    the point at trial 500 (even) is 1 in every run."""
-    specs = experiment_specs("kinematic", 20, 0, Config(), 1000, 500)
-    rl = np.tile((np.arange(1, 1001) % 2 == 0).astype(float), (20, 1))
-    loaded = {"rl": Loaded(specs["rl"], rl)}
-    window = evaluate_claims(loaded)[0]["checks"][0]
-    point = evaluate_claims(loaded, points="point")[0]["checks"][0]
-    assert window["mean"] == 0.5 and window["holds"] is False
-    assert point["mean"] == 1.0 and point["holds"] is True
-    with pytest.raises(ValueError):
-        evaluate_claims(loaded, points="median")
 
 
 def test_ablate_end_to_end(tmp_path):

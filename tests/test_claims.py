@@ -11,6 +11,7 @@ from memetic_mj.analysis.claims import evaluate_claims
 from memetic_mj.analysis.curves import curve
 from memetic_mj.engine.eligibility import apply_feedback
 from memetic_mj.experiments.reproduce import Loaded, experiment_specs
+from memetic_mj.learners import Config
 from memetic_mj.learners.base import Told
 from memetic_mj.learners.memetic import LEARNER as MEMETIC
 from memetic_mj.learners.memetic import MemeticConfig, imitate
@@ -297,3 +298,32 @@ def test_curve_counts_capped_and_diverged_and_blocks():
     assert_allclose([r["success_rate"] for r in rows], [0.75, 0.75])
     assert_allclose([r["mean_length_steps"] for r in rows], [np.mean([0, 1, 4, 5]), np.mean([2, 3, 6, 7])])
     assert [r["runs"] for r in rows] == [2, 2]
+
+
+def test_point_estimates_read_single_curve_points():
+    """Variant (d). RL succeeds on even trials only: every 10-trial window mean is 0.5, the point
+    at trial 500 (even) is 1. GA k=1 succeeds in even generations only: windows of 10 trials per
+    robot or 100 total trials (2 generations of 50) mean 0.5, the single generation ending at a
+    position is a success or a failure."""
+    specs = experiment_specs("kinematic", 20, 0, Config(), 1000, 500)
+    rl = np.tile((np.arange(1, 1001) % 2 == 0).astype(float), (20, 1))
+    ga = np.tile((np.arange(1, 501) % 2 == 0).astype(float), (20, 1))
+    loaded = {"rl": Loaded(specs["rl"], rl), "ga_k1": Loaded(specs["ga_k1"], ga)}
+    window, point = evaluate_claims(loaded), evaluate_claims(loaded, points="point")
+    assert window[0]["checks"][0]["mean"] == 0.5 and window[0]["checks"][0]["holds"] is False
+    assert point[0]["checks"][0]["mean"] == 1.0 and point[0]["checks"][0]["holds"] is True
+
+    def check(claims, cid, comparison, at):
+        return next(c for c in claims[cid - 1]["checks"] if c["comparison"] == comparison and c["at"] == at)
+
+    assert check(window, 3, "GA k=1 > GA k=5", "50 trials per robot") == {
+        "comparison": "GA k=1 > GA k=5", "at": "50 trials per robot", "evaluated": False, "holds": None}  # fmt: skip
+    w5 = check(window, 5, "GA k=1 > RL", "50 trials per robot")
+    p5 = check(point, 5, "GA k=1 > RL", "50 trials per robot")
+    assert (w5["mean_a"], w5["mean_b"]) == (0.5, 0.5) and (p5["mean_a"], p5["mean_b"]) == (1.0, 1.0)
+    w4 = check(window, 4, "RL > GA k=1", "250 total trials")
+    p4 = check(point, 4, "RL > GA k=1", "250 total trials")
+    assert (w4["mean_a"], w4["mean_b"]) == (0.5, 0.5)
+    assert (p4["mean_a"], p4["mean_b"]) == (1.0, 0.0)  # RL trial 250 (even); GA generation 5 (odd)
+    with pytest.raises(ValueError, match="points must be one of"):
+        evaluate_claims(loaded, points="median")

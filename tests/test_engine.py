@@ -103,6 +103,18 @@ def test_streaming_gives_the_lockstep_outcomes_whatever_the_pool(cfg, learner, s
         assert_array_equal(got["outcome"], ref["outcome"])
         assert_array_equal(got["length"], ref["length"])
         assert_array_equal(got["best"], ref["best"])
+    # nor on telling the learner of finished runs one at a time or in batches
+    import memetic_mj.experiments.driver as drv
+
+    for batch in (1, 3):
+        old = drv.TELL_BATCH
+        drv.TELL_BATCH = batch
+        try:
+            got = train(learner, c, 7, 4, trials)
+        finally:
+            drv.TELL_BATCH = old
+        assert_array_equal(got["outcome"], ref["outcome"])
+        assert_array_equal(got["best"], ref["best"])
     # a run's outcomes do not depend on which runs share the engine
     alone = train(learner, c, 7, 4, trials, subset=[2])
     assert_array_equal(alone["outcome"][0], ref["outcome"][2])
@@ -123,8 +135,11 @@ def test_runs_do_not_wait_for_each_other(cfg):
         client = LearnerClient(spec, RunRngs.from_seed(0, 6))
         steps[lock] = Engine(be, c.task, 6, lockstep=lock).run([client]).control_steps
         lengths = client.arrays()["length"].reshape(6, 20)
-    # streaming: as many control steps as the busiest run drives (plus one per restart)
-    assert steps[False] <= lengths.sum(axis=1).max() + 20
+    # streaming: as many control steps as the busiest run drives (plus one per restart, and at
+    # most TELL_WAIT per step while a finished run waits to be told with others)
+    from memetic_mj.experiments.driver import TELL_WAIT
+
+    assert steps[False] <= lengths.sum(axis=1).max() + 20 * (1 + TELL_WAIT)
     assert steps[True] >= lengths.max(axis=0).sum()
     assert steps[False] < steps[True]
 
@@ -159,3 +174,47 @@ def test_registry_is_the_only_place_that_knows_learner_names():
     for name, lrn in REGISTRY.items():
         assert lrn.name == name and lrn.title and lrn.default_trials > 0
         assert set(lrn.x_axes) >= {"trials_per_robot", "total_trials"}
+
+
+class _SingleTrialJobs:
+    """A client of ``n`` one-trial jobs that records the sizes of the batches it is told."""
+
+    trace_config = None
+    traces = None
+    visits = None
+
+    def __init__(self, tables, goal, hitch, batch, wait):
+        self.tables, self.goal, self.hitch = tables, goal, hitch
+        self.outcome = np.zeros(len(tables), dtype=np.int8)
+        self.length = np.zeros(len(tables), dtype=np.int32)
+        self.tell_batch, self.tell_wait = batch, wait
+        self.told = []
+
+    def start(self):
+        return [Job(self.goal[i : i + 1], self.hitch[i : i + 1], self.tables[i : i + 1], dest=i) for i in range(len(self.tables))]
+
+    def done(self, jobs):
+        self.told.append(sorted(j.dest for j in jobs))
+        return []
+
+
+@pytest.mark.parametrize("batch,wait", [(4, 10_000), (4, 0), (100, 3)])
+def test_a_client_can_be_told_of_finished_jobs_in_batches(cfg, batch, wait):
+    """tell_batch / tell_wait: every job is told exactly once; with a long wait, each batch but
+    the last (forced when nothing else is left to run) has at least tell_batch jobs; the
+    outcomes are those of one batch of trials."""
+    rng = np.random.default_rng(3)
+    n = 11
+    tables = random_tables(rng, (n, cfg.task.n_states))
+    g, h = sample_start(rng, (n,), cfg.task)
+    be = make_backend("kinematic", cfg.task)
+    client = _SingleTrialJobs(tables, g, h, batch, wait)
+    Engine(be, cfg.task, 3).run([client])
+    assert sorted(sum(client.told, [])) == list(range(n))
+    if wait == 10_000:
+        assert all(len(b) >= batch for b in client.told[:-1]) and len(client.told) <= n // batch + 1
+    if wait == 0:
+        assert len(client.told) > n // batch + 1  # told after at most one control step, not held for company
+    ref = run_trials(be, tables, g, h, cfg.task)
+    assert_array_equal(client.outcome, ref.outcome)
+    assert_array_equal(client.length, ref.length)

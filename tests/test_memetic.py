@@ -140,3 +140,58 @@ def test_imitate_before_flip_trains_and_differs_from_the_default(cfg):
     var = train("memetic", dataclasses.replace(cfg, memetic=MemeticConfig(imitate_before_flip=True)), 4, 3, 6)
     assert (base["tables"] != var["tables"]).any()
     assert var["scores"].min() >= 0 and var["scores"].max() <= 1
+
+
+def test_memetic_tell_takes_the_chosen_order_of_update_and_imitation(cfg):
+    """Memetic.tell is apply_feedback then imitate by default, and imitate_before_flip on the
+    signed scores s + e f with the option; same draws, run by run."""
+    from memetic_mj.engine.eligibility import apply_feedback
+    from memetic_mj.learners.base import Told
+    from memetic_mj.learners.memetic import LEARNER, imitate_before_flip
+    from memetic_mj.rig.task import Outcome
+    from memetic_mj.rng import RunRngs
+
+    rng = np.random.default_rng(9)
+    r, p, s = 3, 4, cfg.task.n_states
+    tables = (rng.random((r, p, s)) < 0.5).astype(np.int8)
+    scores = rng.random((r, p, s)) * 0.6
+    traces = rng.random((r, p, s)) * 0.8
+    outcome = rng.choice([int(Outcome.SUCCESS), int(Outcome.JACKKNIFE)], size=(r, p)).astype(np.int8)
+    told = Told(outcome, np.full((r, p), 50), traces)
+    runs = np.arange(r)
+    for before in (False, True):
+        mc = MemeticConfig(population=p, imitate_before_flip=before)
+        c = dataclasses.replace(cfg, memetic=mc)
+        state = {"tables": tables.copy(), "scores": scores.copy()}
+        LEARNER.tell(c, state, runs, RunRngs.from_seed(5, r), told, False)
+        if before:
+            signed = scores + traces * np.where(outcome == Outcome.SUCCESS, 1.0, -1.0)[..., None]
+            want = imitate_before_flip(RunRngs.from_seed(5, r), tables, signed, outcome != Outcome.SUCCESS, mc)
+        else:
+            sc, tb = apply_feedback(scores, tables, traces, np.where(outcome == Outcome.SUCCESS, 1.0, -1.0))
+            want = imitate(RunRngs.from_seed(5, r), tb, sc, outcome != Outcome.SUCCESS, mc)
+        assert_array_equal(state["tables"], want[0])
+        assert_allclose(state["scores"], want[1])
+
+
+def test_imitate_before_flip_keeps_table_dtype_and_clips_copied_scores():
+    """A donor whose signed score is 1.5 (1 + a full trace) gives score 1 ('donor'); tables stay int8."""
+    from memetic_mj.learners.memetic import imitate_before_flip
+
+    n = 2000
+    signed = np.tile(np.array([-0.5, 1.5])[None, :, None], (n, 1, 1))
+    tables = np.tile(np.array([0, 1], dtype=np.int8)[None, :, None], (n, 1, 1))
+    failed = np.zeros((n, 2), dtype=bool)
+    failed[:, 0] = True
+    new, sc = imitate_before_flip(np.random.default_rng(2), tables, signed, failed, MemeticConfig(imitated_score="donor"))
+    assert new.dtype == np.int8
+    copied_from_1 = new[:, 0, 0] == 1
+    assert copied_from_1.mean() > 0.9
+    assert_allclose(sc[copied_from_1, 0, 0], 1.0)
+    assert_allclose(sc[:, 1, 0], 1.0)  # the successful donor's own score is clipped at 1 too
+
+
+def test_imitate_before_flip_must_be_a_boolean():
+    with pytest.raises(ConfigError) as e:
+        MemeticConfig(imitate_before_flip="yes").validate()
+    assert str(e.value) == "memetic.imitate_before_flip must be true or false, got 'yes'"

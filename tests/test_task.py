@@ -200,3 +200,42 @@ def test_choices_and_types_are_named():
         config_from_dict({"ga": {"population": "x"}})
     with pytest.raises(ConfigError, match="task.speed_mps must be a number, got 'fast'"):
         TaskConfig(speed_mps="fast").validate()
+
+
+def test_trial_outcome_applies_divergence_then_the_step_cap(cfg):
+    """trial_outcome = classify, then a diverged rig is DIVERGED whatever it looks like, then a
+    trial still running at t >= max_steps is CAPPED (a success at the cap stays a success)."""
+    from memetic_mj.rig.task import apply_limits, trial_outcome
+
+    task = cfg.task
+    cap = task.max_steps
+    hitch = np.array([0.0, 0.0, 2.0, 0.0, 0.0])
+    goal = np.zeros(5)
+    dist = np.array([5.0, 0.5, 5.0, 5.0, 5.0])  # running, success, jackknife, running, running
+    t = np.array([cap, cap, cap, cap - 1, cap + 3])
+    div = np.array([False, False, False, True, False])
+    got = trial_outcome(hitch, goal, dist, task, t=t, diverged=div)
+    R, S, J, C, D = (int(o) for o in (Outcome.RUNNING, Outcome.SUCCESS, Outcome.JACKKNIFE, Outcome.CAPPED, Outcome.DIVERGED))
+    assert got.tolist() == [C, S, J, D, C]
+    assert trial_outcome(hitch, goal, dist, task).tolist() == [R, S, J, R, R]
+    assert trial_outcome(hitch, goal, dist, task, t=t - cap).tolist() == [R, S, J, R, R]
+    out = np.array([R, S, R], dtype=np.int8)
+    assert apply_limits(out, task, t=np.array([cap, cap, 0]), diverged=np.array([False, False, True])).tolist() == [C, S, D]
+
+
+def test_compiled_task_functions_keep_shape_and_integer_codes(cfg):
+    """angle_bin / state_index / classify take any shape (and Python scalars) and return integer
+    arrays of that shape, bit-identical to the NumPy formulas on bin edges."""
+    rng = np.random.default_rng(0)
+    h = rng.uniform(-2, 2, size=(7, 5))
+    g = rng.uniform(-2, 2, size=(7, 5))
+    d = rng.uniform(0, 3, size=(7, 5))
+    h[0, :] = np.linspace(-np.pi / 2, np.pi / 2, 9)[:5]
+    for got in (angle_bin(h, 8), state_index(h, g, 8), classify(h, g, d, cfg.task)):
+        assert got.shape == (7, 5) and got.dtype.kind == "i"
+    ref_bins = np.clip(np.floor((h + np.pi / 2) * (8 / np.pi)).astype(np.int64), 0, 7)
+    np.testing.assert_array_equal(angle_bin(h, 8), ref_bins)
+    np.testing.assert_array_equal(state_index(h, g, 8), ref_bins * 8 + angle_bin(g, 8))
+    assert state_index(0.1, -0.1, 8).shape == () and int(state_index(0.1, -0.1, 8)) == 4 * 8 + 3
+    assert angle_bin(np.array([0, 1]), 8).tolist() == [4, 6]  # integer angles (rad) too
+    assert angle_bin(np.nan, 8) == 0

@@ -158,13 +158,20 @@ class Engine:
         self.client_group = np.array([configs.index(c.trace_config) if c.trace_config is not None else -1 for c in clients])
         self.one_group = len(configs) == 1 and (self.client_group == 0).all()
         self.counting = [c for c, client in enumerate(clients) if getattr(client, "visits", None) is not None]
+        # finished jobs held back to tell a client of several at once (Client.tell_batch / tell_wait)
+        self.held: list[list[int]] = [[] for _ in clients]
+        self.held_since = [0] * len(clients)
+        self.now = 0
         for c, client in enumerate(clients):
             self._enqueue(c, client.start())
         self._fill()
         step = 0
         while max_control_steps is None or step < max_control_steps:
+            self.now = step
             ids = np.flatnonzero(self.active)
             if not ids.size:
+                if self._release(force=True):
+                    continue  # the held jobs' clients had more work
                 break
             t = self.t[ids]
             out, states = self._classify(ids, t)
@@ -188,6 +195,8 @@ class Engine:
             step += 1
             self.stats.control_steps += 1
             self.stats.rig_steps += len(ids)
+            if self.holding:
+                self._release()
         return self.stats
 
     # -- queue and slots ------------------------------------------------------------------
@@ -303,16 +312,49 @@ class Engine:
         self._completed(jobs[self.job_remaining[jobs] == 0])
 
     def _completed(self, jobs: np.ndarray) -> None:
-        """Tell each client of its finished ``jobs`` (ascending ids) and queue what it has next."""
+        """Tell each client of its finished ``jobs`` (ascending ids) and queue what it has next;
+        a client with ``tell_batch`` > 1 is told once that many have finished, or ``tell_wait``
+        control steps after the first of them (or when nothing else is left to run)."""
         if not jobs.size:
             return
         owners = self.job_client[jobs]
         for c in (owners[0],) if len(self.clients) == 1 else np.unique(owners):
             mine = jobs if len(self.clients) == 1 else jobs[owners == c]
-            finished = [self.jobs[j] for j in mine]
-            for j in mine:
-                self.jobs[j] = None
-            self._enqueue(int(c), self.clients[c].done(finished))
+            c = int(c)
+            if getattr(self.clients[c], "tell_batch", 1) <= 1:
+                self._tell(c, mine.tolist())
+                continue
+            if not self.held[c]:
+                self.held_since[c] = self.now
+            self.held[c] += mine.tolist()
+            if len(self.held[c]) >= self.clients[c].tell_batch:
+                self._tell(c, self._take(c))
+
+    @property
+    def holding(self) -> bool:
+        return any(self.held)
+
+    def _take(self, c: int) -> list[int]:
+        jobs, self.held[c] = sorted(self.held[c]), []
+        return jobs
+
+    def _release(self, force: bool = False) -> bool:
+        """Tell the clients whose held jobs have waited long enough (all, with ``force``);
+        returns whether any was told."""
+        told = False
+        for c, held in enumerate(self.held):
+            if held and (force or self.now - self.held_since[c] >= getattr(self.clients[c], "tell_wait", 0)):
+                self._tell(c, self._take(c))
+                told = True
+        if told:
+            self._fill()
+        return told
+
+    def _tell(self, c: int, jobs: list[int]) -> None:
+        finished = [self.jobs[j] for j in jobs]
+        for j in jobs:
+            self.jobs[j] = None
+        self._enqueue(c, self.clients[c].done(finished))
 
     def _act(self, ids: np.ndarray, states: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Actions of slots ``ids`` at their steps ``t``: table lookups, or the client's per-step policy."""

@@ -20,6 +20,8 @@ from memetic_mj.learners.base import Told
 from memetic_mj.rig import make_backend
 from memetic_mj.rng import RunRngs
 
+TELL_BATCH, TELL_WAIT = 16, 4
+
 
 class LearnerClient:
     """Runs ``rngs`` (one stream per run) of ``spec``'s learner, as a client of the engine."""
@@ -37,6 +39,10 @@ class LearnerClient:
         self.traces = np.zeros((r * self.m, self.cfg.task.n_states)) if self.trace_config is not None else None
         self.step = np.zeros(r, dtype=np.int64)
         self.visits = np.zeros(r * self.cfg.task.n_states, dtype=np.int64)  # decisions per (run, state)
+        # tell the learner of several runs' finished steps at once (fewer, larger updates: the
+        # Python cost is per call); a run waits at most TELL_WAIT control steps for company, and
+        # its results never depend on it (tests/test_engine.py)
+        self.tell_batch, self.tell_wait = min(TELL_BATCH, r), TELL_WAIT
 
     def _ask(self, runs: np.ndarray) -> list[Job]:
         a = self.algo.ask(self.cfg, self.state, runs, self.rngs.subset(runs))

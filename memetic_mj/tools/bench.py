@@ -259,9 +259,10 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
             for key, lock in (("trials_per_s", False), ("trials_per_s_lockstep", True)):
                 args = (cfg, backend, name, runs, b, lock)
                 r[key][f"{name}/{backend}"] = max(learner_trials_per_s(*args) for _ in range(reps))
-    # 50 generations: a short experiment is dominated by the workers' start-up (about 1 s)
-    log("processes executor vs one process (100 runs x 50 generations, kinematic) ...")
-    r["executor_100_runs_kinematic"] = executor_speedup(cfg, 100, 3 if quick else 50, 2, repeats=reps)
+    # 250 generations: a short experiment is dominated by the workers' start-up (about 1-2 s,
+    # numba's cached kernels included), which 50 generations (5 s in one process) no longer hide
+    log("processes executor vs one process (100 runs x 250 generations, kinematic) ...")
+    r["executor_100_runs_kinematic"] = executor_speedup(cfg, 100, 3 if quick else 250, 2, repeats=reps)
     log("memory of a 100 x 50 MuJoCo batch ...")
     r["mujoco_batch_5000"] = mujoco_batch_memory(cfg, 5000)
     return r
@@ -312,7 +313,7 @@ def format_table(r: dict) -> str:
     e = r["executor_100_runs_kinematic"]
     rows.append(
         (
-            "processes (2) vs local, 100 runs x 50 gen.",
+            f"processes (2) vs local, 100 runs x {e['generations']} gen.",
             f"{e['processes']:,.0f} vs {e['local']:,.0f} trials/s = {e['speedup']:.2f}x (identical results: {e['identical']})",
         )
     )
