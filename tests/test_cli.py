@@ -185,7 +185,14 @@ def test_reproduce_passes_its_execution_options_on(tmp_path, monkeypatch):
 
 def test_reproduce_runs_experiments_at_once_through_one_pool(tmp_path, monkeypatch):
     """With the processes executor and no --chunk-runs, every experiment shares one worker pool,
-    a single-robot learner's runs form one chunk, and the results equal a local run's."""
+    a single-robot learner's runs form one chunk, a population learner's are split only when
+    there are more workers than experiments, and the results equal a local run's."""
+    from memetic_mj.experiments.reproduce import _chunk_runs, experiment_specs
+    from memetic_mj.learners import Config
+
+    specs = experiment_specs("kinematic", 100, 0, Config(), 1000, 500)
+    assert [_chunk_runs(specs[n], 2, 6) for n in ("rl", "ga_k1", "memetic")] == [100, 100, 100]
+    assert [_chunk_runs(specs[n], 16, 6) for n in ("rl", "ga_k1", "sarsa")] == [100, 50, 100]
     import memetic_mj.experiments.reproduce as rep
 
     seen = {}
@@ -193,7 +200,7 @@ def test_reproduce_runs_experiments_at_once_through_one_pool(tmp_path, monkeypat
     monkeypatch.setattr(rep, "train", lambda spec, out, ctx: seen.setdefault(spec.learner, ctx) and real(spec, out, ctx))
     args = ["reproduce", "--runs", "3", "--trials-rl", "10", "--trials-pop", "10", "--only", "rl,memetic", "--no-progress"]
     assert main([*args, "--executor", "processes", "--workers", "2", "--out", str(tmp_path / "p")]) == 0
-    assert seen["rl"].ex.chunk_runs == 3 and seen["memetic"].ex.chunk_runs is None
+    assert seen["rl"].ex.chunk_runs == 3 and seen["memetic"].ex.chunk_runs == 3  # 2 workers, 2 experiments: 1 chunk each
     assert seen["rl"].pool is not None and seen["rl"].pool is seen["memetic"].pool
     assert main([*args, "--out", str(tmp_path / "l")]) == 0
     for name in ("rl", "memetic"):

@@ -209,16 +209,17 @@ def test_trial_outcome_applies_divergence_then_the_step_cap(cfg):
 
     task = cfg.task
     cap = task.max_steps
-    hitch = np.array([0.0, 0.0, 2.0, 0.0, 0.0])
-    goal = np.zeros(5)
-    dist = np.array([5.0, 0.5, 5.0, 5.0, 5.0])  # running, success, jackknife, running, running
-    t = np.array([cap, cap, cap, cap - 1, cap + 3])
-    div = np.array([False, False, False, True, False])
+    hitch = np.array([0.0, 0.0, 2.0, 0.0, 0.0, 0.0])
+    goal = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 2.0])
+    dist = np.array([5.0, 0.5, 5.0, 5.0, 5.0, 5.0])  # running, success, jackknife, running, running, missed
+    t = np.array([cap, cap, cap, cap - 1, cap + 3, 3])
+    div = np.array([False, False, False, True, False, False])
     got = trial_outcome(hitch, goal, dist, task, t=t, diverged=div)
     R, S, J, C, D = (int(o) for o in (Outcome.RUNNING, Outcome.SUCCESS, Outcome.JACKKNIFE, Outcome.CAPPED, Outcome.DIVERGED))
-    assert got.tolist() == [C, S, J, D, C]
-    assert trial_outcome(hitch, goal, dist, task).tolist() == [R, S, J, R, R]
-    assert trial_outcome(hitch, goal, dist, task, t=t - cap).tolist() == [R, S, J, R, R]
+    M = int(Outcome.MISSED_GOAL)
+    assert got.tolist() == [C, S, J, D, C, M]
+    assert trial_outcome(hitch, goal, dist, task).tolist() == [R, S, J, R, R, M]
+    assert trial_outcome(hitch, goal, dist, task, t=t - cap).tolist() == [R, S, J, R, R, M]
     out = np.array([R, S, R], dtype=np.int8)
     assert apply_limits(out, task, t=np.array([cap, cap, 0]), diverged=np.array([False, False, True])).tolist() == [C, S, D]
 

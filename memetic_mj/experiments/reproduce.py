@@ -110,8 +110,8 @@ def run_all(
 
     With the processes executor the experiments run at once, their chunks sharing one pool of
     workers (largest first), so a core never idles while one experiment's last chunk finishes;
-    a single-robot learner's runs then form one chunk (its time is its sequential control
-    steps, which splitting its runs does not shorten). Results never depend on any of this.
+    chunks are then as large as the workers allow (:func:`_chunk_runs`). Results never depend
+    on any of this.
     Experiment ``name`` lives in ``dirs[name]`` if given, else ``out / name``."""
     folder = {n: (dirs or {}).get(n, out / n) for n in specs}
     for n, spec in specs.items():  # refuse a conflicting folder before any experiment starts
@@ -130,8 +130,8 @@ def run_all(
                 for name in order:  # submitted largest first: the pool's queue is first come, first served
                     spec = specs[name]
                     ex = ctx.ex
-                    if ex.chunk_runs is None and spec.population == 1:
-                        ex = dataclasses.replace(ex, chunk_runs=spec.runs)
+                    if ex.chunk_runs is None:
+                        ex = dataclasses.replace(ex, chunk_runs=_chunk_runs(spec, ctx.ex.n_workers(), len(specs)))
                     sctx = dataclasses.replace(ctx, ex=ex, pool=pool)
                     futures[name] = threads.submit(_train_one, name, spec, folder[name], sctx, overall)
                     time.sleep(0.05)  # keep the submission order in the shared queue
@@ -142,6 +142,15 @@ def run_all(
         with np.load(folder[name] / "runs.npz") as z:
             loaded[name] = Loaded(spec, per_step_success(z["outcome"]))
     return loaded
+
+
+def _chunk_runs(spec: ExperimentSpec, workers: int, experiments: int) -> int:
+    """Runs per chunk when experiments share the workers: a single robot's runs form one chunk
+    (its time is its sequential control steps, which splitting its runs does not shorten); a
+    population learner's runs are split only when there are more workers than experiments,
+    since every chunk pays the engine's per-control-step cost again."""
+    chunks = 1 if spec.population == 1 else max(1, workers // experiments)
+    return -(-spec.runs // chunks)
 
 
 def _cost(spec: ExperimentSpec) -> float:

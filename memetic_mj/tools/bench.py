@@ -235,9 +235,10 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     n_kin = 5000
     log("kinematic engine ...")
     kinematic_steps_per_s(cfg, n_kin, 1)  # warm-up: the first run in a process is slower
-    r["kinematic_robot_steps_per_s_N5000"] = kinematic_steps_per_s(cfg, n_kin, reps + 1)
+    # best of 10 short runs (0.05 s each): robust to the bursts of load a shared host has
+    r["kinematic_robot_steps_per_s_N5000"] = kinematic_steps_per_s(cfg, n_kin, 10)
     for variant in ("numpy", "rk4"):
-        r[f"kinematic_robot_steps_per_s_N5000_{variant}"] = kinematic_steps_per_s(cfg, n_kin, reps + 1, variant)
+        r[f"kinematic_robot_steps_per_s_N5000_{variant}"] = kinematic_steps_per_s(cfg, n_kin, 5, variant)
     n_mj, k_mj = (50, 60) if quick else (200, 400)
     for th in (1, 2):
         log(f"MuJoCo batch, {th} thread(s), N={n_mj}, {k_mj} control steps ...")
