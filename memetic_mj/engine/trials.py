@@ -364,7 +364,7 @@ class Engine:
         for c in self.counting:
             sel = slice(None) if len(self.clients) == 1 else self.slot_client[ids] == c
             _count_kernel(self.clients[c].visits, self.slot_run[ids[sel]] * self.task.n_states + states[sel])
-        actions = self.slot_table[ids, states]
+        actions = self.slot_table.reshape(-1)[ids * self.task.n_states + states]  # flat: 2x faster than [ids, states]
         if self.per_step_jobs:
             per_step = self.slot_per_step[ids]
             cl = self.slot_client[ids]
