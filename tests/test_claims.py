@@ -327,3 +327,14 @@ def test_point_estimates_read_single_curve_points():
     assert (p4["mean_a"], p4["mean_b"]) == (1.0, 0.0)  # RL trial 250 (even); GA generation 5 (odd)
     with pytest.raises(ValueError, match="points must be one of"):
         evaluate_claims(loaded, points="median")
+
+
+def test_bootstrap_statistics_are_deterministic():
+    """The same runs give the same bootstrap bound and p-value every time (a fixed seed), so a
+    claims report regenerates byte-identically."""
+    from memetic_mj.analysis.stats import bootstrap_diff, bootstrap_lower_bound
+
+    rng = np.random.default_rng(4)
+    a, b = rng.random(30), rng.random(30)
+    assert bootstrap_lower_bound(a) == bootstrap_lower_bound(a.copy())
+    assert bootstrap_diff(a, b) == bootstrap_diff(a.copy(), b.copy())
