@@ -80,21 +80,29 @@ def choose_donors(rng: Rng, scores: np.ndarray, bonus: float, where: np.ndarray 
     return np.minimum(donors, scores.shape[1] - 1)
 
 
+def splice(rng: Rng, tables: np.ndarray, scores: np.ndarray, failed: np.ndarray, bonus: float):
+    """Splicing for the ``failed`` (R, P) individuals, locus by locus: keep the allele with
+    probability max(s, 0), else copy the allele of a donor drawn with probability proportional
+    to its max(s, 0) + ``bonus``. Returns (new tables, the replaced loci, the index of each
+    locus's donor into (R, P, L) arrays)."""
+    retain = uniform(rng, scores.shape) < np.maximum(scores, 0.0)
+    replace = failed[..., None] & ~retain
+    donors = choose_donors(rng, scores, bonus, where=replace)
+    r, _, n_loci = tables.shape
+    at_donor = (np.arange(r)[:, None, None], donors, np.arange(n_loci)[None, None, :])
+    new_tables = np.where(replace, tables[at_donor], tables).astype(tables.dtype)
+    return new_tables, replace, at_donor
+
+
 def imitate(
     rng: Rng, tables: np.ndarray, scores: np.ndarray, failed: np.ndarray, cfg: MemeticConfig
 ) -> tuple[np.ndarray, np.ndarray]:
     """Imitation by splicing for the ``failed`` (R, P) individuals; returns new (tables, scores)."""
-    retain = uniform(rng, scores.shape) < np.maximum(scores, 0.0)
-    replace = failed[..., None] & ~retain
-    donors = choose_donors(rng, scores, cfg.allele_bonus, where=replace)
-    r, _, n_loci = tables.shape
-    runs = np.arange(r)[:, None, None]
-    loci = np.arange(n_loci)[None, None, :]
-    new_tables = np.where(replace, tables[runs, donors, loci], tables).astype(tables.dtype)
+    new_tables, replace, at_donor = splice(rng, tables, scores, failed, cfg.allele_bonus)
     if cfg.imitated_score == "keep":
         new_scores = scores
     elif cfg.imitated_score == "donor":
-        new_scores = np.where(replace, scores[runs, donors, loci], scores)
+        new_scores = np.where(replace, scores[at_donor], scores)
     else:
         new_scores = np.where(replace, 0.0, scores)
     return new_tables, new_scores
@@ -105,18 +113,12 @@ def imitate_before_flip(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Imitation from the ``signed`` scores (after s += e f, before the flip; see the module
     doc); returns new (tables, scores)."""
-    retain = uniform(rng, signed.shape) < np.maximum(signed, 0.0)
-    replace = failed[..., None] & ~retain
-    donors = choose_donors(rng, signed, cfg.allele_bonus, where=replace)
-    r, _, n_loci = tables.shape
-    runs = np.arange(r)[:, None, None]
-    loci = np.arange(n_loci)[None, None, :]
-    new_tables = np.where(replace, tables[runs, donors, loci], tables).astype(tables.dtype)
+    new_tables, replace, at_donor = splice(rng, tables, signed, failed, cfg.allele_bonus)
     mag = np.minimum(np.abs(signed), 1.0)
     if cfg.imitated_score == "keep":
         at_copy = mag
     elif cfg.imitated_score == "donor":
-        at_copy = np.minimum(np.maximum(signed[runs, donors, loci], 0.0), 1.0)
+        at_copy = np.minimum(np.maximum(signed[at_donor], 0.0), 1.0)
     else:
         at_copy = np.zeros_like(mag)
     return new_tables, np.where(replace, at_copy, mag)

@@ -42,10 +42,10 @@ from memetic_mj.rig.task import (
     classify,
     classify_args,
     classify_states_kernel,
+    observe,
     state_index,
     steer_command,
     trailer_rear_xy,
-    wrap_angle,
 )
 
 INTEGRATORS = ("exact", "rk4")
@@ -252,8 +252,6 @@ class KinematicBackend(Observable):
         """(hitch angle, goal angle, goal distance) of rigs ``ids``: :func:`memetic_mj.rig.task.observe`
         of :meth:`observe`, computed in one compiled pass (equal to rounding)."""
         if not self.exact:
-            from memetic_mj.rig.task import observe
-
             return observe(*self.observe(ids))
         ids = np.ascontiguousarray(ids, dtype=np.int64)
         n = len(ids)
@@ -298,6 +296,3 @@ class KinematicBackend(Observable):
         diverged = np.zeros(len(ids), dtype=bool)
         self._notify("on_step", ids, diverged)
         return diverged
-
-
-__all__ = ["INTEGRATORS", "KinematicBackend", "kinematic_step", "hitch_flow_matrix", "wrap_angle"]
