@@ -151,6 +151,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="GA: trials per fitness evaluation (overrides ga.fitness_trials; the paper compares 1, 5, 10)",
     )
     t.add_argument("--population", type=_positive_int, help="GA / memetic population (default 50)")
+    t.add_argument(
+        "--schedule",
+        choices=("generational", "async"),
+        help="GA / memetic: 'generational' (default, the paper's: every robot waits for its generation) or "
+        "'async' (each robot learns as its own trial ends, on the fleet clock; GA: steady state)",
+    )
     t.add_argument("--seed", type=_seed, default=0, help="experiment seed; run i uses SeedSequence(seed).spawn(runs)[i]")
     t.add_argument("--config", metavar="FILE.toml", help="task and learner settings (defaults: README table)")
     t.add_argument("--out", type=_path, metavar="DIR", help="output folder (default runs/<learner>-<backend>-seed<S>)")
@@ -292,7 +298,9 @@ def _cmd_train(a) -> int:
 
     learner = REGISTRY[a.learner]
     try:
-        cfg = with_options(load_config(a.config), learner, population=a.population, fitness_trials=a.fitness_trials)
+        cfg = with_options(
+            load_config(a.config), learner, population=a.population, fitness_trials=a.fitness_trials, schedule=a.schedule
+        )
     except ConfigError as exc:
         raise ConfigError(f"--{exc}" if "does not apply" in str(exc) else str(exc)) from None
     trials = a.trials if a.trials is not None else learner.default_trials

@@ -23,9 +23,16 @@ def test_train_rl_writes_all_outputs_and_is_deterministic(tmp_path, capsys):
     for f in ("config.json", "curve.csv", "runs.npz", "policies.npz", "curve.png"):
         assert (a / f).is_file()
     header = (a / "curve.csv").read_text().splitlines()[0].split(",")
-    assert header[:6] == ["trials_per_robot", "total_trials", "success_rate", "ci95_low", "ci95_high", "runs"]
-    assert (a / "curve.csv").read_bytes() == (b / "curve.csv").read_bytes()
+    assert header[:7] == ["trials_per_robot", "total_trials", "fleet_time_s", "success_rate", "ci95_low", "ci95_high", "runs"]
+    for f in ("curve.csv", "curve_time.csv", "runs.npz", "policies.npz"):
+        assert (a / f).read_bytes() == (b / f).read_bytes()
     ra, rc = np.load(a / "runs.npz"), np.load(c / "runs.npz")
+    # RL's fleet clock is its own driving time: trials back to back, 0.1 s per control step
+    end = np.cumsum(ra["length"][:, :, 0, 0], axis=1) * 0.1
+    np.testing.assert_allclose(ra["end_s"][:, :, 0, 0], end)
+    np.testing.assert_allclose(ra["start_s"] + ra["length"] * 0.1, ra["end_s"])
+    rows = (a / "curve.csv").read_text().splitlines()[1:]
+    np.testing.assert_allclose([float(r.split(",")[2]) for r in rows], end[:, [9, 19]].mean(axis=0), atol=1e-6)
     assert not np.array_equal(ra["outcome"], rc["outcome"]) or not np.array_equal(ra["length"], rc["length"])
     meta = json.loads((a / "config.json").read_text())
     assert meta["seed"] == 0 and meta["memetic_mj_version"] and meta["geometry"]["hitch_offset_m"] == 0.1
@@ -35,15 +42,39 @@ def test_train_rl_writes_all_outputs_and_is_deterministic(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(
-    "learner,extra", [("ga", ["--fitness-trials", "2", "--population", "6"]), ("memetic", ["--population", "6"])]
+    "learner,extra",
+    [
+        ("ga", ["--fitness-trials", "2", "--population", "6"]),
+        ("memetic", ["--population", "6"]),
+        ("ga", ["--fitness-trials", "2", "--population", "6", "--schedule", "async"]),
+        ("memetic", ["--population", "6", "--schedule", "async"]),
+    ],
 )
 def test_train_population_learners(tmp_path, learner, extra):
     out = tmp_path / learner
-    assert main(["train", learner, "--runs", "2", "--trials", "4", "--out", str(out), "--no-progress", *extra]) == 0
+    args = ["train", learner, "--runs", "2", "--trials", "4", "--no-progress", *extra]
+    assert main([*args, "--out", str(out)]) == 0
     header = (out / "curve.csv").read_text().splitlines()[0].split(",")
-    assert header[:4] == ["generation", "trials_per_robot", "total_trials", "success_rate"]
+    assert header[:5] == ["generation", "trials_per_robot", "total_trials", "fleet_time_s", "success_rate"]
     pol = np.load(out / "policies.npz")
     assert pol["tables"].shape == (2, 6, 64) and pol["best"].shape == (2, 64)
+    z = np.load(out / "runs.npz")
+    start, end, k = z["start_s"], z["end_s"], z["length"].shape[3]
+    assert start.shape == z["outcome"].shape
+    np.testing.assert_allclose(start + 0.1 * z["length"], end)
+    np.testing.assert_allclose(start[..., 1:], end[..., :-1])  # a robot's k trials run back to back
+    first, last = start[..., 0], end[..., -1]  # (runs, steps, robots): each robot's steps
+    if "async" in extra:  # a robot starts its next step when its own last one ends
+        np.testing.assert_allclose(first[:, 1:], last[:, :-1])
+        assert json.loads((out / "config.json").read_text())["config"][learner]["schedule"] == "async"
+    else:  # the next generation starts for all when the slowest robot is done
+        np.testing.assert_allclose(first[:, 1:], last[:, :-1].max(axis=2, keepdims=True).repeat(6, axis=2))
+        assert "schedule" not in json.loads((out / "config.json").read_text())["config"][learner]
+    again = tmp_path / "again"
+    assert main([*args, "--out", str(again)]) == 0
+    for f in ("curve.csv", "curve_time.csv", "runs.npz", "policies.npz"):
+        assert (out / f).read_bytes() == (again / f).read_bytes(), f
+    assert k == (2 if learner == "ga" else 1)
 
 
 @pytest.mark.parametrize("learner", ["rl", "sarsa"])
@@ -53,6 +84,16 @@ def test_train_on_mujoco_backend(tmp_path, learner):
     assert main(args) == 0
     assert json.loads((out / "config.json").read_text())["backend"] == "mujoco"
     assert np.load(out / "runs.npz")["outcome"].shape == (2, 2, 1, 1)
+
+
+@pytest.mark.parametrize("learner", ["ga", "memetic"])
+def test_async_schedule_on_mujoco_backend(tmp_path, learner):
+    out = tmp_path / "mj"
+    args = ["train", learner, "--backend", "mujoco", "--runs", "1", "--trials", "2", "--population", "4"]
+    assert main([*args, "--schedule", "async", "--out", str(out), "--no-progress"]) == 0
+    z = np.load(out / "runs.npz")
+    np.testing.assert_allclose(z["start_s"][:, 1, :, 0], z["end_s"][:, 0, :, -1])
+    assert "fleet_time_s" in (out / "curve.csv").read_text().splitlines()[0]
 
 
 def test_reproduce_tiny(tmp_path):

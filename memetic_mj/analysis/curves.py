@@ -38,10 +38,23 @@ def block_means(values: np.ndarray, block: int) -> np.ndarray:
 
 
 def curve(
-    outcome: np.ndarray, length: np.ndarray, trials_per_step: int, population: int, block: int, generations: bool
+    outcome: np.ndarray,
+    length: np.ndarray,
+    trials_per_step: int,
+    population: int,
+    block: int,
+    generations: bool,
+    end_s: np.ndarray | None = None,
 ) -> list[dict]:
-    """Rows of curve.csv. ``trials_per_step``: trials per robot in one step (RL 1, GA k, memetic 1)."""
+    """Rows of curve.csv. ``trials_per_step``: trials per robot in one step (RL 1, GA k, memetic 1).
+    With ``end_s`` (each trial's end on the fleet clock, shaped as ``outcome``), each row also
+    gets ``fleet_time_s``: the mean over runs of the time by which the block's last trial ended."""
     runs, steps = outcome.shape[:2]
+    block_end = None
+    if end_s is not None:
+        nb = steps // block
+        e = end_s.reshape(runs, steps, -1).max(axis=2)[:, : nb * block].reshape(runs, nb, block)
+        block_end = e[:, :, -1].mean(axis=0) if nb else np.zeros(0)
     succ = block_means(per_step_success(outcome), block)
     mean, lo, hi = mean_ci95(succ)
     o = outcome.reshape(runs, steps, -1)
@@ -54,6 +67,10 @@ def curve(
         row |= {
             "trials_per_robot": tpr,
             "total_trials": tpr * population,
+        }
+        if block_end is not None:
+            row["fleet_time_s"] = round(float(block_end[b]), 6)
+        row |= {
             "success_rate": float(mean[b]),
             "ci95_low": float(lo[b]),
             "ci95_high": float(hi[b]),

@@ -69,14 +69,16 @@ class Job:
     Trial ``j`` writes its outcome and length to the client's ``outcome``/``length`` buffers at
     flat index ``dest + j`` and, if the client asks for traces, its final traces to row
     ``trace_row + j`` of the client's ``traces`` buffer. ``run`` is passed to :meth:`Client.act`.
+    Each of ``dest``, ``trace_row`` and ``run`` may instead be an array (m,) of per-trial values
+    (a job of trials from several runs).
     """
 
     goal: np.ndarray
     hitch: np.ndarray
     tables: np.ndarray | None
-    dest: int
-    trace_row: int = 0
-    run: int = 0
+    dest: int | np.ndarray
+    trace_row: int | np.ndarray = 0
+    run: int | np.ndarray = 0
     started: int = 0  # engine bookkeeping: trials handed to slots so far
     id: int = -1  # engine bookkeeping: index in the engine's job list
 
@@ -101,6 +103,15 @@ class Client(Protocol):
     def done(self, jobs: list[Job]) -> list[Job]: ...
 
     def act(self, runs: np.ndarray, t: np.ndarray, states: np.ndarray) -> np.ndarray: ...
+
+    # optional: ``poll(engine) -> list[Job]``, called right after every control step's outcomes
+    # are recorded (and whenever the pool runs dry), for a client that decides on the state of
+    # trials still running (:meth:`Engine.progress`), such as the asynchronous schedule's
+
+
+def _part(x, j0: int, k: int) -> np.ndarray:
+    """Trials j0 .. j0 + k - 1 of a per-job value: an offset (+ j) or a per-trial array."""
+    return x[j0 : j0 + k] if isinstance(x, np.ndarray) else x + np.arange(j0, j0 + k)
 
 
 @dataclass
@@ -158,6 +169,7 @@ class Engine:
         self.client_group = np.array([configs.index(c.trace_config) if c.trace_config is not None else -1 for c in clients])
         self.one_group = len(configs) == 1 and (self.client_group == 0).all()
         self.counting = [c for c, client in enumerate(clients) if getattr(client, "visits", None) is not None]
+        self.polling = [c for c, client in enumerate(clients) if hasattr(client, "poll")]
         # finished jobs held back to tell a client of several at once (Client.tell_batch / tell_wait)
         self.held: list[list[int]] = [[] for _ in clients]
         self.held_since = [0] * len(clients)
@@ -170,7 +182,7 @@ class Engine:
             self.now = step
             ids = np.flatnonzero(self.active)
             if not ids.size:
-                if self._release(force=True):
+                if self._release(force=True) or self._poll():
                     continue  # the held jobs' clients had more work
                 break
             t = self.t[ids]
@@ -178,6 +190,9 @@ class Engine:
             fin = out != _RUNNING
             if fin.any():
                 self._finish(ids[fin], out[fin], t[fin])
+            if self.polling:
+                self._poll()
+            if fin.any():
                 self._fill()  # freed slots start their next trial; it is observed next step
                 keep = ~fin
                 ids, states, t = ids[keep], states[keep], t[keep]
@@ -226,16 +241,16 @@ class Engine:
             job = self.queue[0]
             j0 = job.started
             k = min(len(free) - at, job.size - j0)
-            sl, trials = free[at : at + k], np.arange(j0, j0 + k)
+            sl = free[at : at + k]
             at += k
             job.started += k
             if job.started == job.size:
                 self.queue.popleft()
             self.slot_job[sl] = job.id
             self.slot_client[sl] = self.job_client[job.id]
-            self.slot_dest[sl] = job.dest + trials
-            self.slot_trace_row[sl] = job.trace_row + trials
-            self.slot_run[sl] = job.run
+            self.slot_dest[sl] = _part(job.dest, j0, k)
+            self.slot_trace_row[sl] = _part(job.trace_row, j0, k)
+            self.slot_run[sl] = job.run[j0 : j0 + k] if isinstance(job.run, np.ndarray) else job.run
             self.slot_per_step[sl] = job.tables is None
             self.per_step_jobs |= job.tables is None
             if job.tables is not None:
@@ -255,6 +270,28 @@ class Engine:
             tr.start(used[self._in_group(used, g)])
         self.stats.trials += at
         return used
+
+    def _poll(self) -> bool:
+        """Let every polling client queue what it has decided; returns whether any queued work."""
+        queued = False
+        for c in self.polling:
+            jobs = self.clients[c].poll(self)
+            if jobs:
+                self._enqueue(c, jobs)
+                queued = True
+        if queued:
+            self._fill()
+        return queued
+
+    def progress(self, c: int) -> tuple[np.ndarray, np.ndarray]:
+        """(dest, steps) of client ``c``'s trials now in slots: each one's flat buffer index and
+        a lower bound on its final length. Called from ``poll``, right after a control step's
+        outcomes, every such trial has been seen running after ``t`` steps, so it takes at
+        least ``t + 1``; a queued trial (not in a slot) is not listed and may take as few as 0."""
+        ids = np.flatnonzero(self.active)
+        if len(self.clients) > 1:
+            ids = ids[self.slot_client[ids] == c]
+        return self.slot_dest[ids], self.t[ids] + 1
 
     def _in_group(self, ids: np.ndarray, g: int) -> np.ndarray | slice:
         """Selector of the slots ``ids`` whose client computes traces in store ``g``."""

@@ -99,6 +99,13 @@ def run_learner(
     """Train the spec's learner for the runs ``rngs`` on ``backend``. ``pool_size`` (rig slots;
     default: every run's step at once) and ``lockstep`` (the batch engine's schedule, for
     comparisons) never change the results."""
+    if spec.schedule == "async":
+        from memetic_mj.experiments.asynchronous import AsyncClient
+
+        client = AsyncClient(spec, rngs, progress)
+        pool = pool_size or len(rngs) * spec.population * spec.trials_per_step
+        Engine(backend, spec.config.task, pool, lockstep=lockstep).run([client])
+        return client.arrays()
     client = LearnerClient(spec, rngs, progress)
     Engine(backend, spec.config.task, pool_size or len(rngs) * client.m, lockstep=lockstep).run([client])
     return client.arrays()

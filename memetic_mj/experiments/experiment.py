@@ -5,15 +5,20 @@ Outputs in the experiment folder (each written atomically; ``config.json`` last)
 * ``config.json`` - everything resolved: learner, backend, runs, trials, seed, the learner's
   config sections, the geometry read from the model, the package version and the command line;
 * ``curve.csv`` - the learning curve with 95% intervals over runs;
-* ``runs.npz`` - per-run raw outcomes (``outcome`` codes, ``length`` in control steps), shaped
-  (runs, steps, population, trials per evaluation) for every learner;
+* ``curve_time.csv`` - the learning curve on the fleet clock: success of the trials that end in
+  each window of simulated time (:mod:`memetic_mj.analysis.fleet`);
+* ``runs.npz`` - per-run raw outcomes (``outcome`` codes, ``length`` in control steps) and each
+  trial's ``start_s``/``end_s`` on the fleet clock (simulated seconds), shaped (runs, steps,
+  population, trials per evaluation) for every learner;
 * ``policies.npz`` - the learned ``tables`` (runs, population, states) and each run's ``best``
   (runs, states), with the learner's extras (scores, fitness, action values);
 * ``curve.png`` - the plot; ``policy.png`` - run 0's best table, the share of runs choosing left
   and the visits of each of the 64 cells.
 
 A rerun on a finished folder writes nothing, except a derived file (curve, plots) that is
-missing, which is made again from the saved arrays.
+missing, which is made again from the saved arrays. A folder saved before the fleet clock
+existed (no ``start_s`` in runs.npz) is brought up to date the same way: the times follow from
+the saved lengths and the schedule, so nothing is trained again.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from memetic_mj.analysis.curves import curve
+from memetic_mj.analysis.fleet import TIME_FIELDS, fleet_steps, time_curve
 from memetic_mj.analysis.plotting import plot_curves, series_from_rows
 from memetic_mj.analysis.policy_plot import plot_policy
 from memetic_mj.config import ConfigError
@@ -41,7 +47,15 @@ POLICY_LAYOUT = (
     "(+steer_deg), 1 = steer right. tables[run, individual, state] is each run's final population (one "
     "individual for rl and sarsa), best[run, state] each run's best individual"
 )
-RAW = ("outcome", "length")
+RAW = ("outcome", "length", "start_s", "end_s")
+
+
+def with_fleet_clock(spec: ExperimentSpec, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``arrays`` with every trial's ``start_s``/``end_s`` on the fleet clock (from the lengths and
+    the spec's schedule) and ``end_step`` (the end in control steps, not saved)."""
+    start, end = fleet_steps(arrays["length"], spec.schedule)
+    dt = spec.config.task.control_period_s
+    return arrays | {"start_s": start * dt, "end_s": end * dt, "end_step": end}
 
 
 def curve_rows(spec: ExperimentSpec, arrays: dict[str, np.ndarray]) -> list[dict[str, Any]]:
@@ -49,10 +63,22 @@ def curve_rows(spec: ExperimentSpec, arrays: dict[str, np.ndarray]) -> list[dict
     # is smaller); a partial last block is left out of the curve, never out of runs.npz
     algo = spec.algo
     block = min(algo.curve_block, spec.steps)
-    return curve(arrays["outcome"], arrays["length"], spec.trials_per_step, spec.population, block, algo.generational)
+    return curve(
+        arrays["outcome"],
+        arrays["length"],
+        spec.trials_per_step,
+        spec.population,
+        block,
+        algo.generational,
+        end_s=with_fleet_clock(spec, arrays)["end_s"],
+    )
 
 
-DERIVED = ("curve.csv", "curve.png", "policy.png")
+def time_rows(spec: ExperimentSpec, arrays: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+    return time_curve(arrays["outcome"], with_fleet_clock(spec, arrays)["end_step"], spec.config.task.control_period_s)
+
+
+DERIVED = ("curve.csv", "curve_time.csv", "curve.png", "policy.png")
 
 
 def write_derived(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray], only_missing: bool = False) -> list[str]:
@@ -62,6 +88,8 @@ def write_derived(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray]
     rows = curve_rows(spec, arrays)
     if "curve.csv" in todo:
         write_csv(out / "curve.csv", rows)
+    if "curve_time.csv" in todo:
+        write_csv(out / "curve_time.csv", time_rows(spec, arrays), TIME_FIELDS)
     if "curve.png" in todo:
         plot_curves(
             out / "curve.png",
@@ -85,8 +113,9 @@ def save_experiment(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarra
     """Write every output; ``config.json`` (status complete) last, once everything is in place."""
     meta = spec.meta() | {"command": sys.argv, "elapsed_s": elapsed_s, "status": "complete"}
     check_out_dir(out, meta)
+    arrays = with_fleet_clock(spec, arrays)
     write_npz(out / "runs.npz", **{k: arrays[k] for k in RAW})
-    policies = {k: v for k, v in arrays.items() if k not in RAW}
+    policies = {k: v for k, v in arrays.items() if k not in RAW and k != "end_step"}
     write_npz(
         out / "policies.npz",
         **policies,
@@ -110,6 +139,19 @@ def is_complete(out: Path, meta: dict[str, Any]) -> bool:
     except ConfigError:
         return False
     return old.get("status") == "complete" and identity(old) == identity(json.loads(json.dumps(meta)))
+
+
+def upgrade(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray]) -> list[str]:
+    """Bring a folder saved before the fleet clock up to date: runs.npz gains ``start_s`` and
+    ``end_s`` (computed from its lengths) and curve.csv its ``fleet_time_s``; nothing is
+    trained. Returns the names written (none for a folder that is up to date)."""
+    if "start_s" in arrays:
+        return []
+    full = with_fleet_clock(spec, arrays)
+    write_npz(out / "runs.npz", **{k: full[k] for k in RAW})
+    write_csv(out / "curve.csv", curve_rows(spec, arrays))
+    arrays.update({k: full[k] for k in ("start_s", "end_s")})
+    return ["runs.npz", "curve.csv"]
 
 
 def load_arrays(out: Path) -> dict[str, np.ndarray]:
@@ -160,7 +202,7 @@ def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> lis
             ctx.log(f"{exc}; training again")
         else:
             Checkpoints(out, meta).clear()  # left over from an interrupted save
-            repaired = write_derived(out, spec, arrays, only_missing=True)
+            repaired = upgrade(out, spec, arrays) + write_derived(out, spec, arrays, only_missing=True)
             ctx.log(f"{out}: repaired {', '.join(repaired)}" if repaired else f"{out} already holds this experiment's results")
             return curve_rows(spec, arrays)
     write_json(out / "config.json", meta | {"command": sys.argv, "status": "running"})

@@ -55,6 +55,11 @@ class ExperimentSpec:
         return self.algo.trials_per_step(self.config)
 
     @property
+    def schedule(self) -> str:
+        """ "generational" or "async" (:mod:`memetic_mj.analysis.fleet`)."""
+        return self.algo.schedule(self.config)
+
+    @property
     def steps(self) -> int:
         """Steps (RL trials, or generations) within the trial budget."""
         return self.trials // self.trials_per_step
@@ -80,7 +85,8 @@ class ExperimentSpec:
             + 2 * self.config.task.max_steps * 8
             + 4096  # visits, per-step draws, a stream
         )
-        return 2 * r * self.trials_per_run * per_trial + min(concurrent, -(-r // c)) * chunk + r * 1024
+        fleet = 64  # start/end in steps and seconds, and their intermediates, per trial
+        return r * self.trials_per_run * (2 * per_trial + fleet) + min(concurrent, -(-r // c)) * chunk + r * 1024
 
     def _task_settings(self) -> dict[str, Any]:
         task = recorded(self.config.task)

@@ -13,6 +13,16 @@ the only training loop; a learner only says what to try next and learns from wha
   action of each active trial of ``runs`` at its step ``t`` in discrete ``states``;
 * ``policies(cfg, state)`` -> ``tables`` (R, P, S), ``best`` (R, S) and any extras to save.
 
+A population learner may also learn without generations (Sec. 4; ``schedule(cfg)`` "async"):
+each robot's step (one evaluation) is asked and told on its own, as its trials end on the fleet
+clock (:mod:`memetic_mj.experiments.asynchronous`):
+
+* ``ask_robots(cfg, state, runs, robots, rngs)`` -> :class:`Ask` of (n, k) trials: the next
+  evaluation of robot ``robots[i]`` of run ``runs[i]`` (one robot per run per call);
+* ``tell_robots(cfg, state, runs, robots, rngs, told, last)``: learn from those evaluations
+  (``told`` (n, k); ``last[i]``: that robot's budget is spent);
+* ``finish(cfg, state, runs, rngs)``: once every robot of ``runs`` is done (e.g. pick the best).
+
 ``rngs`` are the :class:`~memetic_mj.rng.RunRngs` of exactly ``runs``, in that order; a run's
 numbers are drawn from its own stream in a fixed order (init, then per step ask, tell), so a
 run's results never depend on which runs share a call, or when.
@@ -75,6 +85,13 @@ class Learner:
     """Steps are generations: curve.csv gets a ``generation`` column."""
     options: dict[str, tuple[str, str]] = {}
     """Command-line overrides this learner takes: option name -> (section, key)."""
+    schedules: tuple[str, ...] = ("generational",)
+    """Schedules the learner supports (see :mod:`memetic_mj.analysis.fleet`)."""
+
+    def schedule(self, cfg) -> str:
+        """The schedule of this config: "generational" (every robot waits for its generation; a
+        single robot's trials simply follow one another) or "async"."""
+        return "generational"
 
     def population(self, cfg) -> int:
         return 1
@@ -111,6 +128,15 @@ class Learner:
 
     def policies(self, cfg, state: dict) -> dict[str, np.ndarray]:
         raise NotImplementedError
+
+    def ask_robots(self, cfg, state: dict, runs: np.ndarray, robots: np.ndarray, rngs: Rng) -> Ask:
+        raise NotImplementedError(f"{self.name} has no asynchronous schedule")
+
+    def tell_robots(self, cfg, state: dict, runs: np.ndarray, robots: np.ndarray, rngs: Rng, told: Told, last: np.ndarray):
+        raise NotImplementedError(f"{self.name} has no asynchronous schedule")
+
+    def finish(self, cfg, state: dict, runs: np.ndarray, rngs: Rng) -> None:
+        """After the asynchronous schedule's last event of ``runs`` (default: nothing to do)."""
 
     def confidence(self, policies: dict[str, np.ndarray]) -> np.ndarray | None:
         """(R, S) confidence in [0, 1] of each run's best table's actions, from saved policies

@@ -6,17 +6,28 @@ broken at random); the other 90% are produced as two-offspring pairs from two pa
 proportional (roulette-wheel) selection, two-point crossover, then mutation flipping each locus
 with probability 0.2%. 45 offspring need 23 pairs: the last pair's second child is dropped.
 
+Without generations (``schedule = "async"``, Sec. 4: a steady-state GA): a robot's fitness is
+the successes of its most recent evaluation of k trials + 0.25. When robot i completes an
+evaluation it keeps its table if it ranks among the top 10% of the current fitnesses - fewer
+than round(0.1 P) robots have a strictly higher one, so ties at the top are all kept - and is
+otherwise replaced by one child: two parents by roulette on the current fitnesses, two-point
+crossover (the child takes the first parent's loci outside the cut and the second's inside),
+then mutation. Robots that have not completed an evaluation yet have no fitness and are left
+out of both the ranking and the roulette; robot i itself is in both with its new fitness. A
+robot's last evaluation is not followed by a replacement (as the last generation is not).
+
 Every operator takes an explicit generator (``numpy.random.Generator`` or per-run
 :class:`~memetic_mj.rng.RunRngs`) and only draws uniforms from it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from memetic_mj.config import check_range
+from memetic_mj.analysis.fleet import SCHEDULES
+from memetic_mj.config import check, check_range
 from memetic_mj.learners.base import Ask, Learner, Told, random_tables
 from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
@@ -36,6 +47,9 @@ class GAConfig:
     """Fraction of the population copied unchanged (rounded to the nearest individual)."""
     mutation_rate: float = 0.002
     """Per-locus probability of flipping the allele after crossover."""
+    schedule: str = field(default="generational", metadata={"omit_if_default": True})
+    """'generational' (the paper's) or 'async' (steady state: each robot is replaced as its own
+    evaluation ends, Sec. 4)."""
 
     def validate(self) -> GAConfig:
         check_range("ga.population", self.population, 2, 100_000, integer=True)
@@ -43,6 +57,7 @@ class GAConfig:
         check_range("ga.fitness_bonus", self.fitness_bonus, 0, 1e6, lo_open=True)
         check_range("ga.elite_fraction", self.elite_fraction, 0, 1, hi_open=True)
         check_range("ga.mutation_rate", self.mutation_rate, 0, 1)
+        check(self.schedule in SCHEDULES, f"ga.schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
         return self
 
 
@@ -105,6 +120,25 @@ def next_generation(rng: Rng, tables: np.ndarray, fitness: np.ndarray, cfg: GACo
     return np.concatenate([elite, children], axis=1)
 
 
+def steady_state_replace(
+    rng: Rng, tables: np.ndarray, fitness: np.ndarray, evaluated: np.ndarray, robots: np.ndarray, cfg: GAConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """The steady-state step (module doc) for robot ``robots[r]`` of each run r, which has just
+    completed an evaluation: ``tables`` (R, P, L), current ``fitness`` (R, P) (the robot's new one
+    included) and ``evaluated`` (R, P), which robots have a fitness. Returns the robot's next
+    table (R, L) and whether it was kept as an elite (R,). Draws 2 + 2 + L uniforms per run."""
+    r, p, n_loci = tables.shape
+    rows = np.arange(r)
+    own = fitness[rows, robots]
+    higher = ((fitness > own[:, None]) & evaluated).sum(axis=1)
+    elite = higher < n_elites(cfg)
+    parents = proportional_select(rng, np.where(evaluated, fitness, 0.0), 2)
+    a, b = crossover_points(rng, (r,), n_loci)
+    child, _ = two_point_crossover(tables[rows, parents[:, 0]], tables[rows, parents[:, 1]], a, b)
+    child = mutate(rng, child, cfg.mutation_rate)
+    return np.where(elite[:, None], tables[rows, robots], child), elite
+
+
 class GA(Learner):
     """Per step (a generation): each individual's k trials, then the next generation; after the
     last generation, each run's best individual (ties broken at random)."""
@@ -113,7 +147,11 @@ class GA(Learner):
     title = "genetic algorithm"
     sections = ("ga",)
     default_trials = 500
-    options = {"population": ("ga", "population"), "fitness_trials": ("ga", "fitness_trials")}
+    options = {"population": ("ga", "population"), "fitness_trials": ("ga", "fitness_trials"), "schedule": ("ga", "schedule")}
+    schedules = SCHEDULES
+
+    def schedule(self, cfg):
+        return cfg.ga.schedule
 
     def population(self, cfg):
         return cfg.ga.population
@@ -123,7 +161,10 @@ class GA(Learner):
 
     def init(self, cfg, rngs, steps):
         r, p, s = len(rngs), cfg.ga.population, cfg.task.n_states
-        return {"tables": random_tables(rngs, (r, p, s)), "fitness": np.zeros((r, p)), "best": np.zeros((r, s), np.int8)}
+        state = {"tables": random_tables(rngs, (r, p, s)), "fitness": np.zeros((r, p)), "best": np.zeros((r, s), np.int8)}
+        if cfg.ga.schedule == "async":
+            state["evaluated"] = np.zeros((r, p), dtype=bool)
+        return state
 
     def ask(self, cfg, state, runs, rngs):
         p, k = cfg.ga.population, cfg.ga.fitness_trials
@@ -139,6 +180,22 @@ class GA(Learner):
             state["tables"][runs] = next_generation(rngs, tables, fitness, ga)
         else:
             state["best"][runs] = tables[np.arange(len(runs)), select_elites(rngs, fitness, 1)[:, 0]]
+
+    def ask_robots(self, cfg, state, runs, robots, rngs):
+        goal, hitch = sample_start(rngs, (len(runs), cfg.ga.fitness_trials), cfg.task)
+        return Ask(goal, hitch, np.repeat(state["tables"][runs, robots][:, None], cfg.ga.fitness_trials, axis=1))
+
+    def tell_robots(self, cfg, state, runs, robots, rngs, told: Told, last):
+        ga = cfg.ga
+        state["fitness"][runs, robots] = told.success.sum(axis=1) + ga.fitness_bonus
+        state["evaluated"][runs, robots] = True
+        nxt, _ = steady_state_replace(rngs, state["tables"][runs], state["fitness"][runs], state["evaluated"][runs], robots, ga)
+        keep = np.asarray(last, bool)
+        state["tables"][runs[~keep], robots[~keep]] = nxt[~keep]
+
+    def finish(self, cfg, state, runs, rngs):
+        fitness = state["fitness"][runs]
+        state["best"][runs] = state["tables"][runs, select_elites(rngs, fitness, 1)[:, 0]]
 
     def policies(self, cfg, state):
         return {"tables": state["tables"], "fitness": state["fitness"], "best": state["best"]}

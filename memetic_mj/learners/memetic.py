@@ -20,6 +20,12 @@ max(s, 0) + allele_bonus and give their alleles as they stand before their own f
 left to do: a score turns negative only on a failure, and a failed individual never keeps such a
 locus. A replaced locus gets, by ``imitated_score``, the imitator's own |s| ('keep'), the
 donor's max(s, 0) ('donor') or 0; every score stays clipped at 1.
+
+Without generations (``schedule = "async"``, Sec. 4): when robot i's trial ends it learns by
+direct experience (Eq. 3) at once and, if it failed, imitates at once from the alleles and
+scores all robots have at that moment on the fleet clock (its own updated ones included), with
+the same probabilities; then it starts its next trial. The draws per event are fixed: L
+retention uniforms, then L donor uniforms.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from memetic_mj.analysis.fleet import SCHEDULES
 from memetic_mj.config import check, check_range
 from memetic_mj.engine.eligibility import apply_feedback
 from memetic_mj.learners.base import Ask, Learner, Told, random_tables
@@ -47,6 +54,9 @@ class MemeticConfig:
     """Score of a locus after imitation: 'keep' own score, 'donor' copy the donor's, 'reset' to 0."""
     imitate_before_flip: bool = field(default=False, metadata={"omit_if_default": True})
     """Imitate from the signed scores before Eq. 3's flip (a negatively scored allele is never kept)."""
+    schedule: str = field(default="generational", metadata={"omit_if_default": True})
+    """'generational' (the paper's) or 'async' (each robot learns and imitates as its own trial
+    ends, Sec. 4)."""
 
     def validate(self) -> MemeticConfig:
         check_range("memetic.population", self.population, 2, 100_000, integer=True)
@@ -58,6 +68,10 @@ class MemeticConfig:
         check(
             isinstance(self.imitate_before_flip, bool),
             f"memetic.imitate_before_flip must be true or false, got {self.imitate_before_flip!r}",
+        )
+        check(
+            self.schedule in SCHEDULES,
+            f"memetic.schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}",
         )
         return self
 
@@ -124,6 +138,29 @@ def imitate_before_flip(
     return new_tables, np.where(replace, at_copy, mag)
 
 
+def splice_robot(
+    rng: Rng, tables: np.ndarray, scores: np.ndarray, runs: np.ndarray, robots: np.ndarray, failed: np.ndarray, bonus: float
+):
+    """Splicing for robot ``robots[i]`` of run ``runs[i]`` if ``failed[i]``, from the population
+    as it stands in ``tables``/``scores`` (all runs' (R, P, L) arrays, the imitator's row as it
+    sees its own scores): keep each allele with probability max(s, 0), else copy the allele of a
+    donor drawn over the run's robots with probability proportional to max(s, 0) + ``bonus`` at
+    that locus. Returns (the robot's new table (n, L), the replaced loci (n, L), each replaced
+    locus's donor (n, L); 0 elsewhere)."""
+    n, (p, n_loci) = len(runs), tables.shape[1:]
+    own = scores[runs, robots]
+    retain = uniform(rng, (n, n_loci)) < np.maximum(own, 0.0)
+    replace = np.asarray(failed, bool)[:, None] & ~retain
+    u = uniform(rng, (n, n_loci))
+    donors = np.zeros((n, n_loci), dtype=np.int64)
+    i, loc = np.nonzero(replace)
+    cum = np.cumsum(np.maximum(scores[runs[i], :, loc], 0.0) + bonus, axis=1)  # (replaced loci, P)
+    donors[i, loc] = np.minimum((cum <= (u[i, loc] * cum[:, -1])[:, None]).sum(axis=1), p - 1)
+    new = tables[runs, robots].copy()
+    new[i, loc] = tables[runs[i], donors[i, loc], loc]
+    return new, replace, donors
+
+
 class Memetic(Learner):
     """Per step (a generation): one trial for each individual, the direct-experience update for
     all, then imitation by the failed. Best individual: the highest total score (ties to the
@@ -133,7 +170,11 @@ class Memetic(Learner):
     title = "memetic learning (splicing)"
     sections = ("rl", "memetic")
     default_trials = 500
-    options = {"population": ("memetic", "population")}
+    options = {"population": ("memetic", "population"), "schedule": ("memetic", "schedule")}
+    schedules = SCHEDULES
+
+    def schedule(self, cfg):
+        return cfg.memetic.schedule
 
     def population(self, cfg):
         return cfg.memetic.population
@@ -157,6 +198,29 @@ class Memetic(Learner):
             return
         signed = state["scores"][runs] + told.traces * np.asarray(told.feedback, float)[..., None]
         state["tables"][runs], state["scores"][runs] = imitate_before_flip(rngs, state["tables"][runs], signed, ~told.success, mc)
+
+    def ask_robots(self, cfg, state, runs, robots, rngs):
+        goal, hitch = sample_start(rngs, (len(runs), 1), cfg.task)
+        return Ask(goal, hitch, state["tables"][runs, robots][:, None])
+
+    def tell_robots(self, cfg, state, runs, robots, rngs, told: Told, last):
+        mc, tables, scores = cfg.memetic, state["tables"], state["scores"]
+        traces, f, failed = told.traces[:, 0], told.feedback[:, 0], ~told.success[:, 0]
+        if mc.imitate_before_flip:
+            signed = scores[runs, robots] + traces * f[:, None]
+            scores[runs, robots] = signed  # the imitator sees its signed scores
+        else:
+            scores[runs, robots], tables[runs, robots] = apply_feedback(scores[runs, robots], tables[runs, robots], traces, f)
+        new, replace, donors = splice_robot(rngs, tables, scores, runs, robots, failed, mc.allele_bonus)
+        own = np.minimum(np.abs(scores[runs, robots]), 1.0)
+        if mc.imitated_score == "keep":
+            at_copy = own
+        elif mc.imitated_score == "donor":
+            at_copy = np.minimum(np.maximum(scores[runs[:, None], donors, np.arange(donors.shape[1])], 0.0), 1.0)
+        else:
+            at_copy = np.zeros_like(own)
+        scores[runs, robots] = np.where(replace, at_copy, own)
+        tables[runs, robots] = new
 
     def policies(self, cfg, state):
         tables, scores = state["tables"], state["scores"]

@@ -1,0 +1,166 @@
+"""The asynchronous schedule (Hougen et al., Sec. 4): each robot learns as its own trials end.
+
+Every run is a fleet of P robots on one fleet clock (:mod:`memetic_mj.analysis.fleet`). A robot
+starts at time 0 and runs its evaluations (k trials back to back; memetic learning: k = 1) one
+after another with no waiting. When an evaluation ends at time T the learner is told at once
+(``tell_robots``) and asked for that robot's next one (``ask_robots``), and may use the state
+of every robot as it stands at T.
+
+*Event order.* A run's events are handled in order of (T, robot index): simultaneous ends go
+in robot-index order, and the run's random stream is drawn in that order. The trials
+themselves are streamed through the engine, many at once; an event is handled only when no
+other robot of its run can still end before it, i.e. when every other robot of the run has
+provably reached a later (time, index): a robot in the middle of an evaluation that started at
+S and whose trials have taken at least d steps so far (:meth:`Engine.progress`) cannot end
+before S + d. So the order, and the results, do not depend on the pool size, chunks, executor
+or threads, only on the seed.
+
+One event per run is handled per pass, vectorized over runs; every control step gets passes
+until no run has an event that may go.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from memetic_mj.engine.trials import Job
+from memetic_mj.experiments.spec import ExperimentSpec
+from memetic_mj.learners.base import Told
+from memetic_mj.rig.task import Outcome
+from memetic_mj.rng import RunRngs
+
+_NEVER = np.iinfo(np.int64).max
+
+
+class AsyncClient:
+    """Runs ``rngs`` (one stream per run) of ``spec``'s learner on the asynchronous schedule, as
+    a client of the engine; results land in the layout of the generational driver,
+    ``(runs, steps, population, k)``, where step s is each robot's own s-th evaluation."""
+
+    def __init__(self, spec: ExperimentSpec, rngs: RunRngs, progress=None):
+        self.spec, self.cfg, self.algo, self.rngs = spec, spec.config, spec.algo, rngs
+        self.progress = progress
+        r, self.steps = len(rngs), spec.steps
+        self.p, self.k = spec.population, spec.trials_per_step
+        self.state = self.algo.init(self.cfg, rngs, self.steps)
+        n = r * self.steps * self.p * self.k
+        self.outcome = np.full(n, int(Outcome.RUNNING), dtype=np.int8)  # RUNNING until the engine writes it
+        self.length = np.zeros(n, dtype=np.uint16)
+        self.trace_config = self.algo.trace_config(self.cfg)
+        rows = r * self.p * self.k  # one evaluation in flight per robot
+        self.traces = np.zeros((rows, self.cfg.task.n_states)) if self.trace_config is not None else None
+        self.visits = np.zeros(r * self.cfg.task.n_states, dtype=np.int64)
+        self.step = np.zeros((r, self.p), dtype=np.int64)  # evaluations each robot has completed
+        self.began = np.zeros((r, self.p), dtype=np.int64)  # fleet step its current evaluation began
+        self.done_runs = np.zeros(r, dtype=bool)
+        self._robot = np.arange(self.p)
+
+    # -- where a robot's trials live ----------------------------------------------------------
+
+    def _dest(self, runs: np.ndarray, robots: np.ndarray, step: np.ndarray) -> np.ndarray:
+        """(n, k) flat buffer indices of each robot's evaluation ``step``."""
+        base = ((runs * self.steps + step) * self.p + robots) * self.k
+        return base[:, None] + np.arange(self.k)
+
+    def _jobs(self, runs: np.ndarray, robots: np.ndarray, ask) -> list[Job]:
+        """One engine job holding the next evaluation of each (run, robot) pair."""
+        n, k = len(runs), self.k
+        dest = self._dest(runs, robots, self.step[runs, robots]).ravel()
+        rows = ((runs * self.p + robots)[:, None] * k + np.arange(k)).ravel()
+        tables = None if ask.tables is None else ask.tables.reshape(n * k, -1)
+        return [Job(ask.goal.reshape(-1), ask.hitch.reshape(-1), tables, dest=dest, trace_row=rows, run=np.repeat(runs, k))]
+
+    # -- engine protocol ------------------------------------------------------------------------
+
+    def start(self) -> list[Job]:
+        r = len(self.rngs)
+        a = self.algo.ask(self.cfg, self.state, np.arange(r), self.rngs)  # every robot's first evaluation
+        runs, robots = np.repeat(np.arange(r), self.p), np.tile(self._robot, r)
+        shape = (r * self.p, self.k)
+        tables = None if a.tables is None else a.tables.reshape(*shape, -1)
+        from memetic_mj.learners.base import Ask
+
+        return self._jobs(runs, robots, Ask(a.goal.reshape(shape), a.hitch.reshape(shape), tables))
+
+    def done(self, jobs: list[Job]) -> list[Job]:
+        return []  # events are decided in poll(), on the fleet clock
+
+    def act(self, runs, t, states):
+        return self.algo.act(self.cfg, self.state, runs, t, states)
+
+    def poll(self, engine) -> list[Job]:
+        """Handle every event that may go now (module doc); returns the next trials to run."""
+        r, p = self.step.shape
+        live = self.step < self.steps  # robots with an evaluation in flight or pending
+        if not live.any():
+            return []
+        runs_all = np.repeat(np.arange(r), p).reshape(r, p)
+        cur = self._dest(runs_all.ravel(), np.tile(self._robot, r), np.minimum(self.step, self.steps - 1).ravel())
+        ended = self.outcome[cur] != Outcome.RUNNING  # (r p, k)
+        taken = np.where(ended, self.length[cur], 0).astype(np.int64)
+        dest, lower = engine.progress(self._engine_index(engine))
+        if dest.size:  # trials in slots have taken at least `lower` steps
+            pos = (dest // (self.steps * p * self.k)) * p * self.k + dest % (p * self.k)
+            taken.reshape(-1)[pos] = lower
+        at = self.began + taken.reshape(r, p, self.k).sum(axis=2)  # end (ended) or a lower bound
+        key = np.where(live, at * p + self._robot, _NEVER)
+        pending = live & ended.reshape(r, p, self.k).all(axis=2)
+        jobs = []
+        while True:
+            pk = np.where(pending, key, _NEVER)
+            first = pk.argmin(axis=1)
+            first_key = pk[np.arange(r), first]
+            others = np.where(pending, _NEVER, key).min(axis=1)  # the earliest a running robot can end
+            go = np.flatnonzero((first_key < others) & (first_key < _NEVER))
+            if not go.size:
+                break
+            robots = first[go]
+            end = first_key[go] // p
+            more = self._event(go, robots, end)
+            pending[go, robots] = False
+            key[go, robots] = np.where(more, end * p + robots, _NEVER)  # its next evaluation starts now
+            if more.any():
+                jobs += self._next(go[more], robots[more])
+        self._finish_runs()
+        return jobs
+
+    # -- events -----------------------------------------------------------------------------
+
+    def _engine_index(self, engine) -> int:
+        if not hasattr(self, "_c"):
+            self._c = next(c for c, client in enumerate(engine.clients) if client is self)
+        return self._c
+
+    def _event(self, runs: np.ndarray, robots: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """Tell the learner of each robot's finished evaluation (ending at fleet step ``end``);
+        returns which robots have budget left."""
+        step = self.step[runs, robots]
+        dest = self._dest(runs, robots, step)
+        traces = None
+        if self.traces is not None:
+            rows = (runs * self.p + robots)[:, None] * self.k + np.arange(self.k)
+            traces = self.traces[rows.ravel()].reshape(len(runs), self.k, -1)
+        told = Told(self.outcome[dest], self.length[dest], traces)
+        last = step == self.steps - 1
+        self.algo.tell_robots(self.cfg, self.state, runs, robots, self.rngs.subset(runs), told, last)
+        self.step[runs, robots] += 1
+        self.began[runs, robots] = end
+        if self.progress is not None:
+            self.progress(len(runs) * self.k)
+        return ~last
+
+    def _next(self, runs: np.ndarray, robots: np.ndarray) -> list[Job]:
+        ask = self.algo.ask_robots(self.cfg, self.state, runs, robots, self.rngs.subset(runs))
+        return self._jobs(runs, robots, ask)
+
+    def _finish_runs(self) -> None:
+        over = np.flatnonzero(~self.done_runs & (self.step >= self.steps).all(axis=1))
+        if over.size:
+            self.algo.finish(self.cfg, self.state, over, self.rngs.subset(over))
+            self.done_runs[over] = True
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        shape = (len(self.rngs), self.steps, self.p, self.k)
+        out = {"outcome": self.outcome.reshape(shape), "length": self.length.reshape(shape)}
+        visits = {"visits": self.visits.reshape(len(self.rngs), -1)}
+        return out | self.algo.policies(self.cfg, self.state) | visits

@@ -1,0 +1,251 @@
+"""Non-generational learning on the fleet clock (Sec. 4): the clock, the asynchronous event
+order, and the asynchronous memetic and steady-state GA operators on hand-built cases."""
+
+import dataclasses
+import heapq
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from memetic_mj.analysis.fleet import fleet_steps, fleet_times, horizon, time_curve, waiting_fraction, window_success
+from memetic_mj.config import ConfigError
+from memetic_mj.engine.trials import run_trials
+from memetic_mj.experiments.driver import run_learner
+from memetic_mj.experiments.spec import ExperimentSpec
+from memetic_mj.learners import Config
+from memetic_mj.learners.base import Told
+from memetic_mj.learners.genetic import GAConfig, steady_state_replace
+from memetic_mj.learners.memetic import MemeticConfig, splice_robot
+from memetic_mj.rig import make_backend
+from memetic_mj.rng import RunRngs
+
+# -- the fleet clock on hand-made trial lengths ------------------------------------------------
+
+# one run, 2 generations, 3 robots, k = 2 trials per evaluation: lengths (runs, steps, P, k)
+LENGTHS = np.array([[[[3, 1], [2, 2], [5, 1]], [[1, 1], [4, 4], [2, 0]]]])
+
+
+def test_generational_clock_waits_for_the_slowest_robot():
+    start, end = fleet_steps(LENGTHS, "generational")
+    # generation 1: robots take 4, 4 and 6 steps (k trials back to back); it ends at 6
+    assert_array_equal(start[0, 0], [[0, 3], [0, 2], [0, 5]])
+    assert_array_equal(end[0, 0], [[3, 4], [2, 4], [5, 6]])
+    # generation 2 starts for every robot at 6 and ends at 6 + 8
+    assert_array_equal(start[0, 1], [[6, 7], [6, 10], [6, 8]])
+    assert_array_equal(end[0, 1], [[7, 8], [10, 14], [8, 8]])
+    # busy 4+4+6 + 2+8+2 = 26 of 3 robots x 14 steps
+    assert_allclose(waiting_fraction(LENGTHS, "generational"), [1 - 26 / 42])
+
+
+def test_async_clock_never_waits():
+    start, end = fleet_steps(LENGTHS, "async")
+    assert_array_equal(end[0, :, 0], [[3, 4], [5, 6]])  # robot 0: 3, 1, 1, 1 back to back
+    assert_array_equal(end[0, :, 1], [[2, 4], [8, 12]])
+    assert_array_equal(end[0, :, 2], [[5, 6], [8, 8]])
+    assert_array_equal(start, end - LENGTHS)
+    assert_allclose(waiting_fraction(LENGTHS, "async"), [0.0])
+    assert_array_equal(horizon(end), [6])  # robot 0 is the first out of budget
+    s, e = fleet_times(LENGTHS, "async", 0.1)
+    assert_allclose(e[0, 1, 1], [0.8, 1.2])
+    with pytest.raises(ValueError, match="schedule"):
+        fleet_steps(LENGTHS, "lockstep")
+
+
+def test_a_single_robot_has_one_clock_whatever_the_schedule():
+    ln = np.array([[[[4]], [[2]], [[7]]]])  # one run, 3 trials, one robot
+    for sched in ("generational", "async"):
+        start, end = fleet_steps(ln, sched)
+        assert_array_equal(end.ravel(), [4, 6, 13])
+        assert waiting_fraction(ln, sched)[0] == 0
+
+
+def test_time_windows_count_the_trials_that_end_in_them():
+    outcome = np.array([[[[1]], [[2]], [[1]], [[1]]]])  # success, failure, success, success
+    end = np.array([[[[3]], [[5]], [[6]], [[11]]]])
+    # windows of 5 steps (0.5 s at 0.1 s): (0, 5] holds trials 1-2, (5, 10] trial 3
+    assert_allclose(window_success(outcome, end, [0.5, 1.0], 0.5, 0.1), [[0.5, 1.0]])
+    rows = time_curve(outcome, end, 0.1, width_s=0.5)
+    assert [r["fleet_time_s"] for r in rows] == [0.5, 1.0]  # the horizon (1.1 s) ends the curve
+    assert [r["success_rate"] for r in rows] == [0.5, 1.0]
+    assert [r["trials_per_run"] for r in rows] == [2.0, 1.0]
+    assert np.isnan(window_success(outcome, end, [1.5], 0.5, 0.1)[0, 0])  # past the horizon
+
+
+# -- the event order is the fleet clock's ----------------------------------------------------
+
+
+def _spec(learner, runs=3, trials=10, population=6, **over):
+    cfg = Config()
+    section = "ga" if learner == "ga" else "memetic"
+    cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), population=population, **over)})
+    return ExperimentSpec(learner, "kinematic", runs, trials, 11, cfg).validate()
+
+
+def _reference(spec):
+    """The asynchronous schedule one run and one trial at a time: a heap of (end, robot) events,
+    each robot's evaluation run alone; the independent statement of what the engine must do."""
+    algo, cfg, p, k = spec.algo, spec.config, spec.population, spec.trials_per_step
+    rngs = RunRngs.from_seed(spec.seed, spec.runs)
+    state = algo.init(cfg, rngs, spec.steps)
+    shape = (spec.runs, spec.steps, p, k)
+    outcome, length, end_at = np.zeros(shape, np.int8), np.zeros(shape, np.int64), np.zeros(shape, np.int64)
+    first = algo.ask(cfg, state, np.arange(spec.runs), rngs)
+    be = make_backend("kinematic", cfg.task)
+    trace = algo.trace_config(cfg)
+
+    def evaluate(r, i, s, goal, hitch, tables, t0):
+        res = run_trials(be, tables, goal, hitch, cfg.task, trace=trace)
+        outcome[r, s, i], length[r, s, i] = res.outcome, res.length
+        end_at[r, s, i] = t0 + np.cumsum(res.length)
+        return res
+
+    for r in range(spec.runs):
+        one = rngs.subset([r])
+        heap, told = [], {}
+        for i in range(p):
+            sl = slice(i * k, (i + 1) * k)
+            res = evaluate(r, i, 0, first.goal[r, sl], first.hitch[r, sl], first.tables[r, sl], 0)
+            told[i] = res
+            heapq.heappush(heap, (int(end_at[r, 0, i, -1]), i, 0))
+        while heap:
+            t, i, s = heapq.heappop(heap)
+            res = told[i]
+            traces = None if res.traces is None else res.traces[None]
+            told_i = Told(res.outcome[None], res.length[None], traces)
+            algo.tell_robots(cfg, state, np.array([r]), np.array([i]), one, told_i, np.array([s == spec.steps - 1]))
+            if s + 1 < spec.steps:
+                a = algo.ask_robots(cfg, state, np.array([r]), np.array([i]), one)
+                told[i] = evaluate(r, i, s + 1, a.goal[0], a.hitch[0], a.tables[0], t)
+                heapq.heappush(heap, (int(end_at[r, s + 1, i, -1]), i, s + 1))
+        algo.finish(cfg, state, np.array([r]), one)
+    return outcome, length, end_at, algo.policies(cfg, state)
+
+
+@pytest.mark.parametrize(
+    "learner, over",
+    [("memetic", {}), ("memetic", {"imitated_score": "donor"}), ("ga", {"fitness_trials": 2}), ("ga", {})],
+)
+def test_engine_follows_the_fleet_clock_event_order(learner, over):
+    spec = _spec(learner, schedule="async", **over)
+    outcome, length, end_at, pol = _reference(spec)
+    for pool in (None, 4, 1):
+        be = make_backend("kinematic", spec.config.task)
+        got = run_learner(spec, be, RunRngs.from_seed(spec.seed, spec.runs), pool_size=pool)
+        assert_array_equal(got["outcome"], outcome)
+        assert_array_equal(got["length"], length)
+        for key in ("tables", "best"):
+            assert_array_equal(got[key], pol[key])
+    assert_array_equal(fleet_steps(length, "async")[1], end_at)  # the saved clock is the one events followed
+
+
+def test_async_results_do_not_depend_on_chunks():
+    spec = _spec("memetic", runs=4, schedule="async")
+    whole = run_learner(spec, make_backend("kinematic", spec.config.task), RunRngs.from_seed(spec.seed, 4))
+    part = run_learner(spec, make_backend("kinematic", spec.config.task), RunRngs.from_seed(spec.seed, 4, subset=[2, 3]))
+    assert_array_equal(part["outcome"], whole["outcome"][2:])
+    assert_array_equal(part["scores"], whole["scores"][2:])
+
+
+def test_schedule_is_validated():
+    with pytest.raises(ConfigError, match="ga.schedule must be one of generational, async"):
+        GAConfig(schedule="steady").validate()
+    with pytest.raises(ConfigError, match="memetic.schedule"):
+        MemeticConfig(schedule="").validate()
+
+
+# -- asynchronous memetic learning: the imitation probabilities ------------------------------
+
+
+def test_async_imitation_probabilities_on_a_hand_built_population():
+    # one locus, three robots; robot 0 failed, scores 0.3, 0.6, 0.1 and alleles 0, 1, 0
+    n = 200000  # independent replicas as runs
+    tables = np.tile(np.array([0, 1, 0], np.int8)[None, :, None], (n, 1, 1))
+    scores = np.tile(np.array([0.3, 0.6, 0.1])[None, :, None], (n, 1, 1))
+    runs, robots = np.arange(n), np.zeros(n, np.int64)
+    new, replace, donors = splice_robot(np.random.default_rng(0), tables, scores, runs, robots, np.ones(n, bool), 0.05)
+    w = np.array([0.35, 0.65, 0.15])
+    assert abs(replace.mean() - 0.7) < 4.5 * np.sqrt(0.21 / n)  # kept with probability s = 0.3
+    counts = np.bincount(donors[replace], minlength=3)
+    expected = replace.sum() * w / w.sum()  # the donor: score + 0.05, itself included
+    assert ((counts - expected) ** 2 / expected).sum() < 13.8  # chi-square, 2 dof, p = 0.001
+    assert_array_equal(new[:, 0], np.where(replace[:, 0] & (donors[:, 0] == 1), 1, 0))
+    # a robot that succeeded never imitates, and a score of 1 is always kept
+    new, replace, _ = splice_robot(np.random.default_rng(1), tables, scores, runs[:100], robots[:100], np.zeros(100, bool), 0.05)
+    assert not replace.any() and (new == 0).all()
+    full = scores.copy()
+    full[:, 0] = 1.0
+    sure = (tables[:100], full[:100], runs[:100], robots[:100], np.ones(100, bool), 0.05)
+    _, replace, _ = splice_robot(np.random.default_rng(2), *sure)
+    assert not replace.any()
+
+
+def test_async_memetic_learns_first_then_imitates_from_the_current_population():
+    # robot 1 of a 3-robot run fails: Eq. 3 then splicing with scores as they are now
+    cfg = dataclasses.replace(Config(), memetic=MemeticConfig(population=3, schedule="async"))
+    algo = _spec("memetic", schedule="async").algo
+    state = {"tables": np.zeros((1, 3, 2), np.int8), "scores": np.zeros((1, 3, 2))}
+    state["tables"][0, 2] = 1
+    state["scores"][0, 2] = 1.0  # robot 2 is sure of allele 1 at both loci
+    state["scores"][0, 1] = [0.2, 0.0]
+    traces = np.array([[[0.5, 0.0]]])  # robot 1 visited locus 0: s = 0.2 - 0.5 -> flipped to 0.3
+    told = Told(np.array([[2]]), np.array([[10]]), traces)
+    rng = np.random.default_rng(3)
+    algo.tell_robots(cfg, state, np.array([0]), np.array([1]), RunRngs([rng]), told, np.array([False]))
+    rng2 = np.random.default_rng(3)
+    keep = rng2.random(2) < np.array([0.3, 0.0])
+    u = rng2.random(2)
+    w = np.array([[0.05, 0.35, 1.05], [0.05, 0.05, 1.05]])  # donors' scores (robot 1 after Eq. 3) + 0.05
+    donor = (np.cumsum(w, axis=1) <= (u * w.sum(axis=1))[:, None]).sum(axis=1)
+    flipped = np.array([1, 0])  # locus 0 flipped by Eq. 3
+    donor_allele = np.where(donor == 2, 1, np.where(donor == 1, flipped, 0))
+    assert_array_equal(state["tables"][0, 1], np.where(keep, flipped, donor_allele))
+    assert_allclose(state["scores"][0, 1], [0.3, 0.0])  # 'keep': its own score stays
+    assert_array_equal(state["tables"][0, [0, 2]], [[0, 0], [1, 1]])  # nobody else changes
+
+
+# -- the steady-state GA ---------------------------------------------------------------------
+
+
+def test_steady_state_keeps_an_elite():
+    cfg = GAConfig(population=10)  # one elite (10%)
+    tables = np.arange(10 * 4).reshape(1, 10, 4).astype(np.int8) % 2
+    fitness = np.array([[1.25, 0.25, 3.25, 0.25, 1.25, 0.25, 0.25, 2.25, 0.25, 0.25]])
+    evaluated = np.ones((1, 10), bool)
+    nxt, elite = steady_state_replace(np.random.default_rng(0), tables, fitness, evaluated, np.array([2]), cfg)
+    assert elite[0] and (nxt[0] == tables[0, 2]).all()
+    # the second best is not an elite with one elite place
+    _, elite = steady_state_replace(np.random.default_rng(0), tables, fitness, evaluated, np.array([7]), cfg)
+    assert not elite[0]
+    # ties at the top are all kept
+    tie = fitness.copy()
+    tie[0, 7] = 3.25
+    _, elite = steady_state_replace(np.random.default_rng(0), tables, tie, evaluated, np.array([7]), cfg)
+    assert elite[0]
+
+
+def test_steady_state_child_comes_from_roulette_parents_among_the_evaluated():
+    cfg = GAConfig(population=10, mutation_rate=0.0)
+    n, loci = 20000, 8
+    tables = np.zeros((n, 10, loci), np.int8)
+    tables[:, 3] = 1  # robot 3's table is all 1, robot 5's all 0, the others 0 too
+    fitness = np.zeros((n, 10))
+    fitness[:, 3], fitness[:, 5], fitness[:, 9] = 3.25, 1.25, 9.0
+    evaluated = np.zeros((n, 10), bool)
+    evaluated[:, [3, 5]] = True  # robot 9 has not completed an evaluation: no say
+    tables[:, 9] = 1
+    robots = np.full(n, 5)
+    nxt, elite = steady_state_replace(np.random.default_rng(4), tables, fitness, evaluated, robots, cfg)
+    assert not elite.any()  # robot 3 ranks higher, and there is one elite place
+    ones = nxt.sum(axis=1)
+    # parents: 3 with p = 3.25 / 4.5, 5 with p = 1.25 / 4.5; child = p1 outside the cut, p2 inside
+    p3 = 3.25 / 4.5
+    both3, both5 = (ones == loci).mean(), (ones == 0).mean()
+    assert abs(both3 - p3**2) < 0.015 and abs(both5 - (1 - p3) ** 2) < 0.015
+    # a mixed child is the first parent's table outside the cut [a, b), 1 <= a < b <= L - 1, and
+    # the second's inside: both ends come from the first parent, one run from the second
+    mixed = nxt[(ones > 0) & (ones < loci)]
+    assert len(mixed) > 0.3 * n
+    assert_array_equal(mixed[:, 0], mixed[:, -1])
+    assert ((np.diff(mixed.astype(int), axis=1) != 0).sum(axis=1) == 2).all()
+    assert abs(mixed[:, 0].mean() - 0.5) < 0.02  # (3, 5) and (5, 3) are equally likely
