@@ -20,14 +20,35 @@ from memetic_mj.rig.task import Outcome
 RUNS = 20
 
 
+CLOCKED = ("ga_k1", "memetic", "ga_k1_async", "memetic_async")  # claim 7's experiments
+
+
+def _fleet_trials(rate, spec):
+    """Outcomes and lengths of a population in which robot i takes 130 + 68 i / 49 control steps
+    per trial (unequal lengths: a generation waits for its slowest robot), and the first
+    round(rate(t) * P) robots succeed in step t."""
+    p = spec.population
+    t = np.arange(1, spec.steps + 1)
+    wins = np.round(np.clip(rate(t), 0, 1) * p).astype(int)
+    outcome = np.where(np.arange(p)[None, :] < wins[:, None], Outcome.SUCCESS, Outcome.JACKKNIFE).astype(np.int8)
+    length = np.broadcast_to(130 + (68 * np.arange(p)) // (p - 1), (RUNS, spec.steps, p))[..., None]
+    return np.broadcast_to(outcome[None, :, :, None], length.shape), length
+
+
 def world(cfg, rates):
-    """Loaded experiments whose every run succeeds at rate ``rates[name](t)`` in step t = 1, 2, ..."""
+    """Loaded experiments whose every run succeeds at rate ``rates[name](t)`` in step t = 1, 2, ...;
+    claim 7's experiments also get trials on the fleet clock succeeding at ``rates[name + "@clock"]``."""
     specs = experiment_specs("kinematic", RUNS, 0, cfg, 1000, 500)
     out = {}
     for name, spec in specs.items():
         t = np.arange(1, spec.steps + 1)
-        out[name] = Loaded(spec, np.tile(np.clip(rates[name](t), 0, 1), (RUNS, 1)))
+        clock = _fleet_trials(rates[name + "@clock"], spec) if name in CLOCKED else (None, None)
+        out[name] = Loaded(spec, np.tile(np.clip(rates[name](t), 0, 1), (RUNS, 1)), *clock)
     return out
+
+
+def _rising(t):
+    return 1 - 0.5 * np.exp(-t / 300)
 
 
 PAPER = {  # a world in which every claim of the paper is true
@@ -37,6 +58,10 @@ PAPER = {  # a world in which every claim of the paper is true
     "ga_k10": lambda g: np.minimum(0.6 + 0.015 * g, 0.95),
     "memetic": lambda t: np.where(t < 30, 0.3 + 0.012 * t, 0.999),
     "sarsa": lambda t: np.full(t.shape, 0.5),
+    "ga_k1_async": lambda t: np.minimum(0.45 + 0.01 * t, 0.97),
+    "memetic_async": lambda t: np.where(t < 30, 0.3 + 0.012 * t, 0.999),
+    # on the fleet clock both schedules learn alike per trial: never waiting puts async ahead
+    **{f"{n}@clock": _rising for n in CLOCKED},
 }
 INVERTED = {  # ... and one in which every claim is false
     "rl": lambda t: np.full(t.shape, 0.5),
@@ -45,14 +70,20 @@ INVERTED = {  # ... and one in which every claim is false
     "ga_k10": lambda g: np.full(g.shape, 0.9),
     "memetic": lambda t: np.where(t < 30, 0.9, 0.2),
     "sarsa": lambda t: np.full(t.shape, 0.5),
+    "ga_k1_async": lambda t: np.full(t.shape, 0.3),
+    "memetic_async": lambda t: np.full(t.shape, 0.3),
+    "ga_k1@clock": _rising,
+    "memetic@clock": _rising,
+    "ga_k1_async@clock": lambda t: 0.5 * _rising(t),
+    "memetic_async@clock": lambda t: 0.5 * _rising(t),
 }
 
 
 @pytest.mark.parametrize("rates,verdict", [(PAPER, True), (INVERTED, False)])
 def test_each_claims_verdict_follows_the_numbers(cfg, rates, verdict):
     claims = evaluate_claims(world(cfg, rates))
-    assert [c["id"] for c in claims] == [1, 2, 3, 4, 5, 6]
-    assert [c["holds"] for c in claims] == [verdict] * 6
+    assert [c["id"] for c in claims] == [1, 2, 3, 4, 5, 6, 7]
+    assert [c["holds"] for c in claims] == [verdict] * 7
     for c in claims:
         assert all(ch["evaluated"] for ch in c["checks"])
         assert all(ch["holds"] for ch in c["checks"]) == verdict
@@ -80,6 +111,8 @@ TESTS = {  # how each claim is decided, as the report says it
     5: "bootstrap test of the mean difference, one-sided, window of 10 trials per robot",
     6: "bootstrap test of the mean difference, one-sided, window of 10 trials per robot: GA > memetic at 10 and 20; "
     "memetic > GA at 100, 200 and 300",
+    7: "bootstrap test of the mean difference, one-sided: success of the trials that end in the 150 s of fleet time "
+    "before each named time",
 }
 
 
@@ -187,7 +220,41 @@ SPEC = {
         [(f"{x} trials per robot", "GA k=1 > memetic") for x in (10, 20)]
         + [(f"{x} trials per robot", "memetic > GA k=1") for x in (100, 200, 300)],
     ),
+    7: (
+        "Fig. 7",
+        "with trials of unequal length, each non-generational variant learns faster per unit of robot time than its "
+        "generational version",
+        [(f"fleet time {t} s", c) for t in (750, 1500, 3000, 6000) for c in ("GA k=1 async > GA k=1", "memetic async > memetic")],
+    ),
 }
+
+
+def test_claim_seven_reads_success_on_the_fleet_clock(cfg):
+    w = world(cfg, PAPER)
+    c7 = evaluate_claims(w)[6]
+    ga, ga_async = w["ga_k1"], w["ga_k1_async"]
+    # robots take 13.0 .. 19.8 s per trial: a generation lasts 19.8 s, an async robot i 13 + 6.8 i / 49 s
+    first = c7["checks"][0]  # GA at 750 s: the trials ending in (600, 750] s
+    ends = [((g - 1) * 198 + 130 + (68 * i) // 49, i < round(_rising(g) * 50)) for g in range(1, 501) for i in range(50)]
+    assert first["mean_b"] == round(np.mean([won for e, won in ends if 6000 < e <= 7500]), 4)
+    assert first["mean_a"] > first["mean_b"]
+    assert ga.waiting().mean() == pytest.approx(1 - np.mean(130 + (68 * np.arange(50)) // 49) / 198)
+    assert (ga_async.waiting() == 0).all()
+    wf = c7["waiting_fraction"]
+    assert wf["ga_k1"]["mean"] == round(float(ga.waiting().mean()), 4) and wf["memetic_async"]["mean"] == 0
+    # per trials per robot the worlds are alike: as found, no verdict
+    found = {(x["at"], x["comparison"]): x for x in c7["per_trials_per_robot"]}
+    assert set(found) == {
+        (f"{x} trials per robot", c) for x in (50, 100, 300) for c in ("GA k=1 async - GA k=1", "memetic async - memetic")
+    }
+    assert all("holds" not in x and x["diff"] == 0 for x in found.values())
+    # past the first robot's horizon (its 500th trial ends at 6500 s) nothing is decided
+    short = dict(
+        w, ga_k1_async=Loaded(ga_async.spec, ga_async.success[:, :100], ga_async.outcome[:, :100], ga_async.length[:, :100])
+    )
+    c7 = evaluate_claims(short)[6]
+    assert c7["holds"] is None
+    assert [ch["evaluated"] for ch in c7["checks"] if "GA" in ch["comparison"]] == [True, False, False, False]
 
 
 def _window(rate, end, width):

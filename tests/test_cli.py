@@ -99,10 +99,15 @@ def test_async_schedule_on_mujoco_backend(tmp_path, learner):
 def test_reproduce_tiny(tmp_path):
     out = tmp_path / "rep"
     assert main(["reproduce", "--runs", "3", "--trials-rl", "20", "--trials-pop", "10", "--out", str(out), "--no-progress"]) == 0
-    for f in ("fig2.png", "fig3.png", "fig4.png", "fig5.png", "fig6.png", "fig6.csv", "claims.json", "CLAIMS.md"):
+    for f in ("fig2.png", "fig3.png", "fig4.png", "fig5.png", "fig6.png", "fig6.csv", "fig7.png", "claims.json", "CLAIMS.md"):
         assert (out / f).is_file(), f
     claims = json.loads((out / "claims.json").read_text())["claims"]
-    assert [c["id"] for c in claims] == [1, 2, 3, 4, 5, 6]
+    assert [c["id"] for c in claims] == [1, 2, 3, 4, 5, 6, 7]
+    fig7 = [row.split(",")[:2] for row in (out / "fig7.csv").read_text().splitlines()[1:]]
+    for name in ("ga_k1", "ga_k1_async", "memetic", "memetic_async", "rl"):
+        assert [name, "trials_per_robot"] in fig7, name
+    waits = claims[6]["waiting_fraction"]
+    assert waits["ga_k1_async"]["mean"] == 0 and 0 < waits["ga_k1"]["mean"] < 1
     assert "sarsa" in {row.split(",")[0] for row in (out / "fig2.csv").read_text().splitlines()[1:]}
     md = (out / "CLAIMS.md").read_text()
     word = {True: "**holds**", False: "**does not hold**", None: "not evaluated"}

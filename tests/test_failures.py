@@ -3,9 +3,11 @@ one test (or a parametrized family) per class of failure."""
 
 import errno
 import os
+import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from memetic_mj.cli import main
@@ -96,6 +98,27 @@ def test_reproduce_rerun_changes_nothing(tmp_path):
     (out / "rl" / "curve.csv").unlink()
     assert main([*args, "--out", str(out)]) == 0
     assert (out / "rl" / "curve.csv").read_bytes() == stamp[out / "rl" / "curve.csv"][1]
+
+
+def test_a_folder_from_before_the_fleet_clock_is_brought_up_to_date_without_training(tmp_path, capsys):
+    args = ["train", "ga", "--runs", "2", "--trials", "6", "--population", "6", "--no-progress"]
+    new, old = tmp_path / "new", tmp_path / "old"
+    assert main([*args, "--out", str(new)]) == 0
+    shutil.copytree(new, old)
+    # what the first wave wrote: runs.npz without the clock, curve.csv without fleet_time_s
+    with np.load(old / "runs.npz") as z:
+        np.savez_compressed(old / "runs.npz", outcome=z["outcome"], length=z["length"])
+    rows = [r.split(",") for r in (old / "curve.csv").read_text().splitlines()]
+    col = rows[0].index("fleet_time_s")
+    (old / "curve.csv").write_text("".join(",".join(r[:col] + r[col + 1 :]) + "\n" for r in rows))
+    (old / "curve_time.csv").unlink()
+    policies = (old / "policies.npz").read_bytes()
+    capsys.readouterr()
+    assert main([*args, "--out", str(old)]) == 0
+    assert "repaired runs.npz, curve.csv, curve_time.csv" in capsys.readouterr().err
+    for f in ("runs.npz", "curve.csv", "curve_time.csv", "config.json"):
+        assert (old / f).read_bytes() == (new / f).read_bytes(), f
+    assert (old / "policies.npz").read_bytes() == policies
 
 
 # 3. non-finite and out-of-range values name the key and show the value

@@ -1,4 +1,5 @@
-"""The paper's claims (Sec. 3.1.1-3.1.4, Figures 2-6), each decided by a stated test over runs.
+"""The paper's claims (Sec. 3.1.1-3.1.4, Figures 2-6; claim 7: Sec. 4, Figure 7), each decided
+by a stated test over runs.
 
 A per-run value "at x" is that run's mean success over the window of the stated width ending at
 x (trials per robot, generations or total trials). alpha = 0.05 throughout. A comparison
@@ -15,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from memetic_mj.analysis.curves import mean_ci95
+from memetic_mj.analysis.fleet import FLEET_WINDOW_S
 from memetic_mj.analysis.stats import bootstrap_diff, bootstrap_lower_bound
 from memetic_mj.results_io import atomic_write_bytes, write_json
 
@@ -53,10 +56,17 @@ def _verdict(checks):
 
 
 POINTS = ("window", "point")
+PAPER_CLAIMS = (1, 2, 3, 4, 5, 6)
+"""The claims of the paper's results (Sec. 3); claim 7 is its Discussion's open question (Sec. 4)."""
+FLEET_TIMES_S = (750, 1500, 3000, 6000)
+"""Claim 7's named fleet times (s): about 50, 100, 200 and 400 trials of a robot that never waits."""
+ASYNC_TRIALS = (50, 100, 300)
+"""Trials per robot at which the asynchronous variants are compared with the generational ones
+as found (not part of claim 7: the paper expects no gain there)."""
 
 
 def evaluate_claims(loaded, points: str = "window") -> list[dict]:
-    """The six claims from per-run curves ``loaded`` (name -> experiment). ``points`` "window":
+    """The seven claims from per-run curves ``loaded`` (name -> experiment). ``points`` "window":
     a per-run value at x is the mean over the stated window ending at x (10 trials per robot,
     100 total trials); "point": the single curve point at x (the trial, or the generation,
     that ends there) - the ablation study's variant (d)."""
@@ -169,9 +179,50 @@ def evaluate_claims(loaded, points: str = "window") -> list[dict]:
             + _comparisons(tpr, (100, 200, 300), [(me_, ga1)], "{} trials per robot"),
         )
     )
+    # 7. (Sec. 4) without generations, learning is faster per unit of robot time
+    ga1a, mea = (loaded.get("ga_k1_async"), "GA k=1 async"), (loaded.get("memetic_async"), "memetic async")
+    pairs = [(ga1a, ga1), (mea, me_)]
+
+    def fleet(e, t):
+        return e.at_time(t) if e is not None else None
+
+    c7 = _claim(
+        7,
+        "Fig. 7",
+        "with trials of unequal length, each non-generational variant learns faster per unit of robot "
+        "time than its generational version",
+        f"bootstrap test of the mean difference, one-sided: success of the trials that end in the {FLEET_WINDOW_S:g} s "
+        "of fleet time before each named time",
+        _comparisons(fleet, FLEET_TIMES_S, pairs, "fleet time {} s"),
+    )
+    c7["per_trials_per_robot"] = [
+        _as_found(tpr(a, x), tpr(b, x), la, lb, f"{x} trials per robot") for x in ASYNC_TRIALS for (a, la), (b, lb) in pairs
+    ]
+    c7["waiting_fraction"] = {
+        name: _waiting(e)
+        for name in ("ga_k1", "ga_k5", "ga_k10", "memetic", "ga_k1_async", "memetic_async")
+        if (e := loaded.get(name)) is not None and e.waiting() is not None
+    }
+    claims.append(c7)
     for cl in claims:
         cl["holds"] = _verdict(cl["checks"])
     return claims
+
+
+def _as_found(a, b, label_a, label_b, where) -> dict:
+    """The difference of means with its 90% bootstrap interval and the one-sided p of a > b,
+    reported without a verdict."""
+    c = {"comparison": f"{label_a} - {label_b}", "at": where, "evaluated": a is not None and b is not None}
+    if c["evaluated"]:
+        t = bootstrap_diff(a, b)
+        c |= {"diff": round(t["diff"], 4), "ci90": [round(t["ci"][0], 4), round(t["ci"][1], 4)], "p": t["p"]}
+    return c
+
+
+def _waiting(e) -> dict:
+    w = e.waiting()
+    mean, lo, hi = mean_ci95(w[:, None])
+    return {"mean": round(float(mean[0]), 4), "ci95": [round(float(lo[0]), 4), round(float(hi[0]), 4)], "runs": len(w)}
 
 
 def _fmt(c: dict) -> str:  # pragma: no mutate block (report wording; CLAIMS.md is checked end to end)
@@ -205,6 +256,7 @@ def write_claims(
             "trials_per_robot": s.trials,
             "seed": s.seed,
             "trials_per_evaluation": s.trials_per_step,
+            "schedule": s.schedule,
         }
         for n, s in specs.items()
     }
@@ -234,6 +286,23 @@ def write_claims(
     for c in claims:
         lines += ["", f"## {c['id']}. {c['claim']} ({c['figure']}): {word[c['holds']]}", "", f"Test: {c['test']}.", ""]
         lines += [f"- {_fmt(ch)}" for ch in c["checks"]]
+        if c.get("per_trials_per_robot"):
+            lines += ["", "Per trials per robot, as found (no verdict; the paper expects no gain here):", ""]
+            lines += [
+                f"- {x['comparison']} at {x['at']}: "
+                + (
+                    f"diff {x['diff']:+.3f}, 90% CI [{x['ci90'][0]:+.3f}, {x['ci90'][1]:+.3f}], one-sided p = {x['p']:.2g}"
+                    if x["evaluated"]
+                    else "not evaluated (outside the budget)"
+                )
+                for x in c["per_trials_per_robot"]
+            ]
+        if c.get("waiting_fraction"):
+            lines += ["", "Waiting fraction (share of robot time spent waiting for other robots; mean over runs, 95% CI):", ""]
+            lines += [
+                f"- {n}: {100 * w['mean']:.1f}% [{100 * w['ci95'][0]:.1f}, {100 * w['ci95'][1]:.1f}]"
+                for n, w in c["waiting_fraction"].items()
+            ]
     lines += ["", "Experiments: " + json.dumps(meta)]
     if trained_s:
         total = sum(v for v in trained_s.values() if v)

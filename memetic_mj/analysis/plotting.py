@@ -52,6 +52,27 @@ def plot_curves(path: Path, series: list[dict], xlabel: str, title: str, ylabel:
     save_figure(fig, path)
 
 
+@one_at_a_time
+def plot_panels(path: Path, panels: list[tuple[list[dict], str, str]], title: str, ylabel: str = "success rate") -> None:
+    """Side-by-side panels sharing the y axis; each is (series as for :func:`plot_curves`,
+    xlabel, panel title)."""
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.2 * len(panels), 4.8), dpi=110, sharey=True, squeeze=False)
+    for ax, (series, xlabel, sub) in zip(axes[0], panels, strict=True):
+        for s in series:
+            (line,) = ax.plot(s["x"], s["y"], marker=s.get("marker"), markersize=3, label=s["label"], markevery=0.05)
+            ax.fill_between(s["x"], s["lo"], s["hi"], color=line.get_color(), alpha=0.2, linewidth=0)
+        ax.set_xlabel(xlabel)
+        ax.set_ylim(0, 1)
+        ax.axhline(0.9, color="gray", linewidth=0.6, linestyle=":")
+        ax.grid(alpha=0.3)
+        ax.set_title(sub, fontsize=10)
+        ax.legend(loc="lower right", fontsize=8)
+    axes[0][0].set_ylabel(ylabel)
+    fig.suptitle(title, fontsize=11)
+    save_figure(fig, path)
+
+
 def save_figure(fig, path: Path) -> None:
     """Lay out, write as PNG (atomically) and close a figure."""
     fig.tight_layout()

@@ -5,7 +5,7 @@ paper leaves open"). Each *variant* below changes one reading (or a combination)
 claim experiments it affects are rerun at full scale on the kinematic backend; every experiment
 a variant does not touch (its learner reads none of the changed settings) is loaded from the
 default study (``results/kinematic``), so the default and each variant share those runs. Then
-the six claims are decided as in ``reproduce`` and tabulated side by side.
+the paper's six claims (1-6) are decided as in ``reproduce`` and tabulated side by side.
 
 Variants are readings of the paper, not tuning: none is chosen for its verdicts, and the task
 stays calibrated against Figure 2 alone (README).
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from memetic_mj.analysis.claims import evaluate_claims
+from memetic_mj.analysis.claims import PAPER_CLAIMS, evaluate_claims
 from memetic_mj.analysis.plotting import one_at_a_time
 from memetic_mj.config import ConfigError
 from memetic_mj.experiments.context import RunContext
@@ -150,7 +150,7 @@ def ablate(
     for name in names:
         v = VARIANTS[name]
         loaded = {e: loaded_all[str(folder)] for e, (_, folder) in plans[name].items()}
-        claims = evaluate_claims(loaded, points=v.points)
+        claims = [c for c in evaluate_claims(loaded, points=v.points) if c["id"] in PAPER_CLAIMS]
         table[name] = {
             "title": v.title,
             "why": v.why,

@@ -1,6 +1,7 @@
-"""``memetic-mj reproduce``: the paper's Figures 2-6 and a report of which of its claims hold.
+"""``memetic-mj reproduce``: the paper's Figures 2-6, Figure 7 (Sec. 4: generational vs
+asynchronous learning on the fleet clock) and a report of which of its claims hold.
 
-Five experiments, each a normal ``train`` experiment in its own sub-folder (so each can be
+Eight experiments, each a normal ``train`` experiment in its own sub-folder (so each can be
 inspected, rendered, or rerun alone with the command recorded in its config.json):
 
     rl        RL, ``trials_rl`` trials                       seed S
@@ -10,15 +11,18 @@ inspected, rendered, or rerun alone with the command recorded in its config.json
     memetic   memetic learning, ``trials_pop`` generations       seed S + 4
     sarsa     SARSA(lambda), ``trials_rl`` trials (an extra:     seed S + 5
               its curve joins Figures 2, 5 and 6, no claim is about it)
+    ga_k1_async    GA k=1 on the asynchronous schedule (steady state)  seed S + 6
+    memetic_async  memetic learning, asynchronous                     seed S + 7
 
 An experiment whose folder already holds its complete results is loaded, not recomputed. Then
-fig2..fig6 (PNG + the CSV behind each) and ``claims.json`` / ``CLAIMS.md`` are written. Every
+fig2..fig7 (PNG + the CSV behind each) and ``claims.json`` / ``CLAIMS.md`` are written. Every
 claim is decided by a stated test over runs at stated x positions (see :mod:`memetic_mj.claims`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -28,7 +32,8 @@ import numpy as np
 
 from memetic_mj.analysis.claims import evaluate_claims, write_claims
 from memetic_mj.analysis.curves import mean_ci95, per_step_success
-from memetic_mj.analysis.plotting import plot_curves
+from memetic_mj.analysis.fleet import FLEET_WINDOW_S, fleet_steps, time_curve, waiting_fraction, window_success
+from memetic_mj.analysis.plotting import plot_curves, plot_panels
 from memetic_mj.config import ConfigError
 from memetic_mj.experiments.context import RunContext
 from memetic_mj.experiments.execution import WorkerPool
@@ -44,15 +49,42 @@ SERIES = {
     "ga_k10": ("GA, 10-trial fitness", "d"),
     "memetic": ("memetic learning", "^"),
     "sarsa": ("SARSA(lambda) (extra)", "x"),
+    "ga_k1_async": ("GA, 1-trial fitness, async (steady state)", "P"),
+    "memetic_async": ("memetic learning, async", "v"),
 }
 
 
 @dataclass
 class Loaded:
-    """One finished experiment: its spec and per-run success per step."""
+    """One finished experiment: its spec and per-run success per step; with ``outcome`` and
+    ``length`` (each trial's outcome code and length in control steps, (runs, steps, population,
+    k)) also its fleet clock."""
 
     spec: ExperimentSpec
     success: np.ndarray  # (runs, steps)
+    outcome: np.ndarray | None = None
+    length: np.ndarray | None = None
+
+    @property
+    def period(self) -> float:
+        return self.spec.config.task.control_period_s
+
+    @functools.cached_property
+    def end(self) -> np.ndarray | None:
+        """Each trial's end on the fleet clock in control steps (None without lengths)."""
+        return None if self.length is None else fleet_steps(self.length, self.spec.schedule)[1]
+
+    def at_time(self, t_s: float, width: float = FLEET_WINDOW_S) -> np.ndarray | None:
+        """Per-run success of the trials ending in the fleet-time window (t - width, t] (None
+        without a clock, or if a run has no trial there or is past its horizon)."""
+        if self.end is None:
+            return None
+        v = window_success(self.outcome, self.end, [t_s], width, self.period)[:, 0]
+        return None if np.isnan(v).any() else v
+
+    def waiting(self) -> np.ndarray | None:
+        """(runs,) share of robot time spent waiting for other robots."""
+        return None if self.length is None else waiting_fraction(self.length, self.spec.schedule)
 
     @property
     def tpr(self) -> np.ndarray:
@@ -79,6 +111,8 @@ EXPERIMENTS = {
     "ga_k10": ("ga", "trials_pop", 3, {"ga": {"fitness_trials": 10}}),
     "memetic": ("memetic", "trials_pop", 4, {}),
     "sarsa": ("sarsa", "trials_rl", 5, {}),
+    "ga_k1_async": ("ga", "trials_pop", 6, {"ga": {"fitness_trials": 1, "schedule": "async"}}),
+    "memetic_async": ("memetic", "trials_pop", 7, {"memetic": {"schedule": "async"}}),
 }
 
 
@@ -140,7 +174,7 @@ def run_all(
     loaded = {}
     for name, spec in specs.items():
         with np.load(folder[name] / "runs.npz") as z:
-            loaded[name] = Loaded(spec, per_step_success(z["outcome"]))
+            loaded[name] = Loaded(spec, per_step_success(z["outcome"]), z["outcome"], z["length"])
     return loaded
 
 
@@ -245,6 +279,7 @@ def figures(loaded: dict[str, Loaded], out: Path, backend: str) -> None:
         "Fig. 6: by trials per robot (every 10 trials per robot)",
         [_series(n, loaded[n], loaded[n].tpr, np.arange(10, loaded[n].tpr[-1] + 1, 10), 10) for n in ["rl"] + pop + extra],
     )
+    _fig7(loaded, out, backend)
     for key, (xlabel, title, series) in figs.items():
         runs = sorted({s["runs"] for s in series})
         plot_curves(
@@ -267,6 +302,62 @@ def figures(loaded: dict[str, Loaded], out: Path, backend: str) -> None:
             for x, y, lo, hi in zip(s["x"], s["y"], s["lo"], s["hi"], strict=True)
         ]
         write_csv(out / f"{key}.csv", rows)
+
+
+FIG7 = ("rl", "ga_k1", "ga_k1_async", "memetic", "memetic_async")
+
+
+def _time_series(name: str, e: Loaded) -> dict:
+    rows = time_curve(e.outcome, e.end, e.period)
+    label, marker = SERIES[name]
+    w = e.waiting()
+    if e.spec.population > 1 and w is not None and e.spec.schedule == "generational":
+        label += f" (waits {100 * w.mean():.0f}% of robot time)"
+    return {
+        "name": name,
+        "x": [r["fleet_time_s"] for r in rows],
+        "y": [r["success_rate"] for r in rows],
+        "lo": [r["ci95_low"] for r in rows],
+        "hi": [r["ci95_high"] for r in rows],
+        "label": label,
+        "marker": marker,
+        "runs": e.spec.runs,
+    }
+
+
+def _fig7(loaded: dict[str, Loaded], out: Path, backend: str) -> None:
+    """Figure 7: generational vs asynchronous learning, by fleet time (RL on its own clock) and
+    by trials per robot; written when at least one asynchronous experiment is loaded."""
+    names = [n for n in FIG7 if n in loaded and loaded[n].end is not None]
+    if not any(n.endswith("_async") for n in names):
+        return
+    by_time = [_time_series(n, loaded[n]) for n in names]
+    by_trials = [_series(n, loaded[n], loaded[n].tpr, np.arange(10, loaded[n].tpr[-1] + 1, 10), 10) for n in names]
+    runs = sorted({s["runs"] for s in by_time})
+    plot_panels(
+        out / "fig7.png",
+        [
+            (by_time, "fleet time (simulated s)", f"by fleet time ({FLEET_WINDOW_S:g} s windows of trial ends)"),
+            (by_trials, "trials per robot", "by trials per robot (every 10 trials per robot)"),
+        ],
+        f"Fig. 7: generational vs asynchronous learning (Sec. 4); {backend} backend, mean of "
+        f"{'/'.join(map(str, runs))} runs, 95% CI",
+    )
+    rows = [
+        {
+            "series": s["name"],
+            "x_axis": axis,
+            "x": x,
+            "success_rate": float(y),
+            "ci95_low": float(lo),
+            "ci95_high": float(hi),
+            "runs": s["runs"],
+        }
+        for axis, group in (("fleet_time_s", by_time), ("trials_per_robot", by_trials))
+        for s in group
+        for x, y, lo, hi in zip(s["x"], s["y"], s["lo"], s["hi"], strict=True)
+    ]
+    write_csv(out / "fig7.csv", rows)
 
 
 def reproduce(

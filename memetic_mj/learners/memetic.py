@@ -149,9 +149,10 @@ def splice_robot(
     locus's donor (n, L); 0 elsewhere)."""
     n, (p, n_loci) = len(runs), tables.shape[1:]
     own = scores[runs, robots]
-    retain = uniform(rng, (n, n_loci)) < np.maximum(own, 0.0)
+    u = uniform(rng, (n, 2, n_loci))  # L retention uniforms, then L donor uniforms, in one call
+    retain = u[:, 0] < np.maximum(own, 0.0)
     replace = np.asarray(failed, bool)[:, None] & ~retain
-    u = uniform(rng, (n, n_loci))
+    u = u[:, 1]
     donors = np.zeros((n, n_loci), dtype=np.int64)
     i, loc = np.nonzero(replace)
     cum = np.cumsum(np.maximum(scores[runs[i], :, loc], 0.0) + bonus, axis=1)  # (replaced loci, P)
