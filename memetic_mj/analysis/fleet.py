@@ -22,9 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from memetic_mj.learners.base import SCHEDULES
 from memetic_mj.rig.task import Outcome
-
-SCHEDULES = ("generational", "async")
 
 FLEET_WINDOW_S = 150.0
 """Width of a fleet-time window of ``curve_time.csv``, Figure 7 and claim 7 (s): about 10 trials

@@ -69,6 +69,10 @@ class Told:
         return np.where(self.success, 1.0, -1.0)
 
 
+SCHEDULES = ("generational", "async")
+"""How a population's trials are scheduled on the fleet clock (:mod:`memetic_mj.analysis.fleet`)."""
+
+
 class Learner:
     """Base of the registry's learner objects. Subclasses set the class attributes and
     implement the methods; see the module docstring for the protocol."""
@@ -85,8 +89,6 @@ class Learner:
     """Steps are generations: curve.csv gets a ``generation`` column."""
     options: dict[str, tuple[str, str]] = {}
     """Command-line overrides this learner takes: option name -> (section, key)."""
-    schedules: tuple[str, ...] = ("generational",)
-    """Schedules the learner supports (see :mod:`memetic_mj.analysis.fleet`)."""
 
     def schedule(self, cfg) -> str:
         """The schedule of this config: "generational" (every robot waits for its generation; a

@@ -26,9 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from memetic_mj.analysis.fleet import SCHEDULES
 from memetic_mj.config import check, check_range
-from memetic_mj.learners.base import Ask, Learner, Told, random_tables
+from memetic_mj.learners.base import SCHEDULES, Ask, Learner, Told, random_tables
 from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
 
@@ -148,7 +147,6 @@ class GA(Learner):
     sections = ("ga",)
     default_trials = 500
     options = {"population": ("ga", "population"), "fitness_trials": ("ga", "fitness_trials"), "schedule": ("ga", "schedule")}
-    schedules = SCHEDULES
 
     def schedule(self, cfg):
         return cfg.ga.schedule

@@ -34,10 +34,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from memetic_mj.analysis.fleet import SCHEDULES
 from memetic_mj.config import check, check_range
 from memetic_mj.engine.eligibility import apply_feedback
-from memetic_mj.learners.base import Ask, Learner, Told, random_tables
+from memetic_mj.learners.base import SCHEDULES, Ask, Learner, Told, random_tables
 from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
 
@@ -172,7 +171,6 @@ class Memetic(Learner):
     sections = ("rl", "memetic")
     default_trials = 500
     options = {"population": ("memetic", "population"), "schedule": ("memetic", "schedule")}
-    schedules = SCHEDULES
 
     def schedule(self, cfg):
         return cfg.memetic.schedule
