@@ -256,7 +256,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--x",
         default="trials_per_robot",
         choices=("trials_per_robot", "total_trials", "generation", "fleet_time_s"),
-        help="the x axis (default trials_per_robot; generation only for generational learners)",
+        help="the x axis (default trials_per_robot; generation only for generational learners; fleet_time_s: "
+        "success of the trials ending in each 150 s of simulated fleet time, from curve_time.csv)",
     )
     pl.add_argument("--out", type=_path, default="comparison.png", metavar="F.png", help="the figure (default comparison.png)")
 

@@ -34,6 +34,21 @@ def test_chunking_does_not_change_results(tmp_path, reference):
     assert (out / "curve.csv").read_bytes() == reference[0]
 
 
+@pytest.mark.parametrize("learner", ["ga", "memetic"])
+def test_async_schedule_does_not_depend_on_executor_chunks_or_pool(tmp_path, learner):
+    args = ["train", learner, "--schedule", "async", "--runs", "3", "--trials", "6", "--population", "8", "--no-progress"]
+    ways = {
+        "local": [],
+        "processes": ["--executor", "processes", "--workers", "2", "--chunk-runs", "1"],
+        "pool": ["--pool-size", "5", "--chunk-runs", "2"],
+    }
+    for name, extra in ways.items():
+        assert main([*args, "--out", str(tmp_path / name), *extra]) == 0
+    for f in ("runs.npz", "policies.npz", "curve.csv", "curve_time.csv"):
+        ref = (tmp_path / "local" / f).read_bytes()
+        assert all((tmp_path / name / f).read_bytes() == ref for name in ways), f
+
+
 def test_dead_worker_is_recomputed(tmp_path, reference, monkeypatch):
     out = tmp_path / "dead"
     monkeypatch.setenv("MEMETIC_MJ_FAULT_KILL_CHUNK", f"2:{tmp_path / 'marker'}")

@@ -60,6 +60,18 @@ def test_missing_picture_is_made_again_and_nothing_else_is_touched(folders, caps
     assert {p.name: p.stat().st_mtime_ns for p in f.iterdir() if p.name != "policy.png"} == after
 
 
+def test_plot_on_the_fleet_clock_reads_the_time_windows(folders, tmp_path):
+    out = tmp_path / "time.png"
+    assert main(["plot", str(folders["rl2"]), "--x", "fleet_time_s", "--out", str(out)]) == 0
+    with open(out.with_suffix(".csv")) as f:
+        rows = list(csv.DictReader(f))
+    for name in ("rl2",):
+        with open(folders[name] / "curve_time.csv") as f:
+            want = [(r["fleet_time_s"], r["success_rate"]) for r in csv.DictReader(f)]
+        got = [(r["fleet_time_s"], r["success_rate"]) for r in rows if r["folder"] == str(folders[name])]
+        assert got == want and got
+
+
 def test_plot_overlays_folders_with_legends_and_the_csv_behind(folders, tmp_path):
     out = tmp_path / "cmp.png"
     assert main(["plot", str(folders["rl"]), str(folders["rl2"]), str(folders["memetic"]), "--out", str(out)]) == 0
@@ -84,11 +96,12 @@ def test_plot_overlays_folders_with_legends_and_the_csv_behind(folders, tmp_path
         (["plot", "/nonexistent"], "no such folder"),
         (["plot", "{tmp}"], "no curve.csv"),
         (["plot", "{rl}", "--x", "generation"], "no 'generation' axis"),
+        (["plot", "{memetic}", "--x", "fleet_time_s"], "no fleet-time window"),
         (["plot", "{rl}", "--out", "{tmp}/x.jpg"], ".png"),
     ],
 )
 def test_plot_bad_input_is_one_clear_error(folders, tmp_path, capsys, args, needle):
-    args = [a.format(tmp=tmp_path, rl=folders["rl"]) for a in args]
+    args = [a.format(tmp=tmp_path, rl=folders["rl"], memetic=folders["memetic"]) for a in args]
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0]

@@ -1,6 +1,7 @@
 """``memetic-mj plot``: overlay the learning curves of any experiment folders.
 
-Each folder's ``curve.csv`` becomes one curve with its 95% band; its legend names the learner
+Each folder's ``curve.csv`` becomes one curve with its 95% band (on the fleet-time axis its
+``curve_time.csv``: the success of the trials ending in each window of simulated time); its legend names the learner
 and backend from ``config.json``, and the settings that differ between the folders (seed,
 runs, a config key, ...). The CSV behind the figure is written beside it.
 """
@@ -35,8 +36,9 @@ def _number(text: str):
         return float(text)
 
 
-def read_experiment(folder: Path) -> tuple[dict, list[dict]]:
-    """(config.json, rows of curve.csv) of an experiment folder; clear errors otherwise."""
+def read_experiment(folder: Path, x: str = "trials_per_robot") -> tuple[dict, list[dict]]:
+    """(config.json, rows of the curve for axis ``x``) of an experiment folder: curve.csv, or
+    curve_time.csv for ``fleet_time_s`` where the folder has one; clear errors otherwise."""
     folder = Path(folder)
     if not folder.is_dir():
         raise ConfigError(f"{folder}: not a folder" if folder.exists() else f"{folder}: no such folder")
@@ -49,11 +51,15 @@ def read_experiment(folder: Path) -> tuple[dict, list[dict]]:
         raise ConfigError(f"{folder}: no config.json beside curve.csv") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ConfigError(f"{cfg_file}: unreadable ({type(exc).__name__})") from None
+    if x == "fleet_time_s" and (folder / "curve_time.csv").is_file():
+        curve_file = folder / "curve_time.csv"
     try:
         with open(curve_file, newline="") as f:
             rows = list(csv.DictReader(f))
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise ConfigError(f"{curve_file}: unreadable ({type(exc).__name__})") from None
+    if not rows and curve_file.name == "curve_time.csv":
+        raise ConfigError(f"{curve_file}: no fleet-time window (the experiment ends before its first 150 s)")
     if not rows or "success_rate" not in rows[0]:
         raise ConfigError(f"{curve_file}: no curve rows")
     return meta, rows
@@ -77,7 +83,7 @@ def plot_experiments(folders: list[Path], x: str, out: Path) -> list[dict]:
         raise ConfigError(f"--x must be one of {', '.join(X_AXES)}, got '{x}'")
     if Path(out).suffix.lower() != ".png":
         raise ConfigError(f"--out {out}: the figure must be a .png file")
-    read = [read_experiment(Path(f)) for f in folders]
+    read = [read_experiment(Path(f), x) for f in folders]
     for f, (meta, rows) in zip(folders, read, strict=True):
         if x not in rows[0]:
             have = ", ".join(k for k in X_AXES if k in rows[0])
@@ -90,6 +96,7 @@ def plot_experiments(folders: list[Path], x: str, out: Path) -> list[dict]:
         series.append({"x": xs, "y": ys, "lo": lo, "hi": hi, "label": name})
         keys = (x, "success_rate", "ci95_low", "ci95_high", "runs")
         table += [{"folder": str(folder), "label": name} | dict(zip(keys, p, strict=True)) for p in pts]
-    plot_curves(Path(out), series, xlabel=x.replace("_", " "), title=f"{len(series)} experiments (mean over runs, 95% CI)")
+    xlabel = "fleet time (simulated s)" if x == "fleet_time_s" else x.replace("_", " ")
+    plot_curves(Path(out), series, xlabel=xlabel, title=f"{len(series)} experiments (mean over runs, 95% CI)")
     write_csv(Path(out).with_suffix(".csv"), table)
     return table
