@@ -139,6 +139,21 @@ def test_engine_follows_the_fleet_clock_event_order(learner, over):
     assert_array_equal(fleet_steps(length, "async")[1], end_at)  # the saved clock is the one events followed
 
 
+def test_async_client_shares_an_engine_with_other_clients():
+    from memetic_mj.engine.trials import Engine
+    from memetic_mj.experiments.asynchronous import AsyncClient
+    from memetic_mj.experiments.driver import LearnerClient
+
+    a, g = _spec("memetic", schedule="async"), _spec("ga", fitness_trials=2)
+    alone = [run_learner(s, make_backend("kinematic", s.config.task), RunRngs.from_seed(s.seed, s.runs)) for s in (a, g)]
+    clients = [AsyncClient(a, RunRngs.from_seed(a.seed, a.runs)), LearnerClient(g, RunRngs.from_seed(g.seed, g.runs))]
+    Engine(make_backend("kinematic", a.config.task), a.config.task, 7).run(clients)
+    for client, want in zip(clients, alone, strict=True):
+        got = client.arrays()
+        for key in ("outcome", "length", "tables", "best"):
+            assert_array_equal(got[key], want[key])
+
+
 def test_async_results_do_not_depend_on_chunks():
     spec = _spec("memetic", runs=4, schedule="async")
     whole = run_learner(spec, make_backend("kinematic", spec.config.task), RunRngs.from_seed(spec.seed, 4))

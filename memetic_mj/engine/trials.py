@@ -104,9 +104,10 @@ class Client(Protocol):
 
     def act(self, runs: np.ndarray, t: np.ndarray, states: np.ndarray) -> np.ndarray: ...
 
-    # optional: ``poll(engine) -> list[Job]``, called right after every control step's outcomes
-    # are recorded (and whenever the pool runs dry), for a client that decides on the state of
-    # trials still running (:meth:`Engine.progress`), such as the asynchronous schedule's
+    # optional: ``poll(progress) -> list[Job]``, called right after every control step's
+    # outcomes are recorded (and whenever the pool runs dry), for a client that decides on the
+    # state of trials still running, such as the asynchronous schedule's; ``progress()`` gives
+    # :meth:`Engine.progress` of this client
 
 
 def _part(x, j0: int, k: int) -> np.ndarray:
@@ -275,7 +276,7 @@ class Engine:
         """Let every polling client queue what it has decided; returns whether any queued work."""
         queued = False
         for c in self.polling:
-            jobs = self.clients[c].poll(self)
+            jobs = self.clients[c].poll(lambda c=c: self.progress(c))
             if jobs:
                 self._enqueue(c, jobs)
                 queued = True

@@ -25,7 +25,7 @@ import numpy as np
 
 from memetic_mj.engine.trials import Job
 from memetic_mj.experiments.spec import ExperimentSpec
-from memetic_mj.learners.base import Told
+from memetic_mj.learners.base import Ask, Told
 from memetic_mj.rig.task import Outcome
 from memetic_mj.rng import RunRngs
 
@@ -78,8 +78,6 @@ class AsyncClient:
         runs, robots = np.repeat(np.arange(r), self.p), np.tile(self._robot, r)
         shape = (r * self.p, self.k)
         tables = None if a.tables is None else a.tables.reshape(*shape, -1)
-        from memetic_mj.learners.base import Ask
-
         return self._jobs(runs, robots, Ask(a.goal.reshape(shape), a.hitch.reshape(shape), tables))
 
     def done(self, jobs: list[Job]) -> list[Job]:
@@ -88,7 +86,7 @@ class AsyncClient:
     def act(self, runs, t, states):
         return self.algo.act(self.cfg, self.state, runs, t, states)
 
-    def poll(self, engine) -> list[Job]:
+    def poll(self, progress) -> list[Job]:
         """Handle every event that may go now (module doc); returns the next trials to run."""
         r, p = self.step.shape
         live = self.step < self.steps  # robots with an evaluation in flight or pending
@@ -98,7 +96,7 @@ class AsyncClient:
         cur = self._dest(runs_all.ravel(), np.tile(self._robot, r), np.minimum(self.step, self.steps - 1).ravel())
         ended = self.outcome[cur] != Outcome.RUNNING  # (r p, k)
         taken = np.where(ended, self.length[cur], 0).astype(np.int64)
-        dest, lower = engine.progress(self._engine_index(engine))
+        dest, lower = progress()
         if dest.size:  # trials in slots have taken at least `lower` steps
             pos = (dest // (self.steps * p * self.k)) * p * self.k + dest % (p * self.k)
             taken.reshape(-1)[pos] = lower
@@ -125,11 +123,6 @@ class AsyncClient:
         return jobs
 
     # -- events -----------------------------------------------------------------------------
-
-    def _engine_index(self, engine) -> int:
-        if not hasattr(self, "_c"):
-            self._c = next(c for c, client in enumerate(engine.clients) if client is self)
-        return self._c
 
     def _event(self, runs: np.ndarray, robots: np.ndarray, end: np.ndarray) -> np.ndarray:
         """Tell the learner of each robot's finished evaluation (ending at fleet step ``end``);
