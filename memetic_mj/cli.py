@@ -17,7 +17,7 @@ from memetic_mj.experiments.ablation import VARIANTS
 from memetic_mj.experiments.context import EXECUTORS, ExecConfig, RunContext
 from memetic_mj.gl import GL_HELP
 from memetic_mj.learners import REGISTRY, load_config, with_options
-from memetic_mj.results_io import check_output_dir, check_output_file
+from memetic_mj.results_io import check_output_dir, check_output_file, write_json
 from memetic_mj.rig import BACKENDS, DEFAULT_BACKEND
 
 EPILOG_TRAIN = """\
@@ -261,6 +261,34 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pl.add_argument("--out", type=_path, default="comparison.png", metavar="F.png", help="the figure (default comparison.png)")
 
+    pn = sub.add_parser(
+        "plan",
+        help="what a reproduce study costs in simulated steps, and its wall time on 16, 64 and 256 cores",
+        description="Project a reproduce study: each experiment's simulated steps (trials x mean trial length "
+        "x substeps per decision, mean lengths per step from a finished study), the core-hours at the bench's "
+        "speed per core, and the wall time on N cores with one run per chunk placed largest first. "
+        "Nothing is trained.",
+        epilog="example: memetic-mj plan --backend mujoco --runs 100   (then: deploy/README.md runs it on a Ray cluster)",
+    )
+    pn.add_argument("--backend", choices=BACKENDS, default="mujoco", help="default mujoco")
+    pn.add_argument("--runs", type=_positive_int, default=100)
+    pn.add_argument("--seed", type=_seed, default=0)
+    pn.add_argument("--trials-rl", type=_positive_int, default=1000)
+    pn.add_argument("--trials-pop", type=_positive_int, default=500)
+    pn.add_argument("--only", metavar="A,B", help="a comma list of reproduce's experiments (default: all)")
+    pn.add_argument("--config", metavar="FILE.toml", help="task and learner settings")
+    pn.add_argument(
+        "--lengths-from",
+        type=_path,
+        default="results/kinematic",
+        metavar="DIR",
+        help="a finished study whose per-step mean trial lengths are used (default results/kinematic)",
+    )
+    pn.add_argument("--bench", type=_path, default="results/bench.json", metavar="FILE", help="bench --json output")
+    pn.add_argument("--rate", type=float, help="simulated steps per second on one core (instead of --bench)")
+    pn.add_argument("--cores", default=None, metavar="N,N", help="core counts to project (default: this machine's, 16, 64, 256)")
+    pn.add_argument("--json", type=_path, metavar="FILE", help="also write the plan as JSON")
+
     b = sub.add_parser(
         "bench",
         help="measure the project's performance figures on this machine",
@@ -313,6 +341,32 @@ def _cmd_train(a) -> int:
         f"{a.learner}/{a.backend}: {a.runs} runs x {trials} trials per robot -> {out}/ ; final success "
         f"{rows[-1]['success_rate']:.3f} (best {best['success_rate']:.3f} at trial {best['trials_per_robot']})"
     )
+    return 0
+
+
+def _cmd_plan(a) -> int:
+    from memetic_mj.experiments.reproduce import EXPERIMENTS
+    from memetic_mj.tools.plan import default_cores, format_plan, plan, rate_from_bench
+
+    only = a.only.split(",") if a.only else None
+    if only and set(only) - set(EXPERIMENTS):
+        raise ConfigError(f"--only takes a comma list of {','.join(EXPERIMENTS)}; got {a.only}")
+    try:
+        cores = [int(c) for c in a.cores.split(",")] if a.cores else default_cores()
+    except ValueError:
+        raise ConfigError(f"--cores takes a comma list of positive integers, got {a.cores!r}") from None
+    if any(c < 1 for c in cores):
+        raise ConfigError(f"--cores takes a comma list of positive integers, got {a.cores!r}")
+    if a.rate is not None and not (0 < a.rate < float("inf")):
+        raise ConfigError(f"--rate must be a positive number, got {a.rate}")
+    if a.json:
+        check_output_file(a.json, "--json", ".json")
+    rate = a.rate if a.rate is not None else rate_from_bench(Path(a.bench), a.backend)
+    lengths = Path(a.lengths_from) if Path(a.lengths_from).is_dir() else None
+    p = plan(a.backend, a.runs, a.seed, load_config(a.config), a.trials_rl, a.trials_pop, only, lengths, rate, cores)
+    print(format_plan(p))
+    if a.json:
+        write_json(Path(a.json), p)
     return 0
 
 
@@ -470,6 +524,7 @@ def main(argv: list[str] | None = None) -> int:
             "validate": _cmd_validate,
             "bench": _cmd_bench,
             "plot": _cmd_plot,
+            "plan": _cmd_plan,
         }
         return cmds[args.command](args)
     except ConfigError as exc:

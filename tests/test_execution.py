@@ -92,6 +92,27 @@ def test_ray_executor_on_a_real_local_instance(tmp_path, reference):
     assert (out / "curve.csv").read_bytes() == reference[0]
 
 
+def test_a_study_on_a_two_node_ray_cluster_uses_both_and_matches_local(tmp_path, capsys):
+    pytest.importorskip("ray", reason="the [ray] extra is not installed (.ci/run installs it)")
+    from ray.cluster_utils import Cluster
+
+    study = ["reproduce", "--runs", "4", "--trials-rl", "20", "--trials-pop", "10", "--only", "rl,ga_k1", "--no-progress"]
+    assert main([*study, "--out", str(tmp_path / "local")]) == 0
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False})
+    try:
+        cluster.add_node(num_cpus=1)
+        cluster.wait_for_nodes()
+        capsys.readouterr()
+        args = [*study, "--out", str(tmp_path / "ray"), "--executor", "ray", "--ray-address", cluster.address]
+        assert main([*args, "--chunk-runs", "1"]) == 0
+        nodes = {line.rsplit(" ", 1)[1] for line in capsys.readouterr().err.splitlines() if "done on Ray node" in line}
+        assert len(nodes) == 2  # the chunks ran on both nodes of the cluster
+    finally:
+        cluster.shutdown()
+    for f in ("rl/runs.npz", "rl/curve.csv", "ga_k1/runs.npz", "ga_k1/policies.npz", "fig6.csv", "fig4.csv"):
+        assert (tmp_path / "ray" / f).read_bytes() == (tmp_path / "local" / f).read_bytes(), f
+
+
 def test_ray_address_that_does_not_answer(tmp_path):
     out = tmp_path / "noray"
     r = subprocess.run(

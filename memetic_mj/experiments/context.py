@@ -55,6 +55,10 @@ class ExecConfig:
 
 
 def check_ray_address(address: str) -> None:
+    """Refuse an address where no Ray head answers ("auto": the cluster this machine belongs to,
+    which Ray finds itself, as on a cluster's head node)."""
+    if address == "auto":
+        return
     host, _, port = address.rpartition(":")
     if address.startswith("ray://"):
         host, _, port = address[len("ray://") :].rpartition(":")

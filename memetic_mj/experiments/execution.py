@@ -12,6 +12,7 @@ and the chunk files removed.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -200,7 +201,11 @@ def _run_processes(spec, missing, ex: ExecConfig, bar, finished, log, shared: Wo
             pool.close()
 
 
-def _run_ray(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
+@contextlib.contextmanager
+def ray_session(ex: ExecConfig):
+    """Connect to Ray (the cluster at ``ex.ray_address``, or a local instance of ``ex.n_workers()``
+    CPUs) unless this process already is, and disconnect at the end if it connected here; the
+    experiments of one ``reproduce`` share one session."""
     import ray
 
     ex.preflight()
@@ -213,7 +218,17 @@ def _run_ray(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
             ray.init(num_cpus=ex.n_workers(), **kwargs)
         started = True
     try:
-        remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(run_chunk)
+        yield
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _run_ray(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
+    import ray
+
+    with ray_session(ex):
+        remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_chunk_on_node)
         refs = {remote.remote(spec, *ab, ex): ab for ab in missing}
         failures = dict.fromkeys(missing, 0)
         pending = list(refs)
@@ -222,7 +237,7 @@ def _run_ray(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
             for r in done:
                 ab = refs[r]
                 try:
-                    arrays = ray.get(r)
+                    arrays, node = ray.get(r)
                 except ray.exceptions.RayError as exc:
                     failures[ab] += 1
                     if failures[ab] > MAX_RETRIES:
@@ -233,7 +248,12 @@ def _run_ray(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
                     pending.append(r2)
                     continue
                 finished(ab, arrays)
+                log(f"chunk runs {ab[0]}-{ab[1] - 1} done on Ray node {node}")
                 bar.update(_trials(spec, *ab))
-    finally:
-        if started:
-            ray.shutdown()
+
+
+def _chunk_on_node(spec, a: int, b: int, ex: ExecConfig):
+    """A Ray task: :func:`run_chunk`, and the id of the node that ran it (for the log)."""
+    import ray
+
+    return run_chunk(spec, a, b, ex), ray.get_runtime_context().get_node_id()

@@ -21,6 +21,7 @@ claim is decided by a stated test over runs at stated x positions (see :mod:`mem
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import time
@@ -36,7 +37,7 @@ from memetic_mj.analysis.fleet import FLEET_WINDOW_S, fleet_steps, time_curve, w
 from memetic_mj.analysis.plotting import plot_curves, plot_panels
 from memetic_mj.config import ConfigError
 from memetic_mj.experiments.context import RunContext
-from memetic_mj.experiments.execution import WorkerPool
+from memetic_mj.experiments.execution import WorkerPool, ray_session
 from memetic_mj.experiments.experiment import train
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.learners import Config
@@ -142,10 +143,10 @@ def run_all(
 ) -> dict[str, Loaded]:
     """Train (or load) every experiment, under one overall progress bar (all runs' trials).
 
-    With the processes executor the experiments run at once, their chunks sharing one pool of
-    workers (largest first), so a core never idles while one experiment's last chunk finishes;
-    chunks are then as large as the workers allow (:func:`_chunk_runs`). Results never depend
-    on any of this.
+    With the processes or Ray executor the experiments run at once, largest first, their chunks
+    sharing one pool of workers (processes: chunks then as large as the workers allow,
+    :func:`_chunk_runs`) or one Ray session (its scheduler shares the cluster), so a core never
+    idles while one experiment's last chunk finishes. Results never depend on any of this.
     Experiment ``name`` lives in ``dirs[name]`` if given, else ``out / name``."""
     folder = {n: (dirs or {}).get(n, out / n) for n in specs}
     for n, spec in specs.items():  # refuse a conflicting folder before any experiment starts
@@ -154,17 +155,23 @@ def run_all(
         check_out_dir(folder[n], spec.meta())
     total = sum(s.runs * s.trials_per_run for s in specs.values())
     with ctx.bar(total, "reproduce") as overall:
-        if ctx.ex.executor != "processes" or len(specs) < 2:
+        if ctx.ex.executor not in ("processes", "ray") or len(specs) < 2:
             for name, spec in specs.items():
                 _train_one(name, spec, folder[name], ctx, overall)
         else:
             order = sorted(specs, key=lambda n: -_cost(specs[n]))
-            with WorkerPool(ctx.ex.n_workers()) as pool, ThreadPoolExecutor(len(specs)) as threads:
+            processes = ctx.ex.executor == "processes"
+            with contextlib.ExitStack() as stack:
+                # processes: one shared pool of workers; Ray: one session, its scheduler shares the cluster
+                pool = stack.enter_context(WorkerPool(ctx.ex.n_workers())) if processes else None
+                if not processes:
+                    stack.enter_context(ray_session(ctx.ex))
+                threads = stack.enter_context(ThreadPoolExecutor(len(specs)))
                 futures = {}
-                for name in order:  # submitted largest first: the pool's queue is first come, first served
+                for name in order:  # submitted largest first: the queue is first come, first served
                     spec = specs[name]
                     ex = ctx.ex
-                    if ex.chunk_runs is None:
+                    if ex.chunk_runs is None and processes:
                         ex = dataclasses.replace(ex, chunk_runs=_chunk_runs(spec, ctx.ex.n_workers(), len(specs)))
                     sctx = dataclasses.replace(ctx, ex=ex, pool=pool)
                     futures[name] = threads.submit(_train_one, name, spec, folder[name], sctx, overall)

@@ -1,0 +1,156 @@
+"""``memetic-mj plan``: what a ``reproduce`` study costs, and how long it takes on N cores.
+
+The cost model, stated so it can be checked:
+
+* **Work.** An experiment's work is its trials' simulated steps: for each run, each step
+  (trial or generation) and each robot, the mean trial length there (control steps) times the
+  substeps per decision (``control_period_s`` / the model's timestep; 1 on the kinematic
+  backend). Mean lengths per step are read from a finished study of the same budgets
+  (``--lengths-from``, default ``results/kinematic``: the backends' trials agree to a few percent,
+  see ``validate``), averaged over its runs; past its budget the last 10 steps' mean is used, and
+  an experiment it lacks is charged 150 control steps per trial.
+* **Speed.** Physics steps per second on one core: the closed-loop figure of ``bench``
+  (``mujoco_threads1.closed_loop``; kinematic: ``kinematic_robot_steps_per_s_N5000``) from
+  ``--bench`` (default ``results/bench.json``), or ``--rate``.
+* **Wall time on C cores.** Each run is one chunk on one core (``--executor ray --chunk-runs 1
+  --threads 1``); chunks are placed largest first on the least loaded core (LPT), so the time is
+  at least the longest run and at least the total work / C. Start-up and transfers are not
+  counted.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from memetic_mj.config import ConfigError
+from memetic_mj.experiments.reproduce import experiment_specs
+from memetic_mj.experiments.spec import ExperimentSpec
+from memetic_mj.results_io import load_json
+
+DEFAULT_LENGTH = 150.0
+"""Control steps charged per trial for an experiment with no reference (about the kinematic mean)."""
+
+
+def substeps(spec: ExperimentSpec) -> int:
+    """Physics steps per decision: control period / the model's timestep (1 for the kinematic backend)."""
+    if spec.backend == "kinematic":
+        return 1
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_path(str(spec.config.task.model_file))
+    return max(1, int(round(spec.config.task.control_period_s / model.opt.timestep)))
+
+
+def step_lengths(spec: ExperimentSpec, reference: Path | None) -> tuple[np.ndarray, str]:
+    """(steps,) mean trial length (control steps) in each step of ``spec``, and where it came from."""
+    f = None if reference is None else reference / "runs.npz"
+    if f is None or not f.is_file():
+        return np.full(spec.steps, DEFAULT_LENGTH), f"default {DEFAULT_LENGTH:g}"
+    with np.load(f) as z:
+        ln = z["length"]
+    per_step = ln.reshape(ln.shape[0], ln.shape[1], -1).mean(axis=(0, 2))
+    if len(per_step) >= spec.steps:
+        return per_step[: spec.steps], str(reference)
+    tail = per_step[-10:].mean()
+    return np.concatenate([per_step, np.full(spec.steps - len(per_step), tail)]), f"{reference} (extended)"
+
+
+def run_work(spec: ExperimentSpec, lengths: np.ndarray) -> float:
+    """Simulated steps of one run: every robot's trials of every step, times the substeps."""
+    return float(lengths.sum() * spec.population * spec.trials_per_step * substeps(spec))
+
+
+def makespan(work: list[float], cores: int) -> float:
+    """Time to finish chunks of ``work`` (in units of one core's time) on ``cores`` cores,
+    largest first onto the least loaded core."""
+    if cores < 1:
+        raise ValueError(f"cores must be positive, got {cores}")
+    load = np.zeros(min(cores, max(len(work), 1)))
+    for w in sorted(work, reverse=True):
+        load[load.argmin()] += w
+    return float(load.max()) if len(work) else 0.0
+
+
+def rate_from_bench(path: Path, backend: str) -> float:
+    data = load_json(path, "bench results")
+    try:
+        return float(data["mujoco_threads1"]["closed_loop"] if backend == "mujoco" else data["kinematic_robot_steps_per_s_N5000"])
+    except (KeyError, TypeError):
+        raise ConfigError(f"{path} has no {backend} speed per core (run 'memetic-mj bench --json {path}')") from None
+
+
+def plan(
+    backend: str,
+    runs: int,
+    seed: int,
+    cfg,
+    trials_rl: int,
+    trials_pop: int,
+    only: list[str] | None,
+    lengths_from: Path | None,
+    rate: float,
+    cores: list[int],
+) -> dict:
+    """The study's work per experiment and its projected wall time on each of ``cores``."""
+    specs = experiment_specs(backend, runs, seed, cfg, trials_rl, trials_pop)
+    if only:
+        specs = {k: v for k, v in specs.items() if k in only}
+    rows, chunks = [], []
+    for name, spec in specs.items():
+        spec.validate()
+        lengths, source = step_lengths(spec, None if lengths_from is None else lengths_from / name)
+        w = run_work(spec, lengths)
+        chunks += [w] * spec.runs
+        rows.append(
+            {
+                "experiment": name,
+                "runs": spec.runs,
+                "trials": spec.runs * spec.trials_per_run,
+                "mean_trial_steps": round(float(lengths.mean()), 1),
+                "lengths_from": source,
+                "sim_steps": round(w * spec.runs),
+                "core_hours": round(w * spec.runs / rate / 3600, 2),
+                "longest_run_h": round(w / rate / 3600, 3),
+            }
+        )
+    total = sum(chunks)
+    unit = "physics steps" if backend == "mujoco" else "robot-control steps"
+    return {
+        "backend": backend,
+        "runs": runs,
+        "unit": unit,
+        "rate_per_core": rate,
+        "experiments": rows,
+        "sim_steps": round(total),
+        "core_hours": round(total / rate / 3600, 2),
+        "wall_h": {str(c): round(makespan(chunks, c) / rate / 3600, 3) for c in cores},
+    }
+
+
+def _hms(hours: float) -> str:
+    s = int(round(hours * 3600))
+    return f"{s // 3600} h {s % 3600 // 60:02d} min" if s >= 3600 else f"{s // 60} min {s % 60:02d} s"
+
+
+def format_plan(p: dict) -> str:  # pragma: no mutate block (report wording)
+    lines = [
+        f"study: reproduce --backend {p['backend']} --runs {p['runs']}; speed {p['rate_per_core']:,.0f} {p['unit']}/s per core",
+        "",
+        f"{'experiment':<15}{'trials':>12}{'steps/trial':>13}{p['unit']:>22}{'core-hours':>12}  lengths from",
+    ]
+    for r in p["experiments"]:
+        lines.append(
+            f"{r['experiment']:<15}{r['trials']:>12,}{r['mean_trial_steps']:>13.1f}{r['sim_steps']:>22,}"
+            f"{r['core_hours']:>12.2f}  {r['lengths_from']}"
+        )
+    lines += [f"{'total':<15}{'':>12}{'':>13}{p['sim_steps']:>22,}{p['core_hours']:>12.2f}", ""]
+    for c, h in p["wall_h"].items():
+        lines.append(f"on {c:>4} cores: {_hms(h)}")
+    return "\n".join(lines)
+
+
+def default_cores() -> list[int]:
+    return sorted({os.cpu_count() or 1, 16, 64, 256})

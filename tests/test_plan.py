@@ -1,0 +1,78 @@
+"""``memetic-mj plan``: the study's cost model on hand-made numbers."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from memetic_mj.cli import main
+from memetic_mj.learners import Config
+from memetic_mj.tools.plan import makespan, plan
+
+
+def test_makespan_places_the_largest_chunks_first():
+    # 2 cores: 5 -> A, 4 -> B, 3 -> B (7), 3 -> A (8), 3 -> B (10)
+    assert makespan([3, 5, 3, 4, 3], 2) == 10
+    # 3 cores: 5 -> A, 4 -> B, 3 -> C, 3 -> C (6), 3 -> B (7)
+    assert makespan([3, 3, 4, 5, 3], 3) == 7
+    assert makespan([7, 1, 1], 8) == 7  # never below the longest chunk
+    assert makespan([1.0] * 10, 4) == 3.0  # never below total / cores, in whole chunks
+    assert makespan([], 4) == 0.0
+    with pytest.raises(ValueError):
+        makespan([1.0], 0)
+
+
+def _reference(folder, name, length):
+    (folder / name).mkdir(parents=True)
+    np.savez_compressed(folder / name / "runs.npz", length=length)
+
+
+def test_work_is_trials_times_lengths_times_substeps(tmp_path):
+    # a reference study: RL trials of 100 steps then 200; GA k=5 generations of mean 50 steps
+    _reference(tmp_path, "rl", np.tile(np.array([100, 200], np.uint16)[None, :, None, None], (3, 1, 1, 1)))
+    _reference(tmp_path, "ga_k5", np.full((2, 4, 50, 5), 50, np.uint16))
+    p = plan("mujoco", 4, 0, Config(), 3, 25, ["rl", "ga_k5"], tmp_path, rate=1000.0, cores=[1, 2, 8])
+    rl, ga = p["experiments"]
+    # RL: 3 trials per run (100, 200, then the last 10 steps' mean 150) x 20 substeps (0.1 s / 5 ms)
+    assert rl["sim_steps"] == 4 * (100 + 200 + 150) * 20
+    assert rl["mean_trial_steps"] == 150.0 and "extended" in rl["lengths_from"]
+    # GA k=5, 25 trials per robot: 5 generations of 50 robots x 5 trials x 50 steps x 20
+    assert ga["sim_steps"] == 4 * 5 * 50 * 5 * 50 * 20
+    assert ga["core_hours"] == round(ga["sim_steps"] / 1000 / 3600, 2)
+    per_run = [(100 + 200 + 150) * 20] * 4 + [5 * 50 * 5 * 50 * 20] * 4
+    assert p["wall_h"] == {str(c): round(makespan(per_run, c) / 1000 / 3600, 3) for c in (1, 2, 8)}
+    assert p["wall_h"]["1"] > p["wall_h"]["2"] > p["wall_h"]["8"]
+    # the kinematic backend has one step per decision; a missing reference is charged 150 steps
+    k = plan("kinematic", 1, 0, Config(), 3, 25, ["rl"], tmp_path / "none", rate=1.0, cores=[1])
+    assert k["experiments"][0]["sim_steps"] == 3 * 150
+
+
+def test_plan_command_prints_and_writes_json(tmp_path, capsys):
+    out = tmp_path / "plan.json"
+    args = ["plan", "--runs", "2", "--only", "rl,memetic", "--rate", "5e4", "--cores", "16,64", "--json", str(out)]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "on   16 cores" in text and "on   64 cores" in text and "memetic" in text
+    p = json.loads(out.read_text())
+    assert set(p["wall_h"]) == {"16", "64"} and [e["experiment"] for e in p["experiments"]] == ["rl", "memetic"]
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--cores", "0,16"], "--cores takes a comma list of positive integers"),
+        (["--cores", "many"], "--cores takes a comma list"),
+        (["--rate", "-3"], "--rate must be a positive number"),
+        (["--only", "rl,nope"], "--only takes a comma list"),
+        (["--bench", "{tmp}/missing.json"], "no such file"),
+        (["--rate", "1e4", "--json", "{tmp}"], "is a folder"),
+    ],
+)
+def test_plan_bad_input_is_one_line_and_exit_2(tmp_path, args, needle):
+    cmd = [sys.executable, "-m", "memetic_mj.cli", "plan", *[a.format(tmp=tmp_path) for a in args]]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert lines[0].startswith("memetic-mj: error:") and needle in lines[0], lines[0]
