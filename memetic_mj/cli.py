@@ -317,6 +317,14 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--learning", action="store_true", help="also compare RL learning curves on both backends (long)")
     v.add_argument("--learning-runs", type=_positive_int, default=20)
     v.add_argument("--learning-trials", type=_positive_int, default=1000)
+    v.add_argument(
+        "--studies",
+        nargs=2,
+        metavar=("KIN_DIR", "MJ_DIR"),
+        default=["results/kinematic", "results/mujoco"],
+        help="with --learning: a kinematic and a MuJoCo reproduce folder whose every learner's curves are tested "
+        "for equivalence (TOST, margin 5 pp) at the claims' positions (default results/kinematic results/mujoco)",
+    )
     v.add_argument("--threads", type=_positive_int, help="MuJoCo batch threads (default: all cores)")
     return p
 
@@ -487,7 +495,12 @@ def _cmd_validate(a) -> int:
         learning_runs=a.learning_runs,
         learning_trials=a.learning_trials,
         threads=a.threads,
+        studies=tuple(a.studies) if a.learning else None,
     )
+    if vc.studies:
+        for d in vc.studies:
+            if not Path(d).is_dir():
+                raise ConfigError(f"--studies: {d} is not a folder (run reproduce for both backends first)")
     out = check_output_dir(a.out, "--out")
     for name in VALIDATION_FILES:  # each target checked before minutes of simulation
         check_output_file(out / name, "--out")

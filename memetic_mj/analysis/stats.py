@@ -35,3 +35,13 @@ def bootstrap_lower_bound(a: np.ndarray, level: float = 0.95, n_boot: int = 1000
     rng = np.random.default_rng(seed)
     m = a[rng.integers(0, len(a), size=(n_boot, len(a)))].mean(axis=1)
     return float(np.quantile(m, 1 - level))
+
+
+def bootstrap_paired(d: np.ndarray, n_boot: int = 10000, seed: int = 0, level: float = 0.90) -> dict:
+    """Bootstrap over pairs of the mean paired difference ``d`` (one value per pair): the mean and
+    its two-sided ``level`` percentile interval (pairs resampled with replacement, fixed seed)."""
+    d = np.asarray(d, float).ravel()
+    rng = np.random.default_rng(seed)
+    m = d[rng.integers(0, len(d), size=(n_boot, len(d)))].mean(axis=1)
+    lo, hi = np.quantile(m, [(1 - level) / 2, (1 + level) / 2])
+    return {"diff": float(d.mean()), "ci": (float(lo), float(hi))}

@@ -8,7 +8,9 @@
    length; and the same errors against the horizon length (plot).
 2. Closed loop: >= 10 policy tables (random, and learned by RL on the kinematic backend) each
    run from >= 500 shared start states on both backends; |success rate difference| (pp).
-3. With ``learning``: RL learning curves of both backends over the same seeds; mean |difference|.
+3. With ``learning``: RL learning curves of both backends over the same seeds; mean |difference|;
+   and with ``studies`` (a kinematic and a MuJoCo ``reproduce`` folder) every learner's curves
+   held equivalent at the claims' named positions (:mod:`memetic_mj.tools.equivalence`).
 """
 
 from __future__ import annotations
@@ -32,8 +34,16 @@ from memetic_mj.rig.kinematic import KinematicBackend, kinematic_step
 from memetic_mj.rig.mujoco_backend import MujocoBackend
 from memetic_mj.rig.task import Pose, observe, sample_start, steer_command, trailer_rear_xy, wrap_angle
 from memetic_mj.rng import RunRngs
+from memetic_mj.tools.equivalence import MARGIN, curve_equivalence, plot_equivalence
 
-VALIDATION_FILES = ("validation.json", "error_vs_horizon.png", "success_agreement.png", "trajectories.png", "rl_curves.png")
+VALIDATION_FILES = (
+    "validation.json",
+    "error_vs_horizon.png",
+    "success_agreement.png",
+    "trajectories.png",
+    "rl_curves.png",
+    "curve_equivalence.png",
+)
 
 
 @dataclass(frozen=True)
@@ -47,6 +57,7 @@ class ValidationConfig:
     learning_runs: int = 20
     learning_trials: int = 1000
     threads: int | None = None
+    studies: tuple[str, str] | None = None  # (kinematic, MuJoCo) reproduce folders for curve_equivalence
 
 
 def train_rl(backend, cfg: Config, seed: int, runs: int, trials: int) -> dict[str, np.ndarray]:
@@ -232,6 +243,17 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
             [series_from_rows(curves[k], "trials_per_robot", k) for k in ("kinematic", "mujoco")],
             xlabel="trials",
             title=f"RL on both backends, same seeds ({vc.learning_runs} runs)",
+        )
+    if vc.learning and vc.studies:
+        kin_dir, mj_dir = (Path(d) for d in vc.studies)
+        progress(f"curve equivalence of every learner: {kin_dir} vs {mj_dir}")
+        eq = curve_equivalence(kin_dir, mj_dir)
+        result["curve_equivalence"] = eq
+        result["curve_equivalence_studies"] = [str(kin_dir), str(mj_dir)]
+        plot_equivalence(
+            out / "curve_equivalence.png",
+            eq,
+            f"learning curves, MuJoCo vs kinematic, same seeds: 90% CI of the mean paired difference, margin {100 * MARGIN:g} pp",
         )
     result["elapsed_s"] = round(time.perf_counter() - t0, 1)
     write_json(out / "validation.json", result)

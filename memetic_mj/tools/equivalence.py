@@ -1,0 +1,158 @@
+"""Are the learning curves the same on both backends? A TOST at the claims' named positions.
+
+For every experiment of a ``reproduce`` study present in both a kinematic and a MuJoCo study
+folder with the same settings (learner, seed, config; the backend, run count and budget may
+differ: a run's first trials do not depend on how many follow), the
+MuJoCo runs are paired with the kinematic runs of the same index: run i of both draws from
+``SeedSequence(seed).spawn(runs)[i]``, whatever the run count. At each position the claims use
+for that experiment (within both budgets), the per-run value is the same window as in the
+claims (10 trials per robot, one generation, or 150 s of fleet time). The mean of the paired
+differences (MuJoCo - kinematic) is tested for equivalence with a margin of 5 percentage points:
+two one-sided tests at alpha = 0.05, i.e. its 90% bootstrap interval (10,000 resamples of the
+pairs, fixed seed) must lie within (-0.05, +0.05).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from memetic_mj.analysis.claims import FLEET_TIMES_S
+from memetic_mj.analysis.curves import per_step_success
+from memetic_mj.analysis.stats import bootstrap_paired
+from memetic_mj.config import ConfigError
+from memetic_mj.results_io import identity, load_json, load_npz
+
+MARGIN = 0.05
+MIN_RUNS = 10
+
+# the positions the claims name for each experiment: (axis, x)
+POSITIONS: dict[str, list[tuple[str, float]]] = {
+    "rl": [("trials_per_robot", x) for x in (50, 100, 250, 300, 500, 1000)],
+    "sarsa": [("trials_per_robot", x) for x in (50, 100, 250, 300, 500, 1000)],
+    "ga_k1": [("trials_per_robot", x) for x in (10, 20, 50, 100, 200, 250, 300, 500)]
+    + [("generation", g) for g in (5, 10, 20)]
+    + [("fleet_time_s", t) for t in FLEET_TIMES_S],
+    "ga_k5": [("trials_per_robot", x) for x in (50, 100, 250, 500)] + [("generation", g) for g in (5, 10, 20, 40)],
+    "ga_k10": [("trials_per_robot", x) for x in (50, 100, 250, 500)] + [("generation", g) for g in (5, 10, 20, 40)],
+    "memetic": [("trials_per_robot", x) for x in (10, 20, 50, 100, 200, 300)] + [("fleet_time_s", t) for t in FLEET_TIMES_S],
+    "ga_k1_async": [("trials_per_robot", x) for x in (50, 100, 300)] + [("fleet_time_s", t) for t in FLEET_TIMES_S],
+    "memetic_async": [("trials_per_robot", x) for x in (50, 100, 300)] + [("fleet_time_s", t) for t in FLEET_TIMES_S],
+}
+
+
+def _loaded(folder: Path, runs: int | None = None):
+    """The experiment in ``folder`` as :class:`~memetic_mj.experiments.reproduce.Loaded`, cut to
+    its first ``runs`` runs."""
+    from memetic_mj.experiments.reproduce import Loaded
+    from memetic_mj.experiments.spec import ExperimentSpec
+    from memetic_mj.learners import config_from_dict
+
+    meta = load_json(folder / "config.json")
+    z = load_npz(folder / "runs.npz")
+    n = runs or meta["runs"]
+    cfg = config_from_dict(meta["config"])
+    spec = ExperimentSpec(meta["learner"], meta["backend"], n, meta["trials"], meta["seed"], cfg)
+    outcome, length = z["outcome"][:n], z["length"][:n]
+    return meta, Loaded(spec, per_step_success(outcome), outcome, length)
+
+
+def _same_experiment(a: dict, b: dict) -> bool:
+    """Equal settings apart from the backend (and settings only one backend has), the run count
+    and the budget: a run's first trials do not depend on how many follow."""
+
+    def strip(m):
+        m = identity(m) | {"backend": None, "runs": None, "trials": None, "generations": None}
+        m["config"] = {k: dict(v) for k, v in m["config"].items()}
+        m["config"]["task"].pop("kinematic_integrator", None)
+        return m
+
+    return strip(a) == strip(b)
+
+
+def _value(e, axis: str, x: float):
+    if axis == "trials_per_robot":
+        return e.window(e.tpr, x, 10)
+    if axis == "generation":
+        return e.window(np.arange(1, len(e.tpr) + 1), x, 1) if e.spec.algo.generational else None
+    return e.at_time(x)
+
+
+def curve_equivalence(kinematic: Path, mujoco: Path) -> dict:
+    """Per experiment found in both study folders: the TOST at each of its positions (module doc)."""
+    out = {}
+    for name, positions in POSITIONS.items():
+        kdir, mdir = Path(kinematic) / name, Path(mujoco) / name
+        if not ((kdir / "runs.npz").is_file() and (mdir / "runs.npz").is_file()):
+            continue
+        mmeta, m = _loaded(mdir)
+        kmeta, _ = _loaded(kdir)
+        if not _same_experiment(kmeta, mmeta):
+            raise ConfigError(f"{kdir} and {mdir} are not the same experiment on two backends (settings differ)")
+        n = min(mmeta["runs"], kmeta["runs"])
+        if n < MIN_RUNS:
+            out[name] = {"runs": n, "equivalent": None, "why": f"fewer than {MIN_RUNS} runs on a backend", "positions": []}
+            continue
+        _, k = _loaded(kdir, n)
+        _, m = _loaded(mdir, n)
+        rows = []
+        for axis, x in positions:
+            a, b = _value(m, axis, x), _value(k, axis, x)
+            row = {"axis": axis, "at": x, "evaluated": a is not None and b is not None}
+            if row["evaluated"]:
+                t = bootstrap_paired(a - b)
+                lo, hi = t["ci"]
+                row |= {
+                    "mujoco": round(float(a.mean()), 4),
+                    "kinematic": round(float(b.mean()), 4),
+                    "diff": round(t["diff"], 4),
+                    "ci90": [round(lo, 4), round(hi, 4)],
+                    "equivalent": bool(-MARGIN < lo and hi < MARGIN),
+                }
+            rows.append(row)
+        done = [r for r in rows if r["evaluated"]]
+        out[name] = {
+            "runs": n,
+            "seed": mmeta["seed"],
+            "equivalent": all(r["equivalent"] for r in done) if done else None,
+            "positions": rows,
+        }
+    return out
+
+
+def plot_equivalence(path: Path, eq: dict, title: str) -> None:
+    """One panel per experiment: MuJoCo - kinematic at each position with its 90% interval,
+    and the +-5 pp margin."""
+    from memetic_mj.analysis.plotting import one_at_a_time, pyplot, save_figure
+
+    @one_at_a_time
+    def draw():
+        names = [n for n, v in eq.items() if any(r["evaluated"] for r in v["positions"])]
+        plt = pyplot()
+        fig, axes = plt.subplots(1, max(len(names), 1), figsize=(3.4 * max(len(names), 1), 3.8), dpi=110)
+        axes = np.atleast_1d(axes)
+        for ax, name in zip(axes, names, strict=False):
+            rows = [r for r in eq[name]["positions"] if r["evaluated"]]
+            y = np.arange(len(rows))
+            d = np.array([100 * r["diff"] for r in rows])
+            lo = np.array([100 * r["ci90"][0] for r in rows])
+            hi = np.array([100 * r["ci90"][1] for r in rows])
+            ok = np.array([r["equivalent"] for r in rows])
+            ax.errorbar(d, y, xerr=[d - lo, hi - d], fmt="none", ecolor="gray", capsize=2)
+            ax.scatter(d[ok], y[ok], color="C2", zorder=3, label="equivalent")
+            ax.scatter(d[~ok], y[~ok], color="C3", zorder=3, label="not shown equivalent")
+            for m in (-100 * MARGIN, 100 * MARGIN):
+                ax.axvline(m, color="black", linestyle=":", linewidth=0.8)
+            ax.axvline(0, color="gray", linewidth=0.5)
+            short = {"trials_per_robot": "tpr", "generation": "gen", "fleet_time_s": "s"}
+            ax.set_yticks(y, [f"{short[r['axis']]} {r['at']:g}" for r in rows], fontsize=7)
+            ax.set_title(f"{name} ({eq[name]['runs']} runs)", fontsize=9)
+            ax.set_xlabel("MuJoCo - kinematic (pp)", fontsize=8)
+            ax.grid(alpha=0.3)
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, fontsize=7, loc="upper right", ncol=2)
+        fig.suptitle(title, fontsize=10)
+        save_figure(fig, path)
+
+    draw()

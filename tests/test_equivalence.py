@@ -1,0 +1,77 @@
+"""Every learner's curve held against the other backend: the TOST of validate --learning."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from memetic_mj.cli import main
+from memetic_mj.config import ConfigError
+from memetic_mj.rig.task import Outcome
+from memetic_mj.tools.equivalence import curve_equivalence
+
+
+@pytest.fixture(scope="module")
+def studies(tmp_path_factory):
+    """A kinematic study folder with rl (12 runs) and ga_k1 (10 runs), and a copy labelled MuJoCo."""
+    d = tmp_path_factory.mktemp("studies")
+    kin, mj = d / "kinematic", d / "mujoco"
+    base = ["--no-progress", "--seed"]
+    assert main(["train", "rl", "--runs", "12", "--trials", "60", *base, "0", "--out", str(kin / "rl")]) == 0
+    assert (
+        main(["train", "ga", "--runs", "10", "--trials", "20", "--population", "10", *base, "1", "--out", str(kin / "ga_k1")])
+        == 0
+    )
+    return kin, mj
+
+
+def _as_mujoco(kin, mj, name, edit=None, runs=None):
+    shutil.rmtree(mj / name, ignore_errors=True)
+    shutil.copytree(kin / name, mj / name)
+    meta = json.loads((mj / name / "config.json").read_text())
+    meta["backend"] = "mujoco"
+    meta["config"]["task"].pop("kinematic_integrator", None)
+    if edit:
+        edit(meta)
+    (mj / name / "config.json").write_text(json.dumps(meta))
+    with np.load(mj / name / "runs.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    if runs:
+        arrays = {k: v[:runs] for k, v in arrays.items()}
+        meta["runs"] = runs
+        (mj / name / "config.json").write_text(json.dumps(meta))
+    return arrays
+
+
+def test_the_same_curves_are_equivalent_and_shifted_ones_are_not(studies):
+    kin, mj = studies
+    _as_mujoco(kin, mj, "rl")
+    arrays = _as_mujoco(kin, mj, "ga_k1")
+    # MuJoCo's GA: every robot succeeds from generation 6 on (+ a large gap after 5 trials per robot)
+    arrays["outcome"][:, 5:] = Outcome.SUCCESS
+    np.savez_compressed(mj / "ga_k1" / "runs.npz", **arrays)
+    eq = curve_equivalence(kin, mj)
+    assert set(eq) == {"rl", "ga_k1"}
+    rl = eq["rl"]
+    assert rl["runs"] == 12 and rl["equivalent"] is True
+    done = [r for r in rl["positions"] if r["evaluated"]]
+    assert [r["at"] for r in done] == [50]  # the RL budget (60 trials) reaches only trial 50
+    assert done[0]["diff"] == 0 and done[0]["ci90"] == [0, 0]
+    ga = {(r["axis"], r["at"]): r for r in eq["ga_k1"]["positions"]}
+    assert ga[("trials_per_robot", 10)]["equivalent"] is False and ga[("trials_per_robot", 10)]["diff"] > 0.05
+    assert ga[("generation", 5)]["equivalent"] is True and ga[("generation", 5)]["diff"] == 0
+    assert eq["ga_k1"]["equivalent"] is False
+    assert not ga[("trials_per_robot", 50)]["evaluated"]  # beyond the 20-trial budget
+
+
+def test_too_few_runs_and_other_settings(studies, tmp_path):
+    kin, _ = studies
+    mj = tmp_path / "mujoco"
+    arrays = _as_mujoco(kin, mj, "rl", runs=6)
+    np.savez_compressed(mj / "rl" / "runs.npz", **arrays)
+    eq = curve_equivalence(kin, mj)
+    assert eq["rl"]["equivalent"] is None and "fewer than 10 runs" in eq["rl"]["why"]
+    _as_mujoco(kin, mj, "rl", edit=lambda m: m.update(seed=99))
+    with pytest.raises(ConfigError, match="not the same experiment"):
+        curve_equivalence(kin, mj)
