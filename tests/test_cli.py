@@ -1,6 +1,7 @@
 """Tiny-budget smoke tests of the command line, determinism of results, and bad input."""
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -8,6 +9,8 @@ import numpy as np
 import pytest
 
 from memetic_mj.cli import main
+from memetic_mj.config import MODELS_DIR
+from memetic_mj.rig.geometry import model_fingerprint
 
 
 def run(*args):
@@ -82,8 +85,23 @@ def test_train_on_mujoco_backend(tmp_path, learner):
     out = tmp_path / "mj"
     args = ["train", learner, "--backend", "mujoco", "--runs", "2", "--trials", "2", "--out", str(out), "--no-progress"]
     assert main(args) == 0
-    assert json.loads((out / "config.json").read_text())["backend"] == "mujoco"
+    meta = json.loads((out / "config.json").read_text())
+    assert meta["backend"] == "mujoco"
+    assert meta["model_sha256"] == model_fingerprint(MODELS_DIR / "truck_trailer.xml")
     assert np.load(out / "runs.npz")["outcome"].shape == (2, 2, 1, 1)
+
+
+def test_changed_physics_is_another_experiment(tmp_path, capsys):
+    models = tmp_path / "models"
+    shutil.copytree(MODELS_DIR, models)
+    toml = tmp_path / "c.toml"
+    toml.write_text(f"[task]\nmodel_path = '{models / 'truck_trailer.xml'}'\n")
+    args = ["train", "rl", "--backend", "mujoco", "--runs", "1", "--trials", "1", "--config", str(toml), "--no-progress"]
+    assert main([*args, "--out", str(tmp_path / "mj")]) == 0
+    physics = models / "common" / "physics.xml"
+    physics.write_text(physics.read_text().replace('timestep="0.005"', 'timestep="0.004"'))  # geometry unchanged
+    assert main([*args, "--out", str(tmp_path / "mj")]) == 2
+    assert "holds another experiment" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("learner", ["ga", "memetic"])

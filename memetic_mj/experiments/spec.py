@@ -12,7 +12,7 @@ from memetic_mj.config import ConfigError
 from memetic_mj.learners import Config, get_learner
 from memetic_mj.learners.base import Learner
 from memetic_mj.rig import BACKENDS
-from memetic_mj.rig.geometry import load_geometry
+from memetic_mj.rig.geometry import load_geometry, model_fingerprint
 from memetic_mj.rig.task import Outcome
 
 OUTCOME_NAMES = {int(o): o.name.lower() for o in Outcome}
@@ -97,6 +97,7 @@ class ExperimentSpec:
     def meta(self) -> dict[str, Any]:
         geom = load_geometry(str(self.config.task.model_file))
         c = self.config
+        physics = {} if self.backend == "kinematic" else {"model_sha256": model_fingerprint(self.config.task.model_file)}
         return {
             "learner": self.learner,
             "backend": self.backend,
@@ -107,6 +108,7 @@ class ExperimentSpec:
             "generations": self.steps if self.algo.generational else None,
             "config": {"task": self._task_settings()} | {s: recorded(getattr(c, s)) for s in self.algo.sections},
             "geometry": dataclasses.asdict(geom),
+            **physics,
             "outcome_codes": OUTCOME_NAMES,
             "memetic_mj_version": __version__,
         }

@@ -92,3 +92,26 @@ def geometry_from_model(model, path: str | Path = "<model>") -> Geometry:
 def load_geometry(path: str) -> Geometry:
     """Geometry of the MJCF at ``path`` (cached: the model is read once per process)."""
     return geometry_from_model(load_model(path), path)
+
+
+def model_fingerprint(path: str | Path) -> str:
+    """SHA-256 over the MJCF file and every file it includes (recursively, in document order):
+    what identifies the physics of a MuJoCo experiment beyond the geometry."""
+    import hashlib
+    import re
+
+    h = hashlib.sha256()
+    seen: set[Path] = set()
+
+    def add(p: Path) -> None:
+        p = p.resolve()
+        if p in seen:
+            return
+        seen.add(p)
+        data = p.read_bytes()
+        h.update(p.name.encode() + b"\0" + data + b"\0")
+        for inc in re.findall(rb'<include\s+file="([^"]+)"', data):
+            add(p.parent / inc.decode())
+
+    add(Path(path))
+    return h.hexdigest()

@@ -63,7 +63,7 @@ def _same_experiment(a: dict, b: dict) -> bool:
     and the budget: a run's first trials do not depend on how many follow."""
 
     def strip(m):
-        m = identity(m) | {"backend": None, "runs": None, "trials": None, "generations": None}
+        m = identity(m) | {"backend": None, "runs": None, "trials": None, "generations": None, "model_sha256": None}
         m["config"] = {k: dict(v) for k, v in m["config"].items()}
         m["config"]["task"].pop("kinematic_integrator", None)
         return m
