@@ -325,6 +325,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --learning: a kinematic and a MuJoCo reproduce folder whose every learner's curves are tested "
         "for equivalence (TOST, margin 5 pp) at the claims' positions (default results/kinematic results/mujoco)",
     )
+    v.add_argument(
+        "--sweep",
+        action="store_true",
+        help="also sweep the physics settings (timestep, wheel armature, drive servo): cost per control step vs "
+        "fidelity, into physics_sweep.csv and physics_frontier.png (about 2 min per variant)",
+    )
     v.add_argument("--threads", type=_positive_int, help="MuJoCo batch threads (default: all cores)")
     return p
 
@@ -496,6 +502,7 @@ def _cmd_validate(a) -> int:
         learning_trials=a.learning_trials,
         threads=a.threads,
         studies=tuple(a.studies) if a.learning else None,
+        sweep=a.sweep,
     )
     if vc.studies:
         for d in vc.studies:

@@ -29,7 +29,10 @@
       <geom type="cylinder" size="0.1 0.03" zaxis="0 1 0" material="rubber" mass="0"/>
     </default>
     <default class="spin">
-      <joint type="hinge" axis="0 1 0" damping="0.001" armature="0.001"/>
+      <!-- armature 0.3: the wheels' spin (with the drive's and the rotor's inertia) is slow
+           enough for a 10 ms step; with the bare wheel's 0.002 kg m^2 the rear drive and the
+           tire contacts fell into a slip cycle above 5 ms (validate --sweep). -->
+      <joint type="hinge" axis="0 1 0" damping="0.001" armature="0.3"/>
     </default>
     <default class="steer">
       <joint type="hinge" axis="0 0 1" range="-0.7854 0.7854" damping="0.5" armature="0.01"/>
@@ -124,8 +127,11 @@
   <actuator>
     <!-- Ackermann steering: each knuckle has its own servo; memetic_mj/physics computes the
          inner/outer angles from the bicycle-equivalent command. -->
-    <position name="steer_left" joint="front_left_steer" kp="400" kv="8" ctrlrange="-0.7854 0.7854"/>
-    <position name="steer_right" joint="front_right_steer" kp="400" kv="8" ctrlrange="-0.7854 0.7854"/>
+    <!-- kv 3: about critically damped (kp 400 on the knuckle's ~0.012 kg m^2), so the wheels
+         reach the commanded angle about as fast as they can without overshoot; the kinematic
+         model steers instantly. -->
+    <position name="steer_left" joint="front_left_steer" kp="400" kv="3" ctrlrange="-0.7854 0.7854"/>
+    <position name="steer_right" joint="front_right_steer" kp="400" kv="3" ctrlrange="-0.7854 0.7854"/>
     <!-- Driven rear wheels, each with its own speed target (an electronic differential). -->
     <velocity name="drive_left" joint="rear_left_spin" kv="30" forcerange="-40 40"/>
     <velocity name="drive_right" joint="rear_right_spin" kv="30" forcerange="-40 40"/>

@@ -29,7 +29,7 @@
       <geom type="cylinder" size="0.1 0.03" zaxis="0 1 0" material="rubber" mass="0"/>
     </default>
     <default class="spin">
-      <joint type="hinge" axis="0 1 0" damping="0.001" armature="0.001"/>
+      <joint type="hinge" axis="0 1 0" damping="0.001" armature="0.3"/>  <!-- as truck_trailer.xml -->
     </default>
     <default class="steer">
       <joint type="hinge" axis="0 0 1" range="-0.7854 0.7854" damping="0.5" armature="0.01"/>
@@ -124,8 +124,8 @@
   <actuator>
     <!-- Ackermann steering: each knuckle has its own servo; memetic_mj/physics computes the
          inner/outer angles from the bicycle-equivalent command. -->
-    <position name="steer_left" joint="front_left_steer" kp="400" kv="8" ctrlrange="-0.7854 0.7854"/>
-    <position name="steer_right" joint="front_right_steer" kp="400" kv="8" ctrlrange="-0.7854 0.7854"/>
+    <position name="steer_left" joint="front_left_steer" kp="400" kv="3" ctrlrange="-0.7854 0.7854"/>
+    <position name="steer_right" joint="front_right_steer" kp="400" kv="3" ctrlrange="-0.7854 0.7854"/>
     <!-- Driven rear wheels, each with its own speed target (an electronic differential). -->
     <velocity name="drive_left" joint="rear_left_spin" kv="30" forcerange="-40 40"/>
     <velocity name="drive_right" joint="rear_right_spin" kv="30" forcerange="-40 40"/>

@@ -99,7 +99,7 @@ def test_changed_physics_is_another_experiment(tmp_path, capsys):
     args = ["train", "rl", "--backend", "mujoco", "--runs", "1", "--trials", "1", "--config", str(toml), "--no-progress"]
     assert main([*args, "--out", str(tmp_path / "mj")]) == 0
     physics = models / "common" / "physics.xml"
-    physics.write_text(physics.read_text().replace('timestep="0.005"', 'timestep="0.004"'))  # geometry unchanged
+    physics.write_text(physics.read_text().replace('timestep="0.01"', 'timestep="0.02"'))  # geometry unchanged
     assert main([*args, "--out", str(tmp_path / "mj")]) == 2
     assert "holds another experiment" in capsys.readouterr().err
 

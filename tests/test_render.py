@@ -52,7 +52,7 @@ def test_tiny_render_is_a_valid_mp4_with_overlay_and_replayed_states(tmp_path, c
         frame_hook=lambda raw, img, q_sim, q_replay: seen.append((raw, img, q_sim, q_replay)),
     )
     frames = np.stack(list(iio.imiter(out)))
-    assert n == len(frames) == len(seen) == len(frame_plan(eps, 4, 0.005))
+    assert n == len(frames) == len(seen) == len(frame_plan(eps, 4, MujocoBackend(cfg.task, threads=1).model.opt.timestep))
     assert frames.shape[1:] == (48, 128, 3)
     raw, img, q_sim, q_replay = seen[0]
     assert np.abs(raw[4:20, 4:40].astype(int) - img[4:20, 4:40].astype(int)).sum() > 0  # text overlay drawn

@@ -11,6 +11,8 @@
 3. With ``learning``: RL learning curves of both backends over the same seeds; mean |difference|;
    and with ``studies`` (a kinematic and a MuJoCo ``reproduce`` folder) every learner's curves
    held equivalent at the claims' named positions (:mod:`memetic_mj.tools.equivalence`).
+4. With ``sweep``: the cost and fidelity of other physics settings of the rig, and which keep
+   every bound (:mod:`memetic_mj.tools.physics_sweep`).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from memetic_mj.learners.base import random_tables
 from memetic_mj.results_io import write_json
 from memetic_mj.rig.kinematic import KinematicBackend, kinematic_step
 from memetic_mj.rig.mujoco_backend import MujocoBackend
-from memetic_mj.rig.task import Pose, observe, sample_start, steer_command, trailer_rear_xy, wrap_angle
+from memetic_mj.rig.task import Outcome, Pose, observe, sample_start, steer_command, trailer_rear_xy, wrap_angle
 from memetic_mj.rng import RunRngs
 from memetic_mj.tools.equivalence import MARGIN, curve_equivalence, plot_equivalence
 
@@ -43,6 +45,8 @@ VALIDATION_FILES = (
     "trajectories.png",
     "rl_curves.png",
     "curve_equivalence.png",
+    "physics_sweep.csv",
+    "physics_frontier.png",
 )
 
 
@@ -58,6 +62,7 @@ class ValidationConfig:
     learning_trials: int = 1000
     threads: int | None = None
     studies: tuple[str, str] | None = None  # (kinematic, MuJoCo) reproduce folders for curve_equivalence
+    sweep: bool = False  # also the physics cost/fidelity sweep (memetic_mj.tools.physics_sweep)
 
 
 def train_rl(backend, cfg: Config, seed: int, runs: int, trials: int) -> dict[str, np.ndarray]:
@@ -118,15 +123,19 @@ def horizon_errors(mj: MujocoBackend, cfg: Config, qpos, qvel, steps: int, rng: 
 
 
 def success_agreement(mj, kin, cfg: Config, tables: np.ndarray, n_starts: int, rng: np.random.Generator):
-    """Success rate of each table on the same start states, on both backends."""
+    """Success rate of each table on the same start states, on both backends, and how many of
+    the MuJoCo trials diverged."""
     task = cfg.task
     g, h = sample_start(rng, (n_starts,), task)
     rates = np.zeros((2, len(tables)))
+    diverged = 0
     for i, table in enumerate(tables):
         rep = np.repeat(table[None], n_starts, axis=0)
         for j, be in enumerate((mj, kin)):
-            rates[j, i] = run_trials(be, rep, g, h, task).success.mean()
-    return rates
+            res = run_trials(be, rep, g, h, task)
+            rates[j, i] = res.success.mean()
+            diverged += int((res.outcome == Outcome.DIVERGED).sum()) if be is mj else 0
+    return rates, diverged
 
 
 def trajectory_overlay(path: Path, mj, kin, cfg: Config, table: np.ndarray, rng: np.random.Generator, n: int = 6):
@@ -163,9 +172,8 @@ def trajectory_overlay(path: Path, mj, kin, cfg: Config, table: np.ndarray, rng:
     save_figure(fig, path)
 
 
-def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), progress=print) -> dict:
-    """Run the validation and write ``validation.json`` and plots to ``out``."""
-    t0 = time.perf_counter()
+def _fidelity(cfg: Config, vc: ValidationConfig, progress=print):
+    """Horizon errors and success agreement: (the metrics, what the plots need)."""
     task = cfg.task
     rng = np.random.default_rng(vc.seed)
     mj = MujocoBackend(task, threads=vc.threads)
@@ -185,7 +193,7 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
     n_learned = vc.n_tables // 2
     learned = train_rl(kin, cfg, vc.seed + 1, n_learned, 300)["best"]
     tables = np.concatenate([random_tables(rng, (vc.n_tables - n_learned, task.n_states)), learned])
-    rates = success_agreement(mj, kin, cfg, tables, vc.n_starts, rng)
+    rates, diverged = success_agreement(mj, kin, cfg, tables, vc.n_starts, rng)
     diff_pp = 100 * np.abs(rates[0] - rates[1])
 
     result = {
@@ -202,9 +210,26 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
         "success_rate_kinematic": rates[1].round(4).tolist(),
         "success_rate_diff_pp_mean": float(diff_pp.mean()),
         "success_rate_diff_pp_max": float(diff_pp.max()),
-        "config": cfg.to_dict(),
-        "validation": dataclasses.asdict(vc),
+        "diverged_trials_mujoco": diverged,
     }
+    extra = {"rng": rng, "mj": mj, "kin": kin, "rms": rms, "rear_rel": rear_rel, "rates": rates, "learned": learned}
+    extra |= {"tables": tables, "n_learned": n_learned, "max_steps": max_steps, "qpos": qpos}
+    return result, extra
+
+
+def fidelity(cfg: Config, vc: ValidationConfig = ValidationConfig(), progress=lambda msg: None) -> dict:
+    """The validation's numbers for ``cfg``'s rig (no files): horizon errors and success agreement."""
+    return _fidelity(cfg, vc, progress)[0]
+
+
+def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), progress=print) -> dict:
+    """Run the validation and write ``validation.json`` and plots to ``out``."""
+    t0 = time.perf_counter()
+    task = cfg.task
+    result, x = _fidelity(cfg, vc, progress)
+    result |= {"config": cfg.to_dict(), "validation": dataclasses.asdict(vc)}
+    rng, mj, kin, rms, rear_rel, rates = x["rng"], x["mj"], x["kin"], x["rms"], x["rear_rel"], x["rates"]
+    learned, tables, n_learned, max_steps, qpos = x["learned"], x["tables"], x["n_learned"], x["max_steps"], x["qpos"]
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
     t_axis = task.control_period_s * np.arange(1, max_steps + 1)
@@ -255,6 +280,12 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
             eq,
             f"learning curves, MuJoCo vs kinematic, same seeds: 90% CI of the mean paired difference, margin {100 * MARGIN:g} pp",
         )
+    if vc.sweep:
+        from memetic_mj.tools.physics_sweep import run_sweep, write_sweep
+
+        rows = run_sweep(cfg, vc.seed, progress=progress, threads=vc.threads)
+        write_sweep(out, rows)
+        result["physics_sweep"] = rows
     result["elapsed_s"] = round(time.perf_counter() - t0, 1)
     write_json(out / "validation.json", result)
     return result

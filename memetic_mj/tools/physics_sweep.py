@@ -1,0 +1,179 @@
+"""Physics cost vs fidelity: a sweep of timesteps and rig settings (``validate --sweep``).
+
+Each variant is the rig's MJCF with a few settings changed (through ``mujoco.MjSpec``, written
+to a scratch folder); every other setting, the geometry and the task stay as they are. For each:
+
+* fidelity: :func:`memetic_mj.tools.validation.fidelity` at the validation's minimum sizes
+  (200 closed-loop states, 1 s horizon; 10 tables x 500 shared start states), seed 0;
+* cost: microseconds of one rig's control step in the streaming engine's closed loop on one
+  thread (200 rigs streaming random tables for 300 control steps, best of 3), and the speed-up
+  over the rig's committed settings measured in the same sweep.
+
+A variant *passes* when hitch and goal RMS <= 1.0 deg, trailer-rear error <= 0.02 of the path,
+the success-rate difference <= 3 pp mean and 6 pp max, and none of its 5,000 MuJoCo trials of
+the success test diverged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from memetic_mj.analysis.plotting import one_at_a_time, pyplot, save_figure
+from memetic_mj.results_io import write_csv
+
+BOUNDS = {
+    "hitch_rms_deg": 1.0,
+    "goal_rms_deg": 1.0,
+    "rear_err_rel": 0.02,
+    "diff_pp_mean": 3.0,
+    "diff_pp_max": 6.0,
+    "diverged": 0,
+}
+
+# name: settings (timestep s; spin_armature of every wheel's spin joint; steer_kv, the steering
+# servos' damping (kp 400 throughout); drive_kv and drive_forcerange of the rear wheels' velocity
+# servos; optionally noslip iterations). The first is the first wave's rig.
+_FIRST = {"timestep": 0.005, "spin_armature": 0.001, "steer_kv": 8.0, "drive_kv": 30.0, "drive_forcerange": True}
+CHOSEN = "10 ms, wheel armature 0.3, steering kv 3"
+SWEEP: dict[str, dict] = {
+    "5 ms (first wave)": _FIRST,
+    "6.25 ms": _FIRST | {"timestep": 0.00625},
+    "10 ms": _FIRST | {"timestep": 0.01},
+    "20 ms": _FIRST | {"timestep": 0.02},
+    "10 ms, drive without forcerange": _FIRST | {"timestep": 0.01, "drive_forcerange": False},
+    "10 ms, noslip 5": _FIRST | {"timestep": 0.01, "noslip": 5},
+    "10 ms, drive kv 3": _FIRST | {"timestep": 0.01, "drive_kv": 3.0, "drive_forcerange": False},
+    "10 ms, steering kv 3": _FIRST | {"timestep": 0.01, "steer_kv": 3.0},
+    "10 ms, wheel armature 0.3": _FIRST | {"timestep": 0.01, "spin_armature": 0.3},
+    "10 ms, wheel armature 0.1, steering kv 3": _FIRST | {"timestep": 0.01, "spin_armature": 0.1, "steer_kv": 3.0},
+    CHOSEN: _FIRST | {"timestep": 0.01, "spin_armature": 0.3, "steer_kv": 3.0},
+    "10 ms, wheel armature 1.0, steering kv 3": _FIRST | {"timestep": 0.01, "spin_armature": 1.0, "steer_kv": 3.0},
+    "12.5 ms, wheel armature 0.3, steering kv 3": _FIRST | {"timestep": 0.0125, "spin_armature": 0.3, "steer_kv": 3.0},
+    "5 ms, wheel armature 0.3, steering kv 3": _FIRST | {"spin_armature": 0.3, "steer_kv": 3.0},
+}
+
+
+def variant_xml(model_file: Path, over: dict) -> str:
+    """The MJCF of the rig with the overrides applied (see :data:`SWEEP`)."""
+    import mujoco
+
+    spec = mujoco.MjSpec.from_file(str(model_file))
+    spec.option.timestep = over["timestep"]
+    spec.option.noslip_iterations = over.get("noslip", 0)
+    if "cone" in over:
+        spec.option.cone = over["cone"]
+    for j in spec.joints:
+        if j.name.endswith("_spin"):
+            j.armature = over["spin_armature"]
+    for a in spec.actuators:
+        if a.name.startswith("steer"):
+            a.biasprm[2] = -over["steer_kv"]
+        if a.name.startswith("drive"):
+            a.gainprm[0], a.biasprm[2] = over["drive_kv"], -over["drive_kv"]
+            a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE if over["drive_forcerange"] else mujoco.mjtLimited.mjLIMITED_FALSE
+    return spec.to_xml()
+
+
+def cost_us_per_step(task, rigs: int = 200, control_steps: int = 300, repeats: int = 3) -> float:
+    """Microseconds per rig per control step of the closed loop on one thread (best of ``repeats``)."""
+    from memetic_mj.engine.trials import Engine
+    from memetic_mj.rig.mujoco_backend import MujocoBackend
+    from memetic_mj.tools.bench import RandomTableStream
+
+    mj = MujocoBackend(task, threads=1)
+    best = np.inf
+    for r in range(repeats):
+        eng = Engine(mj, task, rigs)
+        t0 = time.perf_counter()
+        stats = eng.run([RandomTableStream(_cfg_with(task), rigs, np.random.default_rng(r))], max_control_steps=control_steps)
+        best = min(best, (time.perf_counter() - t0) / stats.rig_steps * 1e6)
+    return float(best)
+
+
+def _cfg_with(task):
+    from memetic_mj.learners import Config
+
+    return dataclasses.replace(Config(), task=task)
+
+
+def passes(row: dict) -> bool:
+    return all(row[k] <= v for k, v in BOUNDS.items())
+
+
+def run_sweep(cfg, seed: int = 0, variants: dict | None = None, progress=print, threads: int | None = None) -> list[dict]:
+    """Fidelity and cost of every variant; rows in :data:`SWEEP` order."""
+    from memetic_mj.tools.validation import ValidationConfig, fidelity
+
+    variants = variants or SWEEP
+    vc = ValidationConfig(seed=seed, n_states=200, n_tables=10, n_starts=500, threads=threads)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, (name, over) in enumerate(variants.items()):
+            path = Path(tmp) / f"variant_{i}" / Path(cfg.task.model_file).name
+            path.parent.mkdir()
+            path.write_text(variant_xml(cfg.task.model_file, over))
+            task = dataclasses.replace(cfg.task, model_path=str(path))
+            progress(f"physics sweep {i + 1}/{len(variants)}: {name}")
+            f = fidelity(dataclasses.replace(cfg, task=task), vc)
+            row = {
+                "variant": name,
+                "timestep_ms": round(1000 * over["timestep"], 3),
+                "substeps": int(round(cfg.task.control_period_s / over["timestep"])),
+                "spin_armature": over["spin_armature"],
+                "steer_kv": over["steer_kv"],
+                "drive_kv": over["drive_kv"],
+                "drive_forcerange": over["drive_forcerange"],
+                "noslip_iterations": over.get("noslip", 0),
+                "cost_us_per_step": round(cost_us_per_step(task), 1),
+                "hitch_rms_deg": round(f["horizon_hitch_rms_deg"], 3),
+                "goal_rms_deg": round(f["horizon_goal_rms_deg"], 3),
+                "rear_err_rel": round(f["horizon_rear_err_rel"], 4),
+                "diff_pp_mean": round(f["success_rate_diff_pp_mean"], 2),
+                "diff_pp_max": round(f["success_rate_diff_pp_max"], 2),
+                "diverged": f["diverged_trials_mujoco"],
+            }
+            row["passes"] = passes(row)
+            rows.append(row)
+    base = rows[0]["cost_us_per_step"]
+    for row in rows:
+        row["speedup"] = round(base / row["cost_us_per_step"], 2)
+    return rows
+
+
+@one_at_a_time
+def plot_frontier(path: Path, rows: list[dict]) -> None:
+    """Cost per control step against each fidelity metric, with its bound; passing variants filled."""
+    plt = pyplot()
+    metrics = [
+        ("hitch_rms_deg", "hitch RMS at 1 s (deg)"),
+        ("goal_rms_deg", "goal angle RMS at 1 s (deg)"),
+        ("rear_err_rel", "trailer-rear error / path"),
+        ("diff_pp_max", "success difference, max (pp)"),
+    ]
+    fig, axes = plt.subplots(1, 4, figsize=(16, 4.2), dpi=110)
+    cost = np.array([r["cost_us_per_step"] for r in rows])
+    ok = np.array([r["passes"] for r in rows])
+    for ax, (key, label) in zip(axes, metrics, strict=True):
+        v = np.array([r[key] for r in rows])
+        ax.scatter(cost[~ok], v[~ok], facecolors="none", edgecolors="C3", label="fails a bound")
+        ax.scatter(cost[ok], v[ok], color="C2", label="within every bound")
+        for r, x, y in zip(rows, cost, v, strict=True):
+            ax.annotate(r["variant"], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
+        ax.axhline(BOUNDS[key], color="black", linestyle=":", linewidth=0.8)
+        ax.set_yscale("log")
+        ax.set_xlabel("cost (µs per rig per control step, 1 thread)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("MuJoCo rig vs the kinematic model: cost and fidelity of each physics variant (dotted: the bound)")
+    save_figure(fig, path)
+
+
+def write_sweep(out: Path, rows: list[dict]) -> None:
+    write_csv(out / "physics_sweep.csv", rows)
+    plot_frontier(out / "physics_frontier.png", rows)

@@ -1,0 +1,102 @@
+"""The physics cost/fidelity sweep of validate --sweep: variants, bounds, rows."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from memetic_mj.config import MODELS_DIR
+from memetic_mj.learners import Config
+from memetic_mj.rig.physics import ACTUATORS, SPIN_JOINTS
+from memetic_mj.tools import physics_sweep
+from memetic_mj.tools.physics_sweep import BOUNDS, SWEEP, passes, variant_xml
+
+
+def test_a_variant_changes_only_what_it_names():
+    base = mujoco.MjModel.from_xml_path(str(MODELS_DIR / "truck_trailer.xml"))
+    over = {"timestep": 0.01, "spin_armature": 0.25, "steer_kv": 5.0, "drive_kv": 7.0, "drive_forcerange": False, "noslip": 3}
+    m = mujoco.MjModel.from_xml_string(variant_xml(MODELS_DIR / "truck_trailer.xml", over))
+    assert m.opt.timestep == 0.01 and m.opt.noslip_iterations == 3
+    for j in SPIN_JOINTS:
+        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)
+        assert m.dof_armature[m.jnt_dofadr[jid]] == 0.25
+    for a in ACTUATORS:
+        i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
+        if a.startswith("drive"):
+            assert m.actuator_gainprm[i, 0] == 7.0 and m.actuator_biasprm[i, 2] == -7.0
+            assert not m.actuator_forcelimited[i]
+        else:  # the steering servos: only their damping
+            assert (m.actuator_gainprm[i] == base.actuator_gainprm[i]).all()
+            assert m.actuator_biasprm[i, 1] == base.actuator_biasprm[i, 1] and m.actuator_biasprm[i, 2] == -5.0
+    hitch = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "hitch")
+    assert m.dof_damping[m.jnt_dofadr[hitch]] == base.dof_damping[base.jnt_dofadr[hitch]]
+    assert m.nbody == base.nbody and np.allclose(m.body_pos, base.body_pos)  # geometry as it was
+
+
+def test_the_first_variant_is_the_first_wave_rig_and_every_variant_compiles():
+    base = mujoco.MjModel.from_xml_path(str(MODELS_DIR / "truck_trailer.xml"))
+    for name, over in SWEEP.items():
+        m = mujoco.MjModel.from_xml_string(variant_xml(MODELS_DIR / "truck_trailer.xml", over))
+        assert abs(0.1 / m.opt.timestep - round(0.1 / m.opt.timestep)) < 1e-6, name
+    first = next(iter(SWEEP.values()))
+    assert first == {"timestep": 0.005, "spin_armature": 0.001, "steer_kv": 8.0, "drive_kv": 30.0, "drive_forcerange": True}
+    assert base.opt.timestep in {over["timestep"] for over in SWEEP.values()}
+
+
+def test_passing_needs_every_bound():
+    row = dict(BOUNDS)
+    assert passes(row)
+    for k in BOUNDS:
+        assert not passes(row | {k: BOUNDS[k] * 1.01 if BOUNDS[k] else 1}), k
+
+
+def test_rows_carry_cost_speedup_and_verdict(monkeypatch):
+    metrics = iter(
+        [
+            {"horizon_hitch_rms_deg": 0.9, "horizon_goal_rms_deg": 0.5, "horizon_rear_err_rel": 0.01},
+            {"horizon_hitch_rms_deg": 4.0, "horizon_goal_rms_deg": 0.5, "horizon_rear_err_rel": 0.01},
+        ]
+    )
+    monkeypatch.setattr(
+        "memetic_mj.tools.validation.fidelity",
+        lambda cfg, vc: (
+            next(metrics) | {"success_rate_diff_pp_mean": 1.0, "success_rate_diff_pp_max": 2.0, "diverged_trials_mujoco": 0}
+        ),
+    )
+    costs = iter([200.0, 100.0])
+    monkeypatch.setattr(physics_sweep, "cost_us_per_step", lambda task: next(costs))
+    two = dict(list(SWEEP.items())[:1] + [("10 ms", SWEEP["10 ms"])])
+    rows = physics_sweep.run_sweep(Config(), variants=two, progress=lambda m: None)
+    assert [r["variant"] for r in rows] == list(two)
+    assert [r["speedup"] for r in rows] == [1.0, 2.0]
+    assert [r["passes"] for r in rows] == [True, False]
+    assert [r["substeps"] for r in rows] == [20, 10]
+
+
+@pytest.mark.parametrize("name", ["10 ms", "5 ms (first wave)"])
+def test_cost_is_measured_per_rig_and_control_step(name, tmp_path):
+    import dataclasses
+
+    path = tmp_path / "truck_trailer.xml"
+    path.write_text(variant_xml(MODELS_DIR / "truck_trailer.xml", SWEEP[name]))
+    task = dataclasses.replace(Config().task, model_path=str(path))
+    c = physics_sweep.cost_us_per_step(task, rigs=20, control_steps=20, repeats=1)
+    assert 1 < c < 100000
+
+
+def test_the_rig_has_the_chosen_settings():
+    from memetic_mj.tools.physics_sweep import CHOSEN
+
+    over = SWEEP[CHOSEN]
+    for model in ("truck_trailer.xml", "truck_trailer_on_axle.xml"):
+        m = mujoco.MjModel.from_xml_path(str(MODELS_DIR / model))
+        assert m.opt.timestep == over["timestep"] and m.opt.noslip_iterations == over.get("noslip", 0)
+        for j in SPIN_JOINTS:
+            jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)
+            assert m.dof_armature[m.jnt_dofadr[jid]] == over["spin_armature"], (model, j)
+        for a in ACTUATORS:
+            i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
+            if a.startswith("steer"):
+                assert m.actuator_biasprm[i, 2] == -over["steer_kv"]
+            else:
+                assert m.actuator_gainprm[i, 0] == over["drive_kv"]
+                assert bool(m.actuator_forcelimited[i]) == over["drive_forcerange"]
