@@ -25,7 +25,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check memetic_mj tests benchmarks
 
 validate: $(STAMP)
-	$(MJ) validate --learning --out results/validation
+	$(MJ) validate --learning --sweep --out results/validation
 
 mujoco: $(STAMP)
 	$(MJ) reproduce --backend mujoco --runs 10 --trials-rl 500 --trials-pop 100 --only rl,ga_k1,memetic,ga_k1_async,memetic_async

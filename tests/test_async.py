@@ -264,3 +264,65 @@ def test_steady_state_child_comes_from_roulette_parents_among_the_evaluated():
     assert_array_equal(mixed[:, 0], mixed[:, -1])
     assert ((np.diff(mixed.astype(int), axis=1) != 0).sum(axis=1) == 2).all()
     assert abs(mixed[:, 0].mean() - 0.5) < 0.02  # (3, 5) and (5, 3) are equally likely
+
+
+@pytest.mark.parametrize("mode", ["keep", "donor", "reset"])
+def test_async_imitated_score_modes(mode):
+    n = 4000  # replicas as runs; robot 0 fails with score 0.4 at the one locus, robot 1 holds allele 1 at 0.9
+    cfg = dataclasses.replace(Config(), memetic=MemeticConfig(population=2, schedule="async", imitated_score=mode))
+    algo = _spec("memetic", schedule="async").algo
+    state = {"tables": np.tile(np.array([0, 1], np.int8)[None, :, None], (n, 1, 1))}
+    state["scores"] = np.tile(np.array([0.4, 0.9])[None, :, None], (n, 1, 1))
+    told = Told(np.full((n, 1), 2, np.int8), np.full((n, 1), 10), np.zeros((n, 1, 1)))  # no trace: Eq. 3 changes nothing
+    algo.tell_robots(cfg, state, np.arange(n), np.zeros(n, np.int64), np.random.default_rng(6), told, np.zeros(n, bool))
+    took = state["tables"][:, 0, 0] == 1
+    assert abs(took.mean() - 0.6 * 0.95 / 1.4) < 0.03  # not kept (0.6), then robot 1 (0.95 of 1.4)
+    assert_allclose(state["scores"][took, 0, 0], {"keep": 0.4, "reset": 0.0, "donor": 0.9}[mode])
+    own = state["scores"][~took, 0, 0]  # kept (0.4), or copied from itself: 0.4, its own 0.4, or 0
+    if mode == "reset":
+        assert set(np.round(own, 6)) == {0.0, 0.4}
+    else:
+        assert_allclose(own, 0.4)
+    assert_allclose(state["scores"][:, 1, 0], 0.9)
+
+
+def test_async_imitation_before_the_flip_never_keeps_a_negative_score():
+    n = 4000
+    over = MemeticConfig(population=2, schedule="async", imitate_before_flip=True)
+    cfg = dataclasses.replace(Config(), memetic=over)
+    algo = _spec("memetic", schedule="async").algo
+    state = {"tables": np.tile(np.array([0, 1], np.int8)[None, :, None], (n, 1, 1))}
+    state["scores"] = np.tile(np.array([0.2, 0.9])[None, :, None], (n, 1, 1))
+    told = Told(np.full((n, 1), 2, np.int8), np.full((n, 1), 10), np.full((n, 1, 1), 0.5))  # signed 0.2 - 0.5 = -0.3
+    algo.tell_robots(cfg, state, np.arange(n), np.zeros(n, np.int64), np.random.default_rng(7), told, np.zeros(n, bool))
+    took = state["tables"][:, 0, 0] == 1
+    assert abs(took.mean() - 0.95) < 0.015  # always replaced; donors weighted 0 + 0.05 (itself) and 0.9 + 0.05
+    assert_allclose(state["scores"][:, 0, 0], 0.3)  # 'keep': its own |s|, not flipped back
+    assert (state["tables"][~took, 0, 0] == 0).all()  # its own pre-flip allele, copied from itself
+
+
+def test_async_ga_best_is_the_fittest_robot_at_the_end():
+    algo = _spec("ga", schedule="async").algo
+    cfg = dataclasses.replace(Config(), ga=GAConfig(population=3, schedule="async"))
+    state = {
+        "tables": np.arange(2 * 3 * 4).reshape(2, 3, 4).astype(np.int8),
+        "fitness": np.array([[0.25, 1.25, 0.25], [2.25, 0.25, 1.25]]),
+    }
+    state["best"] = np.zeros((2, 4), np.int8)
+    algo.finish(cfg, state, np.array([0, 1]), RunRngs([np.random.default_rng(0), np.random.default_rng(1)]))
+    assert_array_equal(state["best"], [state["tables"][0, 1], state["tables"][1, 0]])
+
+
+def test_async_ga_keeps_a_robots_table_after_its_last_evaluation():
+    algo = _spec("ga", schedule="async").algo
+    cfg = dataclasses.replace(Config(), ga=GAConfig(population=10, schedule="async", mutation_rate=1.0))
+    rngs = RunRngs([np.random.default_rng(0), np.random.default_rng(1)])
+    state = algo.init(cfg, rngs, 5)
+    state["evaluated"][:] = True
+    state["fitness"][:] = 5.25  # everyone ranks above the robot about to report 0 successes
+    before = state["tables"].copy()
+    told = Told(np.full((2, 1), 2, np.int8), np.full((2, 1), 10))
+    algo.tell_robots(cfg, state, np.array([0, 1]), np.array([3, 3]), rngs, told, np.array([True, False]))
+    assert_array_equal(state["tables"][0], before[0])  # run 0: robot 3's last evaluation, no replacement
+    assert (state["tables"][1, 3] != before[1, 3]).any()  # run 1: replaced (mutation flips every allele)
+    assert_allclose(state["fitness"][:, 3], 0.25)

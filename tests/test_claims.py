@@ -405,3 +405,65 @@ def test_bootstrap_statistics_are_deterministic():
     a, b = rng.random(30), rng.random(30)
     assert bootstrap_lower_bound(a) == bootstrap_lower_bound(a.copy())
     assert bootstrap_diff(a, b) == bootstrap_diff(a.copy(), b.copy())
+
+
+def test_bootstrap_paired_by_hand():
+    from memetic_mj.analysis.stats import bootstrap_paired
+
+    d = np.linspace(-0.02, 0.06, 20)
+    t = bootstrap_paired(d)
+    assert t == bootstrap_paired(d, n_boot=10000, seed=0, level=0.90)
+    assert t["diff"] == pytest.approx(0.02) and t["ci"][0] < 0.02 < t["ci"][1]
+    rng = np.random.default_rng(0)  # the stated resampling, by hand
+    m = d[rng.integers(0, 20, size=(10000, 20))].mean(axis=1)
+    assert t["ci"] == tuple(np.quantile(m, [0.05, 0.95]))
+    assert bootstrap_paired(np.full(7, 0.03), n_boot=50) == {"diff": pytest.approx(0.03), "ci": (pytest.approx(0.03),) * 2}
+    wide, narrow = bootstrap_paired(d, level=0.99)["ci"], bootstrap_paired(d, level=0.5)["ci"]
+    assert wide[0] < narrow[0] < narrow[1] < wide[1]
+    assert bootstrap_paired(d, seed=1) != t
+
+
+def test_curve_rows_carry_the_fleet_time_of_each_block():
+    # 2 runs, 4 steps, 1 robot; blocks of 2 steps end when their last trial ends
+    outcome = np.full((2, 4, 1, 1), Outcome.SUCCESS, np.int8)
+    length = np.ones(outcome.shape, np.uint16)
+    end = np.array([[1.0, 2.0, 3.0, 4.0], [2.0, 4.0, 6.0, 8.0]])[..., None, None]
+    rows = curve(outcome, length, 1, 1, 2, generations=False, end_s=end)
+    assert [r["fleet_time_s"] for r in rows] == [3.0, 6.0]  # mean of (2, 4) and of (4, 8)
+    assert list(rows[0])[:3] == ["trials_per_robot", "total_trials", "fleet_time_s"]
+    assert "fleet_time_s" not in curve(outcome, length, 1, 1, 2, generations=False)[0]
+
+
+def test_time_curve_by_hand():
+    from memetic_mj.analysis.fleet import time_curve
+
+    # 3 runs, one robot, 4 trials each; windows of 10 steps (1 s at 0.1 s)
+    end = np.array([[5, 12, 18, 25], [8, 9, 15, 40], [11, 19, 30, 31]])[:, :, None, None]
+    won = np.array([[1, 0, 1, 1], [0, 1, 1, 1], [1, 1, 0, 1]], bool)[:, :, None, None]
+    outcome = np.where(won, Outcome.SUCCESS, Outcome.JACKKNIFE).astype(np.int8)
+    rows = time_curve(outcome, end, 0.1, width_s=1.0)
+    assert [r["fleet_time_s"] for r in rows] == [1.0, 2.0]  # the earliest horizon is 25 steps: 2 whole windows
+    # window (0, 10]: run 0 1/1, run 1 1/2, run 2 none -> mean of 2 runs
+    assert rows[0]["runs"] == 2 and rows[0]["success_rate"] == pytest.approx(0.75)
+    assert rows[0]["trials_per_run"] == pytest.approx(1.0)
+    half = 1.96 * np.std([1.0, 0.5], ddof=1) / np.sqrt(2)
+    assert rows[0]["ci95_low"] == pytest.approx(max(0.75 - half, 0)) and rows[0]["ci95_high"] == pytest.approx(
+        min(0.75 + half, 1)
+    )
+    # window (10, 20]: run 0 (12 fails, 18 wins) 0.5, run 1 (15) 1, run 2 (11, 19) 1
+    assert rows[1]["runs"] == 3 and rows[1]["success_rate"] == pytest.approx(2.5 / 3)
+    assert rows[1]["trials_per_run"] == pytest.approx(5 / 3)
+    assert time_curve(outcome, end, 0.1, width_s=3.0) == []  # no whole window before the horizon
+
+
+def test_claim_seven_reports_differences_and_waiting_as_found(cfg):
+    w = world(cfg, dict(PAPER, **{"ga_k1_async": lambda t: np.minimum(0.55 + 0.01 * t, 0.99)}))
+    c7 = evaluate_claims(w)[6]
+    found = {(x["at"], x["comparison"]): x for x in c7["per_trials_per_robot"]}
+    x = found[("50 trials per robot", "GA k=1 async - GA k=1")]
+    a, b = w["ga_k1_async"].window(w["ga_k1_async"].tpr, 50, 10), w["ga_k1"].window(w["ga_k1"].tpr, 50, 10)
+    assert x["diff"] == round(float(a.mean() - b.mean()), 4) and x["diff"] > 0.05
+    assert x["ci90"] == [x["diff"], x["diff"]] and x["p"] == pytest.approx(1 / 10001) and x["evaluated"]
+    wf = c7["waiting_fraction"]["ga_k1"]
+    assert wf["runs"] == RUNS and wf["ci95"] == [wf["mean"], wf["mean"]]  # identical runs: no spread
+    assert set(c7["waiting_fraction"]) == {"ga_k1", "memetic", "ga_k1_async", "memetic_async"}

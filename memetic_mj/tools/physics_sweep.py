@@ -42,7 +42,6 @@ _FIRST = {"timestep": 0.005, "spin_armature": 0.001, "steer_kv": 8.0, "drive_kv"
 CHOSEN = "10 ms, wheel armature 0.3, steering kv 3"
 SWEEP: dict[str, dict] = {
     "5 ms (first wave)": _FIRST,
-    "6.25 ms": _FIRST | {"timestep": 0.00625},
     "10 ms": _FIRST | {"timestep": 0.01},
     "20 ms": _FIRST | {"timestep": 0.02},
     "10 ms, drive without forcerange": _FIRST | {"timestep": 0.01, "drive_forcerange": False},
@@ -50,9 +49,7 @@ SWEEP: dict[str, dict] = {
     "10 ms, drive kv 3": _FIRST | {"timestep": 0.01, "drive_kv": 3.0, "drive_forcerange": False},
     "10 ms, steering kv 3": _FIRST | {"timestep": 0.01, "steer_kv": 3.0},
     "10 ms, wheel armature 0.3": _FIRST | {"timestep": 0.01, "spin_armature": 0.3},
-    "10 ms, wheel armature 0.1, steering kv 3": _FIRST | {"timestep": 0.01, "spin_armature": 0.1, "steer_kv": 3.0},
     CHOSEN: _FIRST | {"timestep": 0.01, "spin_armature": 0.3, "steer_kv": 3.0},
-    "10 ms, wheel armature 1.0, steering kv 3": _FIRST | {"timestep": 0.01, "spin_armature": 1.0, "steer_kv": 3.0},
     "12.5 ms, wheel armature 0.3, steering kv 3": _FIRST | {"timestep": 0.0125, "spin_armature": 0.3, "steer_kv": 3.0},
     "5 ms, wheel armature 0.3, steering kv 3": _FIRST | {"spin_armature": 0.3, "steer_kv": 3.0},
 }
