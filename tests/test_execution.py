@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -124,3 +125,55 @@ def test_ray_address_that_does_not_answer(tmp_path):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     assert "does not answer" in r.stderr or "needs Ray" in r.stderr
     assert not out.exists()
+
+
+def _children(pid: int) -> set[int]:
+    kids = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.add(int(stat.parent.name))
+    return kids
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_workers_do_not_outlive_a_killed_run(tmp_path):
+    args = ["train", "memetic", "--runs", "4", "--trials", "3000", "--population", "20", "--no-progress"]
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "memetic_mj.cli",
+            *args,
+            "--out",
+            str(tmp_path / "o"),
+            "--executor",
+            "processes",
+            "--workers",
+            "2",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline, workers = time.time() + 60, set()
+    while time.time() < deadline and len(workers) < 2:
+        time.sleep(0.2)
+        workers = {k for k in _children(proc.pid) if "multiprocessing" in Path(f"/proc/{k}/cmdline").read_text(errors="replace")}
+    assert len(workers) >= 2, "the workers did not start"
+    time.sleep(1.0)  # past their initializer
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.time() + 15
+    while time.time() < deadline and any(Path(f"/proc/{w}").exists() and "Z" not in _state(w) for w in workers):
+        time.sleep(0.2)
+    assert not any(Path(f"/proc/{w}").exists() and "Z" not in _state(w) for w in workers)
+
+
+def _state(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return "Z"

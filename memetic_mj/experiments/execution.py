@@ -18,6 +18,7 @@ import hashlib
 import json
 import math
 import threading
+import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -127,6 +128,22 @@ def _merge(results: dict, bounds: list[tuple[int, int]]) -> dict[str, np.ndarray
     return {k: np.concatenate([results[ab][k] for ab in bounds], axis=0) for k in results[bounds[0]]}
 
 
+def _die_with_parent() -> None:
+    """Worker initializer: a watchdog thread ends the worker once the process that started it is
+    gone (a killed ``reproduce`` or ``train`` leaves no worker computing a chunk for nobody)."""
+    import os
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
+
+
 class WorkerPool:
     """Worker processes that several experiments' chunks share: ``reproduce`` runs its
     experiments at once through one pool, so no core idles while one experiment finishes. A
@@ -143,7 +160,9 @@ class WorkerPool:
 
         with self._lock:
             if self._pool is None:
-                self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"))
+                self._pool = ProcessPoolExecutor(
+                    max_workers=self.workers, mp_context=mp.get_context("spawn"), initializer=_die_with_parent
+                )
             return self._pool, self._pool.submit(fn, *args)
 
     def broken(self, pool: ProcessPoolExecutor) -> None:
