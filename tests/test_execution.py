@@ -167,9 +167,13 @@ def test_workers_do_not_outlive_a_killed_run(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     deadline = time.time() + 15
-    while time.time() < deadline and any(Path(f"/proc/{w}").exists() and "Z" not in _state(w) for w in workers):
+    alive = workers
+    while time.time() < deadline and alive:
         time.sleep(0.2)
-    assert not any(Path(f"/proc/{w}").exists() and "Z" not in _state(w) for w in workers)
+        alive = {w for w in workers if _state(w) != "Z"}
+    for w in alive:  # a regression must not leave them computing
+        os.kill(w, signal.SIGKILL)
+    assert not alive
 
 
 def _state(pid: int) -> str:
