@@ -88,6 +88,10 @@ def curve_equivalence(kinematic: Path, mujoco: Path) -> dict:
             continue
         mmeta, m = _loaded(mdir)
         kmeta, _ = _loaded(kdir)
+        unfinished = [str(d) for d, meta in ((kdir, kmeta), (mdir, mmeta)) if meta.get("status") != "complete"]
+        if unfinished:
+            out[name] = {"runs": None, "equivalent": None, "why": f"not finished: {', '.join(unfinished)}", "positions": []}
+            continue
         if not _same_experiment(kmeta, mmeta):
             raise ConfigError(f"{kdir} and {mdir} are not the same experiment on two backends (settings differ)")
         n = min(mmeta["runs"], kmeta["runs"])

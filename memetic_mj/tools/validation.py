@@ -269,6 +269,12 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
             xlabel="trials",
             title=f"RL on both backends, same seeds ({vc.learning_runs} runs)",
         )
+    if vc.sweep:
+        from memetic_mj.tools.physics_sweep import run_sweep, write_sweep
+
+        rows = run_sweep(cfg, vc.seed, progress=progress, threads=vc.threads)
+        write_sweep(out, rows)
+        result["physics_sweep"] = rows
     if vc.learning and vc.studies:
         kin_dir, mj_dir = (Path(d) for d in vc.studies)
         progress(f"curve equivalence of every learner: {kin_dir} vs {mj_dir}")
@@ -280,12 +286,6 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
             eq,
             f"learning curves, MuJoCo vs kinematic, same seeds: 90% CI of the mean paired difference, margin {100 * MARGIN:g} pp",
         )
-    if vc.sweep:
-        from memetic_mj.tools.physics_sweep import run_sweep, write_sweep
-
-        rows = run_sweep(cfg, vc.seed, progress=progress, threads=vc.threads)
-        write_sweep(out, rows)
-        result["physics_sweep"] = rows
     result["elapsed_s"] = round(time.perf_counter() - t0, 1)
     write_json(out / "validation.json", result)
     return result
