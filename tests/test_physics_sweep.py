@@ -56,16 +56,14 @@ def test_rows_carry_cost_speedup_and_verdict(monkeypatch):
             {"horizon_hitch_rms_deg": 4.0, "horizon_goal_rms_deg": 0.5, "horizon_rear_err_rel": 0.01},
         ]
     )
-    monkeypatch.setattr(
-        "memetic_mj.tools.validation.fidelity",
-        lambda cfg, vc: (
-            next(metrics) | {"success_rate_diff_pp_mean": 1.0, "success_rate_diff_pp_max": 2.0, "diverged_trials_mujoco": 0}
-        ),
-    )
+
+    def fake_fidelity(cfg):
+        return next(metrics) | {"success_rate_diff_pp_mean": 1.0, "success_rate_diff_pp_max": 2.0, "diverged_trials_mujoco": 0}
+
     costs = iter([200.0, 100.0])
     monkeypatch.setattr(physics_sweep, "cost_us_per_step", lambda task: next(costs))
     two = dict(list(SWEEP.items())[:1] + [("10 ms", SWEEP["10 ms"])])
-    rows = physics_sweep.run_sweep(Config(), variants=two, progress=lambda m: None)
+    rows = physics_sweep.run_sweep(Config(), fake_fidelity, variants=two, progress=lambda m: None)
     assert [r["variant"] for r in rows] == list(two)
     assert [r["speedup"] for r in rows] == [1.0, 2.0]
     assert [r["passes"] for r in rows] == [True, False]

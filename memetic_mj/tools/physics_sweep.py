@@ -102,12 +102,11 @@ def passes(row: dict) -> bool:
     return all(row[k] <= v for k, v in BOUNDS.items())
 
 
-def run_sweep(cfg, seed: int = 0, variants: dict | None = None, progress=print, threads: int | None = None) -> list[dict]:
-    """Fidelity and cost of every variant; rows in :data:`SWEEP` order."""
-    from memetic_mj.tools.validation import ValidationConfig, fidelity
-
+def run_sweep(cfg, fidelity, variants: dict | None = None, progress=print) -> list[dict]:
+    """Fidelity and cost of every variant; rows in :data:`SWEEP` order. ``fidelity(cfg)`` gives
+    the validation's numbers of a config (:func:`memetic_mj.tools.validation.fidelity` at the
+    minimum sizes)."""
     variants = variants or SWEEP
-    vc = ValidationConfig(seed=seed, n_states=200, n_tables=10, n_starts=500, threads=threads)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for i, (name, over) in enumerate(variants.items()):
@@ -116,7 +115,7 @@ def run_sweep(cfg, seed: int = 0, variants: dict | None = None, progress=print, 
             path.write_text(variant_xml(cfg.task.model_file, over))
             task = dataclasses.replace(cfg.task, model_path=str(path))
             progress(f"physics sweep {i + 1}/{len(variants)}: {name}")
-            f = fidelity(dataclasses.replace(cfg, task=task), vc)
+            f = fidelity(dataclasses.replace(cfg, task=task))
             row = {
                 "variant": name,
                 "timestep_ms": round(1000 * over["timestep"], 3),

@@ -272,7 +272,8 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
     if vc.sweep:
         from memetic_mj.tools.physics_sweep import run_sweep, write_sweep
 
-        rows = run_sweep(cfg, vc.seed, progress=progress, threads=vc.threads)
+        smallest = ValidationConfig(seed=vc.seed, n_states=200, n_tables=10, n_starts=500, threads=vc.threads)
+        rows = run_sweep(cfg, lambda c: fidelity(c, smallest), progress=progress)
         write_sweep(out, rows)
         result["physics_sweep"] = rows
     if vc.learning and vc.studies:
