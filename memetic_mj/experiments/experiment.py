@@ -52,7 +52,10 @@ RAW = ("outcome", "length", "start_s", "end_s")
 
 def with_fleet_clock(spec: ExperimentSpec, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """``arrays`` with every trial's ``start_s``/``end_s`` on the fleet clock (from the lengths and
-    the spec's schedule) and ``end_step`` (the end in control steps, not saved)."""
+    the spec's schedule) and ``end_step`` (the end in control steps, not saved); computed once:
+    arrays that already carry them are returned as they are."""
+    if "end_step" in arrays:
+        return arrays
     start, end = fleet_steps(arrays["length"], spec.schedule)
     dt = spec.config.task.control_period_s
     return arrays | {"start_s": start * dt, "end_s": end * dt, "end_step": end}
