@@ -35,10 +35,10 @@ def _fleet_trials(rate, spec):
     return np.broadcast_to(outcome[None, :, :, None], length.shape), length
 
 
-def world(cfg, rates):
+def world(cfg, rates, trials_pop=500):
     """Loaded experiments whose every run succeeds at rate ``rates[name](t)`` in step t = 1, 2, ...;
     claim 7's experiments also get trials on the fleet clock succeeding at ``rates[name + "@clock"]``."""
-    specs = experiment_specs("kinematic", RUNS, 0, cfg, 1000, 500)
+    specs = experiment_specs("kinematic", RUNS, 0, cfg, 1000, trials_pop)
     out = {}
     for name, spec in specs.items():
         t = np.arange(1, spec.steps + 1)
@@ -100,6 +100,36 @@ def test_a_claim_beyond_the_budget_is_not_evaluated(cfg):
     assert not any(ch["evaluated"] for ch in pc[2]["checks"] if "k=5" in ch["comparison"])
     late = claims[5]["checks"][-1]  # 300 trials per robot: beyond RL's 100 here
     assert late == {"comparison": "memetic > RL", "at": "300 trials per robot", "evaluated": False, "holds": None}
+
+
+@pytest.mark.parametrize("rates,verdict", [(PAPER, True), (INVERTED, False)])
+def test_the_physics_study_budget_drops_only_what_the_rule_allows(cfg, rates, verdict):
+    """At 400 trials per robot claim 3's comparisons at 500 trials per robot and claim 7's at 6000 s
+    fall outside: 6 of 8 evaluated each, so each is decided on those and lists the two it dropped."""
+    claims = {c["id"]: c for c in evaluate_claims(world(cfg, rates, trials_pop=400))}
+    assert all(c["holds"] is verdict for c in claims.values())
+    assert claims[3]["dropped"] == ["GA k=1 > GA k=5 at 500 trials per robot", "GA k=1 > GA k=10 at 500 trials per robot"]
+    assert [i for i, c in claims.items() if "dropped" in c] == [3, 7]
+    assert [d.split(" at ")[1] for d in claims[7]["dropped"]] == ["fleet time 6000 s"] * 2  # trials of 13-20 s
+    full = {c["id"]: c for c in evaluate_claims(world(cfg, rates))}
+    assert not any("dropped" in c for c in full.values())
+
+
+def test_the_drop_rule_decides_on_three_quarters_and_never_hides_a_failure(cfg):
+    w = world(cfg, PAPER, trials_pop=400)
+    (c3,) = [c for c in evaluate_claims(w) if c["id"] == 3]
+    assert sum(ch["evaluated"] for ch in c3["checks"]) == 6 and c3["holds"] is True
+    # one evaluated comparison fails: the claim fails, whatever was dropped
+    worse = dict(w, ga_k5=world(cfg, dict(PAPER, ga_k5=lambda g: np.full(g.shape, 0.99)), trials_pop=400)["ga_k5"])
+    (c3,) = [c for c in evaluate_claims(worse) if c["id"] == 3]
+    assert c3["holds"] is False and len(c3["dropped"]) == 2
+    # 5 of 8 evaluated (< 3/4): not evaluated, nothing listed as dropped
+    short = dict(w, ga_k1=world(cfg, PAPER, trials_pop=240)["ga_k1"])
+    (c3,) = [c for c in evaluate_claims(short) if c["id"] == 3]
+    assert sum(ch["evaluated"] for ch in c3["checks"]) == 4 and c3["holds"] is None and "dropped" not in c3
+    short = dict(w, ga_k1=world(cfg, PAPER, trials_pop=260)["ga_k1"])  # 50, 100, 250 (x2) of 8
+    (c3,) = [c for c in evaluate_claims(short) if c["id"] == 3]
+    assert sum(ch["evaluated"] for ch in c3["checks"]) == 6 and c3["holds"] is True
 
 
 TESTS = {  # how each claim is decided, as the report says it

@@ -5,8 +5,16 @@ A per-run value "at x" is that run's mean success over the window of the stated 
 x (trials per robot, generations or total trials). alpha = 0.05 throughout. A comparison
 "A beats B at x" is a one-sided bootstrap test of the difference in mean success over runs
 (10,000 resamples of each group's runs, fixed seed): p = P*(mean_A - mean_B <= 0) < alpha. A claim holds only if
-every one of its stated comparisons holds; positions outside an experiment's budget are
-reported as not evaluated, and a claim with any unevaluated comparison is "not evaluated".
+every one of its stated comparisons holds.
+
+Positions outside an experiment's budget are not evaluated. The drop rule: a claim is decided
+on its evaluated comparisons when they are at least :data:`MIN_EVALUATED` of its comparisons;
+the others are then *dropped* and listed in the claim's ``dropped`` (and in CLAIMS.md).
+With fewer evaluated, or none, the claim is "not evaluated". At the paper's budgets (RL 1000
+trials, 500 trials per robot) nothing is dropped; at the physics study's (RL 1000, 400 trials
+per robot, so GA k=10 reaches generation 40) only claim 3's comparisons at 500 trials per robot
+and claim 7's at the last fleet time can fall outside, 2 of 8 each. A cut budget that misses a
+claim's middle positions too (a 100-trial sample) leaves it not evaluated.
 """
 
 from __future__ import annotations
@@ -49,10 +57,20 @@ def _claim(cid: int, figure: str, claim: str, test: str, checks: list[dict]) -> 
     return {"id": cid, "figure": figure, "claim": claim, "test": test, "checks": checks}
 
 
+MIN_EVALUATED = 0.75
+"""The drop rule's share: a claim with at least this share of its comparisons inside the budgets
+is decided on those (the rest are listed as dropped); with less it is not evaluated."""
+
+
 def _verdict(checks):
-    if any(not c["evaluated"] for c in checks):
+    done = [c for c in checks if c["evaluated"]]
+    if not done or len(done) < MIN_EVALUATED * len(checks):
         return None
-    return all(c["holds"] for c in checks)
+    return all(c["holds"] for c in done)
+
+
+def _dropped(checks) -> list[str]:
+    return [f"{c['comparison']} at {c['at']}" for c in checks if not c["evaluated"]]
 
 
 POINTS = ("window", "point")
@@ -206,6 +224,8 @@ def evaluate_claims(loaded, points: str = "window") -> list[dict]:
     claims.append(c7)
     for cl in claims:
         cl["holds"] = _verdict(cl["checks"])
+        if cl["holds"] is not None and (dropped := _dropped(cl["checks"])):
+            cl["dropped"] = dropped
     return claims
 
 
@@ -286,6 +306,14 @@ def write_claims(
     for c in claims:
         lines += ["", f"## {c['id']}. {c['claim']} ({c['figure']}): {word[c['holds']]}", "", f"Test: {c['test']}.", ""]
         lines += [f"- {_fmt(ch)}" for ch in c["checks"]]
+        if c.get("dropped"):
+            n = len(c["checks"])
+            lines += [
+                "",
+                f"Decided on {n - len(c['dropped'])} of {n} comparisons: {len(c['dropped'])} outside the budget "
+                f"are dropped by the rule that a claim with at least {MIN_EVALUATED:.0%} of its comparisons "
+                "evaluated is decided on those.",
+            ]
         if c.get("per_trials_per_robot"):
             lines += ["", "Per trials per robot, as found (no verdict; the paper expects no gain here):", ""]
             lines += [
