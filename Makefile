@@ -28,7 +28,7 @@ validate: $(STAMP)
 	$(MJ) validate --learning --sweep --out results/validation
 
 mujoco: $(STAMP)
-	$(MJ) reproduce --backend mujoco --runs 10 --trials-rl 500 --trials-pop 100 --only rl,ga_k1,memetic,ga_k1_async,memetic_async
+	$(MJ) reproduce --backend mujoco --runs 10 --trials-pop 400 --executor processes --chunk-runs 2
 
 videos: $(STAMP)
 	mkdir -p results/videos

@@ -37,7 +37,13 @@ def slip(task, n: int = 300, steps: int = 40, seed: int = 0) -> dict:
     def across(d, heading):
         return np.abs(-d[:, 0] * np.sin(heading) + d[:, 1] * np.cos(heading))
 
-    truck, trailer, speed = [], [], []
+    import mujoco
+
+    m = be.model
+    knuckles = [
+        int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)]) for j in ("front_left_steer", "front_right_steer")
+    ]
+    truck, trailer, speed, lag = [], [], [], []
     for _ in range(steps):
         a0 = be.rear_axle_xy(ids).copy()
         r0, y0, y1 = (x.copy() for x in be.observe(ids))
@@ -49,13 +55,15 @@ def slip(task, n: int = 300, steps: int = 40, seed: int = 0) -> dict:
         truck.append(across(a1 - a0, (y0 + z0) / 2))
         trailer.append(across(t1 - t0, (y1 + z1) / 2))
         speed.append(np.hypot(*(a1 - a0).T) / task.control_period_s)
+        lag.append(be.qpos(ids)[:, knuckles] - np.array(be._ctrl[ids])[:, list(be.layout.ctrl[:2])])
     path = task.speed_mps * task.control_period_s
-    truck, trailer, speed = (np.array(x)[5:] for x in (truck, trailer, speed))
+    truck, trailer, speed, lag = (np.array(x)[5:] for x in (truck, trailer, speed, lag))
     return {
         "speed_mps_mean": round(float(speed.mean()), 4),
         "speed_mps_sd": round(float(speed.std()), 4),
         "truck_side_slip_per_path": round(float(truck.mean() / path), 4),
         "trailer_side_slip_per_path": round(float(trailer.mean() / path), 4),
+        "steer_err_rms_deg": round(float(np.degrees(np.sqrt((lag**2).mean()))), 3),
     }
 
 

@@ -30,7 +30,7 @@
     </default>
     <default class="spin">
       <!-- armature 0.3: the wheels' spin (with the drive's and the rotor's inertia) is slow
-           enough for a 10 ms step; with the bare wheel's 0.002 kg m^2 the rear drive and the
+           enough for a 12.5 ms step; with the bare wheel's 0.002 kg m^2 the rear drive and the
            tire contacts fell into a slip cycle above 5 ms (validate --sweep). -->
       <joint type="hinge" axis="0 1 0" damping="0.001" armature="0.3"/>
     </default>
@@ -127,11 +127,11 @@
   <actuator>
     <!-- Ackermann steering: each knuckle has its own servo; memetic_mj/physics computes the
          inner/outer angles from the bicycle-equivalent command. -->
-    <!-- kv 3: about critically damped (kp 400 on the knuckle's ~0.012 kg m^2), so the wheels
-         reach the commanded angle about as fast as they can without overshoot; the kinematic
-         model steers instantly. -->
-    <position name="steer_left" joint="front_left_steer" kp="400" kv="3" ctrlrange="-0.7854 0.7854"/>
-    <position name="steer_right" joint="front_right_steer" kp="400" kv="3" ctrlrange="-0.7854 0.7854"/>
+    <!-- kp 100, kv 1.5: of the steering servo settings tried at 10 and 12.5 ms steps (kp 80 to
+         800, kv 1 to 8), the one whose paths stayed closest to the kinematic model's, which
+         steers instantly; see validate --sweep and the README's "Physics: cost and fidelity". -->
+    <position name="steer_left" joint="front_left_steer" kp="100" kv="1.5" ctrlrange="-0.7854 0.7854"/>
+    <position name="steer_right" joint="front_right_steer" kp="100" kv="1.5" ctrlrange="-0.7854 0.7854"/>
     <!-- Driven rear wheels, each with its own speed target (an electronic differential). -->
     <velocity name="drive_left" joint="rear_left_spin" kv="30" forcerange="-40 40"/>
     <velocity name="drive_right" joint="rear_right_spin" kv="30" forcerange="-40 40"/>

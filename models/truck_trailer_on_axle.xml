@@ -124,8 +124,8 @@
   <actuator>
     <!-- Ackermann steering: each knuckle has its own servo; memetic_mj/physics computes the
          inner/outer angles from the bicycle-equivalent command. -->
-    <position name="steer_left" joint="front_left_steer" kp="400" kv="3" ctrlrange="-0.7854 0.7854"/>
-    <position name="steer_right" joint="front_right_steer" kp="400" kv="3" ctrlrange="-0.7854 0.7854"/>
+    <position name="steer_left" joint="front_left_steer" kp="100" kv="1.5" ctrlrange="-0.7854 0.7854"/>
+    <position name="steer_right" joint="front_right_steer" kp="100" kv="1.5" ctrlrange="-0.7854 0.7854"/>
     <!-- Driven rear wheels, each with its own speed target (an electronic differential). -->
     <velocity name="drive_left" joint="rear_left_spin" kv="30" forcerange="-40 40"/>
     <velocity name="drive_right" joint="rear_right_spin" kv="30" forcerange="-40 40"/>

@@ -171,8 +171,9 @@ def test_only_tires_touch_the_ground(mj, cfg):
     from memetic_mj.rig.physics import write_start
 
     write_start(data.qpos[None], data.qvel[None], pose, layout, mj.geom, cfg.task)
-    for k in range(400):
-        data.ctrl[list(layout.ctrl)] = wheel_commands(np.array([0.5 if k < 200 else -0.5]), mj.geom, cfg.task)[0]
+    half = int(round(2.0 / model.opt.timestep))  # 2 s steering left, 2 s right (the hitch reaches ~130 deg)
+    for k in range(2 * half):
+        data.ctrl[list(layout.ctrl)] = wheel_commands(np.array([0.5 if k < half else -0.5]), mj.geom, cfg.task)[0]
         mujoco.mj_step(model, data)
         for c in data.contact[: data.ncon]:
             assert {c.geom1, c.geom2} - tires == {floor}, "a non-tire geom is in contact"

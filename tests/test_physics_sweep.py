@@ -14,6 +14,7 @@ from memetic_mj.tools.physics_sweep import BOUNDS, SWEEP, passes, variant_xml
 def test_a_variant_changes_only_what_it_names():
     base = mujoco.MjModel.from_xml_path(str(MODELS_DIR / "truck_trailer.xml"))
     over = {"timestep": 0.01, "spin_armature": 0.25, "steer_kv": 5.0, "drive_kv": 7.0, "drive_forcerange": False, "noslip": 3}
+    over |= {"steer_kp": 123.0}
     m = mujoco.MjModel.from_xml_string(variant_xml(MODELS_DIR / "truck_trailer.xml", over))
     assert m.opt.timestep == 0.01 and m.opt.noslip_iterations == 3
     for j in SPIN_JOINTS:
@@ -24,9 +25,10 @@ def test_a_variant_changes_only_what_it_names():
         if a.startswith("drive"):
             assert m.actuator_gainprm[i, 0] == 7.0 and m.actuator_biasprm[i, 2] == -7.0
             assert not m.actuator_forcelimited[i]
-        else:  # the steering servos: only their damping
-            assert (m.actuator_gainprm[i] == base.actuator_gainprm[i]).all()
-            assert m.actuator_biasprm[i, 1] == base.actuator_biasprm[i, 1] and m.actuator_biasprm[i, 2] == -5.0
+        else:  # the steering servos: their stiffness and damping
+            assert m.actuator_gainprm[i, 0] == 123.0 and (m.actuator_gainprm[i, 1:] == base.actuator_gainprm[i, 1:]).all()
+            assert m.actuator_biasprm[i, 1] == -123.0 and m.actuator_biasprm[i, 2] == -5.0
+            assert m.actuator_biasprm[i, 0] == base.actuator_biasprm[i, 0]
     hitch = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "hitch")
     assert m.dof_damping[m.jnt_dofadr[hitch]] == base.dof_damping[base.jnt_dofadr[hitch]]
     assert m.nbody == base.nbody and np.allclose(m.body_pos, base.body_pos)  # geometry as it was
@@ -94,6 +96,8 @@ def test_the_rig_has_the_chosen_settings():
         for a in ACTUATORS:
             i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
             if a.startswith("steer"):
+                kp = over.get("steer_kp", 400.0)
+                assert m.actuator_gainprm[i, 0] == kp and m.actuator_biasprm[i, 1] == -kp
                 assert m.actuator_biasprm[i, 2] == -over["steer_kv"]
             else:
                 assert m.actuator_gainprm[i, 0] == over["drive_kv"]

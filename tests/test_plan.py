@@ -33,15 +33,20 @@ def test_work_is_trials_times_lengths_times_substeps(tmp_path):
     # a reference study: RL trials of 100 steps then 200; GA k=5 generations of mean 50 steps
     _reference(tmp_path, "rl", np.tile(np.array([100, 200], np.uint16)[None, :, None, None], (3, 1, 1, 1)))
     _reference(tmp_path, "ga_k5", np.full((2, 4, 50, 5), 50, np.uint16))
-    p = plan("mujoco", 4, 0, Config(), 3, 25, ["rl", "ga_k5"], tmp_path, rate=1000.0, cores=[1, 2, 8])
+    import mujoco
+
+    cfg = Config()
+    sub = round(cfg.task.control_period_s / mujoco.MjModel.from_xml_path(str(cfg.task.model_file)).opt.timestep)
+    assert sub > 1
+    p = plan("mujoco", 4, 0, cfg, 3, 25, ["rl", "ga_k5"], tmp_path, rate=1000.0, cores=[1, 2, 8])
     rl, ga = p["experiments"]
-    # RL: 3 trials per run (100, 200, then the last 10 steps' mean 150) x 10 substeps (0.1 s / 10 ms)
-    assert rl["sim_steps"] == 4 * (100 + 200 + 150) * 10
+    # RL: 3 trials per run (100, 200, then the last 10 steps' mean 150) x the rig's substeps per decision
+    assert rl["sim_steps"] == 4 * (100 + 200 + 150) * sub
     assert rl["mean_trial_steps"] == 150.0 and "extended" in rl["lengths_from"]
-    # GA k=5, 25 trials per robot: 5 generations of 50 robots x 5 trials x 50 steps x 10
-    assert ga["sim_steps"] == 4 * 5 * 50 * 5 * 50 * 10
+    # GA k=5, 25 trials per robot: 5 generations of 50 robots x 5 trials x 50 steps x substeps
+    assert ga["sim_steps"] == 4 * 5 * 50 * 5 * 50 * sub
     assert ga["core_hours"] == round(ga["sim_steps"] / 1000 / 3600, 2)
-    per_run = [(100 + 200 + 150) * 10] * 4 + [5 * 50 * 5 * 50 * 10] * 4
+    per_run = [(100 + 200 + 150) * sub] * 4 + [5 * 50 * 5 * 50 * sub] * 4
     assert p["wall_h"] == {str(c): round(makespan(per_run, c) / 1000 / 3600, 3) for c in (1, 2, 8)}
     assert p["wall_h"]["1"] > p["wall_h"]["2"] > p["wall_h"]["8"]
     # the kinematic backend has one step per decision; a missing reference is charged 150 steps

@@ -35,11 +35,12 @@ BOUNDS = {
     "diverged": 0,
 }
 
-# name: settings (timestep s; spin_armature of every wheel's spin joint; steer_kv, the steering
-# servos' damping (kp 400 throughout); drive_kv and drive_forcerange of the rear wheels' velocity
+# name: settings (timestep s; spin_armature of every wheel's spin joint; steer_kp and steer_kv,
+# the steering servos' stiffness (400 unless named) and damping; drive_kv and drive_forcerange of the rear wheels' velocity
 # servos; optionally noslip iterations). The first is the first wave's rig.
 _FIRST = {"timestep": 0.005, "spin_armature": 0.001, "steer_kv": 8.0, "drive_kv": 30.0, "drive_forcerange": True}
-CHOSEN = "10 ms, wheel armature 0.3, steering kv 3"
+CHOSEN = "12.5 ms, wheel armature 0.3, steering kp 100 kv 1.5"
+_SOFT = {"spin_armature": 0.3, "steer_kp": 100.0, "steer_kv": 1.5}
 SWEEP: dict[str, dict] = {
     "5 ms (first wave)": _FIRST,
     "10 ms": _FIRST | {"timestep": 0.01},
@@ -49,8 +50,11 @@ SWEEP: dict[str, dict] = {
     "10 ms, drive kv 3": _FIRST | {"timestep": 0.01, "drive_kv": 3.0, "drive_forcerange": False},
     "10 ms, steering kv 3": _FIRST | {"timestep": 0.01, "steer_kv": 3.0},
     "10 ms, wheel armature 0.3": _FIRST | {"timestep": 0.01, "spin_armature": 0.3},
-    CHOSEN: _FIRST | {"timestep": 0.01, "spin_armature": 0.3, "steer_kv": 3.0},
+    "10 ms, wheel armature 0.3, steering kv 3": _FIRST | {"timestep": 0.01, "spin_armature": 0.3, "steer_kv": 3.0},
     "12.5 ms, wheel armature 0.3, steering kv 3": _FIRST | {"timestep": 0.0125, "spin_armature": 0.3, "steer_kv": 3.0},
+    "10 ms, wheel armature 0.3, steering kp 100 kv 1.5": _FIRST | _SOFT | {"timestep": 0.01},
+    CHOSEN: _FIRST | _SOFT | {"timestep": 0.0125},
+    "20 ms, wheel armature 0.3, steering kp 100 kv 1.5": _FIRST | _SOFT | {"timestep": 0.02},
     "5 ms, wheel armature 0.3, steering kv 3": _FIRST | {"spin_armature": 0.3, "steer_kv": 3.0},
 }
 
@@ -69,6 +73,7 @@ def variant_xml(model_file: Path, over: dict) -> str:
             j.armature = over["spin_armature"]
     for a in spec.actuators:
         if a.name.startswith("steer"):
+            a.gainprm[0], a.biasprm[1] = over.get("steer_kp", 400.0), -over.get("steer_kp", 400.0)
             a.biasprm[2] = -over["steer_kv"]
         if a.name.startswith("drive"):
             a.gainprm[0], a.biasprm[2] = over["drive_kv"], -over["drive_kv"]
@@ -121,6 +126,7 @@ def run_sweep(cfg, fidelity, variants: dict | None = None, progress=print) -> li
                 "timestep_ms": round(1000 * over["timestep"], 3),
                 "substeps": int(round(cfg.task.control_period_s / over["timestep"])),
                 "spin_armature": over["spin_armature"],
+                "steer_kp": over.get("steer_kp", 400.0),
                 "steer_kv": over["steer_kv"],
                 "drive_kv": over["drive_kv"],
                 "drive_forcerange": over["drive_forcerange"],
