@@ -72,6 +72,42 @@ def test_time_windows_count_the_trials_that_end_in_them():
     assert np.isnan(window_success(outcome, end, [1.5], 0.5, 0.1)[0, 0])  # past the horizon
 
 
+def test_clock_arrays_and_errors():
+    start, end = fleet_steps(LENGTHS.astype(np.uint16), "generational")  # runs.npz stores uint16
+    assert start.dtype == end.dtype == np.int64
+    s, e = fleet_times(LENGTHS, "generational", 0.5)
+    assert_allclose(s, start * 0.5) and assert_allclose(e, end * 0.5)
+    with pytest.raises(ValueError, match=r"\(runs, steps, population, k\), got shape \(2, 3\)"):
+        fleet_steps(np.ones((2, 3)), "async")
+    # each run has its own horizon
+    two = np.concatenate([LENGTHS, 2 * LENGTHS])
+    assert_array_equal(horizon(fleet_steps(two, "async")[1]), [6, 12])
+    # one robot, one step, one trial of one step: nothing to wait for
+    assert_array_equal(waiting_fraction(np.ones((1, 1, 1, 1), np.int64), "generational"), [0.0])
+
+
+def test_time_windows_at_their_edges():
+    """Windows of one control step, empty windows, a window ending at the horizon, a curve of one
+    window, and a last run whose last window is empty."""
+    import warnings
+
+    outcome = np.array([[[[1]], [[2]]], [[[1]], [[1]]]])
+    end = np.array([[[[2]], [[4]]], [[[3]], [[6]]]])  # run 0 ends its trials at 2, 4; run 1 at 3, 6
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an empty window is NaN without a 0/0
+        got = window_success(outcome, end, [0.1, 0.2, 0.3, 0.4], 0.1, 0.1)
+        rows = time_curve(outcome, end, 0.1, width_s=0.1)
+    assert_array_equal(np.isnan(got), [[True, False, True, False], [True, True, False, True]])
+    assert got[0, 1] == 1.0 and got[0, 3] == 0.0 and got[1, 2] == 1.0  # (T - 1, T]: 4 is in the window at 0.4, the horizon
+    assert [r["fleet_time_s"] for r in rows] == [0.1, 0.2, 0.3, 0.4]  # up to the earlier horizon (4)
+    assert [r["runs"] for r in rows] == [0, 1, 1, 1]
+    assert np.isnan(rows[0]["success_rate"]) and [r["success_rate"] for r in rows[1:]] == [1.0, 1.0, 0.0]
+    assert [r["trials_per_run"] for r in rows] == [0.0, 0.5, 0.5, 0.5]
+    one = time_curve(outcome[:1], end[:1], 0.1, width_s=0.4)  # the horizon is exactly one window
+    assert [(r["fleet_time_s"], r["trials_per_run"]) for r in one] == [(0.4, 2.0)]
+    assert time_curve(outcome[:1], end[:1], 0.1, width_s=0.5) == []
+
+
 # -- the event order is the fleet clock's ----------------------------------------------------
 
 
@@ -165,7 +201,7 @@ def test_async_results_do_not_depend_on_chunks():
 def test_schedule_is_validated():
     with pytest.raises(ConfigError, match="ga.schedule must be one of generational, async"):
         GAConfig(schedule="steady").validate()
-    with pytest.raises(ConfigError, match="memetic.schedule"):
+    with pytest.raises(ConfigError, match="memetic.schedule must be one of generational, async, got ''"):
         MemeticConfig(schedule="").validate()
 
 
@@ -217,6 +253,7 @@ def test_async_memetic_learns_first_then_imitates_from_the_current_population():
     assert_array_equal(state["tables"][0, 1], np.where(keep, flipped, donor_allele))
     assert_allclose(state["scores"][0, 1], [0.3, 0.0])  # 'keep': its own score stays
     assert_array_equal(state["tables"][0, [0, 2]], [[0, 0], [1, 1]])  # nobody else changes
+    assert rng.random() == rng2.random()  # 2 L uniforms for the robot, drawn in one call
 
 
 # -- the steady-state GA ---------------------------------------------------------------------
@@ -224,11 +261,12 @@ def test_async_memetic_learns_first_then_imitates_from_the_current_population():
 
 def test_steady_state_keeps_an_elite():
     cfg = GAConfig(population=10)  # one elite (10%)
-    tables = np.arange(10 * 4).reshape(1, 10, 4).astype(np.int8) % 2
+    tables = np.random.default_rng(5).integers(0, 2, (1, 10, 16)).astype(np.int8)  # ten different tables
     fitness = np.array([[1.25, 0.25, 3.25, 0.25, 1.25, 0.25, 0.25, 2.25, 0.25, 0.25]])
     evaluated = np.ones((1, 10), bool)
-    nxt, elite = steady_state_replace(np.random.default_rng(0), tables, fitness, evaluated, np.array([2]), cfg)
-    assert elite[0] and (nxt[0] == tables[0, 2]).all()
+    many = np.repeat(tables, 200, axis=0), np.repeat(fitness, 200, axis=0), np.repeat(evaluated, 200, axis=0)
+    nxt, elite = steady_state_replace(np.random.default_rng(0), *many, np.full(200, 2), cfg)
+    assert elite.all() and (nxt == tables[0, 2]).all()  # its own table, never a child
     # the second best is not an elite with one elite place
     _, elite = steady_state_replace(np.random.default_rng(0), tables, fitness, evaluated, np.array([7]), cfg)
     assert not elite[0]
@@ -237,6 +275,28 @@ def test_steady_state_keeps_an_elite():
     tie[0, 7] = 3.25
     _, elite = steady_state_replace(np.random.default_rng(0), tables, tie, evaluated, np.array([7]), cfg)
     assert elite[0]
+
+
+def test_steady_state_draws_two_parents_two_cuts_and_one_uniform_per_locus():
+    g = np.random.default_rng(8)
+    tables, fitness = g.integers(0, 2, (2, 10, 16)).astype(np.int8), g.random((2, 10)) + 0.25
+    rngs, ref = RunRngs.from_seed(3, 2), RunRngs.from_seed(3, 2)
+    steady_state_replace(rngs, tables, fitness, np.ones((2, 10), bool), np.array([1, 4]), GAConfig(population=10))
+    for a, b in zip(rngs.generators, ref.generators, strict=True):
+        b.random(2 + 2 + 16)
+        assert a.random() == b.random()
+
+
+def test_async_ga_marks_a_robot_evaluated_once_it_has_a_fitness():
+    cfg = dataclasses.replace(Config(), ga=GAConfig(population=3, schedule="async"))
+    algo = _spec("ga", schedule="async").algo
+    rngs = RunRngs.from_seed(0, 2)
+    state = algo.init(cfg, rngs, 5)
+    assert not state["evaluated"].any()
+    told = Told(np.array([[1], [2]], np.int8), np.array([[10], [12]]))  # run 0's robot 2 succeeds, run 1's robot 0 fails
+    algo.tell_robots(cfg, state, np.array([0, 1]), np.array([2, 0]), rngs, told, np.array([False, False]))
+    assert_array_equal(state["evaluated"], [[False, False, True], [True, False, False]])
+    assert_allclose(state["fitness"], [[0, 0, 1.25], [0.25, 0, 0]])
 
 
 def test_steady_state_child_comes_from_roulette_parents_among_the_evaluated():
@@ -299,6 +359,11 @@ def test_async_imitation_before_the_flip_never_keeps_a_negative_score():
     assert abs(took.mean() - 0.95) < 0.015  # always replaced; donors weighted 0 + 0.05 (itself) and 0.9 + 0.05
     assert_allclose(state["scores"][:, 0, 0], 0.3)  # 'keep': its own |s|, not flipped back
     assert (state["tables"][~took, 0, 0] == 0).all()  # its own pre-flip allele, copied from itself
+    # a success is never imitated; its signed score saturates at 1 as Eq. 3's does
+    state = {"tables": np.zeros((1, 2, 1), np.int8), "scores": np.array([[[0.9], [0.0]]])}
+    told = Told(np.full((1, 1), 1, np.int8), np.full((1, 1), 10), np.full((1, 1, 1), 0.5))
+    algo.tell_robots(cfg, state, np.array([0]), np.array([0]), np.random.default_rng(7), told, np.array([False]))
+    assert_allclose(state["scores"][0, 0], [1.0])
 
 
 def test_async_ga_best_is_the_fittest_robot_at_the_end():

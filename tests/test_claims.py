@@ -35,14 +35,14 @@ def _fleet_trials(rate, spec):
     return np.broadcast_to(outcome[None, :, :, None], length.shape), length
 
 
-def world(cfg, rates, trials_pop=500):
+def world(cfg, rates, trials_pop=500, clocked=CLOCKED):
     """Loaded experiments whose every run succeeds at rate ``rates[name](t)`` in step t = 1, 2, ...;
     claim 7's experiments also get trials on the fleet clock succeeding at ``rates[name + "@clock"]``."""
     specs = experiment_specs("kinematic", RUNS, 0, cfg, 1000, trials_pop)
     out = {}
     for name, spec in specs.items():
         t = np.arange(1, spec.steps + 1)
-        clock = _fleet_trials(rates[name + "@clock"], spec) if name in CLOCKED else (None, None)
+        clock = _fleet_trials(rates.get(name + "@clock", _rising), spec) if name in clocked else (None, None)
         out[name] = Loaded(spec, np.tile(np.clip(rates[name](t), 0, 1), (RUNS, 1)), *clock)
     return out
 
@@ -451,6 +451,8 @@ def test_bootstrap_paired_by_hand():
     wide, narrow = bootstrap_paired(d, level=0.99)["ci"], bootstrap_paired(d, level=0.5)["ci"]
     assert wide[0] < narrow[0] < narrow[1] < wide[1]
     assert bootstrap_paired(d, seed=1) != t
+    c = np.random.default_rng(1).random(20)  # continuous values: no ties at the interval's ends
+    assert bootstrap_paired(c) == bootstrap_paired(c, n_boot=10000) != bootstrap_paired(c, n_boot=10001)
 
 
 def test_curve_rows_carry_the_fleet_time_of_each_block():
@@ -460,6 +462,14 @@ def test_curve_rows_carry_the_fleet_time_of_each_block():
     end = np.array([[1.0, 2.0, 3.0, 4.0], [2.0, 4.0, 6.0, 8.0]])[..., None, None]
     rows = curve(outcome, length, 1, 1, 2, generations=False, end_s=end)
     assert [r["fleet_time_s"] for r in rows] == [3.0, 6.0]  # mean of (2, 4) and of (4, 8)
+    # 3 runs, 3 blocks, 2 robots: a block ends with its slowest robot; the mean over runs, to 6 places
+    o3 = np.full((3, 6, 2, 1), Outcome.SUCCESS, np.int8)
+    e3 = np.arange(1, 3 * 6 * 2 + 1, dtype=float).reshape(3, 6, 2, 1) / 10 + np.array([0, 0, 0.1])[:, None, None, None]
+    rows = curve(o3, np.ones(o3.shape, np.uint16), 1, 2, 2, generations=False, end_s=e3)
+    blocks = e3.max(axis=2)[:, 1::2, 0].mean(axis=0)  # steps 2, 4, 6 of each run
+    assert [r["fleet_time_s"] for r in rows] == [round(float(v), 6) for v in blocks]
+    assert rows[0]["fleet_time_s"] == 1.633333 and isinstance(rows[0]["fleet_time_s"], float)
+    assert curve(o3, np.ones(o3.shape, np.uint16), 1, 2, 7, generations=False, end_s=e3) == []  # no whole block
     assert list(rows[0])[:3] == ["trials_per_robot", "total_trials", "fleet_time_s"]
     assert "fleet_time_s" not in curve(outcome, length, 1, 1, 2, generations=False)[0]
 
@@ -497,3 +507,30 @@ def test_claim_seven_reports_differences_and_waiting_as_found(cfg):
     wf = c7["waiting_fraction"]["ga_k1"]
     assert wf["runs"] == RUNS and wf["ci95"] == [wf["mean"], wf["mean"]]  # identical runs: no spread
     assert set(c7["waiting_fraction"]) == {"ga_k1", "memetic", "ga_k1_async", "memetic_async"}
+    every = world(cfg, PAPER, clocked=(*CLOCKED, "ga_k5", "ga_k10"))
+    assert list(evaluate_claims(every)[6]["waiting_fraction"]) == [
+        "ga_k1", "ga_k5", "ga_k10", "memetic", "ga_k1_async", "memetic_async"
+    ]  # fmt: skip
+    # without the asynchronous memetic run its comparisons are not evaluated (and nothing is made up)
+    c7 = evaluate_claims({k: v for k, v in w.items() if k != "memetic_async"})[6]
+    gone = [x for x in c7["per_trials_per_robot"] if x["comparison"] == "memetic async - memetic"]
+    assert len(gone) == 3 and all(x == {"comparison": "memetic async - memetic", "at": x["at"], "evaluated": False} for x in gone)
+
+
+def test_as_found_rounds_the_difference_and_its_interval():
+    from memetic_mj.analysis.claims import _as_found
+    from memetic_mj.analysis.stats import bootstrap_diff
+
+    rng = np.random.default_rng(2)
+    a, b = rng.random(12), rng.random(12)
+    t = bootstrap_diff(a, b)
+    x = _as_found(a, b, "A", "B", "here")
+    assert x == {
+        "comparison": "A - B",
+        "at": "here",
+        "evaluated": True,
+        "diff": round(t["diff"], 4),
+        "ci90": [round(t["ci"][0], 4), round(t["ci"][1], 4)],
+        "p": t["p"],
+    }
+    assert x["ci90"][0] < x["diff"] < x["ci90"][1] and x["diff"] != t["diff"]
