@@ -29,6 +29,7 @@ validate: $(STAMP)
 
 mujoco: $(STAMP)
 	$(MJ) reproduce --backend mujoco --runs 10 --trials-pop 400 --executor processes --chunk-runs 2
+	$(MJ) compare results/kinematic results/mujoco --out results/mujoco/COMPARISON.md
 
 videos: $(STAMP)
 	mkdir -p results/videos

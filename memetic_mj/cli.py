@@ -261,6 +261,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pl.add_argument("--out", type=_path, default="comparison.png", metavar="F.png", help="the figure (default comparison.png)")
 
+    cp = sub.add_parser(
+        "compare",
+        help="the claims of two reproduce folders side by side (e.g. kinematic beside MuJoCo)",
+        description="Read the claims.json of two reproduce folders and write one Markdown report: a table of "
+        "both studies' verdicts, then every comparison of each claim with its numbers in both (means and p, "
+        "or the difference and its 90%% CI), and the waiting fractions. Nothing is recomputed.",
+        epilog="example: memetic-mj compare results/kinematic results/mujoco --out results/mujoco/COMPARISON.md",
+    )
+    cp.add_argument("a", type=_path, metavar="DIR_A", help="a reproduce folder (with claims.json)")
+    cp.add_argument("b", type=_path, metavar="DIR_B", help="another reproduce folder")
+    cp.add_argument("--out", type=_path, metavar="FILE.md", help="write the report here (default: print it)")
+
     pn = sub.add_parser(
         "plan",
         help="what a reproduce study costs in simulated steps, and its wall time on 16, 64 and 256 cores",
@@ -355,6 +367,21 @@ def _cmd_train(a) -> int:
         f"{a.learner}/{a.backend}: {a.runs} runs x {trials} trials per robot -> {out}/ ; final success "
         f"{rows[-1]['success_rate']:.3f} (best {best['success_rate']:.3f} at trial {best['trials_per_robot']})"
     )
+    return 0
+
+
+def _cmd_compare(a) -> int:
+    from memetic_mj.results_io import atomic_write_bytes
+    from memetic_mj.tools.compare import compare
+
+    out = check_output_file(a.out, "--out", ".md") if a.out else None
+    text = compare(Path(a.a), Path(a.b))
+    if out is None:
+        print(text, end="")
+        return 0
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(out, text.encode())
+    print(f"claims of {a.a} and {a.b} side by side -> {out}")
     return 0
 
 
@@ -545,6 +572,7 @@ def main(argv: list[str] | None = None) -> int:
             "bench": _cmd_bench,
             "plot": _cmd_plot,
             "plan": _cmd_plan,
+            "compare": _cmd_compare,
         }
         return cmds[args.command](args)
     except ConfigError as exc:
