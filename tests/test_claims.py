@@ -521,9 +521,10 @@ def test_as_found_rounds_the_difference_and_its_interval():
     from memetic_mj.analysis.claims import _as_found
     from memetic_mj.analysis.stats import bootstrap_diff
 
-    rng = np.random.default_rng(2)
+    rng = np.random.default_rng(4)
     a, b = rng.random(12), rng.random(12)
     t = bootstrap_diff(a, b)
+    assert all(round(v, 4) != round(v, 5) for v in (t["diff"], *t["ci"]))  # 4 places is a real rounding here
     x = _as_found(a, b, "A", "B", "here")
     assert x == {
         "comparison": "A - B",
