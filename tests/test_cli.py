@@ -1,6 +1,7 @@
 """Tiny-budget smoke tests of the command line, determinism of results, and bad input."""
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -99,7 +100,10 @@ def test_changed_physics_is_another_experiment(tmp_path, capsys):
     args = ["train", "rl", "--backend", "mujoco", "--runs", "1", "--trials", "1", "--config", str(toml), "--no-progress"]
     assert main([*args, "--out", str(tmp_path / "mj")]) == 0
     physics = models / "common" / "physics.xml"
-    physics.write_text(physics.read_text().replace('timestep="0.01"', 'timestep="0.02"'))  # geometry unchanged
+    text = physics.read_text()
+    changed = re.sub(r'timestep="[0-9.]+"', 'timestep="0.025"', text)  # geometry unchanged
+    assert changed != text and 'timestep="0.025"' not in text
+    physics.write_text(changed)
     assert main([*args, "--out", str(tmp_path / "mj")]) == 2
     assert "holds another experiment" in capsys.readouterr().err
 

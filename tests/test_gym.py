@@ -90,5 +90,6 @@ def test_the_readme_q_learning_example_runs(capsys):
 
     readme = (Path(__file__).parent.parent / "README.md").read_text()
     code = next(b for b in re.findall(r"```python\n(.*?)```", readme, re.S) if "make_vec" in b)
+    assert "range(20_000)" in code  # shortened below; a changed README must change this test too
     exec(code.replace("range(20_000)", "range(300)"), {})
     assert "success rate" in capsys.readouterr().out
