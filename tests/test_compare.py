@@ -19,6 +19,10 @@ def _claim(cid, holds, checks, **extra):
     return c | extra
 
 
+def _write(folder, claims):
+    (folder / "claims.json").write_text(json.dumps({"claims": claims}))
+
+
 BEATS = {"comparison": "A > B", "at": "50 trials per robot", "evaluated": True, "mean_a": 0.91234, "mean_b": 0.8, "p": 0.0001}
 LATE = {"comparison": "A > B", "at": "500 trials per robot"}
 LATE_NUMBERS = {"mean_a": 0.97, "mean_b": 0.9, "p": 0.002}
@@ -88,6 +92,10 @@ def test_cli_writes_the_report_or_prints_it(two, tmp_path, capsys):
         (lambda d: None, "has no claims.json"),
         (lambda d: (d / "claims.json").write_text("{not json"), "is not a claims report (JSONDecodeError)"),
         (lambda d: (d / "claims.json").write_text('{"runs": 3}'), "is not a claims report (no 'claims' list)"),
+        (lambda d: (d / "claims.json").write_text('{"claims": [{"id": 1}]}'), "is not a claims report (a claim without"),
+        (lambda d: _write(d, [_claim(1, True, [{"comparison": "x", "at": "y", "evaluated": True}])]), "without its numbers"),
+        (lambda d: _write(d, [_claim(1, True, [BEATS | {"holds": True, "p": "small"}])]), "ValueError"),
+        (lambda d: _write(d, [_claim(1, "yes", [])]), "is not a claims report (a claim without"),
     ],
 )
 def test_a_folder_without_a_claims_report_is_one_line(two, tmp_path, capsys, setup, needle):

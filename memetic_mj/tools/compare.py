@@ -27,7 +27,23 @@ def load_claims(folder: Path) -> dict:
         raise ConfigError(f"{path} is not a claims report ({type(exc).__name__})") from None
     if not isinstance(data, dict) or not isinstance(data.get("claims"), list):
         raise ConfigError(f"{path} is not a claims report (no 'claims' list)")
+    for c in data["claims"]:
+        if not isinstance(c, dict) or not _CLAIM_KEYS <= set(c) or not isinstance(c["checks"], list) or c["holds"] not in _WORD:
+            raise ConfigError(f"{path} is not a claims report (a claim without {', '.join(sorted(_CLAIM_KEYS))})")
+        for ch in c["checks"]:
+            if not isinstance(ch, dict) or not _CHECK_KEYS <= set(ch) or (ch["evaluated"] and not _numbers(ch)):
+                raise ConfigError(f"{path} is not a claims report (claim {c['id']} has a comparison without its numbers)")
     return data
+
+
+_CLAIM_KEYS = {"id", "figure", "claim", "test", "checks", "holds"}
+_CHECK_KEYS = {"comparison", "at", "evaluated"}
+_NUMBERS = ({"mean_a", "mean_b", "p"}, {"diff", "ci90"}, {"mean", "lower_bound_95"})
+
+
+def _numbers(check: dict) -> bool:
+    """Whether an evaluated comparison carries one of the claims report's sets of numbers."""
+    return any(keys <= set(check) for keys in _NUMBERS)
 
 
 def _cell(check: dict | None, dropped: bool) -> str:
@@ -36,13 +52,11 @@ def _cell(check: dict | None, dropped: bool) -> str:
     if not check.get("evaluated"):
         return "dropped (outside the budget)" if dropped else "not evaluated (outside the budget)"
     yes = "yes" if check.get("holds") else "no"
-    if "mean_a" in check:
+    if {"mean_a", "mean_b", "p"} <= set(check):
         return f"{check['mean_a']:.3f} vs {check['mean_b']:.3f}, p = {check['p']:.2g}: {yes}"
-    if "ci90" in check:
+    if {"diff", "ci90"} <= set(check):
         return f"{check['diff']:+.3f} [{check['ci90'][0]:+.3f}, {check['ci90'][1]:+.3f}]: {yes}"
-    if "lower_bound_95" in check:
-        return f"mean {check['mean']:.3f}, lower bound {check['lower_bound_95']:.3f}: {yes}"
-    return yes
+    return f"mean {check['mean']:.3f}, lower bound {check['lower_bound_95']:.3f}: {yes}"
 
 
 def _md(text: str) -> str:
@@ -57,6 +71,13 @@ def _label(folder: Path, data: dict) -> str:
 def compare(a: Path, b: Path) -> str:
     """The Markdown side-by-side report of folders ``a`` and ``b``."""
     da, db = load_claims(a), load_claims(b)
+    try:
+        return _report(a, b, da, db)
+    except (KeyError, TypeError, ValueError) as exc:  # a number that is not one, a field of the wrong type
+        raise ConfigError(f"{a}/claims.json or {b}/claims.json is not a claims report ({type(exc).__name__}: {exc})") from None
+
+
+def _report(a: Path, b: Path, da: dict, db: dict) -> str:
     la, lb = _label(a, da), _label(b, db)
     ca = {c["id"]: c for c in da["claims"]}
     cb = {c["id"]: c for c in db["claims"]}
