@@ -163,8 +163,7 @@ def test_workers_do_not_outlive_a_killed_run(tmp_path):
         time.sleep(0.2)
         workers = {k for k in _children(proc.pid) if "multiprocessing" in Path(f"/proc/{k}/cmdline").read_text(errors="replace")}
     assert len(workers) >= 2, "the workers did not start"
-    time.sleep(1.0)  # past their initializer
-    proc.send_signal(signal.SIGKILL)
+    proc.send_signal(signal.SIGKILL)  # at once: a worker still starting up must notice too
     proc.wait()
     deadline = time.time() + 15
     alive = workers

@@ -17,6 +17,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -128,12 +129,15 @@ def _merge(results: dict, bounds: list[tuple[int, int]]) -> dict[str, np.ndarray
     return {k: np.concatenate([results[ab][k] for ab in bounds], axis=0) for k in results[bounds[0]]}
 
 
-def _die_with_parent() -> None:
-    """Worker initializer: a watchdog thread ends the worker once the process that started it is
-    gone (a killed ``reproduce`` or ``train`` leaves no worker computing a chunk for nobody)."""
+def _die_with_parent(parent: int) -> None:
+    """Worker initializer: a watchdog thread ends the worker once the process that started it
+    (pid ``parent``, passed in rather than read here, so that a parent killed while the worker was
+    still starting up is noticed too) is gone: a killed ``reproduce`` or ``train`` leaves no
+    worker computing a chunk for nobody."""
     import os
 
-    parent = os.getppid()
+    if os.getppid() != parent:
+        os._exit(1)
 
     def watch() -> None:
         while True:
@@ -161,7 +165,10 @@ class WorkerPool:
         with self._lock:
             if self._pool is None:
                 self._pool = ProcessPoolExecutor(
-                    max_workers=self.workers, mp_context=mp.get_context("spawn"), initializer=_die_with_parent
+                    max_workers=self.workers,
+                    mp_context=mp.get_context("spawn"),
+                    initializer=_die_with_parent,
+                    initargs=(os.getpid(),),
                 )
             return self._pool, self._pool.submit(fn, *args)
 
