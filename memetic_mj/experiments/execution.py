@@ -134,8 +134,6 @@ def _die_with_parent(parent: int) -> None:
     (pid ``parent``, passed in rather than read here, so that a parent killed while the worker was
     still starting up is noticed too) is gone: a killed ``reproduce`` or ``train`` leaves no
     worker computing a chunk for nobody."""
-    import os
-
     if os.getppid() != parent:
         os._exit(1)
 
