@@ -316,7 +316,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="hold the MuJoCo rig against the kinematic model and report how far apart they are",
         description="Compare the MuJoCo backend with the kinematic baseline: angle and position errors after "
         "a short horizon from states sampled in closed-loop trials, and success-rate agreement of random and "
-        "learned tables on shared start states. Writes validation.json and plots to --out.",
+        "learned tables on shared start states. Writes validation.json, VALIDATION.md (every number against "
+        "its bound) and plots to --out.",
     )
     v.add_argument(
         "--out", type=_path, metavar="DIR", default="results/validation", help="output folder (default results/validation)"

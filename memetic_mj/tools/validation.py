@@ -37,9 +37,11 @@ from memetic_mj.rig.mujoco_backend import MujocoBackend
 from memetic_mj.rig.task import Outcome, Pose, observe, sample_start, steer_command, trailer_rear_xy, wrap_angle
 from memetic_mj.rng import RunRngs
 from memetic_mj.tools.equivalence import MARGIN, curve_equivalence, plot_equivalence
+from memetic_mj.tools.validation_report import write_report
 
 VALIDATION_FILES = (
     "validation.json",
+    "VALIDATION.md",
     "error_vs_horizon.png",
     "success_agreement.png",
     "trajectories.png",
@@ -223,7 +225,7 @@ def fidelity(cfg: Config, vc: ValidationConfig = ValidationConfig(), progress=la
 
 
 def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), progress=print) -> dict:
-    """Run the validation and write ``validation.json`` and plots to ``out``."""
+    """Run the validation and write ``validation.json``, its tables (``VALIDATION.md``) and plots to ``out``."""
     t0 = time.perf_counter()
     task = cfg.task
     result, x = _fidelity(cfg, vc, progress)
@@ -289,4 +291,5 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
         )
     result["elapsed_s"] = round(time.perf_counter() - t0, 1)
     write_json(out / "validation.json", result)
+    write_report(out, result, 100 * MARGIN)
     return result
