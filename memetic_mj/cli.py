@@ -20,6 +20,8 @@ from memetic_mj.learners import REGISTRY, load_config, with_options
 from memetic_mj.results_io import check_output_dir, check_output_file, write_json
 from memetic_mj.rig import BACKENDS, DEFAULT_BACKEND
 
+STUDIES = ("results/kinematic", "results/mujoco")  # validate --learning's default --studies
+
 EPILOG_TRAIN = """\
 examples:
   memetic-mj train rl --runs 100 --trials 1000 --seed 0 --out results/kinematic/rl
@@ -334,7 +336,6 @@ def build_parser() -> argparse.ArgumentParser:
         "--studies",
         nargs=2,
         metavar=("KIN_DIR", "MJ_DIR"),
-        default=["results/kinematic", "results/mujoco"],
         help="with --learning: a kinematic and a MuJoCo reproduce folder whose every learner's curves are tested "
         "for equivalence (TOST, margin 5 pp) at the claims' positions (default results/kinematic results/mujoco)",
     )
@@ -517,6 +518,7 @@ def _cmd_bench(a) -> int:
 
 
 def _cmd_validate(a) -> int:
+    from memetic_mj.tools.equivalence import check_studies
     from memetic_mj.tools.validation import VALIDATION_FILES, ValidationConfig, validate
 
     cfg = load_config(a.config)
@@ -529,13 +531,16 @@ def _cmd_validate(a) -> int:
         learning_runs=a.learning_runs,
         learning_trials=a.learning_trials,
         threads=a.threads,
-        studies=tuple(a.studies) if a.learning else None,
+        studies=tuple(a.studies or STUDIES) if a.learning else None,
         sweep=a.sweep,
     )
+    if a.studies and not a.learning:
+        raise ConfigError("--studies compares learning curves: it needs --learning")
     if vc.studies:
         for d in vc.studies:
             if not Path(d).is_dir():
                 raise ConfigError(f"--studies: {d} is not a folder (run reproduce for both backends first)")
+        check_studies(*vc.studies)
     out = check_output_dir(a.out, "--out")
     for name in VALIDATION_FILES:  # each target checked before minutes of simulation
         check_output_file(out / name, "--out")

@@ -75,3 +75,25 @@ def test_too_few_runs_and_other_settings(studies, tmp_path):
     _as_mujoco(kin, mj, "rl", edit=lambda m: m.update(seed=99))
     with pytest.raises(ConfigError, match="not the same experiment"):
         curve_equivalence(kin, mj)
+
+
+def test_validate_checks_the_studies_before_simulating(studies, tmp_path, capsys):
+    """Folders that cannot be compared fail at once with one line (exit 2), before any simulation."""
+    kin, _ = studies
+    mj = tmp_path / "mujoco"
+    _as_mujoco(kin, mj, "rl")
+    out = str(tmp_path / "v")
+
+    def error(*args):
+        assert main(["validate", *args, "--out", out]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "\n" not in err and "validate: sampling" not in err
+        return err
+
+    assert "no experiment in common" in error("--learning", "--studies", str(kin / "rl"), str(mj))
+    assert "ran on the kinematic backend, not mujoco" in error("--learning", "--studies", str(kin), str(kin))
+    assert "ran on the mujoco backend, not kinematic" in error("--learning", "--studies", str(mj), str(mj))
+    assert "needs --learning" in error("--studies", str(kin), str(mj))
+    _as_mujoco(kin, mj, "rl", edit=lambda m: m.update(seed=99))
+    assert "not the same experiment" in error("--learning", "--studies", str(kin), str(mj))
+    assert not (tmp_path / "v").exists() or not any((tmp_path / "v").iterdir())

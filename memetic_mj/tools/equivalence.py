@@ -79,6 +79,30 @@ def _value(e, axis: str, x: float):
     return e.at_time(x)
 
 
+def check_studies(kinematic: Path, mujoco: Path) -> list[str]:
+    """Before minutes of simulation: the experiments both study folders hold (started or finished),
+    each the same experiment on the two backends. Raises ConfigError when they share none (e.g. a
+    single experiment's folder, or two folders of one backend's study) or when one differs."""
+    common = []
+    for name in POSITIONS:
+        kdir, mdir = Path(kinematic) / name, Path(mujoco) / name
+        if not ((kdir / "config.json").is_file() and (mdir / "config.json").is_file()):
+            continue
+        kmeta, mmeta = load_json(kdir / "config.json"), load_json(mdir / "config.json")
+        for d, meta, backend in ((kdir, kmeta, "kinematic"), (mdir, mmeta, "mujoco")):
+            if meta.get("backend") != backend:
+                raise ConfigError(f"--studies: {d} ran on the {meta.get('backend')} backend, not {backend}")
+        if not _same_experiment(kmeta, mmeta):
+            raise ConfigError(f"{kdir} and {mdir} are not the same experiment on two backends (settings differ)")
+        common.append(name)
+    if not common:
+        raise ConfigError(
+            f"--studies: {kinematic} and {mujoco} hold no experiment in common (each must be a `reproduce` --out "
+            f"folder, with subfolders such as {', '.join(list(POSITIONS)[:3])})"
+        )
+    return common
+
+
 def curve_equivalence(kinematic: Path, mujoco: Path) -> dict:
     """Per experiment found in both study folders: the TOST at each of its positions (module doc)."""
     out = {}
