@@ -79,6 +79,11 @@ def _value(e, axis: str, x: float):
     return e.at_time(x)
 
 
+def _require_same(kdir: Path, mdir: Path, kmeta: dict, mmeta: dict) -> None:
+    if not _same_experiment(kmeta, mmeta):
+        raise ConfigError(f"{kdir} and {mdir} are not the same experiment on two backends (settings differ)")
+
+
 def check_studies(kinematic: Path, mujoco: Path) -> list[str]:
     """Before minutes of simulation: the experiments both study folders hold (started or finished),
     each the same experiment on the two backends. Raises ConfigError when they share none (e.g. a
@@ -92,8 +97,7 @@ def check_studies(kinematic: Path, mujoco: Path) -> list[str]:
         for d, meta, backend in ((kdir, kmeta, "kinematic"), (mdir, mmeta, "mujoco")):
             if meta.get("backend") != backend:
                 raise ConfigError(f"--studies: {d} ran on the {meta.get('backend')} backend, not {backend}")
-        if not _same_experiment(kmeta, mmeta):
-            raise ConfigError(f"{kdir} and {mdir} are not the same experiment on two backends (settings differ)")
+        _require_same(kdir, mdir, kmeta, mmeta)
         common.append(name)
     if not common:
         raise ConfigError(
@@ -116,8 +120,7 @@ def curve_equivalence(kinematic: Path, mujoco: Path) -> dict:
         if unfinished:
             out[name] = {"runs": None, "equivalent": None, "why": f"not finished: {', '.join(unfinished)}", "positions": []}
             continue
-        if not _same_experiment(kmeta, mmeta):
-            raise ConfigError(f"{kdir} and {mdir} are not the same experiment on two backends (settings differ)")
+        _require_same(kdir, mdir, kmeta, mmeta)
         n = min(mmeta["runs"], kmeta["runs"])
         if n < MIN_RUNS:
             out[name] = {"runs": n, "equivalent": None, "why": f"fewer than {MIN_RUNS} runs on a backend", "positions": []}
