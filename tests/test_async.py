@@ -259,8 +259,8 @@ def test_async_memetic_learns_first_then_imitates_from_the_current_population():
 # -- the steady-state GA ---------------------------------------------------------------------
 
 
-def test_steady_state_keeps_an_elite():
-    cfg = GAConfig(population=10)  # one elite (10%)
+def test_keep_if_top_keeps_an_elite_and_every_tie_at_the_top():
+    cfg = GAConfig(population=10, steady_state="keep_if_top")  # one elite (10%)
     tables = np.random.default_rng(5).integers(0, 2, (1, 10, 16)).astype(np.int8)  # ten different tables
     fitness = np.array([[1.25, 0.25, 3.25, 0.25, 1.25, 0.25, 0.25, 2.25, 0.25, 0.25]])
     evaluated = np.ones((1, 10), bool)
@@ -277,18 +277,68 @@ def test_steady_state_keeps_an_elite():
     assert elite[0]
 
 
-def test_steady_state_draws_two_parents_two_cuts_and_one_uniform_per_locus():
+@pytest.mark.parametrize(("rule", "ties"), [("keep_if_top", 0), ("matched", 10)])
+def test_steady_state_draws_ties_then_two_parents_two_cuts_and_one_uniform_per_locus(rule, ties):
     g = np.random.default_rng(8)
     tables, fitness = g.integers(0, 2, (2, 10, 16)).astype(np.int8), g.random((2, 10)) + 0.25
     rngs, ref = RunRngs.from_seed(3, 2), RunRngs.from_seed(3, 2)
-    steady_state_replace(rngs, tables, fitness, np.ones((2, 10), bool), np.array([1, 4]), GAConfig(population=10))
+    cfg = GAConfig(population=10, steady_state=rule)
+    steady_state_replace(rngs, tables, fitness, np.ones((2, 10), bool), np.array([1, 4]), cfg)
     for a, b in zip(rngs.generators, ref.generators, strict=True):
-        b.random(2 + 2 + 16)
+        b.random(ties + 2 + 2 + 16)
         assert a.random() == b.random()
 
 
+def test_matched_keeps_exactly_the_elite_count_ties_broken_from_the_stream():
+    cfg = GAConfig(population=10)  # matched, one elite place
+    tables = np.random.default_rng(5).integers(0, 2, (1, 10, 16)).astype(np.int8)
+    fitness = np.array([[1.25, 0.25, 3.25, 0.25, 1.25, 0.25, 0.25, 3.25, 0.25, 0.25]])  # 2 and 7 tie at the top
+    evaluated = np.ones((1, 10), bool)
+    n = 4000
+    many = np.repeat(tables, n, axis=0), np.repeat(fitness, n, axis=0), np.repeat(evaluated, n, axis=0)
+    nxt, elite = steady_state_replace(np.random.default_rng(0), *many, np.full(n, 7), cfg)
+    assert abs(elite.mean() - 0.5) < 0.03  # one place for two tied robots: half the time
+    assert (nxt[elite] == tables[0, 7]).all()
+    # the tie is broken by the uniforms the run's stream gives first: robot 7 wins where its is lower
+    tie = np.random.default_rng(0).random((n, 10))
+    assert_array_equal(elite, tie[:, 7] < tie[:, 2])
+    # an unevaluated robot does not hold a place, however high its stale fitness
+    ev = evaluated.copy()
+    ev[0, 2] = False
+    _, elite = steady_state_replace(np.random.default_rng(1), tables, fitness, ev, np.array([7]), cfg)
+    assert elite[0]
+    # two places (P = 20): the robot third by fitness is not kept, the second is
+    cfg20 = GAConfig(population=20)
+    f20 = np.concatenate([fitness, np.full((1, 10), 0.25)], axis=1)
+    t20 = np.concatenate([tables, tables], axis=1)
+    for robot, kept in ((0, False), (2, True)):
+        _, elite = steady_state_replace(np.random.default_rng(2), t20, f20, np.ones((1, 20), bool), np.array([robot]), cfg20)
+        assert elite[0] == kept
+
+
+@pytest.mark.parametrize("rule", ["matched", "keep_if_top"])
+def test_a_replaced_robots_child_carries_no_fitness_under_matched_only(rule):
+    cfg = dataclasses.replace(Config(), ga=GAConfig(population=10, schedule="async", steady_state=rule))
+    algo = _spec("ga", schedule="async").algo
+    rngs = RunRngs.from_seed(0, 1)
+    state = algo.init(cfg, rngs, 5)
+    state["fitness"][0] = 1.25
+    state["evaluated"][0] = True  # every robot has succeeded once
+    told = Told(np.array([[2]], np.int8), np.array([[10]]))  # robot 4 fails: not an elite under either rule
+    algo.tell_robots(cfg, state, np.array([0]), np.array([4]), rngs, told, np.array([False]))
+    if rule == "matched":
+        assert not state["evaluated"][0, 4] and state["fitness"][0, 4] == 0.0
+    else:  # the second wave's rule: the child keeps its predecessor's fitness
+        assert state["evaluated"][0, 4] and state["fitness"][0, 4] == 0.25
+    assert state["evaluated"][0, :4].all() and state["evaluated"][0, 5:].all()
+    # the robot's last evaluation is never followed by a replacement: its fitness stays
+    told = Told(np.array([[2]], np.int8), np.array([[10]]))
+    algo.tell_robots(cfg, state, np.array([0]), np.array([5]), rngs, told, np.array([True]))
+    assert state["evaluated"][0, 5] and state["fitness"][0, 5] == 0.25
+
+
 def test_async_ga_marks_a_robot_evaluated_once_it_has_a_fitness():
-    cfg = dataclasses.replace(Config(), ga=GAConfig(population=3, schedule="async"))
+    cfg = dataclasses.replace(Config(), ga=GAConfig(population=3, schedule="async", steady_state="keep_if_top"))
     algo = _spec("ga", schedule="async").algo
     rngs = RunRngs.from_seed(0, 2)
     state = algo.init(cfg, rngs, 5)
@@ -299,8 +349,9 @@ def test_async_ga_marks_a_robot_evaluated_once_it_has_a_fitness():
     assert_allclose(state["fitness"], [[0, 0, 1.25], [0.25, 0, 0]])
 
 
-def test_steady_state_child_comes_from_roulette_parents_among_the_evaluated():
-    cfg = GAConfig(population=10, mutation_rate=0.0)
+@pytest.mark.parametrize("rule", ["matched", "keep_if_top"])
+def test_steady_state_child_comes_from_roulette_parents_among_the_evaluated(rule):
+    cfg = GAConfig(population=10, mutation_rate=0.0, steady_state=rule)
     n, loci = 20000, 8
     tables = np.zeros((n, 10, loci), np.int8)
     tables[:, 3] = 1  # robot 3's table is all 1, robot 5's all 0, the others 0 too
@@ -390,4 +441,5 @@ def test_async_ga_keeps_a_robots_table_after_its_last_evaluation():
     algo.tell_robots(cfg, state, np.array([0, 1]), np.array([3, 3]), rngs, told, np.array([True, False]))
     assert_array_equal(state["tables"][0], before[0])  # run 0: robot 3's last evaluation, no replacement
     assert (state["tables"][1, 3] != before[1, 3]).any()  # run 1: replaced (mutation flips every allele)
-    assert_allclose(state["fitness"][:, 3], 0.25)
+    assert state["fitness"][0, 3] == 0.25 and state["evaluated"][0, 3]  # run 0 keeps its robot's fitness
+    assert not state["evaluated"][1, 3]  # run 1's untested child has none

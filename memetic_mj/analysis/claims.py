@@ -198,8 +198,10 @@ def evaluate_claims(loaded, points: str = "window") -> list[dict]:
         )
     )
     # 7. (Sec. 4) without generations, learning is faster per unit of robot time
-    ga1a, mea = (loaded.get("ga_k1_async"), "GA k=1 async"), (loaded.get("memetic_async"), "memetic async")
+    # the GA half on the matched pair: the async GA keeps exactly the generational GA's elite count
+    ga1a, mea = (loaded.get("ga_k1_async_matched"), "GA k=1 async"), (loaded.get("memetic_async"), "memetic async")
     pairs = [(ga1a, ga1), (mea, me_)]
+    top = [((loaded.get("ga_k1_async"), "GA k=1 async keep-if-top"), ga1)]
 
     def fleet(e, t):
         return e.at_time(t) if e is not None else None
@@ -214,11 +216,16 @@ def evaluate_claims(loaded, points: str = "window") -> list[dict]:
         _comparisons(fleet, FLEET_TIMES_S, pairs, "fleet time {} s"),
     )
     c7["per_trials_per_robot"] = [
-        _as_found(tpr(a, x), tpr(b, x), la, lb, f"{x} trials per robot") for x in ASYNC_TRIALS for (a, la), (b, lb) in pairs
+        _as_found(tpr(a, x), tpr(b, x), la, lb, f"{x} trials per robot")
+        for x in ASYNC_TRIALS
+        for (a, la), (b, lb) in pairs + top
+    ]
+    c7["keep_if_top_by_fleet_time"] = [  # the second wave's steady-state rule, beside the matched one
+        _as_found(fleet(a, t), fleet(b, t), la, lb, f"fleet time {t} s") for t in FLEET_TIMES_S for (a, la), (b, lb) in top
     ]
     c7["waiting_fraction"] = {
         name: _waiting(e)
-        for name in ("ga_k1", "ga_k5", "ga_k10", "memetic", "ga_k1_async", "memetic_async")
+        for name in ("ga_k1", "ga_k5", "ga_k10", "memetic", "ga_k1_async_matched", "ga_k1_async", "memetic_async")
         if (e := loaded.get(name)) is not None and e.waiting() is not None
     }
     claims.append(c7)

@@ -50,8 +50,9 @@ SERIES = {
     "ga_k10": ("GA, 10-trial fitness", "d"),
     "memetic": ("memetic learning", "^"),
     "sarsa": ("SARSA(lambda) (extra)", "x"),
-    "ga_k1_async": ("GA, 1-trial fitness, async (steady state)", "P"),
+    "ga_k1_async": ("GA, 1-trial fitness, async (keep-if-top steady state)", "P"),
     "memetic_async": ("memetic learning, async", "v"),
+    "ga_k1_async_matched": ("GA, 1-trial fitness, async (matched elites)", "X"),
 }
 
 
@@ -112,8 +113,9 @@ EXPERIMENTS = {
     "ga_k10": ("ga", "trials_pop", 3, {"ga": {"fitness_trials": 10}}),
     "memetic": ("memetic", "trials_pop", 4, {}),
     "sarsa": ("sarsa", "trials_rl", 5, {}),
-    "ga_k1_async": ("ga", "trials_pop", 6, {"ga": {"fitness_trials": 1, "schedule": "async"}}),
+    "ga_k1_async": ("ga", "trials_pop", 6, {"ga": {"fitness_trials": 1, "schedule": "async", "steady_state": "keep_if_top"}}),
     "memetic_async": ("memetic", "trials_pop", 7, {"memetic": {"schedule": "async"}}),
+    "ga_k1_async_matched": ("ga", "trials_pop", 8, {"ga": {"fitness_trials": 1, "schedule": "async", "steady_state": "matched"}}),
 }
 
 
@@ -311,7 +313,7 @@ def figures(loaded: dict[str, Loaded], out: Path, backend: str) -> None:
         write_csv(out / f"{key}.csv", rows)
 
 
-FIG7 = ("rl", "ga_k1", "ga_k1_async", "memetic", "memetic_async")
+FIG7 = ("rl", "ga_k1", "ga_k1_async_matched", "ga_k1_async", "memetic", "memetic_async")
 
 
 def _time_series(name: str, e: Loaded) -> dict:

@@ -8,13 +8,24 @@ with probability 0.2%. 45 offspring need 23 pairs: the last pair's second child 
 
 Without generations (``schedule = "async"``, Sec. 4: a steady-state GA): a robot's fitness is
 the successes of its most recent evaluation of k trials + 0.25. When robot i completes an
-evaluation it keeps its table if it ranks among the top 10% of the current fitnesses - fewer
-than round(0.1 P) robots have a strictly higher one, so ties at the top are all kept - and is
-otherwise replaced by one child: two parents by roulette on the current fitnesses, two-point
-crossover (the child takes the first parent's loci outside the cut and the second's inside),
-then mutation. Robots that have not completed an evaluation yet have no fitness and are left
-out of both the ranking and the roulette; robot i itself is in both with its new fitness. A
-robot's last evaluation is not followed by a replacement (as the last generation is not).
+evaluation it is ranked with its new fitness among the robots that have a fitness, and the
+rule ``steady_state`` decides whether it keeps its table:
+
+- ``"matched"`` (the default; the paper's GA on another schedule): exactly round(0.1 P) robots
+  are elites, the top ranks by current fitness with ties broken by uniforms from the run's own
+  stream; robot i keeps its table if it holds one of those ranks. Otherwise it is replaced by
+  one child: two parents by roulette on the current fitnesses, two-point crossover (the child
+  takes the first parent's loci outside the cut and the second's inside), then mutation. The
+  untested child carries no fitness: it is out of the ranking and the roulette until its own
+  evaluation ends.
+- ``"keep_if_top"`` (the second wave's rule, kept as a named variant): robot i keeps its table
+  when fewer than round(0.1 P) robots have a strictly higher fitness, so every robot tied at the
+  top is kept (with k = 1, every robot whose last trial succeeded: the effective elitism is the
+  success rate), and a replaced robot keeps its predecessor's fitness until its child is tested.
+
+Robots that have not completed an evaluation yet have no fitness and are left out of both the
+ranking and the roulette; robot i itself is in both with its new fitness. A robot's last
+evaluation is not followed by a replacement (as the last generation is not).
 
 Every operator takes an explicit generator (``numpy.random.Generator`` or per-run
 :class:`~memetic_mj.rng.RunRngs`) and only draws uniforms from it.
@@ -30,6 +41,8 @@ from memetic_mj.config import check, check_range
 from memetic_mj.learners.base import SCHEDULES, Ask, Learner, Told, random_tables
 from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
+
+STEADY_STATE_RULES = ("matched", "keep_if_top")
 
 
 @dataclass(frozen=True)
@@ -49,6 +62,10 @@ class GAConfig:
     schedule: str = field(default="generational", metadata={"omit_if_default": True})
     """'generational' (the paper's) or 'async' (steady state: each robot is replaced as its own
     evaluation ends, Sec. 4)."""
+    steady_state: str = field(default="matched", metadata={"omit_if_default": True})
+    """The async schedule's replacement rule (module doc): 'matched' (exactly round(elite_fraction x
+    population) elites by current fitness; an untested child has no fitness) or 'keep_if_top'
+    (the second wave's rule: every robot with fewer than that many strictly fitter is kept)."""
 
     def validate(self) -> GAConfig:
         check_range("ga.population", self.population, 2, 100_000, integer=True)
@@ -57,6 +74,10 @@ class GAConfig:
         check_range("ga.elite_fraction", self.elite_fraction, 0, 1, hi_open=True)
         check_range("ga.mutation_rate", self.mutation_rate, 0, 1)
         check(self.schedule in SCHEDULES, f"ga.schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
+        check(
+            self.steady_state in STEADY_STATE_RULES,
+            f"ga.steady_state must be one of {', '.join(STEADY_STATE_RULES)}, got {self.steady_state!r}",
+        )
         return self
 
 
@@ -122,15 +143,21 @@ def next_generation(rng: Rng, tables: np.ndarray, fitness: np.ndarray, cfg: GACo
 def steady_state_replace(
     rng: Rng, tables: np.ndarray, fitness: np.ndarray, evaluated: np.ndarray, robots: np.ndarray, cfg: GAConfig
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The steady-state step (module doc) for robot ``robots[r]`` of each run r, which has just
-    completed an evaluation: ``tables`` (R, P, L), current ``fitness`` (R, P) (the robot's new one
-    included) and ``evaluated`` (R, P), which robots have a fitness. Returns the robot's next
-    table (R, L) and whether it was kept as an elite (R,). Draws 2 + 2 + L uniforms per run."""
+    """The steady-state step (module doc, rule ``cfg.steady_state``) for robot ``robots[r]`` of
+    each run r, which has just completed an evaluation: ``tables`` (R, P, L), current ``fitness``
+    (R, P) (the robot's new one included) and ``evaluated`` (R, P), which robots have a fitness.
+    Returns the robot's next table (R, L) and whether it was kept as an elite (R,). Draws, per
+    run: 'matched' P tie-breaking uniforms first, then (both rules) 2 + 2 + L."""
     r, p, n_loci = tables.shape
     rows = np.arange(r)
-    own = fitness[rows, robots]
-    higher = ((fitness > own[:, None]) & evaluated).sum(axis=1)
-    elite = higher < n_elites(cfg)
+    if cfg.steady_state == "matched":
+        tie = uniform(rng, (r, p))
+        order = np.lexsort((tie, -np.where(evaluated, fitness, -np.inf)), axis=-1)
+        elite = (order[:, : n_elites(cfg)] == robots[:, None]).any(axis=1)
+    else:
+        own = fitness[rows, robots]
+        higher = ((fitness > own[:, None]) & evaluated).sum(axis=1)
+        elite = higher < n_elites(cfg)
     parents = proportional_select(rng, np.where(evaluated, fitness, 0.0), 2)
     a, b = crossover_points(rng, (r,), n_loci)
     child, _ = two_point_crossover(tables[rows, parents[:, 0]], tables[rows, parents[:, 1]], a, b)
@@ -146,7 +173,12 @@ class GA(Learner):
     title = "genetic algorithm"
     sections = ("ga",)
     default_trials = 500
-    options = {"population": ("ga", "population"), "fitness_trials": ("ga", "fitness_trials"), "schedule": ("ga", "schedule")}
+    options = {
+        "population": ("ga", "population"),
+        "fitness_trials": ("ga", "fitness_trials"),
+        "schedule": ("ga", "schedule"),
+        "steady_state": ("ga", "steady_state"),
+    }
 
     def schedule(self, cfg):
         return cfg.ga.schedule
@@ -187,9 +219,14 @@ class GA(Learner):
         ga = cfg.ga
         state["fitness"][runs, robots] = told.success.sum(axis=1) + ga.fitness_bonus
         state["evaluated"][runs, robots] = True
-        nxt, _ = steady_state_replace(rngs, state["tables"][runs], state["fitness"][runs], state["evaluated"][runs], robots, ga)
+        tables, fitness, evaluated = state["tables"][runs], state["fitness"][runs], state["evaluated"][runs]
+        nxt, elite = steady_state_replace(rngs, tables, fitness, evaluated, robots, ga)
         keep = np.asarray(last, bool)
         state["tables"][runs[~keep], robots[~keep]] = nxt[~keep]
+        if ga.steady_state == "matched":  # an untested child has no fitness until its evaluation ends
+            child = ~keep & ~elite
+            state["evaluated"][runs[child], robots[child]] = False
+            state["fitness"][runs[child], robots[child]] = 0.0
 
     def finish(self, cfg, state, runs, rngs):
         fitness = state["fitness"][runs]

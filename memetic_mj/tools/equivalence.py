@@ -39,6 +39,7 @@ POSITIONS: dict[str, list[tuple[str, float]]] = {
     "memetic": [("trials_per_robot", x) for x in (10, 20, 50, 100, 200, 300)] + [("fleet_time_s", t) for t in FLEET_TIMES_S],
     "ga_k1_async": [("trials_per_robot", x) for x in (50, 100, 300)] + [("fleet_time_s", t) for t in FLEET_TIMES_S],
     "memetic_async": [("trials_per_robot", x) for x in (50, 100, 300)] + [("fleet_time_s", t) for t in FLEET_TIMES_S],
+    "ga_k1_async_matched": [("trials_per_robot", x) for x in (50, 100, 300)] + [("fleet_time_s", t) for t in FLEET_TIMES_S],
 }
 
 
