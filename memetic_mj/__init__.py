@@ -3,10 +3,13 @@ truck-and-trailer backing task (after Hougen et al., "Memetic learning: a novel 
 for multi-robot systems").
 
 Packages, bottom up: :mod:`.rig` (the task, geometry, kinematic and MuJoCo backends, dm-control
-environment), :mod:`.engine` (the streaming trials engine, eligibility traces), :mod:`.learners`
-(ask/tell strategies and their registry), :mod:`.experiments` (specs, the training driver,
-executors, reproduce), :mod:`.analysis` (curves, statistics, claims, plots) and :mod:`.tools`
-(render, validate, bench); :mod:`.cli` on top.
+environment, offscreen frames), :mod:`.engine` (the streaming trials engine, eligibility traces,
+a random-table client), :mod:`.learners` (ask/tell strategies, their registry and entry-point
+plug-ins), :mod:`.analysis` (the study layer: study files, loaded experiments, claims and their
+four verdicts, statistics, curves, the fleet clock, the curves' TOST, plots), :mod:`.experiments`
+(specs, the training driver, executors, reproduce and ablate over a study), :mod:`.envs`
+(Gymnasium) and :mod:`.tools` (render, validate, bench, plan, plot, compare); :mod:`.cli` on top.
+The paper's study is data: ``memetic_mj/studies/paper.toml``.
 """
 
 import importlib.util as _util

@@ -111,6 +111,40 @@ def _add_exec_args(p) -> None:
     )
 
 
+def learner_options() -> dict[str, tuple[type, str, tuple | None]]:
+    """Every learner's command-line options (``Learner.options``, plug-ins included): option ->
+    (type, help, choices), the type and choices from the params field of the first learner that
+    takes it, the help from that field's docstring and the settings it sets."""
+    import dataclasses as dc
+
+    from memetic_mj.config import field_docs
+    from memetic_mj.learners import SECTIONS
+
+    first: dict[str, tuple[type, str, tuple | None]] = {}
+    sets: dict[str, list[str]] = {}
+    for lrn in REGISTRY.values():
+        for opt, (section, key) in lrn.options.items():
+            sets.setdefault(opt, [])
+            if f"{section}.{key}" not in sets[opt]:
+                sets[opt].append(f"{section}.{key}")
+            if opt not in first:
+                f = {x.name: x for x in dc.fields(SECTIONS[section])}[key]
+                first[opt] = (type(f.default), field_docs(SECTIONS[section]).get(key, ""), f.metadata.get("choices"))
+    return {o: (t, f"{doc} (sets {', '.join(sets[o])})".strip(), c) for o, (t, doc, c) in first.items()}
+
+
+def _add_learner_options(p) -> None:
+    g = p.add_argument_group(
+        "learner options (from each learner's Learner.options; an option a learner does not take is an error)"
+    )
+    for opt, (typ, help_text, choices) in learner_options().items():
+        kind = {int: _positive_int, float: float, str: str}.get(typ, str)
+        if typ is bool:
+            g.add_argument("--" + opt.replace("_", "-"), dest=opt, action="store_true", default=None, help=help_text)
+        else:
+            g.add_argument("--" + opt.replace("_", "-"), dest=opt, type=kind, choices=choices, default=None, help=help_text)
+
+
 def _context(a) -> RunContext:
     ex = ExecConfig(a.executor, a.workers, a.chunk_runs, a.ray_address, a.threads, a.pool_size)
     return RunContext(ex, progress=False if a.no_progress else None).validate()
@@ -137,7 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    t.add_argument("learner", choices=list(REGISTRY), help="which learner (see 'learners' below)")
+    t.add_argument(
+        "learner", metavar="LEARNER", help=f"which learner: {', '.join(REGISTRY)} (see 'learners' below; plug-ins included)"
+    )
     t.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND, help=f"simulator (default {DEFAULT_BACKEND})")
     t.add_argument("--runs", type=_positive_int, default=100, help="independent runs (default 100, as in the paper)")
     t.add_argument(
@@ -146,19 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="trials per robot (default: the learner's, listed below); a step of k trials runs trials // k times",
     )
-    t.add_argument(
-        "--fitness-trials",
-        type=_positive_int,
-        metavar="K",
-        help="GA: trials per fitness evaluation (overrides ga.fitness_trials; the paper compares 1, 5, 10)",
-    )
-    t.add_argument("--population", type=_positive_int, help="GA / memetic population (default 50)")
-    t.add_argument(
-        "--schedule",
-        choices=("generational", "async"),
-        help="GA / memetic: 'generational' (default, the paper's: every robot waits for its generation) or "
-        "'async' (each robot learns as its own trial ends, on the fleet clock; GA: steady state)",
-    )
+    _add_learner_options(t)
     t.add_argument("--seed", type=_seed, default=0, help="experiment seed; run i uses SeedSequence(seed).spawn(runs)[i]")
     t.add_argument("--config", metavar="FILE.toml", help="task and learner settings (defaults: README table)")
     t.add_argument("--out", type=_path, metavar="DIR", help="output folder (default runs/<learner>-<backend>-seed<S>)")
@@ -167,24 +191,33 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser(
         "reproduce",
-        help="regenerate the paper's Figures 2-6 and a report of which of its claims hold",
-        description="Run RL, the GA with 1-, 5- and 10-trial fitness, and memetic learning (each R runs, "
-        "vectorized), then write fig2..fig6 (PNG + CSV), claims.json and CLAIMS.md to --out. Experiments whose "
-        "sub-folder already holds complete results are loaded instead of rerun.",
-        epilog="example: memetic-mj reproduce --backend kinematic --runs 100 --executor processes   # under 2 minutes on 2 cores",
+        help="run a study (default: the paper's) and report which of its claims hold",
+        description="Run every experiment of a study file (default: the paper's, memetic_mj/studies/paper.toml: RL, "
+        "the GA with 1-, 5- and 10-trial fitness, memetic learning, SARSA and the asynchronous variants; each R runs, "
+        "vectorized), then write its figures (PNG + CSV), claims.json and CLAIMS.md to --out. Every claim gets one "
+        "of four verdicts: holds, contradicted, not resolved (with the runs that would resolve it) or not evaluated. "
+        "Experiments whose sub-folder already holds complete results are loaded instead of rerun.",
+        epilog="examples:\n  memetic-mj reproduce --backend kinematic --runs 100 --executor processes   # the paper, "
+        "minutes on 2 cores\n  memetic-mj reproduce --study my_study.toml --runs 10 --out runs/mine   # your own study "
+        "(README: Write your own study)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    r.add_argument("--study", type=_path, metavar="FILE.toml", help="a study file (default: the paper's)")
     r.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND, help=f"simulator (default {DEFAULT_BACKEND})")
     r.add_argument("--runs", type=_positive_int, default=100, help="independent runs per experiment (default 100)")
-    r.add_argument("--seed", type=_seed, default=0, help="rl uses SEED, ga_k1/k5/k10 SEED+1..3, memetic SEED+4")
-    r.add_argument("--trials-rl", type=_positive_int, default=1000, help="RL trials (default 1000)")
+    r.add_argument("--seed", type=_seed, default=0, help="each experiment's seed is SEED plus its own (study file)")
     r.add_argument(
-        "--trials-pop", type=_positive_int, default=500, help="trials per robot for the GA and memetic learning (default 500)"
+        "--budget",
+        action="append",
+        metavar="NAME=N",
+        help="trials per robot of one of the study's budgets, for every backend (repeatable; default: the study file's)",
     )
+    r.add_argument("--trials-rl", type=_positive_int, help="the paper's study: --budget trials_rl=N (default 1000)")
+    r.add_argument("--trials-pop", type=_positive_int, help="the paper's study: --budget trials_pop=N (default 500; MuJoCo 400)")
     r.add_argument(
         "--only",
         metavar="LIST",
-        help="comma list of experiments to run (default all: "
-        "rl,ga_k1,ga_k5,ga_k10,memetic,sarsa; rl is required); claims needing a missing one are 'not evaluated'",
+        help="comma list of the study's experiments to run (default all); claims needing a missing one are 'not evaluated'",
     )
     r.add_argument("--config", metavar="FILE.toml", help="task and learner settings")
     r.add_argument("--out", type=_path, metavar="DIR", help="output folder (default results/<backend>)")
@@ -204,8 +237,10 @@ def build_parser() -> argparse.ArgumentParser:
     ab.add_argument("--variants", metavar="LIST", help="comma list of variants (default all)")
     ab.add_argument("--runs", type=_positive_int, default=100, help="independent runs per experiment (default 100)")
     ab.add_argument("--seed", type=_seed, default=0, help="the default study's seed (default 0)")
-    ab.add_argument("--trials-rl", type=_positive_int, default=1000, help="RL trials (default 1000)")
-    ab.add_argument("--trials-pop", type=_positive_int, default=500, help="trials per robot, GA and memetic (default 500)")
+    ab.add_argument("--study", type=_path, metavar="FILE.toml", help="the study the variants overlay (default: the paper's)")
+    ab.add_argument("--budget", action="append", metavar="NAME=N", help="a budget's trials per robot (repeatable)")
+    ab.add_argument("--trials-rl", type=_positive_int, help="the paper's study: --budget trials_rl=N (default 1000)")
+    ab.add_argument("--trials-pop", type=_positive_int, help="the paper's study: --budget trials_pop=N (default 500)")
     ab.add_argument("--config", metavar="FILE.toml", help="the default's task and learner settings")
     ab.add_argument(
         "--base",
@@ -287,9 +322,17 @@ def build_parser() -> argparse.ArgumentParser:
     pn.add_argument("--backend", choices=BACKENDS, default="mujoco", help="default mujoco")
     pn.add_argument("--runs", type=_positive_int, default=100)
     pn.add_argument("--seed", type=_seed, default=0)
-    pn.add_argument("--trials-rl", type=_positive_int, default=1000)
-    pn.add_argument("--trials-pop", type=_positive_int, default=500)
-    pn.add_argument("--only", metavar="A,B", help="a comma list of reproduce's experiments (default: all)")
+    pn.add_argument("--study", type=_path, metavar="FILE.toml", help="a study file (default: the paper's)")
+    pn.add_argument("--budget", action="append", metavar="NAME=N", help="a budget's trials per robot (repeatable)")
+    pn.add_argument("--trials-rl", type=_positive_int, help="the paper's study: --budget trials_rl=N")
+    pn.add_argument("--trials-pop", type=_positive_int, help="the paper's study: --budget trials_pop=N")
+    pn.add_argument("--only", metavar="A,B", help="a comma list of the study's experiments (default: all)")
+    pn.add_argument(
+        "--claims",
+        type=_path,
+        metavar="FILE",
+        help="a reproduce claims.json: plan only the extra runs its unresolved checks need (runs_needed)",
+    )
     pn.add_argument("--config", metavar="FILE.toml", help="task and learner settings")
     pn.add_argument(
         "--lengths-from",
@@ -352,12 +395,11 @@ def build_parser() -> argparse.ArgumentParser:
 def _cmd_train(a) -> int:
     from memetic_mj.experiments.experiment import train
     from memetic_mj.experiments.spec import ExperimentSpec
+    from memetic_mj.learners import get_learner
 
-    learner = REGISTRY[a.learner]
+    learner = get_learner(a.learner)
     try:
-        cfg = with_options(
-            load_config(a.config), learner, population=a.population, fitness_trials=a.fitness_trials, schedule=a.schedule
-        )
+        cfg = with_options(load_config(a.config), learner, **{opt: getattr(a, opt) for opt in learner_options()})
     except ConfigError as exc:
         raise ConfigError(f"--{exc}" if "does not apply" in str(exc) else str(exc)) from None
     trials = a.trials if a.trials is not None else learner.default_trials
@@ -388,12 +430,12 @@ def _cmd_compare(a) -> int:
 
 
 def _cmd_plan(a) -> int:
-    from memetic_mj.experiments.reproduce import EXPERIMENTS
-    from memetic_mj.tools.plan import default_cores, format_plan, plan, rate_from_bench
+    from memetic_mj.analysis.study import PAPER, load_study
+    from memetic_mj.tools.plan import default_cores, extra_runs_from_claims, format_plan, plan, rate_from_bench
 
-    only = a.only.split(",") if a.only else None
-    if only and set(only) - set(EXPERIMENTS):
-        raise ConfigError(f"--only takes a comma list of {','.join(EXPERIMENTS)}; got {a.only}")
+    study = load_study(a.study or PAPER)
+    only = parse_only(a.only, list(study.experiments))
+    budgets = parse_budgets(a.budget, a.trials_rl, a.trials_pop)
     try:
         cores = [int(c) for c in a.cores.split(",")] if a.cores else default_cores()
     except ValueError:
@@ -404,35 +446,80 @@ def _cmd_plan(a) -> int:
         raise ConfigError(f"--rate must be a positive number, got {a.rate}")
     if a.json:
         check_output_file(a.json, "--json", ".json")
+    extra = extra_runs_from_claims(Path(a.claims)) if a.claims else None
     rate = a.rate if a.rate is not None else rate_from_bench(Path(a.bench), a.backend)
     lengths = Path(a.lengths_from) if Path(a.lengths_from).is_dir() else None
-    p = plan(a.backend, a.runs, a.seed, load_config(a.config), a.trials_rl, a.trials_pop, only, lengths, rate, cores)
+    p = plan(study, a.backend, a.runs, a.seed, load_config(a.config), budgets, only, lengths, rate, cores, extra)
+    if extra is not None:
+        p["claims"] = str(a.claims)
     print(format_plan(p))
     if a.json:
         write_json(Path(a.json), p)
     return 0
 
 
-def _cmd_reproduce(a) -> int:
-    from memetic_mj.experiments.reproduce import EXPERIMENTS, budget_floor, experiment_specs, reproduce
+def parse_budgets(items: list[str] | None, trials_rl: int | None = None, trials_pop: int | None = None) -> dict[str, int]:
+    """--budget NAME=N (repeatable) and the paper's --trials-rl / --trials-pop as one dict."""
+    budgets: dict[str, int] = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        try:
+            n = int(value)
+        except ValueError:
+            n = 0
+        if not sep or not name.strip() or n < 1:
+            raise ConfigError(f"--budget takes NAME=N with N a positive integer, got {item!r}")
+        budgets[name.strip()] = n
+    for name, v in (("trials_rl", trials_rl), ("trials_pop", trials_pop)):
+        if v is not None:
+            budgets[name] = v
+    return budgets
 
+
+def parse_only(text: str | None, known) -> list[str] | None:
+    """A comma list of experiment names (None: all); empty or unknown names are errors."""
+    if text is None:
+        return None
+    names = [n.strip() for n in text.split(",")]
+    if not all(names):
+        raise ConfigError(f"--only takes a comma list of experiment names, got {text!r}")
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ConfigError(f"--only: no experiment '{unknown[0]}' in the study (its experiments: {','.join(known)})")
+    return list(dict.fromkeys(names))
+
+
+def _cmd_reproduce(a) -> int:
+    from memetic_mj.analysis.study import PAPER, load_study
+    from memetic_mj.experiments.reproduce import budget_floor, experiment_specs, reproduce
+
+    study = load_study(a.study or PAPER)
     cfg = load_config(a.config)
-    out = Path(a.out) if a.out else Path("results") / a.backend
-    only = a.only.split(",") if a.only else None
-    if only and (set(only) - set(EXPERIMENTS) or "rl" not in only):
-        raise ConfigError(f"--only takes a comma list of {','.join(EXPERIMENTS)} including rl; got {a.only}")
-    specs = experiment_specs(a.backend, a.runs, a.seed, cfg, a.trials_rl, a.trials_pop)
-    for budget, floor in budget_floor({k: v for k, v in specs.items() if not only or k in only}).items():
-        if getattr(a, budget) < floor:
+    out = (
+        Path(a.out) if a.out else (Path("results") / a.backend if a.study is None else Path("runs") / f"{study.name}-{a.backend}")
+    )
+    budgets = parse_budgets(a.budget, a.trials_rl, a.trials_pop)
+    only = parse_only(a.only, list(study.experiments))
+    specs = experiment_specs(study, a.backend, a.runs, a.seed, cfg, budgets)
+    for budget, floor in budget_floor(study, {k: v for k, v in specs.items() if not only or k in only}).items():
+        value = study.budget(budget, a.backend, budgets)
+        if value < floor:
             flag = "--" + budget.replace("_", "-")
-            raise ConfigError(f"{flag} must be at least {floor} (one step of every experiment), got {getattr(a, budget)}")
+            where = (
+                flag
+                if getattr(a, budget, None) is not None
+                else f"--budget {budget}"
+                if budget in budgets
+                else f"{study.path}: budgets.{budget}"
+            )
+            raise ConfigError(f"{where} must be at least {floor} (one step of every experiment), got {value}")
     check_output_dir(out, "--out")
     ctx = _context(a)
     ctx = RunContext(ctx.ex, ctx.progress, lambda msg: print(f"reproduce: {msg}", file=sys.stderr))
-    claims = reproduce(a.backend, a.runs, out, a.seed, cfg, a.trials_rl, a.trials_pop, ctx=ctx, only=only)
-    word = {True: "holds", False: "does not hold", None: "not evaluated"}
+    claims = reproduce(a.backend, a.runs, out, a.seed, cfg, budgets, ctx=ctx, only=only, study=study)
     for c in claims:
-        print(f"claim {c['id']} ({c['figure']}): {word[c['holds']]} - {c['claim']}")
+        extra = f" (runs needed: {c['runs_needed']})" if c.get("runs_needed") else ""
+        print(f"claim {c['id']} ({c['figure']}): {c['verdict']}{extra} - {c['claim']}")
     print(f"-> {out}/CLAIMS.md")
     return 0
 
@@ -448,10 +535,13 @@ def _cmd_ablate(a) -> int:
     ctx = _context(a)
     ctx = dataclasses.replace(ctx, log=lambda msg: print(f"ablate: {msg}", file=sys.stderr))
     ctx.ex.preflight()
-    result = ablate(names, a.runs, a.seed, cfg, base, out, ctx, a.trials_rl, a.trials_pop)
-    word = {True: "holds", False: "fails", None: "n/e"}
+    from memetic_mj.analysis.study import PAPER, load_study
+
+    study = load_study(a.study or PAPER)
+    budgets = parse_budgets(a.budget, a.trials_rl, a.trials_pop)
+    result = ablate(names, a.runs, a.seed, cfg, base, out, ctx, budgets, study)
     for name in result["order"]:
-        print(f"{name:24s} " + " ".join(f"{c['id']}:{word[c['holds']]}" for c in result["variants"][name]["claims"]))
+        print(f"{name:24s} " + "; ".join(f"{c['id']}: {c['verdict']}" for c in result["variants"][name]["claims"]))
     print(f"-> {out}/ABLATION.md")
     return 0
 
@@ -518,7 +608,7 @@ def _cmd_bench(a) -> int:
 
 
 def _cmd_validate(a) -> int:
-    from memetic_mj.tools.equivalence import check_studies
+    from memetic_mj.analysis.equivalence import check_studies
     from memetic_mj.tools.validation import VALIDATION_FILES, ValidationConfig, validate
 
     cfg = load_config(a.config)

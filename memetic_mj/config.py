@@ -123,6 +123,26 @@ class TaskConfig:
         return math.radians(self.steer_deg)
 
 
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstring under each field of a params dataclass (its source's string literals), for
+    help texts and the reference; {} where the source is not available."""
+    import ast
+    import inspect
+    import textwrap
+
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    except (OSError, TypeError, SyntaxError):
+        return {}
+    body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+    docs = {}
+    for node, nxt in zip(body, body[1:], strict=False):
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            if isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str):
+                docs[node.target.id] = " ".join(nxt.value.value.split())
+    return docs
+
+
 def build_section(cls: type, section: str, values: Any) -> Any:
     """An instance of the frozen params dataclass ``cls`` from a TOML table; unknown keys and
     wrong types are errors naming ``section.key``."""

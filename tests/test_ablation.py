@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from memetic_mj.analysis.study import load_study
 from memetic_mj.cli import main
 from memetic_mj.config import ConfigError
 from memetic_mj.experiments.ablation import VARIANTS, parse_variants, plan
@@ -14,7 +15,7 @@ from memetic_mj.learners import Config
 
 def test_each_variant_reruns_exactly_the_experiments_whose_settings_it_changes(tmp_path):
     base, out = tmp_path / "base", tmp_path / "out"
-    p = plan(list(VARIANTS), 4, 0, Config(), base, out, 40, 20)
+    p = plan(list(VARIANTS), 4, 0, Config(), base, out, {"trials_rl": 40, "trials_pop": 20}, load_study())
     rerun = {n: sorted(e for e, (_, f) in exps.items() if f != base / e) for n, exps in p.items()}
     assert rerun["default"] == [] and rerun["d_point_estimates"] == []
     assert rerun["a_on_entry"] == ["memetic", "rl"]  # the learners that read [rl]
@@ -48,11 +49,9 @@ def test_ablate_end_to_end(tmp_path):
     md = (out / "ABLATION.md").read_text()
     header = next(line for line in md.splitlines() if line.startswith("| claim |"))
     assert header == "| claim | default | b_imitate_before_flip | d_point_estimates |"
-    word = {True: "holds", False: "does not hold", None: "not evaluated"}
     rows = [line for line in md.splitlines() if line.startswith("| 1. ")]
-    assert rows and rows[0].endswith(
-        " | ".join(word[result["variants"][n]["claims"][0]["holds"]] for n in result["order"]) + " |"
-    )
+    assert rows and rows[0].endswith(" | ".join(result["variants"][n]["claims"][0]["verdict"] for n in result["order"]) + " |")
+    assert [c["id"] for c in result["variants"]["default"]["claims"]] == [1, 2, 3, 4, 5, 6]  # the study's ablation_claims
     assert (out / "ablation.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     before = (out / "ablation.json").read_bytes()
     assert main([*args, "--variants", "b_imitate_before_flip,d_point_estimates", "--no-progress"]) == 0

@@ -7,10 +7,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from memetic_mj.analysis.claims import evaluate_claims
+from memetic_mj.analysis import claims as claims_mod
 from memetic_mj.analysis.curves import curve
+from memetic_mj.analysis.loaded import Loaded
+from memetic_mj.analysis.study import load_study
 from memetic_mj.engine.eligibility import apply_feedback
-from memetic_mj.experiments.reproduce import Loaded, experiment_specs
+from memetic_mj.experiments.reproduce import experiment_specs
 from memetic_mj.learners import Config
 from memetic_mj.learners.base import Told
 from memetic_mj.learners.memetic import LEARNER as MEMETIC
@@ -18,9 +20,14 @@ from memetic_mj.learners.memetic import MemeticConfig, imitate
 from memetic_mj.rig.task import Outcome
 
 RUNS = 20
+STUDY = load_study()
 
 
-CLOCKED = ("ga_k1", "memetic", "ga_k1_async", "memetic_async")  # claim 7's experiments
+def evaluate_claims(loaded, points="window"):
+    return claims_mod.evaluate_claims(STUDY, loaded, points)
+
+
+CLOCKED = ("ga_k1", "memetic", "ga_k1_async", "memetic_async", "ga_k1_async_matched")  # claim 7's experiments
 
 
 def _fleet_trials(rate, spec):
@@ -38,7 +45,7 @@ def _fleet_trials(rate, spec):
 def world(cfg, rates, trials_pop=500, clocked=CLOCKED):
     """Loaded experiments whose every run succeeds at rate ``rates[name](t)`` in step t = 1, 2, ...;
     claim 7's experiments also get trials on the fleet clock succeeding at ``rates[name + "@clock"]``."""
-    specs = experiment_specs("kinematic", RUNS, 0, cfg, 1000, trials_pop)
+    specs = experiment_specs(STUDY, "kinematic", RUNS, 0, cfg, {"trials_rl": 1000, "trials_pop": trials_pop})
     out = {}
     for name, spec in specs.items():
         t = np.arange(1, spec.steps + 1)
@@ -60,6 +67,7 @@ PAPER = {  # a world in which every claim of the paper is true
     "sarsa": lambda t: np.full(t.shape, 0.5),
     "ga_k1_async": lambda t: np.minimum(0.45 + 0.01 * t, 0.97),
     "memetic_async": lambda t: np.where(t < 30, 0.3 + 0.012 * t, 0.999),
+    "ga_k1_async_matched": lambda t: np.minimum(0.45 + 0.01 * t, 0.97),
     # on the fleet clock both schedules learn alike per trial: never waiting puts async ahead
     **{f"{n}@clock": _rising for n in CLOCKED},
 }
@@ -72,42 +80,51 @@ INVERTED = {  # ... and one in which every claim is false
     "sarsa": lambda t: np.full(t.shape, 0.5),
     "ga_k1_async": lambda t: np.full(t.shape, 0.3),
     "memetic_async": lambda t: np.full(t.shape, 0.3),
+    "ga_k1_async_matched": lambda t: np.full(t.shape, 0.3),
     "ga_k1@clock": _rising,
     "memetic@clock": _rising,
     "ga_k1_async@clock": lambda t: 0.5 * _rising(t),
     "memetic_async@clock": lambda t: 0.5 * _rising(t),
+    "ga_k1_async_matched@clock": lambda t: 0.5 * _rising(t),
 }
 
 
-@pytest.mark.parametrize("rates,verdict", [(PAPER, True), (INVERTED, False)])
+@pytest.mark.parametrize("rates,verdict", [(PAPER, "holds"), (INVERTED, "contradicted")])
 def test_each_claims_verdict_follows_the_numbers(cfg, rates, verdict):
     claims = evaluate_claims(world(cfg, rates))
     assert [c["id"] for c in claims] == [1, 2, 3, 4, 5, 6, 7]
-    assert [c["holds"] for c in claims] == [verdict] * 7
+    assert [c["verdict"] for c in claims] == [verdict] * 7
     for c in claims:
         assert all(ch["evaluated"] for ch in c["checks"])
-        assert all(ch["holds"] for ch in c["checks"]) == verdict
+        words = {ch["verdict"] for ch in c["checks"]}
+        assert words == {"holds"} if verdict == "holds" else "contradicted" in words
+        assert "runs_needed" not in c and "not resolved" not in words  # identical runs: nothing is unresolved
 
 
 def test_a_claim_beyond_the_budget_is_not_evaluated(cfg):
     w = world(cfg, PAPER)
     short = {k: Loaded(v.spec, v.success[:, : max(1, v.success.shape[1] // 10)]) for k, v in w.items()}
     claims = {c["id"]: c for c in evaluate_claims(short)}
-    assert claims[6]["holds"] is None and claims[5]["holds"] is None
+    assert claims[6]["verdict"] == claims[5]["verdict"] == "not evaluated"
     partial = {k: v for k, v in w.items() if k not in ("ga_k5", "memetic")}  # reproduce --only rl,ga_k1,ga_k10
     pc = {c["id"]: c for c in evaluate_claims(partial)}
-    assert [pc[i]["holds"] for i in (1, 2, 4, 6)] == [True, None, None, None]
+    assert [pc[i]["verdict"] for i in (1, 2, 4, 6)] == ["holds"] + ["not evaluated"] * 3
     assert not any(ch["evaluated"] for ch in pc[2]["checks"] if "k=5" in ch["comparison"])
     late = claims[5]["checks"][-1]  # 300 trials per robot: beyond RL's 100 here
-    assert late == {"comparison": "memetic > RL", "at": "300 trials per robot", "evaluated": False, "holds": None}
+    assert late == {
+        "comparison": "memetic > RL",
+        "at": "300 trials per robot",
+        "evaluated": False,
+        "experiments": ["memetic", "rl"],
+    }
 
 
-@pytest.mark.parametrize("rates,verdict", [(PAPER, True), (INVERTED, False)])
+@pytest.mark.parametrize("rates,verdict", [(PAPER, "holds"), (INVERTED, "contradicted")])
 def test_the_physics_study_budget_drops_only_what_the_rule_allows(cfg, rates, verdict):
     """At 400 trials per robot claim 3's comparisons at 500 trials per robot and claim 7's at 6000 s
     fall outside: 6 of 8 evaluated each, so each is decided on those and lists the two it dropped."""
     claims = {c["id"]: c for c in evaluate_claims(world(cfg, rates, trials_pop=400))}
-    assert all(c["holds"] is verdict for c in claims.values())
+    assert all(c["verdict"] == verdict for c in claims.values())
     assert claims[3]["dropped"] == ["GA k=1 > GA k=5 at 500 trials per robot", "GA k=1 > GA k=10 at 500 trials per robot"]
     assert [i for i, c in claims.items() if "dropped" in c] == [3, 7]
     assert [d.split(" at ")[1] for d in claims[7]["dropped"]] == ["fleet time 6000 s"] * 2  # trials of 13-20 s
@@ -118,31 +135,30 @@ def test_the_physics_study_budget_drops_only_what_the_rule_allows(cfg, rates, ve
 def test_the_drop_rule_decides_on_three_quarters_and_never_hides_a_failure(cfg):
     w = world(cfg, PAPER, trials_pop=400)
     (c3,) = [c for c in evaluate_claims(w) if c["id"] == 3]
-    assert sum(ch["evaluated"] for ch in c3["checks"]) == 6 and c3["holds"] is True
-    # one evaluated comparison fails: the claim fails, whatever was dropped
+    assert sum(ch["evaluated"] for ch in c3["checks"]) == 6 and c3["verdict"] == "holds"
+    # one evaluated comparison is contradicted: so is the claim, whatever was dropped
     worse = dict(w, ga_k5=world(cfg, dict(PAPER, ga_k5=lambda g: np.full(g.shape, 0.99)), trials_pop=400)["ga_k5"])
     (c3,) = [c for c in evaluate_claims(worse) if c["id"] == 3]
-    assert c3["holds"] is False and len(c3["dropped"]) == 2
+    assert c3["verdict"] == "contradicted" and len(c3["dropped"]) == 2
     # 5 of 8 evaluated (< 3/4): not evaluated, nothing listed as dropped
     short = dict(w, ga_k1=world(cfg, PAPER, trials_pop=240)["ga_k1"])
     (c3,) = [c for c in evaluate_claims(short) if c["id"] == 3]
-    assert sum(ch["evaluated"] for ch in c3["checks"]) == 4 and c3["holds"] is None and "dropped" not in c3
+    assert sum(ch["evaluated"] for ch in c3["checks"]) == 4 and c3["verdict"] == "not evaluated" and "dropped" not in c3
     short = dict(w, ga_k1=world(cfg, PAPER, trials_pop=260)["ga_k1"])  # 50, 100, 250 (x2) of 8
     (c3,) = [c for c in evaluate_claims(short) if c["id"] == 3]
-    assert sum(ch["evaluated"] for ch in c3["checks"]) == 6 and c3["holds"] is True
+    assert sum(ch["evaluated"] for ch in c3["checks"]) == 6 and c3["verdict"] == "holds"
 
 
+T = "skewness-corrected t test over runs (Welch's for two groups, Student's for one; Hall's correction); "
+SUP = "superiority, one-sided at alpha 0.05, window "
 TESTS = {  # how each claim is decided, as the report says it
-    1: "one-sided 95% bootstrap lower confidence bound of the mean over runs > 0.90",
-    2: "equivalence: 90% bootstrap CI of the k=10 - k=5 difference within +-0.05; k=10 and k=5 beat k=1 per "
-    "generation (bootstrap, one-sided)",
-    3: "bootstrap test of the mean difference, one-sided, window of 10 trials per robot",
-    4: "bootstrap test of the mean difference, one-sided, window of 100 total trials",
-    5: "bootstrap test of the mean difference, one-sided, window of 10 trials per robot",
-    6: "bootstrap test of the mean difference, one-sided, window of 10 trials per robot: GA > memetic at 10 and 20; "
-    "memetic > GA at 100, 200 and 300",
-    7: "bootstrap test of the mean difference, one-sided: success of the trials that end in the 150 s of fleet time "
-    "before each named time",
+    1: T + "threshold: the one-sided 95% bound of the mean against 0.9, window 10 (trials per robot)",
+    2: T + "equivalence: the 90% interval of the difference within +-0.05, window 1 (generation); " + SUP + "1 (generation)",
+    3: T + SUP + "10 (trials per robot)",
+    4: T + SUP + "100 (total trials)",
+    5: T + SUP + "10 (trials per robot)",
+    6: T + SUP + "10 (trials per robot)",
+    7: T + SUP + "150 (fleet time s)",
 }
 
 
@@ -155,20 +171,20 @@ def test_numbers_are_rounded_to_four_places(cfg):
     rates = dict(PAPER, rl=lambda t: np.full(t.shape, 0.9512345678), ga_k1=lambda t: np.full(t.shape, 0.123456789))
     claims = {c["id"]: c for c in evaluate_claims(world(cfg, rates))}
     c1 = claims[1]["checks"][0]
-    assert (c1["mean"], c1["final_block_mean"]) == (0.9512, 0.9512)
-    assert c1["lower_bound_95"] == round(c1["lower_bound_95"], 4)
+    assert (c1["mean"], c1["final_window_mean"]) == (0.9512, 0.9512)
+    assert c1["lower_bound"] == round(c1["lower_bound"], 4)
     c5 = claims[5]["checks"][0]
     assert (c5["mean_a"], c5["mean_b"]) == (0.1235, 0.9512)
     rates = dict(PAPER, ga_k10=lambda g: PAPER["ga_k5"](g) + 0.0123456)
-    eq = next(ch for ch in evaluate_claims(world(cfg, rates))[1]["checks"] if "ci90" in ch)
-    assert eq["diff"] == 0.0123 and eq["ci90"] == [0.0123, 0.0123]
+    eq = next(ch for ch in evaluate_claims(world(cfg, rates))[1]["checks"] if "ci" in ch)
+    assert eq["diff"] == 0.0123 and eq["ci"] == [0.0123, 0.0123]
 
 
 def test_claim_one_reports_the_rl_curve_blocks(cfg):
     rates = dict(PAPER, rl=lambda t: 0.35 + 0.0006 * t)  # rising to the end
     c1 = evaluate_claims(world(cfg, rates))[0]["checks"][0]
-    assert c1["first_block_mean_ge_0.90"] == 930  # 0.35 + 0.0006 t averages >= 0.90 first over (920, 930]
-    assert c1["final_block_mean"] == round(0.35 + 0.0006 * 995.5, 4)
+    assert c1["first_window_reaching_threshold"] == 930  # 0.35 + 0.0006 t averages >= 0.90 first over (920, 930]
+    assert c1["final_window_mean"] == round(0.35 + 0.0006 * 995.5, 4)
 
 
 def test_claim_one_is_read_at_trial_500(cfg):
@@ -262,7 +278,7 @@ SPEC = {
 def test_claim_seven_reads_success_on_the_fleet_clock(cfg):
     w = world(cfg, PAPER)
     c7 = evaluate_claims(w)[6]
-    ga, ga_async = w["ga_k1"], w["ga_k1_async"]
+    ga, ga_async = w["ga_k1"], w["ga_k1_async_matched"]
     # robots take 13.0 .. 19.8 s per trial: a generation lasts 19.8 s, an async robot i 13 + 6.8 i / 49 s
     first = c7["checks"][0]  # GA at 750 s: the trials ending in (600, 750] s
     ends = [((g - 1) * 198 + 130 + (68 * i) // 49, i < round(_rising(g) * 50)) for g in range(1, 501) for i in range(50)]
@@ -275,15 +291,18 @@ def test_claim_seven_reads_success_on_the_fleet_clock(cfg):
     # per trials per robot the worlds are alike: as found, no verdict
     found = {(x["at"], x["comparison"]): x for x in c7["per_trials_per_robot"]}
     assert set(found) == {
-        (f"{x} trials per robot", c) for x in (50, 100, 300) for c in ("GA k=1 async - GA k=1", "memetic async - memetic")
+        (f"{x} trials per robot", c)
+        for x in (50, 100, 300)
+        for c in ("GA k=1 async - GA k=1", "memetic async - memetic", "GA k=1 async keep-if-top - GA k=1")
     }
-    assert all("holds" not in x and x["diff"] == 0 for x in found.values())
+    assert all("verdict" not in x and x["diff"] == 0 for x in found.values())
     # past the first robot's horizon (its 500th trial ends at 6500 s) nothing is decided
     short = dict(
-        w, ga_k1_async=Loaded(ga_async.spec, ga_async.success[:, :100], ga_async.outcome[:, :100], ga_async.length[:, :100])
+        w,
+        ga_k1_async_matched=Loaded(ga_async.spec, ga_async.success[:, :100], ga_async.outcome[:, :100], ga_async.length[:, :100]),
     )
     c7 = evaluate_claims(short)[6]
-    assert c7["holds"] is None
+    assert c7["verdict"] == "not evaluated"  # 5 of 8 comparisons evaluated
     assert [ch["evaluated"] for ch in c7["checks"] if "GA" in ch["comparison"]] == [True, False, False, False]
 
 
@@ -323,49 +342,29 @@ def test_the_reported_numbers_are_the_stated_windows(cfg):
     assert ex["generation 5GA k=10 > GA k=1"]["mean_a"] == pytest.approx(_window(r["ga_k10"], 5, 1), abs=1e-4)
     assert ex["50 trials per robotGA k=1 > GA k=5"]["mean_b"] == pytest.approx(_window(r["ga_k5"], 10, 2), abs=1e-4)
     eq = ex["generation 40|GA k=10 - GA k=5| small"]
-    assert eq["diff"] == 0.0 and eq["ci90"] == [0.0, 0.0]
+    assert eq["diff"] == 0.0 and eq["ci"] == [0.0, 0.0]
     for ch in ex.values():
-        if "p" in ch:  # one-sided bootstrap, 10,000 resamples: a clear difference gives p = 1 / 10001
-            assert ch["p"] == pytest.approx(1 / 10001, rel=1e-3)
+        if "p" in ch:  # identical runs: a clear difference has p = 0 (and its reverse 1)
+            assert (ch["p"], ch["p_reverse"]) == (0.0, 1.0)
 
 
 def test_claim_one_needs_the_lower_bound_above_0_90(cfg):
-    for level, holds in ((0.905, True), (0.895, False)):
+    for level, verdict in ((0.905, "holds"), (0.895, "contradicted")):
         rates = dict(PAPER, rl=lambda t, v=level: np.full(t.shape, v))
         c = evaluate_claims(world(cfg, rates))[0]
-        assert c["holds"] is holds
-        assert c["checks"][0]["lower_bound_95"] == pytest.approx(level, abs=1e-9)
+        assert c["verdict"] == verdict
+        assert c["checks"][0]["lower_bound"] == pytest.approx(level, abs=1e-9)
     first = evaluate_claims(world(cfg, PAPER))[0]["checks"][0]
-    assert first["first_block_mean_ge_0.90"] == 310  # 0.3 + 0.002 t averages 0.891 over (290, 300], 0.911 next
-    assert first["final_block_mean"] == pytest.approx(0.99)
+    assert first["first_window_reaching_threshold"] == 310  # 0.3 + 0.002 t averages 0.891 over (290, 300], 0.911 next
+    assert first["final_window_mean"] == pytest.approx(0.99)
 
 
 def test_equivalence_margin_is_five_points(cfg):
-    for gap, holds in ((0.04, True), (0.06, False)):
+    for gap, verdict in ((0.04, "holds"), (0.06, "contradicted")):
         rates = dict(PAPER, ga_k10=lambda g, d=gap: PAPER["ga_k5"](g) + d)
         c2 = evaluate_claims(world(cfg, rates))[1]
-        eq = [ch for ch in c2["checks"] if "ci90" in ch]
-        assert all(ch["holds"] is holds for ch in eq)
-
-
-def test_bootstrap_defaults_and_p_values():
-    from memetic_mj.analysis.stats import bootstrap_diff, bootstrap_lower_bound
-
-    hi, lo = np.linspace(0.6, 0.9, 30), np.linspace(0.1, 0.4, 30)
-    assert bootstrap_diff(hi, lo) == bootstrap_diff(hi, lo, n_boot=10000, seed=0, level=0.90)
-    assert bootstrap_lower_bound(hi) == bootstrap_lower_bound(hi, level=0.95, n_boot=10000, seed=0)
-    t = bootstrap_diff(np.ones(5), np.zeros(5), n_boot=99)
-    assert t["diff"] == 1.0 and t["ci"] == (1.0, 1.0) and t["p"] == pytest.approx(1 / 100)
-    assert bootstrap_diff(np.zeros(5), np.ones(5), n_boot=99)["p"] == 1.0
-    same = bootstrap_diff(np.full(5, 0.3), np.full(5, 0.3), n_boot=99)
-    assert same["p"] == 1.0 and same["diff"] == 0.0  # ties count against H1
-    wide = bootstrap_diff(hi, lo, level=0.99)["ci"]
-    narrow = bootstrap_diff(hi, lo, level=0.5)["ci"]
-    assert wide[0] < narrow[0] < narrow[1] < wide[1]
-    d = bootstrap_diff(hi, lo)
-    assert d["ci"][0] < 0.5 < d["ci"][1] and d["diff"] == pytest.approx(0.5)
-    assert bootstrap_lower_bound(np.array([0.0, 1.0] * 20), level=0.95) < 0.5 < bootstrap_lower_bound(np.ones(40) * 0.6)
-    assert bootstrap_lower_bound(np.array([0.0, 1.0] * 20), level=0.5) == pytest.approx(0.5, abs=0.03)
+        eq = [ch for ch in c2["checks"] if "ci" in ch]
+        assert len(eq) == 4 and all(ch["verdict"] == verdict for ch in eq)
 
 
 def test_mean_ci95_by_hand():
@@ -402,19 +401,20 @@ def test_point_estimates_read_single_curve_points():
     at trial 500 (even) is 1. GA k=1 succeeds in even generations only: windows of 10 trials per
     robot or 100 total trials (2 generations of 50) mean 0.5, the single generation ending at a
     position is a success or a failure."""
-    specs = experiment_specs("kinematic", 20, 0, Config(), 1000, 500)
+    specs = experiment_specs(STUDY, "kinematic", 20, 0, Config())
     rl = np.tile((np.arange(1, 1001) % 2 == 0).astype(float), (20, 1))
     ga = np.tile((np.arange(1, 501) % 2 == 0).astype(float), (20, 1))
     loaded = {"rl": Loaded(specs["rl"], rl), "ga_k1": Loaded(specs["ga_k1"], ga)}
     window, point = evaluate_claims(loaded), evaluate_claims(loaded, points="point")
-    assert window[0]["checks"][0]["mean"] == 0.5 and window[0]["checks"][0]["holds"] is False
-    assert point[0]["checks"][0]["mean"] == 1.0 and point[0]["checks"][0]["holds"] is True
+    assert window[0]["checks"][0]["mean"] == 0.5 and window[0]["checks"][0]["verdict"] == "contradicted"
+    assert point[0]["checks"][0]["mean"] == 1.0 and point[0]["checks"][0]["verdict"] == "holds"
 
     def check(claims, cid, comparison, at):
         return next(c for c in claims[cid - 1]["checks"] if c["comparison"] == comparison and c["at"] == at)
 
     assert check(window, 3, "GA k=1 > GA k=5", "50 trials per robot") == {
-        "comparison": "GA k=1 > GA k=5", "at": "50 trials per robot", "evaluated": False, "holds": None}  # fmt: skip
+        "comparison": "GA k=1 > GA k=5", "at": "50 trials per robot", "evaluated": False,
+        "experiments": ["ga_k1", "ga_k5"]}  # fmt: skip
     w5 = check(window, 5, "GA k=1 > RL", "50 trials per robot")
     p5 = check(point, 5, "GA k=1 > RL", "50 trials per robot")
     assert (w5["mean_a"], w5["mean_b"]) == (0.5, 0.5) and (p5["mean_a"], p5["mean_b"]) == (1.0, 1.0)
@@ -424,17 +424,6 @@ def test_point_estimates_read_single_curve_points():
     assert (p4["mean_a"], p4["mean_b"]) == (1.0, 0.0)  # RL trial 250 (even); GA generation 5 (odd)
     with pytest.raises(ValueError, match="points must be one of"):
         evaluate_claims(loaded, points="median")
-
-
-def test_bootstrap_statistics_are_deterministic():
-    """The same runs give the same bootstrap bound and p-value every time (a fixed seed), so a
-    claims report regenerates byte-identically."""
-    from memetic_mj.analysis.stats import bootstrap_diff, bootstrap_lower_bound
-
-    rng = np.random.default_rng(4)
-    a, b = rng.random(30), rng.random(30)
-    assert bootstrap_lower_bound(a) == bootstrap_lower_bound(a.copy())
-    assert bootstrap_diff(a, b) == bootstrap_diff(a.copy(), b.copy())
 
 
 def test_bootstrap_paired_by_hand():
@@ -497,19 +486,20 @@ def test_time_curve_by_hand():
 
 
 def test_claim_seven_reports_differences_and_waiting_as_found(cfg):
-    w = world(cfg, dict(PAPER, **{"ga_k1_async": lambda t: np.minimum(0.55 + 0.01 * t, 0.99)}))
+    w = world(cfg, dict(PAPER, **{"ga_k1_async_matched": lambda t: np.minimum(0.55 + 0.01 * t, 0.99)}))
     c7 = evaluate_claims(w)[6]
     found = {(x["at"], x["comparison"]): x for x in c7["per_trials_per_robot"]}
     x = found[("50 trials per robot", "GA k=1 async - GA k=1")]
-    a, b = w["ga_k1_async"].window(w["ga_k1_async"].tpr, 50, 10), w["ga_k1"].window(w["ga_k1"].tpr, 50, 10)
+    m = w["ga_k1_async_matched"]
+    a, b = m.window(m.tpr, 50, 10), w["ga_k1"].window(w["ga_k1"].tpr, 50, 10)
     assert x["diff"] == round(float(a.mean() - b.mean()), 4) and x["diff"] > 0.05
-    assert x["ci90"] == [x["diff"], x["diff"]] and x["p"] == pytest.approx(1 / 10001) and x["evaluated"]
+    assert x["ci"] == [x["diff"], x["diff"]] and x["p"] == 0.0 and x["evaluated"]
     wf = c7["waiting_fraction"]["ga_k1"]
     assert wf["runs"] == RUNS and wf["ci95"] == [wf["mean"], wf["mean"]]  # identical runs: no spread
-    assert set(c7["waiting_fraction"]) == {"ga_k1", "memetic", "ga_k1_async", "memetic_async"}
+    assert set(c7["waiting_fraction"]) == {"ga_k1", "memetic", "ga_k1_async", "memetic_async", "ga_k1_async_matched"}
     every = world(cfg, PAPER, clocked=(*CLOCKED, "ga_k5", "ga_k10"))
     assert list(evaluate_claims(every)[6]["waiting_fraction"]) == [
-        "ga_k1", "ga_k5", "ga_k10", "memetic", "ga_k1_async", "memetic_async"
+        "ga_k1", "ga_k5", "ga_k10", "memetic", "ga_k1_async_matched", "ga_k1_async", "memetic_async"
     ]  # fmt: skip
     # without the asynchronous memetic run its comparisons are not evaluated (and nothing is made up)
     c7 = evaluate_claims({k: v for k, v in w.items() if k != "memetic_async"})[6]
@@ -519,19 +509,19 @@ def test_claim_seven_reports_differences_and_waiting_as_found(cfg):
 
 def test_as_found_rounds_the_difference_and_its_interval():
     from memetic_mj.analysis.claims import _as_found
-    from memetic_mj.analysis.stats import bootstrap_diff
+    from memetic_mj.analysis.stats import welch_test
 
     rng = np.random.default_rng(4)
     a, b = rng.random(12), rng.random(12)
-    t = bootstrap_diff(a, b)
+    t = welch_test(a, b)
     assert all(round(v, 4) != round(v, 5) for v in (t["diff"], *t["ci"]))  # 4 places is a real rounding here
-    x = _as_found(a, b, "A", "B", "here")
+    x = _as_found(a, b, "A", "B", "here", 0.05)
     assert x == {
         "comparison": "A - B",
         "at": "here",
         "evaluated": True,
         "diff": round(t["diff"], 4),
-        "ci90": [round(t["ci"][0], 4), round(t["ci"][1], 4)],
+        "ci": [round(t["ci"][0], 4), round(t["ci"][1], 4)],
         "p": t["p"],
     }
-    assert x["ci90"][0] < x["diff"] < x["ci90"][1] and x["diff"] != t["diff"]
+    assert x["ci"][0] < x["diff"] < x["ci"][1] and x["diff"] != t["diff"]

@@ -126,19 +126,27 @@ def test_reproduce_tiny(tmp_path):
     claims = json.loads((out / "claims.json").read_text())["claims"]
     assert [c["id"] for c in claims] == [1, 2, 3, 4, 5, 6, 7]
     fig7 = [row.split(",")[:2] for row in (out / "fig7.csv").read_text().splitlines()[1:]]
-    for name in ("ga_k1", "ga_k1_async", "memetic", "memetic_async", "rl"):
+    for name in ("ga_k1", "ga_k1_async", "ga_k1_async_matched", "memetic", "memetic_async", "rl"):
         assert [name, "trials_per_robot"] in fig7, name
     waits = claims[6]["waiting_fraction"]
-    assert waits["ga_k1_async"]["mean"] == 0 and 0 < waits["ga_k1"]["mean"] < 1
+    assert waits["ga_k1_async_matched"]["mean"] == 0 and 0 < waits["ga_k1"]["mean"] < 1
     assert "sarsa" in {row.split(",")[0] for row in (out / "fig2.csv").read_text().splitlines()[1:]}
     md = (out / "CLAIMS.md").read_text()
-    word = {True: "**holds**", False: "**does not hold**", None: "not evaluated"}
+    word = {"holds": "**holds**", "contradicted": "**contradicted**", "not resolved": "not resolved"}
+    word["not evaluated"] = "not evaluated"
     for c in claims:  # the report says what claims.json says, claim by claim and check by check
-        assert f"## {c['id']}. {c['claim']} ({c['figure']}): {word[c['holds']]}" in md
+        assert f"## {c['id']}. {c['claim']} ({c['figure']}): {word[c['verdict']]}" in md
         for ch in c["checks"]:
             assert f"{ch['comparison']} at {ch['at']}" in md or ch["comparison"] in md
             if "p" in ch:
-                assert f"means {ch['mean_a']:.3f} vs {ch['mean_b']:.3f}, p = {ch['p']:.2g}" in md
+                line = f"{ch['comparison']} at {ch['at']}: means {ch['mean_a']:.3f} vs {ch['mean_b']:.3f}, p = {ch['p']:.2g}"
+                assert line in md
+                assert f"{line} (reverse {ch['p_reverse']:.2g}) -> {ch['verdict']}" in md
+            if ch.get("verdict") == "not resolved":
+                assert ch.get("runs_needed") or ch.get("runs_needed_why")
+    report = json.loads((out / "claims.json").read_text())
+    assert report["study"]["file"] == "memetic_mj/studies/paper.toml" and len(report["study"]["sha256"]) == 64
+    assert report["provenance"]["memetic_mj_version"]
     mtime = (out / "rl" / "runs.npz").stat().st_mtime_ns
     assert main(["reproduce", "--runs", "3", "--trials-rl", "20", "--trials-pop", "10", "--out", str(out), "--no-progress"]) == 0
     assert (out / "rl" / "runs.npz").stat().st_mtime_ns == mtime  # complete experiments are loaded, not rerun
@@ -147,7 +155,7 @@ def test_reproduce_tiny(tmp_path):
 @pytest.mark.parametrize(
     "args,needle",
     [
-        (["train", "qlearning"], "invalid choice: 'qlearning'"),
+        (["train", "qlearning"], "unknown learner 'qlearning' (choose from: rl, ga, memetic, sarsa"),
         (["train", "rl", "--population", "5"], "--population does not apply to learner 'rl'"),
         (["train", "rl", "--backend", "bullet"], "invalid choice: 'bullet'"),
         (["train", "rl", "--runs", "0"], "positive integer"),
@@ -225,10 +233,12 @@ def test_reproduce_subset_of_experiments(tmp_path):
         == 0
     )
     assert (out / "fig6.png").is_file() and not (out / "fig3.png").exists() and not (out / "ga_k1").exists()
-    claims = {c["id"]: c["holds"] for c in json.loads((out / "claims.json").read_text())["claims"]}
-    assert claims[2] is None and claims[3] is None
-    r = run("reproduce", "--only", "memetic", "--out", str(tmp_path / "bad"))
-    assert r.returncode == 2 and "--only" in r.stderr
+    claims = {c["id"]: c["verdict"] for c in json.loads((out / "claims.json").read_text())["claims"]}
+    assert claims[2] == claims[3] == "not evaluated"
+    for only in ("qlearning", "", "rl,,memetic"):
+        r = run("reproduce", "--only", only, "--out", str(tmp_path / "bad"))
+        assert r.returncode == 2 and "--only" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / "bad").exists()
 
 
 def test_reproduce_passes_its_execution_options_on(tmp_path, monkeypatch):
@@ -255,10 +265,11 @@ def test_reproduce_runs_experiments_at_once_through_one_pool(tmp_path, monkeypat
     """With the processes executor and no --chunk-runs, every experiment shares one worker pool,
     a single-robot learner's runs form one chunk, a population learner's are split only when
     there are more workers than experiments, and the results equal a local run's."""
+    from memetic_mj.analysis.study import load_study
     from memetic_mj.experiments.reproduce import _chunk_runs, experiment_specs
     from memetic_mj.learners import Config
 
-    specs = experiment_specs("kinematic", 100, 0, Config(), 1000, 500)
+    specs = experiment_specs(load_study(), "kinematic", 100, 0, Config())
     assert [_chunk_runs(specs[n], 2, 6) for n in ("rl", "ga_k1", "memetic")] == [100, 100, 100]
     assert [_chunk_runs(specs[n], 16, 6) for n in ("rl", "ga_k1", "sarsa")] == [100, 50, 100]
     import memetic_mj.experiments.reproduce as rep

@@ -14,8 +14,8 @@ def _study(folder, backend, runs, claims):
     return folder
 
 
-def _claim(cid, holds, checks, **extra):
-    c = {"id": cid, "figure": f"Fig. {cid}", "claim": f"claim {cid}", "test": "a test", "checks": checks, "holds": holds}
+def _claim(cid, verdict, checks, **extra):
+    c = {"id": cid, "figure": f"Fig. {cid}", "claim": f"claim {cid}", "test": "a test", "checks": checks, "verdict": verdict}
     return c | extra
 
 
@@ -26,7 +26,7 @@ def _write(folder, claims):
 BEATS = {"comparison": "A > B", "at": "50 trials per robot", "evaluated": True, "mean_a": 0.91234, "mean_b": 0.8, "p": 0.0001}
 LATE = {"comparison": "A > B", "at": "500 trials per robot"}
 LATE_NUMBERS = {"mean_a": 0.97, "mean_b": 0.9, "p": 0.002}
-EQUIV = {"comparison": "|A - B| small", "at": "generation 5", "evaluated": True, "diff": 0.0132, "ci90": [-0.0094, 0.0358]}
+EQUIV = {"comparison": "|A - B| small", "at": "generation 5", "evaluated": True, "diff": 0.0132, "ci": [-0.0094, 0.0358]}
 
 
 @pytest.fixture
@@ -36,8 +36,13 @@ def two(tmp_path):
         "kinematic",
         100,
         [
-            _claim(3, True, [BEATS | {"holds": True}, LATE | {"evaluated": True, "holds": True} | LATE_NUMBERS]),
-            _claim(2, False, [EQUIV | {"holds": False}], waiting_fraction={"ga_k1": {"mean": 0.255, "ci95": [0.245, 0.266]}}),
+            _claim(3, "holds", [BEATS | {"verdict": "holds"}, LATE | {"evaluated": True, "verdict": "holds"} | LATE_NUMBERS]),
+            _claim(
+                2,
+                "contradicted",
+                [EQUIV | {"verdict": "contradicted"}],
+                waiting_fraction={"ga_k1": {"mean": 0.255, "ci95": [0.245, 0.266]}},
+            ),
         ],
     )
     b = _study(
@@ -45,8 +50,10 @@ def two(tmp_path):
         "mujoco",
         10,
         [
-            _claim(3, False, [BEATS | {"holds": False, "p": 0.2}, LATE | {"evaluated": False, "holds": None}], dropped=["x"]),
-            _claim(2, None, [EQUIV | {"evaluated": False, "holds": None}]),
+            _claim(
+                3, "not resolved", [BEATS | {"verdict": "not resolved", "p": 0.2}, LATE | {"evaluated": False}], dropped=["x"]
+            ),
+            _claim(2, "not evaluated", [EQUIV | {"evaluated": False}]),
         ],
     )
     return a, b
@@ -57,23 +64,26 @@ def test_verdicts_and_every_comparison_side_by_side(two):
     text = compare(a, b)
     lines = text.splitlines()
     assert f"A: kinematic, 100 runs (`{a}`). B: mujoco, 10 runs (`{b}`)." in text
-    assert "| 3 | claim 3 | **holds** | **does not hold** |" in lines
-    assert "| 2 | claim 2 | **does not hold** | not evaluated |" in lines
-    first, second = "| 3 | claim 3 | **holds** | **does not hold** |", "| 2 | claim 2 | **does not hold** | not evaluated |"
+    assert "| 3 | claim 3 | **holds** | not resolved |" in lines
+    assert "| 2 | claim 2 | **contradicted** | not evaluated |" in lines
+    first, second = "| 3 | claim 3 | **holds** | not resolved |", "| 2 | claim 2 | **contradicted** | not evaluated |"
     assert lines.index(first) < lines.index(second)  # in claims.json's order
-    assert "| A > B | 50 trials per robot | 0.912 vs 0.800, p = 0.0001: yes | 0.912 vs 0.800, p = 0.2: no |" in lines
+    assert "| A > B | 50 trials per robot | 0.912 vs 0.800, p = 0.0001: holds | 0.912 vs 0.800, p = 0.2: not resolved |" in lines
     # outside B's budget: dropped where B's claim was decided without it, else not evaluated
-    assert "| A > B | 500 trials per robot | 0.970 vs 0.900, p = 0.002: yes | dropped (outside the budget) |" in lines
-    assert "| \\|A - B\\| small | generation 5 | +0.013 [-0.009, +0.036]: no | not evaluated (outside the budget) |" in lines
+    assert "| A > B | 500 trials per robot | 0.970 vs 0.900, p = 0.002: holds | dropped (outside the budget) |" in lines
+    assert (
+        "| \\|A - B\\| small | generation 5 | +0.013 [-0.009, +0.036]: contradicted | not evaluated (outside the budget) |"
+        in lines
+    )
     assert "| ga_k1 | 25.5 % [24.5, 26.6] | — |" in lines
 
 
 def test_a_claim_only_one_study_has(two, tmp_path):
     a, _ = two
-    c = _study(tmp_path / "other", "mujoco", 10, [_claim(7, True, [BEATS | {"holds": True}])])
+    c = _study(tmp_path / "other", "mujoco", 10, [_claim(7, "holds", [BEATS | {"verdict": "holds"}])])
     lines = compare(a, c).splitlines()
     assert "| 7 | claim 7 | — | **holds** |" in lines and "| 3 | claim 3 | **holds** | — |" in lines
-    assert "| A > B | 50 trials per robot | — | 0.912 vs 0.800, p = 0.0001: yes |" in lines
+    assert "| A > B | 50 trials per robot | — | 0.912 vs 0.800, p = 0.0001: holds |" in lines
 
 
 def test_cli_writes_the_report_or_prints_it(two, tmp_path, capsys):
@@ -93,9 +103,14 @@ def test_cli_writes_the_report_or_prints_it(two, tmp_path, capsys):
         (lambda d: (d / "claims.json").write_text("{not json"), "is not a claims report (JSONDecodeError)"),
         (lambda d: (d / "claims.json").write_text('{"runs": 3}'), "is not a claims report (no 'claims' list)"),
         (lambda d: (d / "claims.json").write_text('{"claims": [{"id": 1}]}'), "is not a claims report (a claim without"),
-        (lambda d: _write(d, [_claim(1, True, [{"comparison": "x", "at": "y", "evaluated": True}])]), "without its numbers"),
-        (lambda d: _write(d, [_claim(1, True, [BEATS | {"holds": True, "p": "small"}])]), "ValueError"),
+        (lambda d: _write(d, [_claim(1, "holds", [{"comparison": "x", "at": "y", "evaluated": True}])]), "without its numbers"),
+        (lambda d: _write(d, [_claim(1, "holds", [BEATS | {"verdict": "holds", "p": "small"}])]), "ValueError"),
         (lambda d: _write(d, [_claim(1, "yes", [])]), "is not a claims report (a claim without"),
+        (lambda d: _write(d, [_claim(1, "holds", [BEATS])]), "without its numbers"),  # a check without its verdict
+        (
+            lambda d: _write(d, [{k: v for k, v in _claim(1, "holds", []).items() if k != "verdict"} | {"holds": True}]),
+            "predates",
+        ),
     ],
 )
 def test_a_folder_without_a_claims_report_is_one_line(two, tmp_path, capsys, setup, needle):
@@ -113,3 +128,18 @@ def test_the_output_must_be_markdown_and_is_checked_first(two, tmp_path, capsys)
     assert main(["compare", str(a), str(b), "--out", str(tmp_path / "x.txt")]) == 2
     assert "must be a .md file" in capsys.readouterr().err
     assert not (tmp_path / "x.txt").exists()
+
+
+def test_two_rigs_are_named_and_a_difference_is_said(two, tmp_path):
+    a, b = two
+    rig = {"model": "truck_trailer.xml", "model_sha256": "a" * 64, "timestep_s": 0.0125, "substeps": 8, "steer_kp": [100.0]}
+    for folder, sha in ((a, "a" * 64), (b, "b" * 64)):
+        data = json.loads((folder / "claims.json").read_text())
+        data["provenance"] = {"rigs": [rig | {"model_sha256": sha}]}
+        (folder / "claims.json").write_text(json.dumps(data))
+    text = compare(a, b)
+    assert "**The two studies ran on different rigs**" in text and "timestep_s 0.0125, substeps 8" in text
+    data = json.loads((b / "claims.json").read_text())
+    data["provenance"] = {"rigs": [rig]}
+    (b / "claims.json").write_text(json.dumps(data))
+    assert "different rigs" not in compare(a, b)

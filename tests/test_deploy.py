@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
+from memetic_mj.analysis.study import load_study
 from memetic_mj.cli import build_parser
-from memetic_mj.experiments.reproduce import EXPERIMENTS
 
 DEPLOY = Path(__file__).resolve().parent.parent / "deploy"
 
@@ -20,8 +20,8 @@ def test_the_study_script_is_the_full_physics_study_on_ray():
     a = build_parser().parse_args(_study_args())
     assert a.command == "reproduce" and a.backend == "mujoco" and a.runs == 100
     assert a.executor == "ray" and a.ray_address == "auto" and a.chunk_runs == 1 and a.threads == 1
-    assert a.only is None  # every experiment, EXPERIMENTS included
-    assert len(EXPERIMENTS) == 8
+    assert a.only is None and a.study is None  # every experiment of the paper's study
+    assert len(load_study().experiments) == 9
     assert "bash ~/memetic-mj/deploy/study.sh" in (DEPLOY / "README.md").read_text()
 
 

@@ -72,3 +72,23 @@ def test_no_learner_name_is_tested_outside_the_learners():
         if "learners" in p.parts:
             continue
         assert not pattern.search(p.read_text()), f"{p.relative_to(PKG)} tests a learner's name"
+
+
+def test_no_experiment_is_named_outside_the_learners_and_the_study_files():
+    """Experiments live in study files: no module outside learners/ spells an experiment of the
+    paper's study (those whose names are not also a learner or a config section) or builds an
+    ExperimentSpec from a literal learner name."""
+    from memetic_mj.analysis.study import load_study
+    from memetic_mj.learners import REGISTRY, SECTIONS
+
+    names = set(load_study().experiments) - set(REGISTRY) - set(SECTIONS)
+    assert {"ga_k1", "ga_k5", "memetic_async", "ga_k1_async_matched"} <= names  # the check has teeth
+    literal_spec = re.compile(r"""ExperimentSpec\(\s*["']""")
+    for p in PKG.rglob("*.py"):
+        if "learners" in p.parts:
+            continue
+        text = p.read_text()
+        assert not literal_spec.search(text), f"{p.relative_to(PKG)} builds an ExperimentSpec of a named learner"
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str):
+                assert node.value not in names, f"{p.relative_to(PKG)} names the experiment {node.value!r}"

@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from memetic_mj.analysis.study import load_study
 from memetic_mj.cli import main
 from memetic_mj.learners import Config
 from memetic_mj.tools.plan import makespan, plan
@@ -29,6 +30,9 @@ def _reference(folder, name, length):
     np.savez_compressed(folder / name / "runs.npz", length=length)
 
 
+STUDY = load_study()
+
+
 def test_work_is_trials_times_lengths_times_substeps(tmp_path):
     # a reference study: RL trials of 100 steps then 200; GA k=5 generations of mean 50 steps
     _reference(tmp_path, "rl", np.tile(np.array([100, 200], np.uint16)[None, :, None, None], (3, 1, 1, 1)))
@@ -38,7 +42,8 @@ def test_work_is_trials_times_lengths_times_substeps(tmp_path):
     cfg = Config()
     sub = round(cfg.task.control_period_s / mujoco.MjModel.from_xml_path(str(cfg.task.model_file)).opt.timestep)
     assert sub > 1
-    p = plan("mujoco", 4, 0, cfg, 3, 25, ["rl", "ga_k5"], tmp_path, rate=1000.0, cores=[1, 2, 8])
+    budgets = {"trials_rl": 3, "trials_pop": 25}
+    p = plan(STUDY, "mujoco", 4, 0, cfg, budgets, ["rl", "ga_k5"], tmp_path, rate=1000.0, cores=[1, 2, 8])
     rl, ga = p["experiments"]
     # RL: 3 trials per run (100, 200, then the last 10 steps' mean 150) x the rig's substeps per decision
     assert rl["sim_steps"] == 4 * (100 + 200 + 150) * sub
@@ -50,8 +55,25 @@ def test_work_is_trials_times_lengths_times_substeps(tmp_path):
     assert p["wall_h"] == {str(c): round(makespan(per_run, c) / 1000 / 3600, 3) for c in (1, 2, 8)}
     assert p["wall_h"]["1"] > p["wall_h"]["2"] > p["wall_h"]["8"]
     # the kinematic backend has one step per decision; a missing reference is charged 150 steps
-    k = plan("kinematic", 1, 0, Config(), 3, 25, ["rl"], tmp_path / "none", rate=1.0, cores=[1])
+    k = plan(STUDY, "kinematic", 1, 0, Config(), budgets, ["rl"], tmp_path / "none", rate=1.0, cores=[1])
     assert k["experiments"][0]["sim_steps"] == 3 * 150
+    # a claims report's extra runs replace the run count, per experiment
+    x = plan(STUDY, "kinematic", 1, 0, Config(), budgets, None, tmp_path / "none", 1.0, [1], {"rl": 7, "ga_k5": 0})
+    assert [(e["experiment"], e["runs"]) for e in x["experiments"]] == [("rl", 7)] and x["sim_steps"] == 7 * 3 * 150
+
+
+def test_plan_from_a_claims_report_counts_only_the_missing_runs(tmp_path, capsys):
+    from memetic_mj.tools.plan import extra_runs_from_claims
+
+    f = tmp_path / "claims.json"
+    need = {"per_experiment": {"rl": 40, "ga_k1": 8}, "extra_runs": 30, "unresolvable": []}
+    f.write_text(json.dumps({"experiments": {"rl": {"runs": 10}, "ga_k1": {"runs": 10}}, "runs_needed": need}))
+    assert extra_runs_from_claims(f) == {"rl": 30}  # ga_k1 already has more than it needs
+    assert main(["plan", "--claims", str(f), "--rate", "1e6", "--cores", "4", "--trials-rl", "10"]) == 0
+    out = capsys.readouterr().out
+    assert "the extra runs the unresolved checks of" in out and "\nrl " in out and "ga_k1" not in out
+    f.write_text(json.dumps({"claims": []}))
+    assert main(["plan", "--claims", str(f), "--rate", "1e6"]) == 2
 
 
 def test_plan_command_prints_and_writes_json(tmp_path, capsys):
@@ -70,7 +92,11 @@ def test_plan_command_prints_and_writes_json(tmp_path, capsys):
         (["--cores", "0,16"], "--cores takes a comma list of positive integers"),
         (["--cores", "many"], "--cores takes a comma list"),
         (["--rate", "-3"], "--rate must be a positive number"),
-        (["--only", "rl,nope"], "--only takes a comma list"),
+        (["--only", "rl,nope"], "--only: no experiment 'nope'"),
+        (["--only", ""], "--only takes a comma list"),
+        (["--budget", "trials_rl"], "--budget takes NAME=N"),
+        (["--budget", "nope=3", "--rate", "1"], "unknown budget nope"),
+        (["--study", "{tmp}/none.toml"], "config file not found"),
         (["--bench", "{tmp}/missing.json"], "no such file"),
         (["--rate", "1e4", "--json", "{tmp}"], "is a folder"),
     ],

@@ -1,20 +1,28 @@
-"""The paper's claims (Sec. 3.1.1-3.1.4, Figures 2-6; claim 7: Sec. 4, Figure 7), each decided
-by a stated test over runs.
+"""A study's claims decided from its runs: one loop over every check of every claim.
 
-A per-run value "at x" is that run's mean success over the window of the stated width ending at
-x (trials per robot, generations or total trials). alpha = 0.05 throughout. A comparison
-"A beats B at x" is a one-sided bootstrap test of the difference in mean success over runs
-(10,000 resamples of each group's runs, fixed seed): p = P*(mean_A - mean_B <= 0) < alpha. A claim holds only if
-every one of its stated comparisons holds.
+A per-run value "at x" is that run's mean success over the window (x - window, x] of the check's
+axis (trials per robot, generations or total trials), or, on the fleet clock, the success of the
+trials that end in that window of simulated seconds. Each check is a skewness-corrected t test
+over independent runs (:func:`~memetic_mj.analysis.stats.welch_arrays`: Welch's for two groups,
+Student's for one, with Hall's correction), one-sided at the study's alpha:
 
-Positions outside an experiment's budget are not evaluated. The drop rule: a claim is decided
-on its evaluated comparisons when they are at least :data:`MIN_EVALUATED` of its comparisons;
-the others are then *dropped* and listed in the claim's ``dropped`` (and in CLAIMS.md).
-With fewer evaluated, or none, the claim is "not evaluated". At the paper's budgets (RL 1000
-trials, 500 trials per robot) nothing is dropped; at the physics study's (RL 1000, 400 trials
-per robot, so GA k=10 reaches generation 40) only claim 3's comparisons at 500 trials per robot
-and claim 7's at the last fleet time can fall outside, 2 of 8 each. A cut budget that misses a
-claim's middle positions too (a 100-trial sample) leaves it not evaluated.
+- superiority "A > B": **holds** if the test of A > B rejects; **contradicted** if the reverse
+  test (B > A) rejects; otherwise **not resolved**;
+- equivalence within +-margin: holds if the (1 - 2 alpha) interval of A - B lies inside the
+  margin; contradicted if it lies wholly outside; otherwise not resolved;
+- threshold "mean > t": holds if the one-sided lower bound is above t; contradicted if the upper
+  bound is below it; otherwise not resolved.
+
+A claim holds if every check holds, is contradicted if any check is contradicted, and is
+otherwise not resolved. Positions outside an experiment's budget (or an experiment not in the
+run) are not evaluated. The drop rule: a claim is decided on its evaluated checks when they are
+at least the study's ``min_evaluated`` share of its checks; the others are then *dropped* and
+listed in the claim's ``dropped``; with fewer evaluated it is **not evaluated**.
+
+Every unresolved check reports the runs per experiment with which its test would resolve it
+with the study's power (80 %), given the observed variances and difference
+(:func:`~memetic_mj.analysis.stats.runs_needed`), or that no number would (a difference on the
+margin, or none at all); each claim and the report total them per experiment.
 """
 
 from __future__ import annotations
@@ -25,256 +33,284 @@ from pathlib import Path
 import numpy as np
 
 from memetic_mj.analysis.curves import mean_ci95
-from memetic_mj.analysis.fleet import FLEET_WINDOW_S
-from memetic_mj.analysis.stats import bootstrap_diff, bootstrap_lower_bound
+from memetic_mj.analysis.stats import runs_needed, welch_test
 from memetic_mj.results_io import atomic_write_bytes, write_json
 
-ALPHA = 0.05
-EQUIV_MARGIN = 0.05  # "differ only slightly": 90% CI of the difference within +-5 percentage points
-
-
-def _beats(a, b, label_a, label_b, where):
-    if a is None or b is None:
-        return {"comparison": f"{label_a} > {label_b}", "at": where, "evaluated": False, "holds": None}
-    t = bootstrap_diff(a, b)
-    return {
-        "comparison": f"{label_a} > {label_b}",
-        "at": where,
-        "evaluated": True,
-        "mean_a": round(float(a.mean()), 4),
-        "mean_b": round(float(b.mean()), 4),
-        "p": t["p"],
-        "holds": bool(t["p"] < ALPHA),
-    }
-
-
-def _comparisons(value, positions, pairs, where: str) -> list[dict]:
-    """``_beats`` for every position and every ((A, label), (B, label)) pair, positions outermost."""
-    return [_beats(value(a, x), value(b, x), la, lb, where.format(x)) for x in positions for (a, la), (b, lb) in pairs]
-
-
-def _claim(cid: int, figure: str, claim: str, test: str, checks: list[dict]) -> dict:
-    return {"id": cid, "figure": figure, "claim": claim, "test": test, "checks": checks}
-
-
-MIN_EVALUATED = 0.75
-"""The drop rule's share: a claim with at least this share of its comparisons inside the budgets
-is decided on those (the rest are listed as dropped); with less it is not evaluated."""
-
-
-def _verdict(checks):
-    done = [c for c in checks if c["evaluated"]]
-    if not done or len(done) < MIN_EVALUATED * len(checks):
-        return None
-    return all(c["holds"] for c in done)
-
-
-def _dropped(checks) -> list[str]:
-    return [f"{c['comparison']} at {c['at']}" for c in checks if not c["evaluated"]]
-
-
+HOLDS, CONTRADICTED, NOT_RESOLVED, NOT_EVALUATED = "holds", "contradicted", "not resolved", "not evaluated"
+VERDICTS = (HOLDS, CONTRADICTED, NOT_RESOLVED, NOT_EVALUATED)
 POINTS = ("window", "point")
-PAPER_CLAIMS = (1, 2, 3, 4, 5, 6)
-"""The claims of the paper's results (Sec. 3); claim 7 is its Discussion's open question (Sec. 4)."""
-FLEET_TIMES_S = (750, 1500, 3000, 6000)
-"""Claim 7's named fleet times (s): about 50, 100, 200 and 400 trials of a robot that never waits."""
-ASYNC_TRIALS = (50, 100, 300)
-"""Trials per robot at which the asynchronous variants are compared with the generational ones
-as found (not part of claim 7: the paper expects no gain there)."""
+TEST = "skewness-corrected t test over runs (Welch's for two groups, Student's for one; Hall's correction)"
 
 
-def evaluate_claims(loaded, points: str = "window") -> list[dict]:
-    """The seven claims from per-run curves ``loaded`` (name -> experiment). ``points`` "window":
-    a per-run value at x is the mean over the stated window ending at x (10 trials per robot,
-    100 total trials); "point": the single curve point at x (the trial, or the generation,
-    that ends there) - the ablation study's variant (d)."""
-    if points not in POINTS:
-        raise ValueError(f"points must be one of {POINTS}, got {points!r}")
-    rl, g1, g5, g10, me = (loaded.get(k) for k in ("rl", "ga_k1", "ga_k5", "ga_k10", "memetic"))
+def value(e, axis: str, x: float, window: float, points: str = "window"):
+    """Per-run values of experiment ``e`` at ``x`` on ``axis`` (None where not evaluable).
+    ``points`` "point": trials-per-robot and total-trials values are single curve points (the
+    step that ends at x), the ablation's variant (d)."""
+    if e is None:
+        return None
+    if axis == "trials_per_robot":
+        return e.window(e.tpr, x, e.spec.trials_per_step if points == "point" else window)
+    if axis == "total_trials":
+        return e.window(e.total, x, e.spec.trials_per_step * e.spec.population if points == "point" else window)
+    if axis == "generation":
+        return e.window(np.arange(1, len(e.tpr) + 1), x, window) if e.spec.algo.generational else None
+    return e.at_time(x, window)
 
-    def tpr(e, x, w=10):
-        if points == "point" and e is not None:
-            w = e.spec.trials_per_step
-        return e.window(e.tpr, x, w) if e is not None else None
 
-    def gen(e, g):
-        return e.window(np.arange(1, len(e.tpr) + 1), g, 1) if e is not None else None
+def _r(v) -> float:
+    return round(float(v), 4)
 
-    def tot(e, x, w=100):
-        if points == "point" and e is not None:
-            w = e.spec.trials_per_step * e.spec.population
-        return e.window(e.total, x, w) if e is not None else None
 
-    claims = []
-    # 1. RL passes 90% in fewer than 500 trials
-    v = tpr(rl, 500)
-    c = {
-        "comparison": "RL success over trials 491-500 > 0.90 (one-sided 95% bootstrap lower bound)",
-        "at": "trial 500",
-        "evaluated": v is not None,
+def _var(v: np.ndarray) -> float:
+    return float(np.var(v, ddof=1)) if len(v) > 1 else 0.0
+
+
+def _needed(gap: float, variances: tuple[float, ...], alpha: float, power: float) -> dict:
+    n = runs_needed(gap, variances, alpha, power)
+    if n is None:
+        return {"runs_needed": None, "runs_needed_why": "no number of runs would: the difference is on the margin"}
+    return {"runs_needed": n}
+
+
+def _where(x: float, label: str) -> str:
+    return label.format(int(x) if float(x).is_integer() else x)
+
+
+def _superiority(a, b, la: str, lb: str, where: str, alpha: float, power: float) -> dict:
+    c = {"comparison": f"{la} > {lb}", "at": where, "evaluated": a is not None and b is not None}
+    if not c["evaluated"]:
+        return c
+    t = welch_test(a, b)
+    c |= {"mean_a": _r(a.mean()), "mean_b": _r(b.mean()), "p": t["p"], "p_reverse": t["p_reverse"]}
+    c["verdict"] = HOLDS if t["p"] < alpha else CONTRADICTED if t["p_reverse"] < alpha else NOT_RESOLVED
+    if c["verdict"] == NOT_RESOLVED:
+        c |= _needed(t["diff"], (_var(a), _var(b)), alpha, power)
+    return c
+
+
+def _equivalence(a, b, text: str, where: str, margin: float, alpha: float, power: float) -> dict:
+    c = {"comparison": text, "at": where, "evaluated": a is not None and b is not None}
+    if not c["evaluated"]:
+        return c
+    t = welch_test(a, b, level=1 - 2 * alpha)
+    d, (lo, hi) = t["diff"], t["ci"]
+    c |= {"diff": _r(d), "ci": [_r(lo), _r(hi)], "ci_level": round(1 - 2 * alpha, 6), "margin": margin}
+    c["verdict"] = HOLDS if -margin < lo and hi < margin else CONTRADICTED if lo >= margin or hi <= -margin else NOT_RESOLVED
+    if c["verdict"] == NOT_RESOLVED:
+        c |= _needed(margin - abs(d), (_var(a), _var(b)), alpha, power)
+    return c
+
+
+def _threshold(e, v, check, where: str, label: str, power: float, points: str) -> dict:
+    text = check.comparison or f"{label} success > {check.threshold:g}"
+    c = {"comparison": text, "at": where, "evaluated": v is not None}
+    if v is None:
+        return c
+    t = welch_test(v, None, level=1 - 2 * check.alpha)
+    lo, hi = t["ci"]
+    c |= {
+        "mean": _r(v.mean()),
+        "lower_bound": _r(lo),
+        "upper_bound": _r(hi),
+        "bound_level": round(1 - check.alpha, 6),
+        "threshold": check.threshold,
     }
-    if v is not None:
-        lb = bootstrap_lower_bound(v)
-        c |= {"mean": round(float(v.mean()), 4), "lower_bound_95": round(lb, 4), "holds": bool(lb > 0.90)}
-        curve = np.stack([rl.window(rl.tpr, x, 10) for x in range(10, int(rl.tpr[-1]) + 1, 10)], axis=1).mean(0)
-        first = int(np.flatnonzero(curve >= 0.9)[0] + 1) * 10 if (curve >= 0.9).any() else None
-        c["first_block_mean_ge_0.90"] = first
-        c["final_block_mean"] = round(float(curve[-1]), 4)
-    claims.append(
-        _claim(
-            1,
-            "Fig. 2",
-            "RL passes 90% success in fewer than 500 trials",
-            "one-sided 95% bootstrap lower confidence bound of the mean over runs > 0.90",
-            [c],
-        )
-    )
-    # 2. GA: 10 vs 5 differ only slightly per generation; more trials per evaluation need fewer generations
-    checks = []
-    for g in (5, 10, 20, 40):
-        a, b = gen(g10, g), gen(g5, g)
-        ch = {"comparison": "|GA k=10 - GA k=5| small", "at": f"generation {g}", "evaluated": a is not None and b is not None}
-        if ch["evaluated"]:
-            t = bootstrap_diff(a, b)
-            d, (lo, hi) = t["diff"], t["ci"]
-            ch |= {
-                "diff": round(d, 4),
-                "ci90": [round(lo, 4), round(hi, 4)],
-                "holds": bool(-EQUIV_MARGIN < lo and hi < EQUIV_MARGIN),
-            }
-        checks.append(ch)
-    checks += _comparisons(
-        gen, (5, 10, 20), [((g10, "GA k=10"), (g1, "GA k=1")), ((g5, "GA k=5"), (g1, "GA k=1"))], "generation {}"
-    )
-    claims.append(
-        _claim(
-            2,
-            "Fig. 3",
-            "GA: 10- and 5-trial fitness differ only slightly per generation, and more trials per "
-            "evaluation need fewer generations",
-            f"equivalence: 90% bootstrap CI of the k=10 - k=5 difference within +-{EQUIV_MARGIN}; "
-            "k=10 and k=5 beat k=1 per generation (bootstrap, one-sided)",
-            checks,
-        )
-    )
-    per_robot = "bootstrap test of the mean difference, one-sided, window of 10 trials per robot"
-    ga1, ga5, ga10, rl_, me_ = (g1, "GA k=1"), (g5, "GA k=5"), (g10, "GA k=10"), (rl, "RL"), (me, "memetic")
-    claims.append(
-        _claim(
-            3,
-            "Fig. 4",
-            "GA per trials per robot: 1-trial fitness beats 5 and 10",
-            per_robot,
-            _comparisons(tpr, (50, 100, 250, 500), [(ga1, ga5), (ga1, ga10)], "{} trials per robot"),
-        )
-    )
-    claims.append(
-        _claim(
-            4,
-            "Fig. 5",
-            "per total trials, RL beats GA and memetic learning",
-            "bootstrap test of the mean difference, one-sided, window of 100 total trials",
-            _comparisons(tot, (250, 500, 1000), [(rl_, ga1), (rl_, me_)], "{} total trials"),
-        )
-    )
-    claims.append(
-        _claim(
-            5,
-            "Fig. 6",
-            "per trials per robot, GA and memetic learning beat RL",
-            per_robot,
-            _comparisons(tpr, (50, 100, 300), [(ga1, rl_), (me_, rl_)], "{} trials per robot"),
-        )
-    )
-    claims.append(
-        _claim(
-            6,
-            "Figs. 5-6",
-            "memetic learning starts slower than the GA (about the first 30 trials per robot), then "
-            "surpasses it and stays better to at least 300 trials per robot",
-            per_robot + ": GA > memetic at 10 and 20; memetic > GA at 100, 200 and 300",
-            _comparisons(tpr, (10, 20), [(ga1, me_)], "{} trials per robot")
-            + _comparisons(tpr, (100, 200, 300), [(me_, ga1)], "{} trials per robot"),
-        )
-    )
-    # 7. (Sec. 4) without generations, learning is faster per unit of robot time
-    # the GA half on the matched pair: the async GA keeps exactly the generational GA's elite count
-    ga1a, mea = (loaded.get("ga_k1_async_matched"), "GA k=1 async"), (loaded.get("memetic_async"), "memetic async")
-    pairs = [(ga1a, ga1), (mea, me_)]
-    top = [((loaded.get("ga_k1_async"), "GA k=1 async keep-if-top"), ga1)]
-
-    def fleet(e, t):
-        return e.at_time(t) if e is not None else None
-
-    c7 = _claim(
-        7,
-        "Fig. 7",
-        "with trials of unequal length, each non-generational variant learns faster per unit of robot "
-        "time than its generational version",
-        f"bootstrap test of the mean difference, one-sided: success of the trials that end in the {FLEET_WINDOW_S:g} s "
-        "of fleet time before each named time",
-        _comparisons(fleet, FLEET_TIMES_S, pairs, "fleet time {} s"),
-    )
-    c7["per_trials_per_robot"] = [
-        _as_found(tpr(a, x), tpr(b, x), la, lb, f"{x} trials per robot")
-        for x in ASYNC_TRIALS
-        for (a, la), (b, lb) in pairs + top
-    ]
-    c7["keep_if_top_by_fleet_time"] = [  # the second wave's steady-state rule, beside the matched one
-        _as_found(fleet(a, t), fleet(b, t), la, lb, f"fleet time {t} s") for t in FLEET_TIMES_S for (a, la), (b, lb) in top
-    ]
-    c7["waiting_fraction"] = {
-        name: _waiting(e)
-        for name in ("ga_k1", "ga_k5", "ga_k10", "memetic", "ga_k1_async_matched", "ga_k1_async", "memetic_async")
-        if (e := loaded.get(name)) is not None and e.waiting() is not None
-    }
-    claims.append(c7)
-    for cl in claims:
-        cl["holds"] = _verdict(cl["checks"])
-        if cl["holds"] is not None and (dropped := _dropped(cl["checks"])):
-            cl["dropped"] = dropped
-    return claims
+    c["verdict"] = HOLDS if lo > check.threshold else CONTRADICTED if hi < check.threshold else NOT_RESOLVED
+    if c["verdict"] == NOT_RESOLVED:
+        c |= _needed(v.mean() - check.threshold, (_var(v),), check.alpha, power)
+    # the curve behind it: the first window (of the check's width) whose mean over runs reaches
+    # the threshold, and the last window's mean
+    w = check.window
+    ends = np.arange(w, _last(e, check.axis) + 1e-9, w)
+    curve = [value(e, check.axis, x, w, points) for x in ends]
+    means = np.array([v_.mean() for v_ in curve if v_ is not None])
+    if means.size:
+        reach = np.flatnonzero(means >= check.threshold)
+        c["first_window_reaching_threshold"] = _num(ends[reach[0]]) if reach.size else None
+        c["final_window_mean"] = _r(means[-1])
+    return c
 
 
-def _as_found(a, b, label_a, label_b, where) -> dict:
-    """The difference of means with its 90% bootstrap interval and the one-sided p of a > b,
+def _num(x: float):
+    return int(x) if float(x).is_integer() else float(x)
+
+
+def _last(e, axis: str) -> float:
+    if axis == "trials_per_robot":
+        return float(e.tpr[-1])
+    if axis == "total_trials":
+        return float(e.total[-1])
+    return float(len(e.tpr))
+
+
+def _as_found(a, b, la: str, lb: str, where: str, alpha: float) -> dict:
+    """The difference of means with its (1 - 2 alpha) interval and the one-sided p of a > b,
     reported without a verdict."""
-    c = {"comparison": f"{label_a} - {label_b}", "at": where, "evaluated": a is not None and b is not None}
+    c = {"comparison": f"{la} - {lb}", "at": where, "evaluated": a is not None and b is not None}
     if c["evaluated"]:
-        t = bootstrap_diff(a, b)
-        c |= {"diff": round(t["diff"], 4), "ci90": [round(t["ci"][0], 4), round(t["ci"][1], 4)], "p": t["p"]}
+        t = welch_test(a, b, level=1 - 2 * alpha)
+        c |= {"diff": _r(t["diff"]), "ci": [_r(t["ci"][0]), _r(t["ci"][1])], "p": t["p"]}
     return c
 
 
 def _waiting(e) -> dict:
     w = e.waiting()
     mean, lo, hi = mean_ci95(w[:, None])
-    return {"mean": round(float(mean[0]), 4), "ci95": [round(float(lo[0]), 4), round(float(hi[0]), 4)], "runs": len(w)}
+    return {"mean": _r(mean[0]), "ci95": [_r(lo[0]), _r(hi[0])], "runs": len(w)}
 
 
-def _fmt(c: dict) -> str:  # pragma: no mutate block (report wording; CLAIMS.md is checked end to end)
-    if not c["evaluated"]:
-        return f"{c['comparison']} at {c['at']}: not evaluated (outside the budget)"
-    if "p" in c:
-        return (
-            f"{c['comparison']} at {c['at']}: means {c['mean_a']:.3f} vs {c['mean_b']:.3f}, "
-            f"p = {c['p']:.2g} -> {'yes' if c['holds'] else 'no'}"
-        )
-    if "ci90" in c:
-        return (
-            f"{c['comparison']} at {c['at']}: diff {c['diff']:+.3f}, 90% CI [{c['ci90'][0]:+.3f}, "
-            f"{c['ci90'][1]:+.3f}] -> {'yes' if c['holds'] else 'no'}"
-        )
-    return (
-        f"{c['comparison']}: mean {c['mean']:.3f}, lower bound {c['lower_bound_95']:.3f}; first 10-trial "
-        f"block with mean >= 0.90 ends at trial {c['first_block_mean_ge_0.90']}; final block "
-        f"{c['final_block_mean']:.3f} -> {'yes' if c['holds'] else 'no'}"
-    )
+def _describe(check) -> str:
+    w = f"window {check.window:g} ({check.axis.replace('_', ' ')})"
+    if check.kind == "superiority":
+        return f"superiority, one-sided at alpha {check.alpha:g}, {w}"
+    if check.kind == "equivalence":
+        return f"equivalence: the {1 - 2 * check.alpha:.0%} interval of the difference within +-{check.margin:g}, {w}"
+    return f"threshold: the one-sided {1 - check.alpha:.0%} bound of the mean against {check.threshold:g}, {w}"
+
+
+def claim_verdict(checks: list[dict], min_evaluated: float) -> str:
+    """The claim's word from its checks' (module doc)."""
+    done = [c for c in checks if c["evaluated"]]
+    if not done or len(done) < min_evaluated * len(checks):
+        return NOT_EVALUATED
+    words = {c["verdict"] for c in done}
+    return CONTRADICTED if CONTRADICTED in words else HOLDS if words == {HOLDS} else NOT_RESOLVED
+
+
+def _runs_by_experiment(checks: list[dict]) -> dict:
+    """Per experiment, the most runs any of its unresolved checks needs (None if one of them
+    cannot be resolved by any number)."""
+    out: dict[str, int | None] = {}
+    for c in checks:
+        if c.get("verdict") != NOT_RESOLVED:
+            continue
+        for name in c["experiments"]:
+            n = c.get("runs_needed")
+            prev = out.get(name, 0)
+            out[name] = None if n is None or prev is None else max(prev, n)
+    return out
+
+
+def evaluate_claims(study, loaded: dict, points: str = "window") -> list[dict]:
+    """Every claim of ``study`` decided from ``loaded`` (experiment name -> :class:`Loaded`;
+    experiments not in it are not evaluated)."""
+    if points not in POINTS:
+        raise ValueError(f"points must be one of {POINTS}, got {points!r}")
+    short = {n: e.short for n, e in study.experiments.items()}
+    claims = []
+    for claim in study.claims:
+        checks = []
+        for ch in claim.checks:
+            for x in ch.at:
+                where = _where(x, ch.at_label)
+                if ch.kind == "threshold":
+                    e = loaded.get(ch.series)
+                    row = _threshold(e, value(e, ch.axis, x, ch.window, points), ch, where, short[ch.series], study.power, points)
+                    row["experiments"] = [ch.series]
+                    checks.append(row)
+                    continue
+                for a, b in ch.pairs:
+                    va = value(loaded.get(a), ch.axis, x, ch.window, points)
+                    vb = value(loaded.get(b), ch.axis, x, ch.window, points)
+                    if ch.kind == "superiority":
+                        row = _superiority(va, vb, short[a], short[b], where, ch.alpha, study.power)
+                    else:
+                        text = ch.comparison or f"|{short[a]} - {short[b]}| < {ch.margin:g}"
+                        row = _equivalence(va, vb, text, where, ch.margin, ch.alpha, study.power)
+                    row["experiments"] = [a, b]
+                    checks.append(row)
+        out = {
+            "id": claim.id,
+            "figure": claim.figure,
+            "claim": claim.claim,
+            "test": f"{TEST}; " + "; ".join(dict.fromkeys(_describe(ch) for ch in claim.checks)),
+            "checks": checks,
+        }
+        out["verdict"] = claim_verdict(checks, study.min_evaluated)
+        if out["verdict"] != NOT_EVALUATED and (
+            dropped := [f"{c['comparison']} at {c['at']}" for c in checks if not c["evaluated"]]
+        ):
+            out["dropped"] = dropped
+        if out["verdict"] == NOT_RESOLVED:
+            out["runs_needed"] = _runs_by_experiment(checks)
+        for rp in claim.report:
+            out[rp.key] = [
+                _as_found(
+                    value(loaded.get(a), rp.axis, x, rp.window, points),
+                    value(loaded.get(b), rp.axis, x, rp.window, points),
+                    short[a],
+                    short[b],
+                    _where(x, rp.at_label),
+                    study.alpha,
+                )
+                for x in rp.at
+                for a, b in rp.pairs
+            ]
+        if claim.waiting:
+            out["waiting_fraction"] = {
+                n: _waiting(e) for n in claim.waiting if (e := loaded.get(n)) is not None and e.waiting() is not None
+            }
+        claims.append(out)
+    return claims
+
+
+def runs_needed_total(claims: list[dict], runs: dict[str, int]) -> dict:
+    """Per experiment, the runs the unresolved checks of every claim need (the most over the
+    claims), and the extra runs that adds up to beyond ``runs`` (each experiment's runs now);
+    experiments with a check no number of runs would resolve are listed apart."""
+    need: dict[str, int | None] = {}
+    for c in claims:
+        for name, n in c.get("runs_needed", {}).items():
+            prev = need.get(name, 0)
+            need[name] = None if n is None or prev is None else max(prev, n)
+    finite = {n: v for n, v in need.items() if v is not None}
+    return {
+        "per_experiment": finite,
+        "extra_runs": sum(max(v - runs.get(n, 0), 0) for n, v in finite.items()),
+        "unresolvable": sorted(n for n, v in need.items() if v is None),
+    }
 
 
 # pragma: no mutate start (report layout; checked end to end by the CLI tests)
+WORD_MD = {HOLDS: "**holds**", CONTRADICTED: "**contradicted**", NOT_RESOLVED: "not resolved", NOT_EVALUATED: "not evaluated"}
+
+
+def _fmt(c: dict) -> str:
+    if not c["evaluated"]:
+        return f"{c['comparison']} at {c['at']}: not evaluated (outside the budget)"
+    if "p" in c and "mean_a" in c:
+        text = f"{c['comparison']} at {c['at']}: means {c['mean_a']:.3f} vs {c['mean_b']:.3f}, p = {c['p']:.2g}"
+        text += f" (reverse {c['p_reverse']:.2g})"
+    elif "ci" in c:
+        text = (
+            f"{c['comparison']} at {c['at']}: diff {c['diff']:+.3f}, {c['ci_level']:.0%} CI [{c['ci'][0]:+.3f}, "
+            f"{c['ci'][1]:+.3f}] against +-{c['margin']:g}"
+        )
+    else:
+        first = c.get("first_window_reaching_threshold")
+        text = (
+            f"{c['comparison']} at {c['at']}: mean {c['mean']:.3f}, {c['bound_level']:.0%} bounds [{c['lower_bound']:.3f}, "
+            f"{c['upper_bound']:.3f}]; the first window with mean >= {c['threshold']:g} ends at {first}; the last "
+            f"window's mean {c.get('final_window_mean', float('nan')):.3f}"
+        )
+    text += f" -> {c['verdict']}"
+    if c["verdict"] == NOT_RESOLVED:
+        n = c.get("runs_needed")
+        text += f" ({n} runs per experiment would resolve it)" if n else f" ({c.get('runs_needed_why')})"
+    return text
+
+
 def write_claims(
-    out: Path, claims: list[dict], backend: str, runs: int, specs: dict, elapsed_s: float, trained_s: dict | None = None
+    out: Path,
+    claims: list[dict],
+    backend: str,
+    runs: int,
+    specs: dict,
+    elapsed_s: float,
+    trained_s: dict | None = None,
+    study=None,
+    provenance: dict | None = None,
+    command: str | None = None,
 ) -> None:
     meta = {
         n: {
@@ -287,50 +323,66 @@ def write_claims(
         }
         for n, s in specs.items()
     }
-    write_json(
-        out / "claims.json",
-        {
-            "backend": backend,
-            "runs": runs,
-            "alpha": ALPHA,
-            "experiments": meta,
-            "elapsed_s": round(elapsed_s, 1),
-            "training_elapsed_s": trained_s or {},
-            "claims": claims,
-        },
-    )
-    word = {True: "**holds**", False: "**does not hold**", None: "not evaluated"}
+    total = runs_needed_total(claims, {n: s.runs for n, s in specs.items()})
+    report = {
+        "backend": backend,
+        "runs": runs,
+        "alpha": study.alpha if study else 0.05,
+        "study": study.provenance() if study else None,
+        "provenance": provenance or {},
+        "experiments": meta,
+        "elapsed_s": round(elapsed_s, 1),
+        "training_elapsed_s": trained_s or {},
+        "claims": claims,
+        "runs_needed": total,
+    }
+    write_json(out / "claims.json", report)
+    cmd = command or f"memetic-mj reproduce --backend {backend} --runs {runs}"
     lines = [
-        f"# Claims of the paper, tested on the {backend} backend",
+        f"# Claims of the study '{study.name if study else 'paper'}', tested on the {backend} backend",
         "",
-        f"Generated by `memetic-mj reproduce --backend {backend} --runs {runs}`; every number below is "
-        f"computed from the runs in this folder. alpha = {ALPHA}; tests over independent runs.",
+        f"Generated by `{cmd}`; every number below is computed from the runs in this folder. Tests over "
+        f"independent runs, one-sided at alpha = {report['alpha']}: {TEST}. Verdicts: holds, contradicted (a test "
+        "in the other direction rejects, or an interval lies wholly outside), not resolved, not evaluated.",
         "",
-        "| # | figure | claim | verdict |",
-        "|---|---|---|---|",
     ]
-    lines += [f"| {c['id']} | {c['figure']} | {c['claim']} | {word[c['holds']]} |" for c in claims]
+    if study:
+        lines += [
+            f"Study file `{study.path}`, SHA-256 `{study.sha256}` (its git history shows the claims predate the results).",
+            "",
+        ]
+    if provenance:
+        lines += ["Provenance: " + ", ".join(f"{k} {json.dumps(v)}" for k, v in provenance.items()) + ".", ""]
+    lines += ["| # | figure | claim | verdict |", "|---|---|---|---|"]
+    lines += [f"| {c['id']} | {c['figure']} | {c['claim']} | {WORD_MD[c['verdict']]} |" for c in claims]
     for c in claims:
-        lines += ["", f"## {c['id']}. {c['claim']} ({c['figure']}): {word[c['holds']]}", "", f"Test: {c['test']}.", ""]
+        lines += ["", f"## {c['id']}. {c['claim']} ({c['figure']}): {WORD_MD[c['verdict']]}", "", f"Test: {c['test']}.", ""]
         lines += [f"- {_fmt(ch)}" for ch in c["checks"]]
         if c.get("dropped"):
             n = len(c["checks"])
+            share = study.min_evaluated if study else 0.75
             lines += [
                 "",
                 f"Decided on {n - len(c['dropped'])} of {n} comparisons: {len(c['dropped'])} outside the budget "
-                f"are dropped by the rule that a claim with at least {MIN_EVALUATED:.0%} of its comparisons "
+                f"are dropped by the rule that a claim with at least {share:.0%} of its comparisons "
                 "evaluated is decided on those.",
             ]
-        if c.get("per_trials_per_robot"):
-            lines += ["", "Per trials per robot, as found (no verdict; the paper expects no gain here):", ""]
+        if c.get("runs_needed"):
+            lines += [
+                "",
+                "Runs per experiment that would resolve every unresolved check (80% power): " + json.dumps(c["runs_needed"]),
+            ]
+        for rp in study.claims[[cl.id for cl in study.claims].index(c["id"])].report if study else ():
+            lines += ["", f"{rp.title}:", ""]
             lines += [
                 f"- {x['comparison']} at {x['at']}: "
                 + (
-                    f"diff {x['diff']:+.3f}, 90% CI [{x['ci90'][0]:+.3f}, {x['ci90'][1]:+.3f}], one-sided p = {x['p']:.2g}"
+                    f"diff {x['diff']:+.3f}, {1 - 2 * report['alpha']:.0%} CI [{x['ci'][0]:+.3f}, {x['ci'][1]:+.3f}], "
+                    f"one-sided p = {x['p']:.2g}"
                     if x["evaluated"]
                     else "not evaluated (outside the budget)"
                 )
-                for x in c["per_trials_per_robot"]
+                for x in c[rp.key]
             ]
         if c.get("waiting_fraction"):
             lines += ["", "Waiting fraction (share of robot time spent waiting for other robots; mean over runs, 95% CI):", ""]
@@ -338,15 +390,25 @@ def write_claims(
                 f"- {n}: {100 * w['mean']:.1f}% [{100 * w['ci95'][0]:.1f}, {100 * w['ci95'][1]:.1f}]"
                 for n, w in c["waiting_fraction"].items()
             ]
+    if total["per_experiment"] or total["unresolvable"]:
+        lines += [
+            "",
+            "## Runs that would resolve the unresolved checks",
+            "",
+            f"Per experiment (80% power, from the observed variances and differences): {json.dumps(total['per_experiment'])}; "
+            f"{total['extra_runs']} runs beyond those done. `memetic-mj plan --claims` turns this into core-hours.",
+        ]
+        if total["unresolvable"]:
+            lines.append(f"No number of runs would resolve some check of: {', '.join(total['unresolvable'])}.")
     lines += ["", "Experiments: " + json.dumps(meta)]
     if trained_s:
-        total = sum(v for v in trained_s.values() if v)
+        tot = sum(v for v in trained_s.values() if v)
         longest = max((v for v in trained_s.values() if v), default=0)
         lines += [
             "",
             "Training time (s) per experiment, start to end, as recorded in each config.json: "
             + json.dumps(trained_s)
-            + f"; {total:.0f} s summed, the longest {longest:.0f} s (with the processes executor the "
+            + f"; {tot:.0f} s summed, the longest {longest:.0f} s (with the processes executor the "
             "experiments run at once, so their times overlap).",
         ]
     lines += [""]

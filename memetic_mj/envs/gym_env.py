@@ -117,8 +117,8 @@ class _Renders:
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
+            from memetic_mj.rig.frames import FrameMaker
             from memetic_mj.rig.physics import model_layout_geometry
-            from memetic_mj.tools.render import FrameMaker
 
             self._renderer = FrameMaker(model_layout_geometry(self.task)[0], *self.size, "follow")
         return np.stack([self.rigs.frame(i, self._renderer) for i in ids])

@@ -5,7 +5,8 @@ paper leaves open"). Each *variant* below changes one reading (or a combination)
 claim experiments it affects are rerun at full scale on the kinematic backend; every experiment
 a variant does not touch (its learner reads none of the changed settings) is loaded from the
 default study (``results/kinematic``), so the default and each variant share those runs. Then
-the paper's six claims (1-6) are decided as in ``reproduce`` and tabulated side by side.
+the study's ablation claims (the paper's: claims 1-6, its ``ablation_claims``) are decided as in
+``reproduce`` and tabulated side by side.
 
 Variants are readings of the paper, not tuning: none is chosen for its verdicts, and the task
 stays calibrated against Figure 2 alone (README).
@@ -21,15 +22,22 @@ from pathlib import Path
 
 import numpy as np
 
-from memetic_mj.analysis.claims import PAPER_CLAIMS, evaluate_claims
+from memetic_mj.analysis.claims import CONTRADICTED, HOLDS, NOT_EVALUATED, NOT_RESOLVED, evaluate_claims
 from memetic_mj.analysis.plotting import one_at_a_time
+from memetic_mj.analysis.study import Study, load_study
 from memetic_mj.config import ConfigError
 from memetic_mj.experiments.context import RunContext
 from memetic_mj.experiments.reproduce import experiment_specs, run_all
 from memetic_mj.learners import Config
 from memetic_mj.results_io import atomic_write_bytes, write_json
 
-CLAIM_EXPERIMENTS = ("rl", "ga_k1", "ga_k5", "ga_k10", "memetic")
+
+def ablation_claims(study: Study) -> tuple[list, list[str]]:
+    """The claims the ablation decides (the study's ``ablation_claims``, default all) and the
+    experiments their checks use, in the study's order."""
+    claims = [c for c in study.claims if study.ablation_claims is None or c.id in study.ablation_claims]
+    used = {n for c in claims for ch in c.checks for n in ch.experiments}
+    return claims, [n for n in study.experiments if n in used]
 
 
 @dataclass(frozen=True)
@@ -95,16 +103,15 @@ def parse_variants(text: str | None) -> list[str]:
     return ["default"] + [n for n in dict.fromkeys(names) if n != "default"]
 
 
-def plan(names: list[str], runs: int, seed: int, cfg: Config, base: Path, out: Path, trials_rl: int, trials_pop: int):
+def plan(names: list[str], runs: int, seed: int, cfg: Config, base: Path, out: Path, budgets: dict | None, study: Study):
     """For each variant: experiment name -> (spec, folder). A variant's experiment whose
     settings equal the default's is the default's own folder (under ``base``)."""
-    default = experiment_specs("kinematic", runs, seed, cfg, trials_rl, trials_pop)
+    _, experiments = ablation_claims(study)
+    default = experiment_specs(study, "kinematic", runs, seed, cfg, budgets)
     plans = {}
     for name in names:
-        specs = experiment_specs("kinematic", runs, seed, variant_config(cfg, VARIANTS[name]), trials_rl, trials_pop)
-        plans[name] = {
-            e: (specs[e], base / e if specs[e].meta() == default[e].meta() else out / name / e) for e in CLAIM_EXPERIMENTS
-        }
+        specs = experiment_specs(study, "kinematic", runs, seed, variant_config(cfg, VARIANTS[name]), budgets)
+        plans[name] = {e: (specs[e], base / e if specs[e].meta() == default[e].meta() else out / name / e) for e in experiments}
     return plans
 
 
@@ -114,15 +121,17 @@ def _key_numbers(claim: dict) -> str:
     for c in claim["checks"]:
         if not c.get("evaluated"):
             continue
-        at = re.search(r"\d+", c["at"]).group()
+        at = re.search(r"[\d.]+", c["at"]).group()
+        ok = {HOLDS: "", CONTRADICTED: " x", NOT_RESOLVED: " ?"}[c["verdict"]]
         if "mean_a" in c:
-            ok = "" if c["holds"] else " x"
             parts.append(f"{c['comparison']} @{at}: {c['mean_a']:.3f} vs {c['mean_b']:.3f}{ok}")
         elif "diff" in c:
-            ok = "" if c["holds"] else " x"
-            parts.append(f"k10-k5 @{at}: {c['diff']:+.3f} (90% CI {c['ci90'][0]:+.3f}, {c['ci90'][1]:+.3f}){ok}")
+            parts.append(
+                f"{c['comparison']} @{at}: {c['diff']:+.3f} ({c['ci_level']:.0%} CI {c['ci'][0]:+.3f}, {c['ci'][1]:+.3f}){ok}"
+            )
         elif "mean" in c:
-            parts.append(f"RL @{at}: {c['mean']:.3f} (95% lower bound {c['lower_bound_95']:.3f})")
+            bounds = f"bounds {c['lower_bound']:.3f}, {c['upper_bound']:.3f}"
+            parts.append(f"{c['comparison'].split(' ')[0]} @{at}: {c['mean']:.3f} ({bounds}){ok}")
     return "; ".join(parts)
 
 
@@ -134,12 +143,14 @@ def ablate(
     base: Path,
     out: Path,
     ctx: RunContext,
-    trials_rl: int = 1000,
-    trials_pop: int = 500,
+    budgets: dict | None = None,
+    study: Study | None = None,
 ) -> dict:
     """Train (or load) every variant's experiments, decide the claims under each, and write
     ``ablation.json``, ``ABLATION.md`` and ``ablation.png`` to ``out``."""
-    plans = plan(names, runs, seed, cfg, base, out, trials_rl, trials_pop)
+    study = study or load_study()
+    plans = plan(names, runs, seed, cfg, base, out, budgets, study)
+    ids = [c.id for c in ablation_claims(study)[0]]
     folders: dict[Path, object] = {}
     for p in plans.values():
         for spec, folder in p.values():
@@ -150,7 +161,7 @@ def ablate(
     for name in names:
         v = VARIANTS[name]
         loaded = {e: loaded_all[str(folder)] for e, (_, folder) in plans[name].items()}
-        claims = [c for c in evaluate_claims(loaded, points=v.points) if c["id"] in PAPER_CLAIMS]
+        claims = [c for c in evaluate_claims(study, loaded, points=v.points) if c["id"] in ids]
         table[name] = {
             "title": v.title,
             "why": v.why,
@@ -159,18 +170,22 @@ def ablate(
             "rerun": [e for e, (_, f) in plans[name].items() if f != base / e],
             "folders": {e: str(f) for e, (_, f) in plans[name].items()},
             "claims": [
-                {"id": c["id"], "claim": c["claim"], "holds": c["holds"], "key": _key_numbers(c), "checks": c["checks"]}
+                {"id": c["id"], "claim": c["claim"], "verdict": c["verdict"], "key": _key_numbers(c), "checks": c["checks"]}
                 for c in claims
             ],
         }
-    result = {"runs": runs, "seed": seed, "backend": "kinematic", "order": names, "variants": table}
+    result = {
+        "runs": runs,
+        "seed": seed,
+        "backend": "kinematic",
+        "study": study.provenance(),
+        "order": names,
+        "variants": table,
+    }
     write_json(out / "ablation.json", result)
     atomic_write_bytes(out / "ABLATION.md", report(result).encode())
     plot_ablation(out / "ablation.png", result)
     return result
-
-
-_WORD = {True: "holds", False: "does not hold", None: "not evaluated"}
 
 
 def report(result: dict) -> str:
@@ -187,9 +202,9 @@ def report(result: dict) -> str:
         "|---|" + "---|" * len(names),
     ]
     for i, cid in enumerate(ids):
-        row = [_WORD[variants[n]["claims"][i]["holds"]] for n in names]
+        row = [variants[n]["claims"][i]["verdict"] for n in names]
         lines.append(f"| {cid}. {variants[names[0]]['claims'][i]['claim']} | " + " | ".join(row) + " |")
-    robust = [cid for i, cid in enumerate(ids) if len({variants[n]["claims"][i]["holds"] for n in names}) == 1]
+    robust = [cid for i, cid in enumerate(ids) if len({variants[n]["claims"][i]["verdict"] for n in names}) == 1]
     lines += [
         "",
         f"Same verdict under every variant: claims {', '.join(map(str, robust)) or 'none'}. "
@@ -205,7 +220,7 @@ def report(result: dict) -> str:
         detail = f"{v['why']}. Overrides: `{overrides}`; curve points: {v['points']}; rerun: {rerun}."
         lines += [f"### {n}: {v['title']}", "", detail, ""]
         for c in v["claims"]:
-            lines.append(f"- claim {c['id']}: **{_WORD[c['holds']]}** - {c['key']}")
+            lines.append(f"- claim {c['id']}: **{c['verdict']}** - {c['key']}")
         lines.append("")
     return "\n".join(lines)
 
@@ -220,13 +235,14 @@ def plot_ablation(path: Path, result: dict) -> None:
 
     variants, names = result["variants"], result["order"]
     ids = [c["id"] for c in variants[names[0]]["claims"]]
-    code = {True: 2, False: 0, None: 1}
-    grid = np.array([[code[variants[n]["claims"][i]["holds"]] for n in names] for i in range(len(ids))])
+    code = {CONTRADICTED: 0, NOT_EVALUATED: 1, NOT_RESOLVED: 2, HOLDS: 3}
+    text = {0: "contradicted", 1: "n/e", 2: "not resolved", 3: "holds"}
+    grid = np.array([[code[variants[n]["claims"][i]["verdict"]] for n in names] for i in range(len(ids))])
     fig, ax = plt.subplots(figsize=(1.3 * len(names) + 2.5, 0.55 * len(ids) + 1.8))
-    ax.imshow(grid, cmap=ListedColormap(["#d9534f", "#cccccc", "#5cb85c"]), vmin=0, vmax=2, aspect="auto")
+    ax.imshow(grid, cmap=ListedColormap(["#d9534f", "#cccccc", "#f0ad4e", "#5cb85c"]), vmin=0, vmax=3, aspect="auto")
     for i in range(len(ids)):
         for j in range(len(names)):
-            ax.text(j, i, {2: "holds", 0: "fails", 1: "n/e"}[grid[i, j]], ha="center", va="center", fontsize=8)
+            ax.text(j, i, text[grid[i, j]], ha="center", va="center", fontsize=7)
     ax.set_xticks(range(len(names)), names, rotation=35, ha="right", fontsize=8)
     ax.set_yticks(range(len(ids)), [f"claim {c}" for c in ids], fontsize=9)
     ax.set_title(f"Claims x readings of the paper (kinematic, {result['runs']} runs)", fontsize=10)

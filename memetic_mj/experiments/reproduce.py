@@ -1,141 +1,78 @@
-"""``memetic-mj reproduce``: the paper's Figures 2-6, Figure 7 (Sec. 4: generational vs
-asynchronous learning on the fleet clock) and a report of which of its claims hold.
+"""``memetic-mj reproduce``: run a study file's experiments, then write its figures and the
+report of which of its claims hold (``claims.json`` / ``CLAIMS.md``).
 
-Eight experiments, each a normal ``train`` experiment in its own sub-folder (so each can be
-inspected, rendered, or rerun alone with the command recorded in its config.json):
-
-    rl        RL, ``trials_rl`` trials                       seed S
-    ga_k1     GA, 1-trial fitness,  ``trials_pop`` trials/robot   seed S + 1
-    ga_k5     GA, 5-trial fitness                            seed S + 2
-    ga_k10    GA, 10-trial fitness                           seed S + 3
-    memetic   memetic learning, ``trials_pop`` generations       seed S + 4
-    sarsa     SARSA(lambda), ``trials_rl`` trials (an extra:     seed S + 5
-              its curve joins Figures 2, 5 and 6, no claim is about it)
-    ga_k1_async    GA k=1 on the asynchronous schedule (steady state)  seed S + 6
-    memetic_async  memetic learning, asynchronous                     seed S + 7
-
-An experiment whose folder already holds its complete results is loaded, not recomputed. Then
-fig2..fig7 (PNG + the CSV behind each) and ``claims.json`` / ``CLAIMS.md`` are written. Every
-claim is decided by a stated test over runs at stated x positions (see :mod:`memetic_mj.claims`).
+The default study is the paper's (:data:`memetic_mj.analysis.study.PAPER`: Figures 2-6, Figure 7
+on the fleet clock, claims 1-7); ``--study FILE`` runs any other. Each experiment is a normal
+``train`` experiment in its own sub-folder (so each can be inspected, rendered, or rerun alone
+with the command recorded in its config.json); its seed is the command's seed plus the
+experiment's ``seed``. An experiment whose folder already holds its complete results is loaded,
+not recomputed. Every claim is decided by the tests of :mod:`memetic_mj.analysis.claims`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
-import functools
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from memetic_mj import __version__
 from memetic_mj.analysis.claims import evaluate_claims, write_claims
 from memetic_mj.analysis.curves import mean_ci95, per_step_success
-from memetic_mj.analysis.fleet import FLEET_WINDOW_S, fleet_steps, time_curve, waiting_fraction, window_success
+from memetic_mj.analysis.fleet import time_curve
+from memetic_mj.analysis.loaded import Loaded
 from memetic_mj.analysis.plotting import plot_curves, plot_panels
+from memetic_mj.analysis.study import STEP, Study, load_study
 from memetic_mj.config import ConfigError
 from memetic_mj.experiments.context import RunContext
 from memetic_mj.experiments.execution import WorkerPool, ray_session
 from memetic_mj.experiments.experiment import train
 from memetic_mj.experiments.spec import ExperimentSpec
-from memetic_mj.learners import Config
+from memetic_mj.learners import Config, get_learner, with_options
 from memetic_mj.results_io import check_out_dir, check_output_dir, load_json, write_csv
 
-SERIES = {
-    "rl": ("RL (eligibility traces)", "o"),
-    "ga_k1": ("GA, 1-trial fitness", "s"),
-    "ga_k5": ("GA, 5-trial fitness", "D"),
-    "ga_k10": ("GA, 10-trial fitness", "d"),
-    "memetic": ("memetic learning", "^"),
-    "sarsa": ("SARSA(lambda) (extra)", "x"),
-    "ga_k1_async": ("GA, 1-trial fitness, async (keep-if-top steady state)", "P"),
-    "memetic_async": ("memetic learning, async", "v"),
-    "ga_k1_async_matched": ("GA, 1-trial fitness, async (matched elites)", "X"),
-}
+
+def _with(cfg: Config, sections: dict) -> Config:
+    for section, values in sections.items():
+        if section not in {f.name for f in dataclasses.fields(cfg)}:
+            raise ConfigError(f"unknown config section [{section}] in a study experiment")
+        try:
+            cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), **values)})
+        except TypeError as exc:
+            raise ConfigError(f"a study experiment's [{section}] overrides: {exc}") from None
+    return cfg
 
 
-@dataclass
-class Loaded:
-    """One finished experiment: its spec and per-run success per step; with ``outcome`` and
-    ``length`` (each trial's outcome code and length in control steps, (runs, steps, population,
-    k)) also its fleet clock."""
-
-    spec: ExperimentSpec
-    success: np.ndarray  # (runs, steps)
-    outcome: np.ndarray | None = None
-    length: np.ndarray | None = None
-
-    @property
-    def period(self) -> float:
-        return self.spec.config.task.control_period_s
-
-    @functools.cached_property
-    def end(self) -> np.ndarray | None:
-        """Each trial's end on the fleet clock in control steps (None without lengths)."""
-        return None if self.length is None else fleet_steps(self.length, self.spec.schedule)[1]
-
-    def at_time(self, t_s: float, width: float = FLEET_WINDOW_S) -> np.ndarray | None:
-        """Per-run success of the trials ending in the fleet-time window (t - width, t] (None
-        without a clock, or if a run has no trial there or is past its horizon)."""
-        if self.end is None:
-            return None
-        v = window_success(self.outcome, self.end, [t_s], width, self.period)[:, 0]
-        return None if np.isnan(v).any() else v
-
-    def waiting(self) -> np.ndarray | None:
-        """(runs,) share of robot time spent waiting for other robots."""
-        return None if self.length is None else waiting_fraction(self.length, self.spec.schedule)
-
-    @property
-    def tpr(self) -> np.ndarray:
-        """Trials per robot at the end of each step."""
-        return self.spec.trials_per_step * np.arange(1, self.success.shape[1] + 1)
-
-    @property
-    def total(self) -> np.ndarray:
-        return self.tpr * self.spec.population
-
-    def window(self, x: np.ndarray, end: float, width: float) -> np.ndarray | None:
-        """Per-run mean success over the steps with end - width < x <= end (None if out of range)."""
-        sel = (x > end - width) & (x <= end)
-        if not sel.any() or end > x[-1]:
-            return None
-        return self.success[:, sel].mean(axis=1)
-
-
-# name: (learner, which budget, seed offset, config overrides by section)
-EXPERIMENTS = {
-    "rl": ("rl", "trials_rl", 0, {}),
-    "ga_k1": ("ga", "trials_pop", 1, {"ga": {"fitness_trials": 1}}),
-    "ga_k5": ("ga", "trials_pop", 2, {"ga": {"fitness_trials": 5}}),
-    "ga_k10": ("ga", "trials_pop", 3, {"ga": {"fitness_trials": 10}}),
-    "memetic": ("memetic", "trials_pop", 4, {}),
-    "sarsa": ("sarsa", "trials_rl", 5, {}),
-    "ga_k1_async": ("ga", "trials_pop", 6, {"ga": {"fitness_trials": 1, "schedule": "async", "steady_state": "keep_if_top"}}),
-    "memetic_async": ("memetic", "trials_pop", 7, {"memetic": {"schedule": "async"}}),
-    "ga_k1_async_matched": ("ga", "trials_pop", 8, {"ga": {"fitness_trials": 1, "schedule": "async", "steady_state": "matched"}}),
-}
-
-
-def experiment_specs(backend: str, runs: int, seed: int, cfg: Config, trials_rl: int, trials_pop: int):
-    budgets = {"trials_rl": trials_rl, "trials_pop": trials_pop}
+def experiment_specs(
+    study: Study, backend: str, runs: int, seed: int, cfg: Config, budgets: dict[str, int] | None = None
+) -> dict[str, ExperimentSpec]:
+    """Every experiment of ``study`` as a spec: ``cfg`` with the experiment's config overrides,
+    schedule and options, its budget on ``backend`` (``budgets`` overrides by name), and seed
+    ``seed`` + its own."""
+    unknown = sorted(set(budgets or {}) - set(study.budgets))
+    if unknown:
+        raise ConfigError(f"unknown budget {unknown[0]} (the study's budgets: {', '.join(study.budgets)})")
     specs = {}
-    for name, (learner, budget, offset, over) in EXPERIMENTS.items():
-        c = cfg
-        for section, values in over.items():
-            c = dataclasses.replace(c, **{section: dataclasses.replace(getattr(c, section), **values)})
-        specs[name] = ExperimentSpec(learner, backend, runs, budgets[budget], seed + offset, c)
+    for name, e in study.experiments.items():
+        learner = get_learner(e.learner)
+        c = _with(cfg, e.config)
+        options = dict(e.options) | ({"schedule": e.schedule} if e.schedule else {})
+        try:
+            c = with_options(c, learner, **options)
+        except ConfigError as exc:
+            raise ConfigError(f"{study.path}: experiment {name}: {exc}") from None
+        specs[name] = ExperimentSpec(e.learner, backend, runs, study.budget(e.budget, backend, budgets), seed + e.seed, c)
     return specs
 
 
-def budget_floor(specs: dict[str, ExperimentSpec]) -> dict[str, int]:
-    """The smallest value of each budget (trials_rl, trials_pop) that gives every experiment
-    using it at least one step."""
+def budget_floor(study: Study, specs: dict[str, ExperimentSpec]) -> dict[str, int]:
+    """The smallest value of each budget that gives every experiment using it at least one step."""
     floor: dict[str, int] = {}
     for name, spec in specs.items():
-        budget = EXPERIMENTS[name][1]
+        budget = study.experiments[name].budget
         floor[budget] = max(floor.get(budget, 1), spec.trials_per_step)
     return floor
 
@@ -234,91 +171,46 @@ def _train_one(name: str, spec: ExperimentSpec, folder: Path, ctx: RunContext, o
     sctx.log(f"done in {time.perf_counter() - t0:.0f} s")
 
 
-def _series(name: str, e: Loaded, x: np.ndarray, ends: np.ndarray, width: float) -> dict:
+def _ends(e: Loaded, axis: str, every, limit: float) -> np.ndarray:
+    x = _axis_x(e, axis)
+    if every == STEP:
+        return x[x <= limit]
+    return np.arange(every, limit + 1, every)
+
+
+def _axis_x(e: Loaded, axis: str) -> np.ndarray:
+    if axis == "trials_per_robot":
+        return e.tpr
+    if axis == "total_trials":
+        return e.total
+    return np.arange(1, len(e.tpr) + 1)
+
+
+def _series(study: Study, s, e: Loaded, axis: str, loaded: dict[str, Loaded]) -> dict:
+    meta = study.experiments[s.experiment]
+    x = _axis_x(e, axis)
+    width = e.spec.trials_per_step * (e.spec.population if axis == "total_trials" else 1) if s.window == STEP else s.window
+    caps = [_axis_x(loaded[n], axis)[-1] for n in s.until if n in loaded]
+    ends = _ends(e, axis, s.every, max(caps) if caps else x[-1])
     vals = [e.window(x, end, width) for end in ends]
     ok = [i for i, v in enumerate(vals) if v is not None]
     mean, lo, hi = mean_ci95(np.stack([vals[i] for i in ok], axis=1)) if ok else ([], [], [])
-    label, marker = SERIES[name]
     return {
-        "name": name,
+        "name": s.experiment,
         "x": ends[ok].tolist(),
         "y": list(mean),
         "lo": list(lo),
         "hi": list(hi),
-        "label": label,
-        "marker": marker,
+        "label": meta.label,
+        "marker": meta.marker,
         "runs": e.spec.runs,
     }
 
 
-def figures(loaded: dict[str, Loaded], out: Path, backend: str) -> None:
-    ga = [n for n in ("ga_k1", "ga_k5", "ga_k10") if n in loaded]
-    figs = {}
-    rl = loaded["rl"]
-    extra = [n for n in ("sarsa",) if n in loaded]  # beside the paper's learners, in Figs. 2, 5 and 6
-    figs["fig2"] = (
-        "trials",
-        "Fig. 2: RL with eligibility traces (every 10 trials)",
-        [_series(n, loaded[n], loaded[n].tpr, np.arange(10, loaded[n].tpr[-1] + 1, 10), 10) for n in ["rl"] + extra],
-    )
-    if ga:  # Figures 3 and 4 need at least one GA experiment
-        gmax = max(len(loaded[n].tpr) for n in ga if n != "ga_k1") if len(ga) > 1 else len(loaded[ga[0]].tpr)
-        figs["fig3"] = (
-            "generation",
-            "Fig. 3: GA, success per generation, by trials per fitness evaluation",
-            [_series(n, loaded[n], np.arange(1, len(loaded[n].tpr) + 1), np.arange(1, gmax + 1), 1) for n in ga],
-        )
-        figs["fig4"] = (
-            "trials per robot",
-            "Fig. 4: GA by trials per robot (every 10 trials per robot)",
-            [_series(n, loaded[n], loaded[n].tpr, np.arange(10, loaded[n].tpr[-1] + 1, 10), 10) for n in ga],
-        )
-    pop = [n for n in ("ga_k1", "memetic") if n in loaded]
-    figs["fig5"] = (
-        "total trials",
-        "Fig. 5: by total trials (RL every 10, GA and memetic every generation)",
-        [_series(n, loaded[n], loaded[n].total, np.arange(10, loaded[n].total[-1] + 1, 10), 10) for n in ["rl"] + extra]
-        + [
-            _series(n, loaded[n], loaded[n].total, loaded[n].total[loaded[n].total <= rl.total[-1]], loaded[n].spec.population)
-            for n in pop
-        ],
-    )
-    figs["fig6"] = (
-        "trials per robot",
-        "Fig. 6: by trials per robot (every 10 trials per robot)",
-        [_series(n, loaded[n], loaded[n].tpr, np.arange(10, loaded[n].tpr[-1] + 1, 10), 10) for n in ["rl"] + pop + extra],
-    )
-    _fig7(loaded, out, backend)
-    for key, (xlabel, title, series) in figs.items():
-        runs = sorted({s["runs"] for s in series})
-        plot_curves(
-            out / f"{key}.png",
-            series,
-            xlabel=xlabel,
-            title=f"{title}\n{backend} backend, mean of {'/'.join(map(str, runs))} runs, 95% CI",
-        )
-        rows = [
-            {
-                "series": s["name"],
-                "x_axis": xlabel.replace(" ", "_"),
-                "x": x,
-                "success_rate": float(y),
-                "ci95_low": float(lo),
-                "ci95_high": float(hi),
-                "runs": s["runs"],
-            }
-            for s in series
-            for x, y, lo, hi in zip(s["x"], s["y"], s["lo"], s["hi"], strict=True)
-        ]
-        write_csv(out / f"{key}.csv", rows)
-
-
-FIG7 = ("rl", "ga_k1", "ga_k1_async_matched", "ga_k1_async", "memetic", "memetic_async")
-
-
-def _time_series(name: str, e: Loaded) -> dict:
+def _time_series(study: Study, name: str, e: Loaded) -> dict:
     rows = time_curve(e.outcome, e.end, e.period)
-    label, marker = SERIES[name]
+    meta = study.experiments[name]
+    label = meta.label
     w = e.waiting()
     if e.spec.population > 1 and w is not None and e.spec.schedule == "generational":
         label += f" (waits {100 * w.mean():.0f}% of robot time)"
@@ -329,44 +221,77 @@ def _time_series(name: str, e: Loaded) -> dict:
         "lo": [r["ci95_low"] for r in rows],
         "hi": [r["ci95_high"] for r in rows],
         "label": label,
-        "marker": marker,
+        "marker": meta.marker,
         "runs": e.spec.runs,
     }
 
 
-def _fig7(loaded: dict[str, Loaded], out: Path, backend: str) -> None:
-    """Figure 7: generational vs asynchronous learning, by fleet time (RL on its own clock) and
-    by trials per robot; written when at least one asynchronous experiment is loaded."""
-    names = [n for n in FIG7 if n in loaded and loaded[n].end is not None]
-    if not any(n.endswith("_async") for n in names):
-        return
-    by_time = [_time_series(n, loaded[n]) for n in names]
-    by_trials = [_series(n, loaded[n], loaded[n].tpr, np.arange(10, loaded[n].tpr[-1] + 1, 10), 10) for n in names]
-    runs = sorted({s["runs"] for s in by_time})
-    plot_panels(
-        out / "fig7.png",
-        [
-            (by_time, "fleet time (simulated s)", f"by fleet time ({FLEET_WINDOW_S:g} s windows of trial ends)"),
-            (by_trials, "trials per robot", "by trials per robot (every 10 trials per robot)"),
-        ],
-        f"Fig. 7: generational vs asynchronous learning (Sec. 4); {backend} backend, mean of "
-        f"{'/'.join(map(str, runs))} runs, 95% CI",
-    )
-    rows = [
-        {
-            "series": s["name"],
-            "x_axis": axis,
-            "x": x,
-            "success_rate": float(y),
-            "ci95_low": float(lo),
-            "ci95_high": float(hi),
-            "runs": s["runs"],
-        }
-        for axis, group in (("fleet_time_s", by_time), ("trials_per_robot", by_trials))
-        for s in group
-        for x, y, lo, hi in zip(s["x"], s["y"], s["lo"], s["hi"], strict=True)
-    ]
-    write_csv(out / "fig7.csv", rows)
+def figures(study: Study, loaded: dict[str, Loaded], out: Path, backend: str) -> list[str]:
+    """Draw every figure of the study whose experiments are loaded (PNG + the CSV behind it);
+    returns the files written (without extension)."""
+    written = []
+    for fig in study.figures:
+        if fig.only_with and not any(n in loaded for n in fig.only_with):
+            continue
+        panels = []
+        for panel in fig.panels:
+            if panel.axis == "fleet_time_s":
+                series = [
+                    _time_series(study, s.experiment, loaded[s.experiment])
+                    for s in panel.series
+                    if s.experiment in loaded and loaded[s.experiment].end is not None
+                ]
+            else:
+                series = [
+                    _series(study, s, loaded[s.experiment], panel.axis, loaded)
+                    for s in panel.series
+                    if s.experiment in loaded and (panel.axis != "generation" or loaded[s.experiment].spec.algo.generational)
+                ]
+            panels.append((panel, series))
+        if not any(series for _, series in panels):
+            continue
+        runs = sorted({s["runs"] for _, series in panels for s in series})
+        tail = f"{backend} backend, mean of {'/'.join(map(str, runs))} runs, 95% CI"
+        if len(panels) == 1:
+            panel, series = panels[0]
+            plot_curves(out / f"{fig.file}.png", series, xlabel=panel.xlabel, title=f"{fig.title}\n{tail}")
+            axis_names = [panel.xlabel.replace(" ", "_")]
+        else:
+            plot_panels(out / f"{fig.file}.png", [(series, p.xlabel, p.title) for p, series in panels], f"{fig.title}; {tail}")
+            axis_names = [p.axis for p, _ in panels]
+        rows = [
+            {
+                "series": s["name"],
+                "x_axis": axis,
+                "x": x,
+                "success_rate": float(y),
+                "ci95_low": float(lo),
+                "ci95_high": float(hi),
+                "runs": s["runs"],
+            }
+            for axis, (_, series) in zip(axis_names, panels, strict=True)
+            for s in series
+            for x, y, lo, hi in zip(s["x"], s["y"], s["lo"], s["hi"], strict=True)
+        ]
+        write_csv(out / f"{fig.file}.csv", rows)
+        written.append(fig.file)
+    return written
+
+
+def provenance(specs: dict[str, ExperimentSpec], backend: str) -> dict:
+    """What the results ran on: the package version and, on MuJoCo, the model fingerprint and its
+    physics values (timestep, substeps, wheel armature, steering and drive gains) for each
+    distinct rig of the study."""
+    out: dict = {"memetic_mj_version": __version__, "backend": backend}
+    if backend != "kinematic":
+        from memetic_mj.rig.physics import physics_values
+
+        rigs = {}
+        for spec in specs.values():
+            pv = physics_values(spec.config.task)
+            rigs.setdefault(pv["model_sha256"], pv)
+        out["rigs"] = list(rigs.values())
+    return out
 
 
 def reproduce(
@@ -375,29 +300,43 @@ def reproduce(
     out: Path,
     seed: int,
     cfg: Config,
-    trials_rl: int = 1000,
-    trials_pop: int = 500,
+    budgets: dict[str, int] | None = None,
     ctx: RunContext | None = None,
     only: list[str] | None = None,
-) -> dict:
+    study: Study | None = None,
+    command: str | None = None,
+) -> list[dict]:
     """Run (or load) the study's experiments into sub-folders of ``out``, then write the figures
-    and the claims report. ``ctx`` (execution settings, progress, log) is used for every one."""
+    and the claims report. ``ctx`` (execution settings, progress, log) is used for every one;
+    ``only`` limits the run to those experiments (claims needing another are not evaluated)."""
+    study = study or load_study()
     ctx = (ctx or RunContext()).validate()
-    specs = experiment_specs(backend, runs, seed, cfg, trials_rl, trials_pop)
-    if only:
+    specs = experiment_specs(study, backend, runs, seed, cfg, budgets)
+    if only is not None:
         unknown = sorted(set(only) - set(specs))
-        if unknown or "rl" not in only:
-            raise ConfigError(f"the experiments to run must be among {', '.join(specs)}, including rl; got {','.join(only)}")
+        if unknown or not only:
+            raise ConfigError(f"the experiments to run must be among {', '.join(specs)}; got {','.join(only) or 'none'}")
         specs = {k: v for k, v in specs.items() if k in only}
     for s in specs.values():
         s.validate()
     ctx.ex.preflight()
     loaded = run_all(specs, out, ctx)
-    figures(loaded, out, backend)
-    claims = evaluate_claims(loaded)
+    figures(study, loaded, out, backend)
+    claims = evaluate_claims(study, loaded)
     trained_s = {n: load_json(out / n / "config.json").get("elapsed_s") for n in loaded}
     # the time recorded is the experiments' training time, so a rerun that loads them all
     # rewrites nothing
     total_s = sum(v for v in trained_s.values() if v)
-    write_claims(out, claims, backend, runs, {n: e.spec for n, e in loaded.items()}, total_s, trained_s)
+    write_claims(
+        out,
+        claims,
+        backend,
+        runs,
+        {n: e.spec for n, e in loaded.items()},
+        total_s,
+        trained_s,
+        study,
+        provenance(specs, backend),
+        command,
+    )
     return claims

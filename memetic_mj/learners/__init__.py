@@ -5,9 +5,17 @@ entry in :data:`REGISTRY`. The CLI, the experiment driver, bench, reproduce and 
 registry; nothing else tests a learner's name. :data:`SECTIONS` maps each TOML section to its
 params dataclass, and :class:`Config` holds the task and one instance of each.
 
-Adding a learner: write ``learners/mine.py`` (a params dataclass with ``validate()``, a
+Adding a learner here: write ``learners/mine.py`` (a params dataclass with ``validate()``, a
 ``Learner`` subclass, ``LEARNER = Mine()``), add it to ``REGISTRY`` and its section to
 ``SECTIONS``.
+
+Adding a learner from another package (no edit here): give the package an entry point in the
+group ``memetic_mj.learners`` naming its :class:`~.base.Learner` object (``[project.entry-points.
+"memetic_mj.learners"] mine = "mypkg.learner:LEARNER"``). The object's ``params`` is its params
+dataclass and ``sections`` its one TOML section. Installed plug-ins join :data:`REGISTRY` and
+:data:`SECTIONS` when this module is imported, so ``train``, studies, ``bench`` and worker
+processes see them; one that fails to load (or clashes with a learner or section already
+registered) is left out, and :func:`get_learner` says why when it is asked for.
 """
 
 from __future__ import annotations
@@ -32,11 +40,59 @@ SECTIONS: dict[str, type] = {
     "sarsa": sarsa.SarsaConfig,
 }
 
+REFERENCE_LEARNER = "rl"
+"""The learner the task is calibrated against (Figure 2) and whose curves ``validate --learning``
+trains on both backends."""
+POPULATION_LEARNER = "memetic"
+"""The population learner ``bench`` times on the processes executor."""
+
+ENTRY_POINTS = "memetic_mj.learners"
+"""The entry-point group through which other installed packages add learners."""
+PLUGIN_ERRORS: dict[str, str] = {}
+"""Entry-point name -> why that plug-in was left out."""
+PLUGINS: dict[str, str] = {}
+"""Learner name -> the distribution that provides it (plug-ins only)."""
+
+
+def _load_plugins() -> None:
+    from importlib.metadata import entry_points
+
+    for ep in sorted(entry_points(group=ENTRY_POINTS), key=lambda e: e.name):
+        where = f"{ep.value} (package {ep.dist.name if ep.dist else '?'})"
+        try:
+            obj = ep.load()
+        except Exception as exc:  # a broken plug-in must not break the project: recorded, said on use
+            PLUGIN_ERRORS[ep.name] = f"{where} failed to load: {type(exc).__name__}: {exc}"
+            continue
+        lrn = getattr(obj, "LEARNER", obj)
+        params = getattr(lrn, "params", None)
+        sections = tuple(getattr(lrn, "sections", ()))
+        why = None
+        if not isinstance(lrn, Learner):
+            why = "is not a memetic_mj.learners.base.Learner"
+        elif not lrn.name or lrn.name in REGISTRY:
+            why = f"its name {lrn.name!r} is empty or already taken"
+        elif len(sections) != 1 or sections[0] in SECTIONS:
+            why = f"it must read exactly one config section of its own, not {sections!r}"
+        elif not (dataclasses.is_dataclass(params) and hasattr(params, "validate")):
+            why = "its 'params' must be a dataclass with validate()"
+        if why:
+            PLUGIN_ERRORS[ep.name] = f"{where}: {why}"
+            continue
+        REGISTRY[lrn.name] = lrn
+        SECTIONS[sections[0]] = params
+        PLUGINS[lrn.name] = ep.dist.name if ep.dist else ep.value
+
+
+_load_plugins()
+
 
 def get_learner(name: str) -> Learner:
     try:
         return REGISTRY[name]
     except KeyError:
+        if name in PLUGIN_ERRORS:
+            raise ConfigError(f"learner '{name}': the plug-in {PLUGIN_ERRORS[name]}") from None
         raise ConfigError(f"unknown learner '{name}' (choose from: {', '.join(REGISTRY)})") from None
 
 

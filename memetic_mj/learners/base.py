@@ -36,8 +36,8 @@ from typing import Any
 import numpy as np
 
 from memetic_mj.config import ConfigError
-from memetic_mj.rig.task import Outcome
-from memetic_mj.rng import Rng, uniform
+from memetic_mj.rig.task import Outcome, random_tables
+from memetic_mj.rng import Rng
 
 
 @dataclass
@@ -88,7 +88,11 @@ class Learner:
     generational: bool = True
     """Steps are generations: curve.csv gets a ``generation`` column."""
     options: dict[str, tuple[str, str]] = {}
-    """Command-line overrides this learner takes: option name -> (section, key)."""
+    """Command-line overrides this learner takes: option name -> (section, key); ``train`` gets
+    a flag ``--option-name`` for each, typed by the field."""
+    params: type | None = None
+    """A plug-in learner's params dataclass (its TOML section ``sections[0]``); the built-in
+    learners' are listed in :data:`memetic_mj.learners.SECTIONS`."""
 
     def schedule(self, cfg) -> str:
         """The schedule of this config: "generational" (every robot waits for its generation; a
@@ -149,6 +153,4 @@ class Learner:
         return scores[np.arange(len(scores)), scores.sum(axis=2).argmax(axis=1)]
 
 
-def random_tables(rng: Rng, shape: tuple[int, ...]) -> np.ndarray:
-    """Policy tables with each action drawn left/right with probability 1/2 (int8 0/1)."""
-    return (uniform(rng, shape) < 0.5).astype(np.int8)
+__all__ = ["SCHEDULES", "Ask", "Learner", "Told", "random_tables"]

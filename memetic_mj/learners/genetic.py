@@ -59,10 +59,10 @@ class GAConfig:
     """Fraction of the population copied unchanged (rounded to the nearest individual)."""
     mutation_rate: float = 0.002
     """Per-locus probability of flipping the allele after crossover."""
-    schedule: str = field(default="generational", metadata={"omit_if_default": True})
+    schedule: str = field(default="generational", metadata={"omit_if_default": True, "choices": SCHEDULES})
     """'generational' (the paper's) or 'async' (steady state: each robot is replaced as its own
     evaluation ends, Sec. 4)."""
-    steady_state: str = field(default="matched", metadata={"omit_if_default": True})
+    steady_state: str = field(default="matched", metadata={"omit_if_default": True, "choices": STEADY_STATE_RULES})
     """The async schedule's replacement rule (module doc): 'matched' (exactly round(elite_fraction x
     population) elites by current fitness; an untested child has no fitness) or 'keep_if_top'
     (the second wave's rule: every robot with fewer than that many strictly fitter is kept)."""

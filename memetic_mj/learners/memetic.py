@@ -53,7 +53,7 @@ class MemeticConfig:
     """Score of a locus after imitation: 'keep' own score, 'donor' copy the donor's, 'reset' to 0."""
     imitate_before_flip: bool = field(default=False, metadata={"omit_if_default": True})
     """Imitate from the signed scores before Eq. 3's flip (a negatively scored allele is never kept)."""
-    schedule: str = field(default="generational", metadata={"omit_if_default": True})
+    schedule: str = field(default="generational", metadata={"omit_if_default": True, "choices": SCHEDULES})
     """'generational' (the paper's) or 'async' (each robot learns and imitates as its own trial
     ends, Sec. 4)."""
 

@@ -171,3 +171,24 @@ def wheel_commands(steer_rad: np.ndarray, geom: Geometry, task: TaskConfig) -> n
 def yaw_from_xmat(xmat: np.ndarray) -> np.ndarray:
     """Heading of bodies from rows of flattened rotation matrices (N, 9)."""
     return np.arctan2(xmat[..., 3], xmat[..., 0])
+
+
+def physics_values(task: TaskConfig) -> dict:
+    """The physics a MuJoCo result ran on, read from the compiled model: timestep, substeps per
+    decision, wheel armature, the steering servos' kp and kv and the drive servos' kv (each as
+    the model holds it), with the model's fingerprint (provenance for claims and validation)."""
+    from memetic_mj.rig.geometry import model_fingerprint
+
+    model, layout, _ = model_layout_geometry(task)
+    steer, drive = layout.ctrl[:2], layout.ctrl[2:]
+    spin = [int(model.dof_jntid[d]) for d in layout.spin_qvel]
+    return {
+        "model": task.model_path,
+        "model_sha256": model_fingerprint(task.model_file),
+        "timestep_s": float(model.opt.timestep),
+        "substeps": layout.nsub,
+        "wheel_armature": sorted({round(float(model.dof_armature[model.jnt_dofadr[j]]), 6) for j in spin}),
+        "steer_kp": sorted({round(float(model.actuator_gainprm[a, 0]), 6) for a in steer}),
+        "steer_kv": sorted({round(float(-model.actuator_biasprm[a, 2]), 6) for a in steer}),
+        "drive_kv": sorted({round(float(model.actuator_gainprm[a, 0]), 6) for a in drive}),
+    }

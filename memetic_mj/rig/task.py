@@ -136,6 +136,11 @@ def steer_command(actions: np.ndarray, task: TaskConfig) -> np.ndarray:
     return np.where(np.asarray(actions) == LEFT, task.steer_rad, -task.steer_rad)
 
 
+def random_tables(rng: Rng, shape: tuple[int, ...]) -> np.ndarray:
+    """Policy tables with each action drawn left/right with probability 1/2 (int8 0/1)."""
+    return (uniform(rng, shape) < 0.5).astype(np.int8)
+
+
 def sample_start(rng: Rng, shape: tuple[int, ...], task: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
     """Start (goal angle, hitch angle) in rad: U(-15, 15) deg and U(-45, 45) deg by default.
 

@@ -57,35 +57,10 @@ def kinematic_steps_per_s(cfg: Config, n: int, repeats: int, variant: str = "com
     return _best(once, repeats)
 
 
-class RandomTableStream:
-    """An endless client of the engine: trials of fresh random tables from random starts, one
-    job each, ``n`` queued ahead, so a freed slot never waits for work."""
-
-    def __init__(self, cfg: Config, n: int, rng: np.random.Generator):
-        self.cfg, self.n, self.rng = cfg, n, rng
-        self.outcome = np.zeros(1, dtype=np.int8)
-        self.length = np.zeros(1, dtype=np.int32)
-        self.traces, self.trace_config = None, None
-
-    def _jobs(self, k: int):
-        from memetic_mj.engine.trials import Job
-        from memetic_mj.learners.base import random_tables
-        from memetic_mj.rig.task import sample_start
-
-        g, h = sample_start(self.rng, (k, 1), self.cfg.task)
-        tables = random_tables(self.rng, (k, 1, self.cfg.task.n_states))
-        return [Job(g[i], h[i], tables[i], dest=0) for i in range(k)]
-
-    def start(self):
-        return self._jobs(2 * self.n)
-
-    def done(self, jobs):
-        return self._jobs(len(jobs))
-
-
 def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int, control_steps: int) -> dict:
     import mujoco
 
+    from memetic_mj.engine.random_client import RandomTableStream
     from memetic_mj.engine.trials import Engine, run_trials
     from memetic_mj.learners.base import random_tables
     from memetic_mj.rig.mujoco_backend import MujocoBackend
@@ -170,8 +145,9 @@ def executor_speedup(cfg: Config, runs: int, generations: int, workers: int, rep
     from memetic_mj.experiments.context import ExecConfig, RunContext
     from memetic_mj.experiments.experiment import train
     from memetic_mj.experiments.spec import ExperimentSpec
+    from memetic_mj.learners import POPULATION_LEARNER
 
-    spec = ExperimentSpec("memetic", "kinematic", runs, generations, 0, cfg).validate()
+    spec = ExperimentSpec(POPULATION_LEARNER, "kinematic", runs, generations, 0, cfg).validate()
     trials = runs * spec.population * generations
     out = {"local": 0.0, "processes": 0.0, "repeats": repeats, "generations": generations}
     curves = set()

@@ -83,9 +83,9 @@ def variant_xml(model_file: Path, over: dict) -> str:
 
 def cost_us_per_step(task, rigs: int = 200, control_steps: int = 300, repeats: int = 3) -> float:
     """Microseconds per rig per control step of the closed loop on one thread (best of ``repeats``)."""
+    from memetic_mj.engine.random_client import RandomTableStream
     from memetic_mj.engine.trials import Engine
     from memetic_mj.rig.mujoco_backend import MujocoBackend
-    from memetic_mj.tools.bench import RandomTableStream
 
     mj = MujocoBackend(task, threads=1)
     best = np.inf

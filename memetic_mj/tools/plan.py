@@ -20,6 +20,7 @@ The cost model, stated so it can be checked:
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
@@ -83,21 +84,26 @@ def rate_from_bench(path: Path, backend: str) -> float:
 
 
 def plan(
+    study,
     backend: str,
     runs: int,
     seed: int,
     cfg,
-    trials_rl: int,
-    trials_pop: int,
+    budgets: dict[str, int] | None,
     only: list[str] | None,
     lengths_from: Path | None,
     rate: float,
     cores: list[int],
+    runs_per_experiment: dict[str, int] | None = None,
 ) -> dict:
-    """The study's work per experiment and its projected wall time on each of ``cores``."""
-    specs = experiment_specs(backend, runs, seed, cfg, trials_rl, trials_pop)
+    """The study's work per experiment and its projected wall time on each of ``cores``.
+    ``runs_per_experiment`` (e.g. the extra runs a claims report's unresolved checks need)
+    replaces ``runs`` for the experiments it names and leaves the others out."""
+    specs = experiment_specs(study, backend, runs, seed, cfg, budgets)
     if only:
         specs = {k: v for k, v in specs.items() if k in only}
+    if runs_per_experiment is not None:
+        specs = {k: dataclasses.replace(v, runs=runs_per_experiment[k]) for k, v in specs.items() if runs_per_experiment.get(k)}
     rows, chunks = [], []
     for name, spec in specs.items():
         spec.validate()
@@ -130,14 +136,34 @@ def plan(
     }
 
 
+def extra_runs_from_claims(path: Path) -> dict[str, int]:
+    """From a claims.json: per experiment, the runs beyond those done that its unresolved checks
+    need (``runs_needed.per_experiment`` minus each experiment's runs)."""
+    data = load_json(path, "claims report")
+    try:
+        need = data["runs_needed"]["per_experiment"]
+        done = {n: int(m["runs"]) for n, m in data["experiments"].items()}
+        extra = {n: max(int(v) - done.get(n, 0), 0) for n, v in need.items()}
+    except (KeyError, TypeError, ValueError, AttributeError):
+        raise ConfigError(f"{path} is not a claims report with runs needed (rerun reproduce to write one)") from None
+    if any(v < 0 for v in need.values()):
+        raise ConfigError(f"{path}: runs_needed holds a negative number")
+    return {n: v for n, v in extra.items() if v > 0}
+
+
 def _hms(hours: float) -> str:
     s = int(round(hours * 3600))
     return f"{s // 3600} h {s % 3600 // 60:02d} min" if s >= 3600 else f"{s // 60} min {s % 60:02d} s"
 
 
 def format_plan(p: dict) -> str:  # pragma: no mutate block (report wording)
+    head = (
+        f"the extra runs the unresolved checks of {p['claims']} need"
+        if p.get("claims")
+        else f"reproduce --backend {p['backend']} --runs {p['runs']}"
+    )
     lines = [
-        f"study: reproduce --backend {p['backend']} --runs {p['runs']}; speed {p['rate_per_core']:,.0f} {p['unit']}/s per core",
+        f"study: {head}; speed {p['rate_per_core']:,.0f} {p['unit']}/s per core",
         "",
         f"{'experiment':<15}{'trials':>12}{'steps/trial':>13}{p['unit']:>22}{'core-hours':>12}  lengths from",
     ]

@@ -25,18 +25,18 @@ from pathlib import Path
 import numpy as np
 
 from memetic_mj.analysis.curves import rl_curve
+from memetic_mj.analysis.equivalence import MARGIN, curve_equivalence, plot_equivalence
 from memetic_mj.analysis.plotting import plot_curves, pyplot, save_figure, series_from_rows
 from memetic_mj.engine.trials import run_trials
 from memetic_mj.experiments.driver import run_learner
 from memetic_mj.experiments.spec import ExperimentSpec
-from memetic_mj.learners import Config
+from memetic_mj.learners import REFERENCE_LEARNER, Config
 from memetic_mj.learners.base import random_tables
 from memetic_mj.results_io import write_json
 from memetic_mj.rig.kinematic import KinematicBackend, kinematic_step
 from memetic_mj.rig.mujoco_backend import MujocoBackend
 from memetic_mj.rig.task import Outcome, Pose, observe, sample_start, steer_command, trailer_rear_xy, wrap_angle
 from memetic_mj.rng import RunRngs
-from memetic_mj.tools.equivalence import MARGIN, curve_equivalence, plot_equivalence
 from memetic_mj.tools.validation_report import write_report
 
 VALIDATION_FILES = (
@@ -69,7 +69,7 @@ class ValidationConfig:
 
 def train_rl(backend, cfg: Config, seed: int, runs: int, trials: int) -> dict[str, np.ndarray]:
     """The paper's RL trained on ``backend`` (runs of a seeded experiment)."""
-    spec = ExperimentSpec("rl", backend.name, runs, trials, seed, cfg)
+    spec = ExperimentSpec(REFERENCE_LEARNER, backend.name, runs, trials, seed, cfg)
     return run_learner(spec, backend, RunRngs.from_seed(seed, runs))
 
 
@@ -229,7 +229,11 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
     t0 = time.perf_counter()
     task = cfg.task
     result, x = _fidelity(cfg, vc, progress)
+    from memetic_mj import __version__
+    from memetic_mj.rig.physics import physics_values
+
     result |= {"config": cfg.to_dict(), "validation": dataclasses.asdict(vc)}
+    result["provenance"] = {"memetic_mj_version": __version__, "rig": physics_values(task)}
     rng, mj, kin, rms, rear_rel, rates = x["rng"], x["mj"], x["kin"], x["rms"], x["rear_rel"], x["rates"]
     learned, tables, n_learned, max_steps, qpos = x["learned"], x["tables"], x["n_learned"], x["max_steps"], x["qpos"]
     plt = pyplot()

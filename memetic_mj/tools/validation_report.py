@@ -51,9 +51,17 @@ def fidelity_section(result: dict) -> list[str]:
         f"Success test: {result['n_tables']} tables ({result['n_learned_tables']} learned by RL) x "
         f"{result['n_start_states']} shared start states.",
         "",
-        "| metric | value | bound | within |",
-        "|---|---|---|---|",
     ]
+    rig = result.get("provenance", {}).get("rig")
+    if rig:
+        lines += [
+            f"The rig validated: `{rig['model']}` (SHA-256 `{rig['model_sha256']}`), timestep {rig['timestep_s']:g} s "
+            f"({rig['substeps']} substeps per decision), wheel armature {rig['wheel_armature']}, steering kp "
+            f"{rig['steer_kp']} kv {rig['steer_kv']}, drive kv {rig['drive_kv']}; memetic-mj "
+            f"{result['provenance'].get('memetic_mj_version')}.",
+            "",
+        ]
+    lines += ["| metric | value | bound | within |", "|---|---|---|---|"]
     for key, (label, bound) in METRICS.items():
         v = result[key]
         lines.append(f"| {label} | {_num(v)} | <= {BOUNDS[bound]:g} | {_yes(v <= BOUNDS[bound])} |")

@@ -1,12 +1,12 @@
 """Are the learning curves the same on both backends? A TOST at the claims' named positions.
 
-For every experiment of a ``reproduce`` study present in both a kinematic and a MuJoCo study
-folder with the same settings (learner, seed, config; the backend, run count and budget may
+For every experiment of a study (default: the paper's) present in both a kinematic and a MuJoCo
+study folder with the same settings (learner, seed, config; the backend, run count and budget may
 differ: a run's first trials do not depend on how many follow), the
 MuJoCo runs are paired with the kinematic runs of the same index: run i of both draws from
-``SeedSequence(seed).spawn(runs)[i]``, whatever the run count. At each position the claims use
-for that experiment (within both budgets), the per-run value is the same window as in the
-claims (10 trials per robot, one generation, or 150 s of fleet time). The mean of the paired
+``SeedSequence(seed).spawn(runs)[i]``, whatever the run count. At each position the study's
+claims use for that experiment (every check and report naming it; within both budgets), the
+per-run value is the same window as in the claim (:func:`study_positions`). The mean of the paired
 differences (MuJoCo - kinematic) is tested for equivalence with a margin of 5 percentage points:
 two one-sided tests at alpha = 0.05, i.e. its 90% bootstrap interval (10,000 resamples of the
 pairs, fixed seed) must lie within (-0.05, +0.05).
@@ -18,45 +18,33 @@ from pathlib import Path
 
 import numpy as np
 
-from memetic_mj.analysis.claims import FLEET_TIMES_S
-from memetic_mj.analysis.curves import per_step_success
+from memetic_mj.analysis.claims import value
+from memetic_mj.analysis.loaded import load_experiment
 from memetic_mj.analysis.stats import bootstrap_paired
+from memetic_mj.analysis.study import AXES, Study, load_study
 from memetic_mj.config import ConfigError
-from memetic_mj.results_io import identity, load_json, load_npz
+from memetic_mj.results_io import identity, load_json
 
 MARGIN = 0.05
 MIN_RUNS = 10
 
-# the positions the claims name for each experiment: (axis, x)
-POSITIONS: dict[str, list[tuple[str, float]]] = {
-    "rl": [("trials_per_robot", x) for x in (50, 100, 250, 300, 500, 1000)],
-    "sarsa": [("trials_per_robot", x) for x in (50, 100, 250, 300, 500, 1000)],
-    "ga_k1": [("trials_per_robot", x) for x in (10, 20, 50, 100, 200, 250, 300, 500)]
-    + [("generation", g) for g in (5, 10, 20)]
-    + [("fleet_time_s", t) for t in FLEET_TIMES_S],
-    "ga_k5": [("trials_per_robot", x) for x in (50, 100, 250, 500)] + [("generation", g) for g in (5, 10, 20, 40)],
-    "ga_k10": [("trials_per_robot", x) for x in (50, 100, 250, 500)] + [("generation", g) for g in (5, 10, 20, 40)],
-    "memetic": [("trials_per_robot", x) for x in (10, 20, 50, 100, 200, 300)] + [("fleet_time_s", t) for t in FLEET_TIMES_S],
-    "ga_k1_async": [("trials_per_robot", x) for x in (50, 100, 300)] + [("fleet_time_s", t) for t in FLEET_TIMES_S],
-    "memetic_async": [("trials_per_robot", x) for x in (50, 100, 300)] + [("fleet_time_s", t) for t in FLEET_TIMES_S],
-    "ga_k1_async_matched": [("trials_per_robot", x) for x in (50, 100, 300)] + [("fleet_time_s", t) for t in FLEET_TIMES_S],
-}
+
+def study_positions(study: Study) -> dict[str, list[tuple[str, float, float]]]:
+    """Per experiment of the study, the (axis, x, window) positions its claims' checks and
+    reports use, by axis then x; an experiment no claim names has none."""
+    out: dict[str, set] = {n: set() for n in study.experiments}
+    for claim in study.claims:
+        for ch in claim.checks:
+            for name in ch.experiments:
+                out[name] |= {(ch.axis, x, ch.window) for x in ch.at}
+        for rp in claim.report:
+            for name in dict.fromkeys(n for p in rp.pairs for n in p):
+                out[name] |= {(rp.axis, x, rp.window) for x in rp.at}
+    return {n: sorted(v, key=lambda p: (AXES.index(p[0]), p[1], p[2])) for n, v in out.items() if v}
 
 
 def _loaded(folder: Path, runs: int | None = None):
-    """The experiment in ``folder`` as :class:`~memetic_mj.experiments.reproduce.Loaded`, cut to
-    its first ``runs`` runs."""
-    from memetic_mj.experiments.reproduce import Loaded
-    from memetic_mj.experiments.spec import ExperimentSpec
-    from memetic_mj.learners import config_from_dict
-
-    meta = load_json(folder / "config.json")
-    z = load_npz(folder / "runs.npz")
-    n = runs or meta["runs"]
-    cfg = config_from_dict(meta["config"])
-    spec = ExperimentSpec(meta["learner"], meta["backend"], n, meta["trials"], meta["seed"], cfg)
-    outcome, length = z["outcome"][:n], z["length"][:n]
-    return meta, Loaded(spec, per_step_success(outcome), outcome, length)
+    return load_experiment(folder, runs)
 
 
 def _same_experiment(a: dict, b: dict) -> bool:
@@ -72,25 +60,18 @@ def _same_experiment(a: dict, b: dict) -> bool:
     return strip(a) == strip(b)
 
 
-def _value(e, axis: str, x: float):
-    if axis == "trials_per_robot":
-        return e.window(e.tpr, x, 10)
-    if axis == "generation":
-        return e.window(np.arange(1, len(e.tpr) + 1), x, 1) if e.spec.algo.generational else None
-    return e.at_time(x)
-
-
 def _require_same(kdir: Path, mdir: Path, kmeta: dict, mmeta: dict) -> None:
     if not _same_experiment(kmeta, mmeta):
         raise ConfigError(f"{kdir} and {mdir} are not the same experiment on two backends (settings differ)")
 
 
-def check_studies(kinematic: Path, mujoco: Path) -> list[str]:
+def check_studies(kinematic: Path, mujoco: Path, study: Study | None = None) -> list[str]:
     """Before minutes of simulation: the experiments both study folders hold (started or finished),
     each the same experiment on the two backends. Raises ConfigError when they share none (e.g. a
     single experiment's folder, or two folders of one backend's study) or when one differs."""
+    names = list((study or load_study()).experiments)
     common = []
-    for name in POSITIONS:
+    for name in names:
         kdir, mdir = Path(kinematic) / name, Path(mujoco) / name
         if not ((kdir / "config.json").is_file() and (mdir / "config.json").is_file()):
             continue
@@ -103,15 +84,15 @@ def check_studies(kinematic: Path, mujoco: Path) -> list[str]:
     if not common:
         raise ConfigError(
             f"--studies: {kinematic} and {mujoco} hold no experiment in common (each must be a `reproduce` --out "
-            f"folder, with subfolders such as {', '.join(list(POSITIONS)[:3])})"
+            f"folder, with subfolders such as {', '.join(names[:3])})"
         )
     return common
 
 
-def curve_equivalence(kinematic: Path, mujoco: Path) -> dict:
+def curve_equivalence(kinematic: Path, mujoco: Path, study: Study | None = None) -> dict:
     """Per experiment found in both study folders: the TOST at each of its positions (module doc)."""
     out = {}
-    for name, positions in POSITIONS.items():
+    for name, positions in study_positions(study or load_study()).items():
         kdir, mdir = Path(kinematic) / name, Path(mujoco) / name
         if not ((kdir / "runs.npz").is_file() and (mdir / "runs.npz").is_file()):
             continue
@@ -129,9 +110,9 @@ def curve_equivalence(kinematic: Path, mujoco: Path) -> dict:
         _, k = _loaded(kdir, n)
         _, m = _loaded(mdir, n)
         rows = []
-        for axis, x in positions:
-            a, b = _value(m, axis, x), _value(k, axis, x)
-            row = {"axis": axis, "at": x, "evaluated": a is not None and b is not None}
+        for axis, x, window in positions:
+            a, b = value(m, axis, x, window), value(k, axis, x, window)
+            row = {"axis": axis, "at": x, "window": window, "evaluated": a is not None and b is not None}
             if row["evaluated"]:
                 t = bootstrap_paired(a - b)
                 lo, hi = t["ci"]
@@ -177,7 +158,7 @@ def plot_equivalence(path: Path, eq: dict, title: str) -> None:
             for m in (-100 * MARGIN, 100 * MARGIN):
                 ax.axvline(m, color="black", linestyle=":", linewidth=0.8)
             ax.axvline(0, color="gray", linewidth=0.5)
-            short = {"trials_per_robot": "tpr", "generation": "gen", "fleet_time_s": "s"}
+            short = {"trials_per_robot": "tpr", "generation": "gen", "total_trials": "total", "fleet_time_s": "s"}
             ax.set_yticks(y, [f"{short[r['axis']]} {r['at']:g}" for r in rows], fontsize=7)
             ax.set_title(f"{name} ({eq[name]['runs']} runs)", fontsize=9)
             ax.set_xlabel("MuJoCo - kinematic (pp)", fontsize=8)

@@ -1,0 +1,80 @@
+"""A finished experiment as the study layer sees it: its spec and per-run success per step, with
+the fleet clock where its trials' lengths are known."""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from memetic_mj.analysis.fleet import FLEET_WINDOW_S, fleet_steps, waiting_fraction, window_success
+
+
+@dataclass
+class Loaded:
+    """One finished experiment: its spec and per-run success per step; with ``outcome`` and
+    ``length`` (each trial's outcome code and length in control steps, (runs, steps, population,
+    k)) also its fleet clock."""
+
+    spec: ExperimentSpec  # noqa: F821 (memetic_mj.experiments.spec; not imported: the study layer sits below it)
+    success: np.ndarray  # (runs, steps)
+    outcome: np.ndarray | None = None
+    length: np.ndarray | None = None
+
+    @property
+    def period(self) -> float:
+        return self.spec.config.task.control_period_s
+
+    @functools.cached_property
+    def end(self) -> np.ndarray | None:
+        """Each trial's end on the fleet clock in control steps (None without lengths)."""
+        return None if self.length is None else fleet_steps(self.length, self.spec.schedule)[1]
+
+    def at_time(self, t_s: float, width: float = FLEET_WINDOW_S) -> np.ndarray | None:
+        """Per-run success of the trials ending in the fleet-time window (t - width, t] (None
+        without a clock, or if a run has no trial there or is past its horizon)."""
+        if self.end is None:
+            return None
+        v = window_success(self.outcome, self.end, [t_s], width, self.period)[:, 0]
+        return None if np.isnan(v).any() else v
+
+    def waiting(self) -> np.ndarray | None:
+        """(runs,) share of robot time spent waiting for other robots."""
+        return None if self.length is None else waiting_fraction(self.length, self.spec.schedule)
+
+    @property
+    def tpr(self) -> np.ndarray:
+        """Trials per robot at the end of each step."""
+        return self.spec.trials_per_step * np.arange(1, self.success.shape[1] + 1)
+
+    @property
+    def total(self) -> np.ndarray:
+        return self.tpr * self.spec.population
+
+    def window(self, x: np.ndarray, end: float, width: float) -> np.ndarray | None:
+        """Per-run mean success over the steps with end - width < x <= end (None if out of range)."""
+        sel = (x > end - width) & (x <= end)
+        if not sel.any() or end > x[-1]:
+            return None
+        return self.success[:, sel].mean(axis=1)
+
+
+def load_experiment(folder, runs: int | None = None):
+    """(config.json, :class:`Loaded`) of the experiment in ``folder``, cut to its first ``runs``
+    runs."""
+    from pathlib import Path
+
+    from memetic_mj.analysis.curves import per_step_success
+    from memetic_mj.experiments.spec import ExperimentSpec
+    from memetic_mj.learners import config_from_dict
+    from memetic_mj.results_io import load_json, load_npz
+
+    folder = Path(folder)
+    meta = load_json(folder / "config.json")
+    z = load_npz(folder / "runs.npz")
+    n = runs or meta["runs"]
+    cfg = config_from_dict(meta["config"])
+    spec = ExperimentSpec(meta["learner"], meta["backend"], n, meta["trials"], meta["seed"], cfg)
+    outcome, length = z["outcome"][:n], z["length"][:n]
+    return meta, Loaded(spec, per_step_success(outcome), outcome, length)

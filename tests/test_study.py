@@ -1,0 +1,187 @@
+"""Study files: the paper's study is one, any study is one. Pinned: the paper's file says what
+the second wave's code said (experiments, seeds, budgets, positions), every malformed file is one
+error naming the file and the field, and the README's worked example runs as documented."""
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from memetic_mj.analysis.equivalence import study_positions
+from memetic_mj.analysis.study import PAPER, load_study
+from memetic_mj.config import ConfigError
+from memetic_mj.experiments.reproduce import experiment_specs
+from memetic_mj.learners import Config
+
+README = Path(__file__).resolve().parent.parent / "README.md"
+
+
+def test_the_paper_study_is_the_papers_experiments_and_claims():
+    s = load_study()
+    assert s.path == "memetic_mj/studies/paper.toml" and s.sha256 == __import__("hashlib").sha256(PAPER.read_bytes()).hexdigest()
+    specs = experiment_specs(s, "kinematic", 100, 0, Config())
+    got = {n: (sp.learner, sp.trials, sp.seed, sp.schedule, sp.trials_per_step) for n, sp in specs.items()}
+    assert got == {
+        "rl": ("rl", 1000, 0, "generational", 1),
+        "ga_k1": ("ga", 500, 1, "generational", 1),
+        "ga_k5": ("ga", 500, 2, "generational", 5),
+        "ga_k10": ("ga", 500, 3, "generational", 10),
+        "memetic": ("memetic", 500, 4, "generational", 1),
+        "sarsa": ("sarsa", 1000, 5, "generational", 1),
+        "ga_k1_async": ("ga", 500, 6, "async", 1),
+        "memetic_async": ("memetic", 500, 7, "async", 1),
+        "ga_k1_async_matched": ("ga", 500, 8, "async", 1),
+    }
+    assert specs["ga_k1_async"].config.ga.steady_state == "keep_if_top"
+    assert specs["ga_k1_async_matched"].config.ga.steady_state == "matched"
+    assert experiment_specs(s, "mujoco", 10, 0, Config())["ga_k1"].trials == 400  # the MuJoCo study's budget
+    assert experiment_specs(s, "mujoco", 10, 3, Config(), {"trials_pop": 40})["ga_k5"].trials == 40
+    assert experiment_specs(s, "mujoco", 10, 3, Config())["ga_k5"].seed == 5
+    assert [c.id for c in s.claims] == [1, 2, 3, 4, 5, 6, 7] and s.ablation_claims == (1, 2, 3, 4, 5, 6)
+    assert [f.file for f in s.figures] == ["fig2", "fig3", "fig4", "fig5", "fig6", "fig7"]
+
+
+def test_validate_takes_each_experiments_positions_from_the_claims():
+    pos = study_positions(load_study())
+    assert pos["ga_k5"] == [("trials_per_robot", x, 10) for x in (50, 100, 250, 500)] + [
+        ("generation", g, 1) for g in (5, 10, 20, 40)
+    ]
+    assert pos["ga_k1_async_matched"] == [("trials_per_robot", x, 10) for x in (50, 100, 300)] + [
+        ("fleet_time_s", t, 150.0) for t in (750, 1500, 3000, 6000)
+    ]
+    assert ("total_trials", 1000, 100) in pos["rl"] and ("trials_per_robot", 500, 10) in pos["rl"]
+    assert "sarsa" not in pos  # no claim names it
+
+
+GOOD = """
+[study]
+name = "t"
+[budgets.b]
+default = 10
+[[experiments]]
+name = "one"
+learner = "rl"
+budget = "b"
+[[experiments]]
+name = "two"
+learner = "memetic"
+budget = "b"
+[[claims]]
+id = 1
+claim = "words"
+[[claims.checks]]
+kind = "superiority"
+pairs = [["one", "two"]]
+axis = "trials_per_robot"
+at = [5]
+"""
+
+
+@pytest.mark.parametrize(
+    "edit,needle",
+    [
+        (("", "[surprise]\nx = 1\n"), "unknown key 'the file.surprise'"),
+        (('name = "t"', 'name = "t"\nalpha = 0.7'), "[study].alpha must be in (0, 0.5), got 0.7"),
+        (('learner = "rl"', 'learner = "rl"\nflavour = 1'), "unknown key 'experiments[0].flavour'"),
+        (('budget = "b"\n[[experiments]]', 'budget = "nope"\n[[experiments]]'), "experiments[0].budget names 'nope'"),
+        (('name = "two"', 'name = "one"'), "experiments[1].name 'one' is used twice"),
+        (('name = "one"', 'name = "../up"'), "experiments[0].name must be a plain folder name"),
+        (('pairs = [["one", "two"]]', 'pairs = [["one", "three"]]'), "claims[0].checks[0].pairs names 'three'"),
+        (('pairs = [["one", "two"]]', 'pairs = [["one", "one"]]'), "compares 'one' with itself"),
+        (('pairs = [["one", "two"]]', 'pairs = ["one"]'), "pairs must be a list of [A, B] pairs"),
+        (('kind = "superiority"', 'kind = "better"'), "claims[0].checks[0].kind must be one of threshold"),
+        (('axis = "trials_per_robot"', 'axis = "seconds"'), "claims[0].checks[0].axis must be one of"),
+        (("at = [5]", "at = []"), "claims[0].checks[0].at must be a non-empty list"),
+        (("at = [5]", 'at = ["five"]'), "at must list positive numbers"),
+        (("at = [5]", "at = [5]\nmargin = 0.1"), "a superiority check takes no margin"),
+        (('kind = "superiority"', 'kind = "equivalence"'), "claims[0].checks[0] lacks 'margin'"),
+        (('kind = "superiority"\npairs = [["one", "two"]]', 'kind = "threshold"\nseries = "one"'), "lacks 'threshold'"),
+        (("default = 10", "default = 0"), "budgets.b.default must be in [1, 10000000], got 0"),
+        (("default = 10", "kinematic = 10"), "budgets.b gives no value for the mujoco backend"),
+        (('claim = "words"', 'claim = "words"\nwaiting = ["zero"]'), "claims[0].waiting names 'zero'"),
+        (("[[claims]]\nid = 1", "[[claims]]\nid = true"), "claims[0].id must be an integer or a string"),
+    ],
+)
+def test_a_malformed_study_file_is_one_error_naming_the_file_and_field(tmp_path, edit, needle):
+    f = tmp_path / "s.toml"
+    old, new = edit
+    assert old in GOOD
+    f.write_text(GOOD.replace(old, new, 1) if old else GOOD + new)
+    with pytest.raises(ConfigError) as err:
+        study = load_study(f)
+        experiment_specs(study, "mujoco", 2, 0, Config())  # budgets are resolved per backend
+    assert str(err.value).startswith(f"study file {f}:") or "budgets.b gives no value" in str(err.value)
+    assert needle in str(err.value), str(err.value)
+
+
+def test_bad_study_input_through_the_cli_is_one_line_and_nothing_is_written(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text(GOOD.replace('learner = "rl"', 'learner = "qlearning"'))
+    for args in (
+        ["reproduce", "--study", str(f)],
+        ["reproduce", "--study", str(tmp_path / "none.toml")],
+        ["reproduce", "--study", str(tmp_path)],
+        ["reproduce", "--budget", "trials_pop"],
+        ["reproduce", "--budget", "nope=3"],
+        ["reproduce", "--trials-pop", "3", "--only", "ga_k10"],
+    ):
+        r = subprocess.run([sys.executable, "-m", "memetic_mj.cli", *args, "--out", str(tmp_path / "o")], capture_output=True, text=True)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, (args, r.stderr)
+        assert not (tmp_path / "o").exists()
+
+
+def _readme_study() -> str:
+    text = README.read_text()
+    m = re.search(r"<!-- study-example -->\n```toml\n(.*?)```", text, re.S)
+    assert m, "README lacks the worked study example"
+    return m.group(1)
+
+
+def _readme_command() -> list[str]:
+    m = re.search(r"<!-- study-command -->\n```(?:bash)?\n(.*?)```", README.read_text(), re.S)
+    assert m, "README lacks the study example's command"
+    line = m.group(1).strip().splitlines()[0]
+    assert line.startswith("memetic-mj reproduce --study ")
+    return line.split()[1:]
+
+
+def test_the_readme_study_example_runs_as_documented(tmp_path):
+    """The worked example (two experiments of its own, one figure, two claims) with the
+    documented command, at a small size: every claim gets one of the four words and every
+    unresolved check its runs needed."""
+    (tmp_path / "my_study.toml").write_text(_readme_study())
+    study = load_study(tmp_path / "my_study.toml")
+    assert len(study.experiments) == 2 and len(study.figures) == 1 and len(study.claims) == 2
+    args = [a.replace("my_study.toml", str(tmp_path / "my_study.toml")) for a in _readme_command()]
+    args = [a for a in args if not a.startswith("runs/")]
+    small = ["--runs", "4", "--budget", "trials=50", "--out", str(tmp_path / "out"), "--no-progress"]
+    cmd = [sys.executable, "-m", "memetic_mj.cli", *_drop_opts(args, ("--runs", "--out")), *small]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    report = json.loads((tmp_path / "out" / "claims.json").read_text())
+    assert report["study"]["sha256"] == study.sha256
+    for c in report["claims"]:
+        assert c["verdict"] in ("holds", "contradicted", "not resolved", "not evaluated")
+        for ch in c["checks"]:
+            if ch.get("verdict") == "not resolved":
+                assert "runs_needed" in ch and (ch["runs_needed"] or ch["runs_needed_why"])
+    assert any(ch["evaluated"] for c in report["claims"] for ch in c["checks"])
+    fig = study.figures[0].file
+    assert (tmp_path / "out" / f"{fig}.png").is_file() and (tmp_path / "out" / f"{fig}.csv").is_file()
+
+
+def _drop_opts(args: list[str], names: tuple[str, ...]) -> list[str]:
+    out, skip = [], False
+    for a in args:
+        if skip:
+            skip = False
+            continue
+        if a in names:
+            skip = True
+            continue
+        out.append(a)
+    return out
