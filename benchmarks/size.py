@@ -60,7 +60,10 @@ def markdown(rows: list[dict], boot: dict | None) -> str:
     for r in rows:
         key = (r["kind"], r["runs"])
         worst[key] = max(worst.get(key, 0.0), r["holds"], r["contradicted"])
-    lines += ["", "Largest rate per test and run count: " + "; ".join(f"{k} at {n} runs {100 * v:.2f} %" for (k, n), v in worst.items())]
+    lines += [
+        "",
+        "Largest rate per test and run count: " + "; ".join(f"{k} at {n} runs {100 * v:.2f} %" for (k, n), v in worst.items()),
+    ]
     if boot:
         lines += [
             "",

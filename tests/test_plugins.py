@@ -137,7 +137,9 @@ def test_a_plugin_learner_trains_with_its_own_options(site, tmp_path):
     r = _run(site, "train", "--help")
     assert "random_search" in r.stdout and "random_search.population" in r.stdout
     out = tmp_path / "rs"
-    r = _run(site, "train", "random_search", "--runs", "2", "--trials", "5", "--population", "3", "--out", str(out), "--no-progress")
+    r = _run(
+        site, "train", "random_search", "--runs", "2", "--trials", "5", "--population", "3", "--out", str(out), "--no-progress"
+    )
     assert r.returncode == 0, r.stderr
     meta = json.loads((out / "config.json").read_text())
     assert meta["learner"] == "random_search" and meta["config"]["random_search"] == {"population": 3}

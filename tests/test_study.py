@@ -128,7 +128,9 @@ def test_bad_study_input_through_the_cli_is_one_line_and_nothing_is_written(tmp_
         ["reproduce", "--budget", "nope=3"],
         ["reproduce", "--trials-pop", "3", "--only", "ga_k10"],
     ):
-        r = subprocess.run([sys.executable, "-m", "memetic_mj.cli", *args, "--out", str(tmp_path / "o")], capture_output=True, text=True)
+        r = subprocess.run(
+            [sys.executable, "-m", "memetic_mj.cli", *args, "--out", str(tmp_path / "o")], capture_output=True, text=True
+        )
         lines = r.stderr.strip().splitlines()
         assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, (args, r.stderr)
         assert not (tmp_path / "o").exists()
