@@ -150,10 +150,10 @@ def test_the_drop_rule_decides_on_three_quarters_and_never_hides_a_failure(cfg):
 
 
 T = "skewness-corrected t test over runs (Welch's for two groups, Student's for one; Hall's correction); "
-SUP = "superiority, one-sided at alpha 0.05, window "
-TESTS = {  # how each claim is decided, as the report says it
-    1: T + "threshold: the one-sided 95% bound of the mean against 0.9, window 10 (trials per robot)",
-    2: T + "equivalence: the 90% interval of the difference within +-0.05, window 1 (generation); " + SUP + "1 (generation)",
+SUP = "superiority, one-sided at 0.045 (alpha 0.05), window "
+TESTS = {  # how each claim is decided, as the report says it (tests at the calibrated 0.9 alpha)
+    1: T + "threshold: the one-sided 95.5% bound of the mean against 0.9, window 10 (trials per robot)",
+    2: T + "equivalence: the 91% interval of the difference within +-0.05, window 1 (generation); " + SUP + "1 (generation)",
     3: T + SUP + "10 (trials per robot)",
     4: T + SUP + "100 (total trials)",
     5: T + SUP + "10 (trials per robot)",

@@ -4,7 +4,9 @@ A per-run value "at x" is that run's mean success over the window (x - window, x
 axis (trials per robot, generations or total trials), or, on the fleet clock, the success of the
 trials that end in that window of simulated seconds. Each check is a skewness-corrected t test
 over independent runs (:func:`~memetic_mj.analysis.stats.welch_arrays`: Welch's for two groups,
-Student's for one, with Hall's correction), one-sided at the study's alpha:
+Student's for one, with Hall's correction), one-sided at the study's alpha, run at the calibrated
+level ``LEVEL_FACTOR`` x alpha (:data:`~memetic_mj.analysis.stats.LEVEL_FACTOR`: the level at which
+the tests' measured size at 10 runs stays within alpha; "alpha" below is that test level):
 
 - superiority "A > B": **holds** if the test of A > B rejects; **contradicted** if the reverse
   test (B > A) rejects; otherwise **not resolved**;
@@ -33,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from memetic_mj.analysis.curves import mean_ci95
-from memetic_mj.analysis.stats import runs_needed, welch_test
+from memetic_mj.analysis.stats import LEVEL_FACTOR, runs_needed, welch_test
 from memetic_mj.results_io import atomic_write_bytes, write_json
 
 HOLDS, CONTRADICTED, NOT_RESOLVED, NOT_EVALUATED = "holds", "contradicted", "not resolved", "not evaluated"
@@ -106,18 +108,19 @@ def _threshold(e, v, check, where: str, label: str, power: float, points: str) -
     c = {"comparison": text, "at": where, "evaluated": v is not None}
     if v is None:
         return c
-    t = welch_test(v, None, level=1 - 2 * check.alpha)
+    alpha = LEVEL_FACTOR * check.alpha
+    t = welch_test(v, None, level=1 - 2 * alpha)
     lo, hi = t["ci"]
     c |= {
         "mean": _r(v.mean()),
         "lower_bound": _r(lo),
         "upper_bound": _r(hi),
-        "bound_level": round(1 - check.alpha, 6),
+        "bound_level": round(1 - alpha, 6),
         "threshold": check.threshold,
     }
     c["verdict"] = HOLDS if lo > check.threshold else CONTRADICTED if hi < check.threshold else NOT_RESOLVED
     if c["verdict"] == NOT_RESOLVED:
-        c |= _needed(v.mean() - check.threshold, (_var(v),), check.alpha, power)
+        c |= _needed(v.mean() - check.threshold, (_var(v),), alpha, power)
     # the curve behind it: the first window (of the check's width) whose mean over runs reaches
     # the threshold, and the last window's mean
     w = check.window
@@ -159,13 +162,18 @@ def _waiting(e) -> dict:
     return {"mean": _r(mean[0]), "ci95": [_r(lo[0]), _r(hi[0])], "runs": len(w)}
 
 
+def _pct(x: float) -> str:
+    return f"{100 * x:.4g}%"
+
+
 def _describe(check) -> str:
     w = f"window {check.window:g} ({check.axis.replace('_', ' ')})"
+    a = LEVEL_FACTOR * check.alpha
     if check.kind == "superiority":
-        return f"superiority, one-sided at alpha {check.alpha:g}, {w}"
+        return f"superiority, one-sided at {a:g} (alpha {check.alpha:g}), {w}"
     if check.kind == "equivalence":
-        return f"equivalence: the {1 - 2 * check.alpha:.0%} interval of the difference within +-{check.margin:g}, {w}"
-    return f"threshold: the one-sided {1 - check.alpha:.0%} bound of the mean against {check.threshold:g}, {w}"
+        return f"equivalence: the {_pct(1 - 2 * a)} interval of the difference within +-{check.margin:g}, {w}"
+    return f"threshold: the one-sided {_pct(1 - a)} bound of the mean against {check.threshold:g}, {w}"
 
 
 def claim_verdict(checks: list[dict], min_evaluated: float) -> str:
@@ -213,10 +221,10 @@ def evaluate_claims(study, loaded: dict, points: str = "window") -> list[dict]:
                     va = value(loaded.get(a), ch.axis, x, ch.window, points)
                     vb = value(loaded.get(b), ch.axis, x, ch.window, points)
                     if ch.kind == "superiority":
-                        row = _superiority(va, vb, short[a], short[b], where, ch.alpha, study.power)
+                        row = _superiority(va, vb, short[a], short[b], where, LEVEL_FACTOR * ch.alpha, study.power)
                     else:
                         text = ch.comparison or f"|{short[a]} - {short[b]}| < {ch.margin:g}"
-                        row = _equivalence(va, vb, text, where, ch.margin, ch.alpha, study.power)
+                        row = _equivalence(va, vb, text, where, ch.margin, LEVEL_FACTOR * ch.alpha, study.power)
                     row["experiments"] = [a, b]
                     checks.append(row)
         out = {
@@ -241,7 +249,7 @@ def evaluate_claims(study, loaded: dict, points: str = "window") -> list[dict]:
                     short[a],
                     short[b],
                     _where(x, rp.at_label),
-                    study.alpha,
+                    LEVEL_FACTOR * study.alpha,
                 )
                 for x in rp.at
                 for a, b in rp.pairs
@@ -283,13 +291,13 @@ def _fmt(c: dict) -> str:
         text += f" (reverse {c['p_reverse']:.2g})"
     elif "ci" in c:
         text = (
-            f"{c['comparison']} at {c['at']}: diff {c['diff']:+.3f}, {c['ci_level']:.0%} CI [{c['ci'][0]:+.3f}, "
+            f"{c['comparison']} at {c['at']}: diff {c['diff']:+.3f}, {_pct(c['ci_level'])} CI [{c['ci'][0]:+.3f}, "
             f"{c['ci'][1]:+.3f}] against +-{c['margin']:g}"
         )
     else:
         first = c.get("first_window_reaching_threshold")
         text = (
-            f"{c['comparison']} at {c['at']}: mean {c['mean']:.3f}, {c['bound_level']:.0%} bounds [{c['lower_bound']:.3f}, "
+            f"{c['comparison']} at {c['at']}: mean {c['mean']:.3f}, {_pct(c['bound_level'])} bounds [{c['lower_bound']:.3f}, "
             f"{c['upper_bound']:.3f}]; the first window with mean >= {c['threshold']:g} ends at {first}; the last "
             f"window's mean {c.get('final_window_mean', float('nan')):.3f}"
         )
@@ -328,6 +336,7 @@ def write_claims(
         "backend": backend,
         "runs": runs,
         "alpha": study.alpha if study else 0.05,
+        "test_level": LEVEL_FACTOR * (study.alpha if study else 0.05),
         "study": study.provenance() if study else None,
         "provenance": provenance or {},
         "experiments": meta,
@@ -342,7 +351,8 @@ def write_claims(
         f"# Claims of the study '{study.name if study else 'paper'}', tested on the {backend} backend",
         "",
         f"Generated by `{cmd}`; every number below is computed from the runs in this folder. Tests over "
-        f"independent runs, one-sided at alpha = {report['alpha']}: {TEST}. Verdicts: holds, contradicted (a test "
+        f"independent runs, alpha = {report['alpha']} (each test one-sided at the calibrated level {report['test_level']:g}): "
+        f"{TEST}. Verdicts: holds, contradicted (a test "
         "in the other direction rejects, or an interval lies wholly outside), not resolved, not evaluated.",
         "",
     ]
@@ -377,7 +387,7 @@ def write_claims(
             lines += [
                 f"- {x['comparison']} at {x['at']}: "
                 + (
-                    f"diff {x['diff']:+.3f}, {1 - 2 * report['alpha']:.0%} CI [{x['ci'][0]:+.3f}, {x['ci'][1]:+.3f}], "
+                    f"diff {x['diff']:+.3f}, {_pct(1 - 2 * report['test_level'])} CI [{x['ci'][0]:+.3f}, {x['ci'][1]:+.3f}], "
                     f"one-sided p = {x['p']:.2g}"
                     if x["evaluated"]
                     else "not evaluated (outside the budget)"

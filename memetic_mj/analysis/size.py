@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from memetic_mj.analysis.stats import t_bound_arrays, welch_arrays
+from memetic_mj.analysis.stats import LEVEL_FACTOR, t_bound_arrays, welch_arrays
 
 CONCENTRATION = 50.0
 """The Beta mixing of a population's per-run success: fitted to the kinematic study (GA k=1 at
@@ -60,10 +60,18 @@ SCENARIOS = (
 )
 
 
-def simulate(rng: np.random.Generator, datasets: int, runs=(10, 100), alpha: float = 0.05, margin: float = 0.05) -> list[dict]:
+def simulate(
+    rng: np.random.Generator,
+    datasets: int,
+    runs=(10, 100),
+    alpha: float = 0.05,
+    margin: float = 0.05,
+    level_factor: float = LEVEL_FACTOR,
+) -> list[dict]:
     """One row per scenario x run count: the share of null data sets on which the test holds
     (``holds``) and on which it is contradicted (``contradicted``), each an estimate of a size
-    that should be <= alpha."""
+    that should be <= alpha. The tests run as the claims run them, at ``level_factor`` x alpha."""
+    nominal, alpha = alpha, level_factor * alpha
     rows = []
     for n in runs:
         for kind, groups, p in SCENARIOS:
@@ -86,6 +94,8 @@ def simulate(rng: np.random.Generator, datasets: int, runs=(10, 100), alpha: flo
                     "mean": p,
                     "runs": n,
                     "datasets": datasets,
+                    "alpha": nominal,
+                    "test_level": alpha,
                     "holds": float(np.mean(holds)),
                     "contradicted": float(np.mean(contra)),
                 }

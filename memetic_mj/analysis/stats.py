@@ -61,6 +61,12 @@ def bootstrap_paired(d: np.ndarray, n_boot: int = 10000, seed: int = 0, level: f
 # (:mod:`memetic_mj.analysis.size`, ``benchmarks/size.py``, the README's table). Student's t
 # distribution is computed here (NumPy only) from the regularized incomplete beta function.
 
+LEVEL_FACTOR = 0.9
+"""The claims' tests run at LEVEL_FACTOR x alpha (0.045 for alpha = 0.05): at 10 runs, on per-run
+values shaped like the studies' (skewed population windows), Hall's correction leaves the size at
+up to 5.7 % at the nominal level; at 0.9 alpha the largest measured rate is 5.2 % (the README's
+table, ``benchmarks/size.py``), at the price of a little power where the data are symmetric."""
+
 _LGAMMA = np.vectorize(math.lgamma, otypes=[float])
 
 
