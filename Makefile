@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 MJ := $(BIN)/memetic-mj
 VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 
-.PHONY: reproduce ablate test lint bench validate mujoco videos calibrate mutants clean
+.PHONY: reproduce ablate test lint bench validate mujoco videos calibrate mutants size clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -45,6 +45,9 @@ ablate: $(STAMP)
 
 calibrate: $(STAMP)
 	$(BIN)/python benchmarks/calibrate_fig2.py --runs 100 --trials 1000 --out results/calibration/fig2_calibration.csv
+
+size: $(STAMP)
+	$(BIN)/python benchmarks/size.py --json results/stats/size.json --md results/stats/SIZE.md
 
 mutants: $(STAMP)
 	rm -rf mutants
