@@ -525,3 +525,28 @@ def test_as_found_rounds_the_difference_and_its_interval():
         "p": t["p"],
     }
     assert x["ci"][0] < x["diff"] < x["ci"][1] and x["diff"] != t["diff"]
+
+
+def test_noisy_small_differences_are_not_resolved_with_the_runs_that_would_resolve_them(cfg):
+    """Runs that differ (noise around the rates): a difference of a point is neither shown nor
+    contradicted at 20 runs; the check says how many runs would resolve it, the claim totals
+    them per experiment, and a difference of exactly zero has no such number."""
+    w = world(cfg, PAPER)
+    rng = np.random.default_rng(5)
+    noisy = dict(w)
+    for name in ("ga_k1", "rl"):
+        e = w[name]
+        noisy[name] = Loaded(e.spec, np.clip(e.success + rng.normal(0, 0.08, e.success.shape), 0, 1))
+    r = noisy["rl"]
+    ga = noisy["ga_k1"]
+    # GA k=1 a point above RL at 300 trials per robot
+    shift = ga.window(ga.tpr, 300, 10).mean() - r.window(r.tpr, 300, 10).mean() - 0.01
+    noisy["ga_k1"] = Loaded(ga.spec, ga.success - shift)
+    c5 = next(c for c in evaluate_claims(noisy) if c["id"] == 5)
+    late = next(ch for ch in c5["checks"] if ch["at"] == "300 trials per robot" and ch["comparison"] == "GA k=1 > RL")
+    assert late["verdict"] == "not resolved" and late["runs_needed"] > RUNS
+    assert c5["verdict"] == "not resolved" and c5["runs_needed"] == {"ga_k1": late["runs_needed"], "rl": late["runs_needed"]}
+    same = dict(noisy, ga_k1=Loaded(ga.spec, np.tile(r.success[:, :500], 1)))  # identical values: diff 0
+    c5 = next(c for c in evaluate_claims(same) if c["id"] == 5)
+    zero = next(ch for ch in c5["checks"] if ch["at"] == "300 trials per robot" and ch["comparison"] == "GA k=1 > RL")
+    assert zero["verdict"] == "not resolved" and zero["runs_needed"] is None and "margin" in zero["runs_needed_why"]

@@ -57,3 +57,21 @@ def test_the_tests_have_power():
     assert (t["p"] < 0.05).mean() > 0.9 and (t["p_reverse"] < 0.05).mean() < 0.01
     lo, _ = welch_arrays(draw(rng, "window10", 0.97, (2000, 30)), None, 0.9)["lo"], None
     assert (lo > 0.9).mean() > 0.5
+
+
+def test_runs_needed_gives_the_stated_power():
+    """The runs the report says would resolve a check do resolve it about 80 % of the time when
+    the difference and variances are what was observed; none for a difference of zero."""
+    from memetic_mj.analysis.stats import RUNS_LIMIT, runs_needed
+
+    n = runs_needed(0.05, (0.01, 0.01), 0.045)
+    rng = np.random.default_rng(11)
+    a, b = rng.normal(0.55, 0.1, (4000, n)), rng.normal(0.5, 0.1, (4000, n))
+    power = (welch_arrays(a, b)["p"] < 0.045).mean()
+    assert 0.76 < power < 0.86, (n, power)
+    fewer = (welch_arrays(a[:, : n // 2], b[:, : n // 2])["p"] < 0.045).mean()
+    assert fewer < 0.65  # half the runs fall clearly short
+    assert runs_needed(0.0, (0.01, 0.01), 0.045) is None and runs_needed(1e-4, (0.01, 0.01), 0.045) is None
+    assert runs_needed(0.3, (0.0, 0.0), 0.045) == 2 and RUNS_LIMIT == 100_000
+    one = runs_needed(0.05, (0.01,), 0.045)
+    assert one < n  # one group's mean against a fixed threshold needs fewer runs than a difference

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from memetic_mj.analysis.curves import mean_ci95
-from memetic_mj.analysis.stats import LEVEL_FACTOR, runs_needed, welch_test
+from memetic_mj.analysis.stats import LEVEL_FACTOR, RUNS_LIMIT, runs_needed, welch_test
 from memetic_mj.results_io import atomic_write_bytes, write_json
 
 HOLDS, CONTRADICTED, NOT_RESOLVED, NOT_EVALUATED = "holds", "contradicted", "not resolved", "not evaluated"
@@ -70,7 +70,11 @@ def _var(v: np.ndarray) -> float:
 def _needed(gap: float, variances: tuple[float, ...], alpha: float, power: float) -> dict:
     n = runs_needed(gap, variances, alpha, power)
     if n is None:
-        return {"runs_needed": None, "runs_needed_why": "no number of runs would: the difference is on the margin"}
+        return {
+            "runs_needed": None,
+            "runs_needed_why": f"no number of runs up to {RUNS_LIMIT:,} would: the difference is (within a hair of) "
+            "zero or the margin",
+        }
     return {"runs_needed": n}
 
 

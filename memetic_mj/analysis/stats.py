@@ -271,7 +271,12 @@ def t_bounds(a, level: float = 0.95) -> tuple[float, float]:
     return float(lo[0]), float(hi[0])
 
 
-def runs_needed(gap: float, variances: tuple[float, ...], alpha: float, power: float = 0.8, limit: int = 10**7):
+RUNS_LIMIT = 100_000
+"""The most runs per experiment :func:`runs_needed` reports; beyond it no practical number
+would resolve the check (a difference at, or within a hair of, zero or the margin)."""
+
+
+def runs_needed(gap: float, variances: tuple[float, ...], alpha: float, power: float = 0.8, limit: int = RUNS_LIMIT):
     """The fewest runs per experiment with which a one-sided t test at ``alpha`` detects a true
     ``gap`` (mean difference, or distance from a margin or threshold) with probability
     ``power``, given the per-run ``variances`` of the groups (one for a one-group test, two for
