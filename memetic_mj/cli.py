@@ -145,6 +145,19 @@ def _add_learner_options(p) -> None:
             g.add_argument("--" + opt.replace("_", "-"), dest=opt, type=kind, choices=choices, default=None, help=help_text)
 
 
+def _add_study_args(p, study_help: str) -> None:
+    """--study and the budgets (--budget NAME=N and the paper's --trials-rl / --trials-pop)."""
+    p.add_argument("--study", type=_path, metavar="FILE.toml", help=study_help)
+    p.add_argument(
+        "--budget",
+        action="append",
+        metavar="NAME=N",
+        help="trials per robot of one of the study's budgets, for every backend (repeatable; default: the study file's)",
+    )
+    p.add_argument("--trials-rl", type=_positive_int, help="the paper's study: --budget trials_rl=N (default 1000)")
+    p.add_argument("--trials-pop", type=_positive_int, help="the paper's study: --budget trials_pop=N (default 500; MuJoCo 400)")
+
+
 def _context(a) -> RunContext:
     ex = ExecConfig(a.executor, a.workers, a.chunk_runs, a.ray_address, a.threads, a.pool_size)
     return RunContext(ex, progress=False if a.no_progress else None).validate()
@@ -202,18 +215,10 @@ def build_parser() -> argparse.ArgumentParser:
         "(README: Write your own study)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    r.add_argument("--study", type=_path, metavar="FILE.toml", help="a study file (default: the paper's)")
+    _add_study_args(r, "a study file (default: the paper's)")
     r.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND, help=f"simulator (default {DEFAULT_BACKEND})")
     r.add_argument("--runs", type=_positive_int, default=100, help="independent runs per experiment (default 100)")
     r.add_argument("--seed", type=_seed, default=0, help="each experiment's seed is SEED plus its own (study file)")
-    r.add_argument(
-        "--budget",
-        action="append",
-        metavar="NAME=N",
-        help="trials per robot of one of the study's budgets, for every backend (repeatable; default: the study file's)",
-    )
-    r.add_argument("--trials-rl", type=_positive_int, help="the paper's study: --budget trials_rl=N (default 1000)")
-    r.add_argument("--trials-pop", type=_positive_int, help="the paper's study: --budget trials_pop=N (default 500; MuJoCo 400)")
     r.add_argument(
         "--only",
         metavar="LIST",
@@ -237,10 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
     ab.add_argument("--variants", metavar="LIST", help="comma list of variants (default all)")
     ab.add_argument("--runs", type=_positive_int, default=100, help="independent runs per experiment (default 100)")
     ab.add_argument("--seed", type=_seed, default=0, help="the default study's seed (default 0)")
-    ab.add_argument("--study", type=_path, metavar="FILE.toml", help="the study the variants overlay (default: the paper's)")
-    ab.add_argument("--budget", action="append", metavar="NAME=N", help="a budget's trials per robot (repeatable)")
-    ab.add_argument("--trials-rl", type=_positive_int, help="the paper's study: --budget trials_rl=N (default 1000)")
-    ab.add_argument("--trials-pop", type=_positive_int, help="the paper's study: --budget trials_pop=N (default 500)")
+    _add_study_args(ab, "the study the variants overlay (default: the paper's)")
     ab.add_argument("--config", metavar="FILE.toml", help="the default's task and learner settings")
     ab.add_argument(
         "--base",
@@ -322,10 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
     pn.add_argument("--backend", choices=BACKENDS, default="mujoco", help="default mujoco")
     pn.add_argument("--runs", type=_positive_int, default=100)
     pn.add_argument("--seed", type=_seed, default=0)
-    pn.add_argument("--study", type=_path, metavar="FILE.toml", help="a study file (default: the paper's)")
-    pn.add_argument("--budget", action="append", metavar="NAME=N", help="a budget's trials per robot (repeatable)")
-    pn.add_argument("--trials-rl", type=_positive_int, help="the paper's study: --budget trials_rl=N")
-    pn.add_argument("--trials-pop", type=_positive_int, help="the paper's study: --budget trials_pop=N")
+    _add_study_args(pn, "a study file (default: the paper's)")
     pn.add_argument("--only", metavar="A,B", help="a comma list of the study's experiments (default: all)")
     pn.add_argument(
         "--claims",
