@@ -16,7 +16,7 @@ import importlib.util as _util
 
 from memetic_mj.gl import default_gl as _default_gl
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 
 _default_gl()
 
