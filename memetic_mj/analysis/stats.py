@@ -101,9 +101,43 @@ def _betacf(a: np.ndarray, b: np.ndarray, x: np.ndarray, iterations: int = 300) 
     return h
 
 
+def _betacf_scalar(a: float, b: float, x: float, iterations: int = 300) -> float:
+    """:func:`_betacf` for one value, in plain floats (the claims' scalar tests: ~100x faster)."""
+    tiny = 1e-300
+    qab, qap, qam = a + b, a + 1.0, a - 1.0
+    c, d = 1.0, 1.0 - qab * x / qap
+    d = 1.0 / (d if abs(d) >= tiny else tiny)
+    h = d
+    for m in range(1, iterations + 1):
+        m2 = 2 * m
+        for aa in (m * (b - m) * x / ((qam + m2) * (a + m2)), -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))):
+            d = 1.0 + aa * d
+            d = 1.0 / (d if abs(d) >= tiny else tiny)
+            c = 1.0 + aa / c
+            c = c if abs(c) >= tiny else tiny
+            delta = d * c
+            h *= delta
+        if abs(delta - 1.0) < 1e-14:
+            break
+    return h
+
+
+def _betainc_scalar(a: float, b: float, x: float) -> float:
+    if x <= 0:
+        return 0.0
+    if x >= 1:
+        return 1.0
+    front = math.exp(math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x))
+    if x < (a + 1) / (a + b + 2):
+        return front * _betacf_scalar(a, b, x) / a
+    return 1.0 - front * _betacf_scalar(b, a, 1.0 - x) / b
+
+
 def betainc(a, b, x) -> np.ndarray:
     """The regularized incomplete beta function I_x(a, b), elementwise (a, b > 0, 0 <= x <= 1)."""
     a, b, x = np.broadcast_arrays(*(np.asarray(v, float) for v in (a, b, x)))
+    if a.size <= 4:  # the claims' tests: one value at a time
+        return np.array([_betainc_scalar(*v) for v in zip(a.ravel(), b.ravel(), x.ravel(), strict=True)]).reshape(a.shape)
     out = np.where(x <= 0, 0.0, 1.0)
     inner = (x > 0) & (x < 1)
     if inner.any():
