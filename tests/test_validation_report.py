@@ -91,3 +91,29 @@ def test_equivalence_rows_and_notes():
 def test_write_report(tmp_path):
     path = write_report(tmp_path, result())
     assert path == tmp_path / "VALIDATION.md" and path.read_text() == report(result())
+
+
+def test_the_report_names_the_rig_it_validated():
+    rig = {
+        "model": "truck_trailer.xml",
+        "model_sha256": "ab" * 32,
+        "timestep_s": 0.0125,
+        "substeps": 8,
+        "wheel_armature": [0.3],
+        "steer_kp": [100.0],
+        "steer_kv": [1.5],
+        "drive_kv": [30.0],
+    }
+    text = report(result(provenance={"memetic_mj_version": "9.9", "rig": rig}))
+    assert "SHA-256 `" + "ab" * 32 + "`" in text and "timestep 0.0125 s (8 substeps per decision)" in text
+    assert "steering kp [100.0] kv [1.5], drive kv [30.0]; memetic-mj 9.9" in text
+    assert "SHA-256" not in report(result())  # an older validation.json without provenance still reports
+
+
+def test_validate_records_the_rig_from_the_compiled_model():
+    from memetic_mj.config import TaskConfig
+    from memetic_mj.rig.physics import physics_values
+
+    pv = physics_values(TaskConfig())
+    assert pv["substeps"] == round(0.1 / pv["timestep_s"]) and len(pv["model_sha256"]) == 64
+    assert pv["steer_kp"] and pv["steer_kv"] and pv["drive_kv"] and pv["wheel_armature"]
