@@ -43,10 +43,6 @@ def study_positions(study: Study) -> dict[str, list[tuple[str, float, float]]]:
     return {n: sorted(v, key=lambda p: (AXES.index(p[0]), p[1], p[2])) for n, v in out.items() if v}
 
 
-def _loaded(folder: Path, runs: int | None = None):
-    return load_experiment(folder, runs)
-
-
 def _same_experiment(a: dict, b: dict) -> bool:
     """Equal settings apart from the backend (and settings only one backend has), the run count
     and the budget: a run's first trials do not depend on how many follow."""
@@ -96,8 +92,8 @@ def curve_equivalence(kinematic: Path, mujoco: Path, study: Study | None = None)
         kdir, mdir = Path(kinematic) / name, Path(mujoco) / name
         if not ((kdir / "runs.npz").is_file() and (mdir / "runs.npz").is_file()):
             continue
-        mmeta, m = _loaded(mdir)
-        kmeta, _ = _loaded(kdir)
+        mmeta, m = load_experiment(mdir)
+        kmeta, _ = load_experiment(kdir)
         unfinished = [str(d) for d, meta in ((kdir, kmeta), (mdir, mmeta)) if meta.get("status") != "complete"]
         if unfinished:
             out[name] = {"runs": None, "equivalent": None, "why": f"not finished: {', '.join(unfinished)}", "positions": []}
@@ -107,8 +103,8 @@ def curve_equivalence(kinematic: Path, mujoco: Path, study: Study | None = None)
         if n < MIN_RUNS:
             out[name] = {"runs": n, "equivalent": None, "why": f"fewer than {MIN_RUNS} runs on a backend", "positions": []}
             continue
-        _, k = _loaded(kdir, n)
-        _, m = _loaded(mdir, n)
+        _, k = load_experiment(kdir, n)
+        _, m = load_experiment(mdir, n)
         rows = []
         for axis, x, window in positions:
             a, b = value(m, axis, x, window), value(k, axis, x, window)

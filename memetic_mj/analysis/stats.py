@@ -1,6 +1,9 @@
 """Statistical tests over independent runs, with NumPy only.
 
-The claims report uses :func:`bootstrap_diff` and :func:`bootstrap_lower_bound`: the paper's
+The claims report uses the skewness-corrected t tests below (:func:`welch_test`,
+:func:`welch_arrays`); the percentile bootstraps (:func:`bootstrap_diff`,
+:func:`bootstrap_lower_bound`) were the second wave's tests and remain for comparison, and
+:func:`bootstrap_paired` is ``validate``'s curve TOST. The tests are of means: the paper's
 claims are about mean success rates over runs, and per-run values of different learners have
 different granularity (an RL run's 10-trial window takes values in steps of 0.1, a population's
 averages 500 trials), so a rank test would answer a different question (an earlier report used Mann-Whitney tests
