@@ -17,7 +17,8 @@ from memetic_mj.experiments.ablation import VARIANTS
 from memetic_mj.experiments.context import EXECUTORS, ExecConfig, RunContext
 from memetic_mj.gl import GL_HELP
 from memetic_mj.learners import REGISTRY, load_config, with_options
-from memetic_mj.results_io import check_output_dir, check_output_file, write_json
+from memetic_mj.resources import check_fits
+from memetic_mj.results_io import check_output_dir, check_output_file, guard_folder, reset_guard, write_json
 from memetic_mj.rig import BACKENDS, DEFAULT_BACKEND
 
 STUDIES = ("results/kinematic", "results/mujoco")  # validate --learning's default --studies
@@ -84,6 +85,16 @@ def _seed(text: str) -> int:
     if v < 0:
         raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {v}")
     return v
+
+
+def _source_dir(path, flag: str, what: str) -> Path:
+    """A folder the command reads: one that does not exist is an error, never a default."""
+    p = Path(path)
+    if p.is_file():
+        raise ConfigError(f"{flag} {path} is a file, not {what}")
+    if not p.is_dir():
+        raise ConfigError(f"{flag} {path}: no such folder (expected {what})")
+    return p
 
 
 def _add_exec_args(p) -> None:
@@ -158,9 +169,19 @@ def _add_study_args(p, study_help: str) -> None:
     p.add_argument("--trials-pop", type=_positive_int, help="the paper's study: --budget trials_pop=N (default 500; MuJoCo 400)")
 
 
+def progress_line(prefix: str):
+    """A logger of progress lines, on stdout: stderr holds nothing but the one error line of a
+    command that fails (progress bars, on a terminal only, are erased when they close)."""
+
+    def log(msg: str) -> None:
+        print(f"{prefix}: {msg}", flush=True)
+
+    return log
+
+
 def _context(a) -> RunContext:
     ex = ExecConfig(a.executor, a.workers, a.chunk_runs, a.ray_address, a.threads, a.pool_size)
-    return RunContext(ex, progress=False if a.no_progress else None).validate()
+    return RunContext(ex, progress=False if a.no_progress else None, log=progress_line("memetic-mj")).validate()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -249,7 +270,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=_path,
         default=Path("results/kinematic"),
         metavar="DIR",
-        help="the default study's folder, reused where a variant changes nothing (default results/kinematic)",
+        help="the default study's folder, reused where a variant changes nothing, trained there where it is missing "
+        "(default results/kinematic)",
     )
     ab.add_argument("--out", type=_path, default=Path("results/ablation"), metavar="DIR", help="output folder")
     ab.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -336,9 +358,10 @@ def build_parser() -> argparse.ArgumentParser:
     pn.add_argument(
         "--lengths-from",
         type=_path,
-        default="results/kinematic",
+        default=None,
         metavar="DIR",
-        help="a finished study whose per-step mean trial lengths are used (default results/kinematic)",
+        help="a finished study whose per-step mean trial lengths are used (default results/kinematic where it exists, "
+        "else 150 steps per trial); a folder that does not exist is an error",
     )
     pn.add_argument("--bench", type=_path, default="results/bench.json", metavar="FILE", help="bench --json output")
     pn.add_argument("--rate", type=float, help="simulated steps per second on one core (instead of --bench)")
@@ -436,7 +459,7 @@ def _cmd_plan(a) -> int:
     only = parse_only(a.only, list(study.experiments))
     budgets = parse_budgets(a.budget, a.trials_rl, a.trials_pop)
     try:
-        cores = [int(c) for c in a.cores.split(",")] if a.cores else default_cores()
+        cores = [int(c) for c in a.cores.split(",")] if a.cores is not None else default_cores()
     except ValueError:
         raise ConfigError(f"--cores takes a comma list of positive integers, got {a.cores!r}") from None
     if any(c < 1 for c in cores):
@@ -447,7 +470,12 @@ def _cmd_plan(a) -> int:
         check_output_file(a.json, "--json", ".json")
     extra = extra_runs_from_claims(Path(a.claims)) if a.claims else None
     rate = a.rate if a.rate is not None else rate_from_bench(Path(a.bench), a.backend)
-    lengths = Path(a.lengths_from) if Path(a.lengths_from).is_dir() else None
+    if a.lengths_from is not None:
+        lengths = _source_dir(a.lengths_from, "--lengths-from", "a finished reproduce folder")
+    else:
+        lengths = Path("results/kinematic") if Path("results/kinematic").is_dir() else None
+    n_chunks = a.runs * len(only or study.experiments)
+    check_fits(24 * n_chunks, f"planning {n_chunks:,} chunks (--runs {a.runs})", "plan fewer runs")
     p = plan(study, a.backend, a.runs, a.seed, load_config(a.config), budgets, only, lengths, rate, cores, extra)
     if extra is not None:
         p["claims"] = str(a.claims)
@@ -513,8 +541,9 @@ def _cmd_reproduce(a) -> int:
             )
             raise ConfigError(f"{where} must be at least {floor} (one step of every experiment), got {value}")
     check_output_dir(out, "--out")
+    guard_folder(out, "--out")
     ctx = _context(a)
-    ctx = RunContext(ctx.ex, ctx.progress, lambda msg: print(f"reproduce: {msg}", file=sys.stderr))
+    ctx = RunContext(ctx.ex, ctx.progress, progress_line("reproduce"))
     claims = reproduce(a.backend, a.runs, out, a.seed, cfg, budgets, ctx=ctx, only=only, study=study)
     for c in claims:
         extra = f" (runs needed: {c['runs_needed']})" if c.get("runs_needed") else ""
@@ -528,11 +557,12 @@ def _cmd_ablate(a) -> int:
 
     names = parse_variants(a.variants)
     cfg = load_config(a.config)
-    out, base = Path(a.out), Path(a.base)
+    out, base = Path(a.out), Path(a.base)  # a --base that does not exist yet: the default study is trained there
     check_output_dir(out, "--out")
+    guard_folder(out, "--out")
     check_output_dir(base, "--base")
     ctx = _context(a)
-    ctx = dataclasses.replace(ctx, log=lambda msg: print(f"ablate: {msg}", file=sys.stderr))
+    ctx = dataclasses.replace(ctx, log=progress_line("ablate"))
     ctx.ex.preflight()
     from memetic_mj.analysis.study import PAPER, load_study
 
@@ -549,6 +579,7 @@ def _cmd_plot(a) -> int:
     from memetic_mj.tools.plot import plot_experiments
 
     out = check_output_file(a.out, "--out", ".png")
+    check_output_file(out.with_suffix(".csv"), "--out (its table)")
     rows = plot_experiments([Path(f) for f in a.folders], a.x, out)
     print(f"{len(a.folders)} curves, {len(rows)} points -> {out} and {out.with_suffix('.csv')}")
     return 0
@@ -559,17 +590,25 @@ def _cmd_render(a) -> int:
 
     import numpy as np
 
+    from memetic_mj.resources import MUJOCO_RIG_BYTES
     from memetic_mj.rig.physics import model_layout_geometry
     from memetic_mj.tools.render import check_frame_size, load_policy, parse_size, render_video, simulate
 
     width, height = parse_size(a.size)
     check_output_file(a.out, "--out", ".mp4")
+    if a.still and Path(a.still).resolve() == Path(a.out).resolve():
+        raise ConfigError("--still and --out name the same file")
     if a.still:
         check_output_file(a.still, "--still", ".png")
     task = load_config(a.config).task if a.config else None
     rng = np.random.default_rng(a.seed)
     table, task, label = load_policy(a.policy, a.run, task, rng)
-    check_frame_size(model_layout_geometry(task)[0], width, height)
+    model = model_layout_geometry(task)[0]
+    check_frame_size(model, width, height)
+    per_episode = task.max_steps * round(task.control_period_s / model.opt.timestep) * (model.nq + 3) * 8
+    check_fits(
+        a.episodes * (per_episode + MUJOCO_RIG_BYTES), f"--episodes {a.episodes} (recorded substeps)", "render fewer episodes"
+    )
     episodes = simulate(task, table, a.episodes, rng)
     t0 = time.perf_counter()
     n = render_video(
@@ -599,7 +638,7 @@ def _cmd_bench(a) -> int:
 
     if a.json:
         check_output_file(a.json, "--json")
-    r = run_bench(Config().validate(), quick=a.quick, log=lambda m: print(f"bench: {m}", file=sys.stderr))
+    r = run_bench(Config().validate(), quick=a.quick, log=progress_line("bench"))
     print(format_table(r))
     if a.json:
         write_json(Path(a.json), r)
@@ -608,7 +647,7 @@ def _cmd_bench(a) -> int:
 
 def _cmd_validate(a) -> int:
     from memetic_mj.analysis.equivalence import check_studies
-    from memetic_mj.tools.validation import VALIDATION_FILES, ValidationConfig, validate
+    from memetic_mj.tools.validation import VALIDATION_FILES, ValidationConfig, memory_bytes, validate
 
     cfg = load_config(a.config)
     vc = ValidationConfig(
@@ -627,13 +666,18 @@ def _cmd_validate(a) -> int:
         raise ConfigError("--studies compares learning curves: it needs --learning")
     if vc.studies:
         for d in vc.studies:
-            if not Path(d).is_dir():
-                raise ConfigError(f"--studies: {d} is not a folder (run reproduce for both backends first)")
+            _source_dir(d, "--studies", "a reproduce folder (run reproduce for both backends first)")
         check_studies(*vc.studies)
     out = check_output_dir(a.out, "--out")
+    guard_folder(out, "--out")
     for name in VALIDATION_FILES:  # each target checked before minutes of simulation
         check_output_file(out / name, "--out")
-    r = validate(cfg, out, vc, progress=lambda msg: print(f"validate: {msg}", file=sys.stderr))
+    check_fits(
+        memory_bytes(vc, cfg),
+        f"validate ({vc.n_states} states, {vc.n_tables} tables x {vc.n_starts} starts)",
+        "use fewer --states, --tables or --starts",
+    )
+    r = validate(cfg, out, vc, progress=progress_line("validate"))
     keys = [k for k in r if k.startswith(("horizon_", "success_rate_diff", "rl_curve_diff"))]
     print("\n".join(f"{k} = {r[k]:.4g}" for k in keys))
     print(f"-> {out}/validation.json")
@@ -656,6 +700,7 @@ def _import_mujoco() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    reset_guard()
     try:
         _import_mujoco()
         cmds = {

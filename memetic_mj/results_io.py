@@ -3,7 +3,10 @@ output folder that holds a different experiment is refused rather than mixed int
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import csv
+import errno
 import io
 import json
 import os
@@ -32,24 +35,160 @@ def publish(tmp: str | Path, path: str | Path) -> None:
     os.replace(tmp, path)
 
 
+# --- what this process read and owns: outputs never overwrite inputs ---------------------------
+
+READ: set[Path] = set()
+"""Every file this process has read through a reader (resolved paths): never an output."""
+OWN: set[Path] = set()
+"""Experiment folders this process writes as its own output (train's --out, reproduce's parts)."""
+
+EXPERIMENT_FILES = ("config.json", "runs.npz", "policies.npz", "curve.csv", "chunks")
+"""What marks a folder as an experiment folder (someone's results)."""
+
+
+def _resolve(path) -> Path:
+    return Path(os.path.abspath(Path(path).expanduser())).resolve()
+
+
+def note_read(path) -> None:
+    """Record that ``path`` was read (an input: no output of this process may replace it)."""
+    READ.add(_resolve(path))
+
+
+def own_folder(path) -> None:
+    """Declare ``path`` an experiment folder this process writes as its own output."""
+    OWN.add(_resolve(path))
+
+
+def is_experiment_folder(path) -> bool:
+    p = Path(path)
+    return p.is_dir() and any((p / f).exists() for f in EXPERIMENT_FILES)
+
+
+def reset_guard() -> None:
+    """Forget what was read and owned (a new command starts)."""
+    READ.clear()
+    OWN.clear()
+
+
+def _in_own(p: Path) -> bool:
+    return any(f in OWN for f in (p, *p.parents))
+
+
+def guard_folder(path, what: str = "output folder") -> None:
+    """Refuse an output folder that is, or lies in, an experiment folder that is not this
+    process's own output."""
+    p = _resolve(path)
+    if _in_own(p):
+        return
+    for folder in (p, *p.parents):
+        if is_experiment_folder(folder):
+            raise ConfigError(
+                f"{what} {path} is {'' if folder == p else 'inside '}the experiment folder {folder}, whose files are "
+                "that experiment's results (write somewhere else)"
+            )
+
+
+def guard_output(path, what: str = "output") -> None:
+    """Refuse an output file that would replace a file this process read, or that lies in an
+    experiment folder that is not this process's own output (a file of this process's own
+    experiment folder may be rewritten: resuming and repairing do so)."""
+    p = _resolve(path)
+    if _in_own(p.parent):
+        return
+    if p in READ:
+        raise ConfigError(f"{what} {path} is one of this command's inputs; writing it would overwrite it (choose another name)")
+    for folder in p.parents:
+        if is_experiment_folder(folder):
+            raise ConfigError(
+                f"{what} {path} is inside the experiment folder {folder}, whose files are that experiment's "
+                "results (write it somewhere else)"
+            )
+
+
+# --- staging several outputs so that they appear together or not at all ---------------------
+
+_STAGE: contextvars.ContextVar[list | None] = contextvars.ContextVar("memetic_mj_stage", default=None)
+
+
+@contextlib.contextmanager
+def staged():
+    """Within the block every :func:`atomic_write_bytes` goes to a temporary file; at its end all
+    of them are renamed into place together. If anything fails, none of them is published and
+    every temporary file is removed."""
+    outer = _STAGE.get()
+    if outer is not None:  # nested: the outer stage publishes
+        yield
+        return
+    files: list[tuple[str, Path]] = []
+    token = _STAGE.set(files)
+    try:
+        yield
+        _STAGE.reset(token)
+        token = None
+        for tmp, path in files:
+            publish(tmp, path)
+    finally:
+        if token is not None:
+            _STAGE.reset(token)
+        for tmp, _ in files:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+
+
+def adopt(tmp: str | Path, path: Path) -> None:
+    """Publish a finished temporary file (written by another library, e.g. a video encoder) as
+    ``path``: guarded like every output, and inside :func:`staged` renamed with the others."""
+    path = Path(path)
+    guard_output(path)
+    stage = _STAGE.get()
+    if stage is not None:
+        stage.append((str(tmp), path))
+    else:
+        publish(tmp, path)
+
+
+def _write_tmp(path: Path, data: bytes) -> str:
+    """``data`` in a new temporary file beside ``path``; a failure names ``path``, not the temporary."""
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+    except BaseException as exc:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise OSError(exc.errno or errno.EIO, exc.strerror or str(exc), str(path)) from None
+        raise
+    return tmp
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename; a file that already
-    holds exactly these bytes is left untouched (a rerun with nothing to do changes nothing)."""
+    holds exactly these bytes is left untouched (a rerun with nothing to do changes nothing).
+    The target is checked by :func:`guard_output` first; inside :func:`staged` the rename waits
+    for the end of the block."""
     path = Path(path)
+    guard_output(path)
     try:
         if path.is_file() and path.stat().st_size == len(data) and path.read_bytes() == data:
             return
     except OSError:
         pass
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = _write_tmp(path, data)
+    stage = _STAGE.get()
+    if stage is not None:
+        stage.append((tmp, path))
+        return
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
         publish(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise OSError(exc.errno or errno.EIO, exc.strerror or str(exc), str(path)) from None
         raise
 
 
@@ -79,10 +218,12 @@ def identity(meta: dict[str, Any]) -> dict[str, Any]:
 
 
 def check_out_dir(out: Path, meta: dict[str, Any]) -> None:
-    """Refuse an output folder that holds anything but this same experiment."""
+    """Refuse an output folder that holds anything but this same experiment; a folder that
+    passes is this process's own output (:func:`own_folder`)."""
     if out.exists() and not out.is_dir():
         raise ConfigError(f"output path {out} exists and is not a folder")
     if not out.exists() or not any(out.iterdir()):
+        own_folder(out)
         return
     cfg = out / "config.json"
     if not cfg.is_file():
@@ -96,6 +237,7 @@ def check_out_dir(out: Path, meta: dict[str, Any]) -> None:
         raise ConfigError(
             f"output folder {out} holds another experiment (differs in: {', '.join(diff)}); choose another output folder"
         )
+    own_folder(out)
 
 
 def _first_existing(path: Path) -> Path:
@@ -138,6 +280,7 @@ def check_output_file(path, what: str = "output file", suffix: str | None = None
         raise ConfigError(f"{what} {path} is a folder, not a file")
     if suffix and path.suffix.lower() != suffix:
         raise ConfigError(f"{what} {path} must be a {suffix} file")
+    guard_output(path, what)
     return path
 
 
@@ -154,6 +297,7 @@ def load_npz(path: Path, what: str = "") -> dict[str, np.ndarray]:
         raise ConfigError(f"{label} is a folder, not an .npz file")
     if not path.is_file():
         raise ConfigError(f"{label}: no such file")
+    note_read(path)
     try:
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
@@ -168,8 +312,14 @@ def load_json(path: Path, what: str = "") -> Any:
     if path.is_dir():
         raise ConfigError(f"{label} is a folder, not a JSON file")
     try:
-        return json.loads(path.read_bytes().decode("utf-8"))
+        data = json.loads(path.read_bytes().decode("utf-8"), parse_constant=_no_constant)
+        note_read(path)
+        return data
     except FileNotFoundError:
         raise ConfigError(f"{label}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise ConfigError(f"{label} is not readable JSON ({type(exc).__name__}: {str(exc).splitlines()[0]})") from None
+
+
+def _no_constant(name: str):
+    raise ValueError(f"{name} is not JSON (non-finite numbers are not written by memetic-mj)")

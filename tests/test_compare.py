@@ -100,13 +100,28 @@ def test_cli_writes_the_report_or_prints_it(two, tmp_path, capsys):
     "setup,needle",
     [
         (lambda d: None, "has no claims.json"),
-        (lambda d: (d / "claims.json").write_text("{not json"), "is not a claims report (JSONDecodeError)"),
-        (lambda d: (d / "claims.json").write_text('{"runs": 3}'), "is not a claims report (no 'claims' list)"),
-        (lambda d: (d / "claims.json").write_text('{"claims": [{"id": 1}]}'), "is not a claims report (a claim without"),
-        (lambda d: _write(d, [_claim(1, "holds", [{"comparison": "x", "at": "y", "evaluated": True}])]), "without its numbers"),
-        (lambda d: _write(d, [_claim(1, "holds", [BEATS | {"verdict": "holds", "p": "small"}])]), "ValueError"),
-        (lambda d: _write(d, [_claim(1, "yes", [])]), "is not a claims report (a claim without"),
-        (lambda d: _write(d, [_claim(1, "holds", [BEATS])]), "without its numbers"),  # a check without its verdict
+        (lambda d: (d / "claims.json").write_text("{not json"), "is not readable JSON (JSONDecodeError"),
+        (lambda d: (d / "claims.json").write_text("[1, 2]"), "expected a JSON object at the top level, got a list"),
+        (lambda d: (d / "claims.json").write_text('{"runs": 3}'), "'claims' is missing (not a claims report)"),
+        (lambda d: (d / "claims.json").write_text('{"claims": {}}'), "'claims' must be a list of claims"),
+        (lambda d: (d / "claims.json").write_text('{"claims": [{"id": 1}]}'), "claims[0].figure is missing"),
+        (lambda d: _write(d, [_claim(1, "holds", [{"comparison": "x", "at": "y", "evaluated": True}])]), "has no numbers"),
+        (
+            lambda d: _write(d, [_claim(1, "holds", [BEATS | {"verdict": "holds", "p": "small"}])]),
+            "checks[0].p' must be a number",
+        ),
+        (
+            lambda d: _write(d, [_claim(1, "holds", [BEATS | {"verdict": "holds", "p": 3.0}])]),
+            "checks[0].p' must be in [0.0, 1.0]",
+        ),
+        (
+            lambda d: (d / "claims.json").write_text(
+                json.dumps({"claims": [_claim(1, "holds", [BEATS | {"verdict": "holds", "p": float("nan")}])]})
+            ),
+            "NaN is not JSON",
+        ),
+        (lambda d: _write(d, [_claim(1, "yes", [])]), "claims[0].verdict must be one of holds, contradicted"),
+        (lambda d: _write(d, [_claim(1, "holds", [BEATS])]), "has no numbers"),  # a check without its verdict
         (
             lambda d: _write(d, [{k: v for k, v in _claim(1, "holds", []).items() if k != "verdict"} | {"holds": True}]),
             "predates",

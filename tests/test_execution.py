@@ -77,7 +77,7 @@ def test_resume_after_kill_is_byte_identical(tmp_path):
     (out / "chunks" / done_before[0]).write_bytes(b"garbage")
     r = subprocess.run([sys.executable, "-m", "memetic_mj.cli", *args, "--out", str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    assert "resuming" in r.stderr and "corrupt" in r.stderr
+    assert "resuming" in r.stdout and "corrupt" in r.stdout and r.stderr == ""  # progress lines: stdout
     assert (out / "curve.csv").read_bytes() == (ref / "curve.csv").read_bytes()
     # a changed config with the same folder is refused, not mixed in
     r = subprocess.run(
@@ -106,7 +106,7 @@ def test_a_study_on_a_two_node_ray_cluster_uses_both_and_matches_local(tmp_path,
         capsys.readouterr()
         args = [*study, "--out", str(tmp_path / "ray"), "--executor", "ray", "--ray-address", cluster.address]
         assert main([*args, "--chunk-runs", "1"]) == 0
-        nodes = {line.rsplit(" ", 1)[1] for line in capsys.readouterr().err.splitlines() if "done on Ray node" in line}
+        nodes = {line.rsplit(" ", 1)[1] for line in capsys.readouterr().out.splitlines() if "done on Ray node" in line}
         assert len(nodes) == 2  # the chunks ran on both nodes of the cluster
     finally:
         cluster.shutdown()

@@ -115,7 +115,7 @@ def test_a_folder_from_before_the_fleet_clock_is_brought_up_to_date_without_trai
     policies = (old / "policies.npz").read_bytes()
     capsys.readouterr()
     assert main([*args, "--out", str(old)]) == 0
-    assert "repaired runs.npz, curve.csv, curve_time.csv" in capsys.readouterr().err
+    assert "repaired runs.npz, curve.csv, curve_time.csv" in capsys.readouterr().out  # a progress line: stdout
     for f in ("runs.npz", "curve.csv", "curve_time.csv", "config.json"):
         assert (old / f).read_bytes() == (new / f).read_bytes(), f
     assert (old / "policies.npz").read_bytes() == policies

@@ -51,7 +51,7 @@ def test_missing_picture_is_made_again_and_nothing_else_is_touched(folders, caps
     before = {p.name: p.stat().st_mtime_ns for p in f.iterdir()}
     (f / "policy.png").unlink()
     assert main(["train", "rl", *ARGS, "--trials", "20", "--out", str(f)]) == 0
-    assert "repaired policy.png" in capsys.readouterr().err
+    assert "repaired policy.png" in capsys.readouterr().out  # a progress line: stdout
     _png(f / "policy.png")
     after = {p.name: p.stat().st_mtime_ns for p in f.iterdir() if p.name != "policy.png"}
     assert after == {k: v for k, v in before.items() if k != "policy.png"}

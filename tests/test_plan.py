@@ -27,7 +27,7 @@ def test_makespan_places_the_largest_chunks_first():
 
 def _reference(folder, name, length):
     (folder / name).mkdir(parents=True)
-    np.savez_compressed(folder / name / "runs.npz", length=length)
+    np.savez_compressed(folder / name / "runs.npz", length=length, outcome=np.ones(length.shape, dtype=np.int8))
 
 
 STUDY = load_study()
@@ -67,7 +67,7 @@ def test_plan_from_a_claims_report_counts_only_the_missing_runs(tmp_path, capsys
 
     f = tmp_path / "claims.json"
     need = {"per_experiment": {"rl": 40, "ga_k1": 8}, "extra_runs": 30, "unresolvable": []}
-    f.write_text(json.dumps({"experiments": {"rl": {"runs": 10}, "ga_k1": {"runs": 10}}, "runs_needed": need}))
+    f.write_text(json.dumps({"claims": [], "experiments": {"rl": {"runs": 10}, "ga_k1": {"runs": 10}}, "runs_needed": need}))
     assert extra_runs_from_claims(f) == {"rl": 30}  # ga_k1 already has more than it needs
     assert main(["plan", "--claims", str(f), "--rate", "1e6", "--cores", "4", "--trials-rl", "10"]) == 0
     out = capsys.readouterr().out

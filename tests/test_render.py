@@ -86,7 +86,7 @@ def test_bad_render_input(tmp_path, cfg):
     with pytest.raises(ConfigError, match="out of range"):
         load_policy(str(exp), 5, None, rng)
     np.savez(exp / "policies.npz", tables=np.zeros((2, 10), dtype=np.int8))
-    with pytest.raises(ConfigError, match="do not fit"):
+    with pytest.raises(ConfigError, match="'tables' must have 3 dimensions"):
         load_policy(str(exp), 0, None, rng)
     with pytest.raises(ConfigError, match="train output folder"):
         load_policy(str(tmp_path / "nothing"), 0, None, rng)

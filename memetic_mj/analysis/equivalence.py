@@ -23,7 +23,8 @@ from memetic_mj.analysis.loaded import load_experiment
 from memetic_mj.analysis.stats import bootstrap_paired
 from memetic_mj.analysis.study import AXES, Study, load_study
 from memetic_mj.config import ConfigError
-from memetic_mj.results_io import identity, load_json
+from memetic_mj.readers import read_experiment_config
+from memetic_mj.results_io import identity
 
 MARGIN = 0.05
 MIN_RUNS = 10
@@ -71,7 +72,7 @@ def check_studies(kinematic: Path, mujoco: Path, study: Study | None = None) -> 
         kdir, mdir = Path(kinematic) / name, Path(mujoco) / name
         if not ((kdir / "config.json").is_file() and (mdir / "config.json").is_file()):
             continue
-        kmeta, mmeta = load_json(kdir / "config.json"), load_json(mdir / "config.json")
+        kmeta, mmeta = read_experiment_config(kdir / "config.json"), read_experiment_config(mdir / "config.json")
         for d, meta, backend in ((kdir, kmeta, "kinematic"), (mdir, mmeta, "mujoco")):
             if meta.get("backend") != backend:
                 raise ConfigError(f"--studies: {d} ran on the {meta.get('backend')} backend, not {backend}")

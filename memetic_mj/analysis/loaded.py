@@ -67,14 +67,12 @@ def load_experiment(folder, runs: int | None = None):
 
     from memetic_mj.analysis.curves import per_step_success
     from memetic_mj.experiments.spec import ExperimentSpec
-    from memetic_mj.learners import config_from_dict
-    from memetic_mj.results_io import load_json, load_npz
+    from memetic_mj.readers import experiment_config, read_runs_npz
 
     folder = Path(folder)
-    meta = load_json(folder / "config.json")
-    z = load_npz(folder / "runs.npz")
+    meta, cfg = experiment_config(folder / "config.json")
+    z = read_runs_npz(folder / "runs.npz", meta)
     n = runs or meta["runs"]
-    cfg = config_from_dict(meta["config"])
     spec = ExperimentSpec(meta["learner"], meta["backend"], n, meta["trials"], meta["seed"], cfg)
     outcome, length = z["outcome"][:n], z["length"][:n]
     return meta, Loaded(spec, per_step_success(outcome), outcome, length)

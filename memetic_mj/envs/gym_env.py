@@ -36,6 +36,26 @@ OUTCOME_NAMES = {int(o): o.name.lower() for o in Outcome}
 _FAILED = (Outcome.JACKKNIFE, Outcome.MISSED_GOAL, Outcome.DIVERGED)
 
 
+def _render_settings(render_mode, width, height, task: TaskConfig) -> tuple[int, int]:
+    """Checked render settings: a known mode, and a frame size of positive integers that fits
+    the model's offscreen buffer (a ValueError naming the bad value otherwise)."""
+    modes = TruckTrailerEnv.metadata["render_modes"]
+    if render_mode is not None and render_mode not in modes:
+        raise ValueError(f"render_mode must be None or one of {modes}, got {render_mode!r}")
+    for name, v in (("width", width), ("height", height)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ValueError(f"{name} must be a positive integer (pixels), got {v!r}")
+    if render_mode is not None:
+        from memetic_mj.rig.frames import check_frame_size
+        from memetic_mj.rig.physics import model_layout_geometry
+
+        try:
+            check_frame_size(model_layout_geometry(task)[0], int(width), int(height))
+        except Exception as exc:
+            raise ValueError(str(exc).replace("--size ", "render size ")) from None
+    return int(width), int(height)
+
+
 def _task(config) -> TaskConfig:
     if config is None:
         return TaskConfig().validate()
@@ -144,21 +164,31 @@ class TruckTrailerEnv(_Renders, gym.Env):
         height: int = 352,
     ):
         self.task = _task(config)
+        size = _render_settings(render_mode, width, height, self.task)
         self.rigs = _Rigs(1, backend, self.task, discrete_obs, threads=1, record=render_mode is not None)
         self.observation_space = self.rigs.observation_space()
         self.action_space = spaces.Discrete(2)
-        self.render_mode, self.size = render_mode, (width, height)
+        self.render_mode, self.size = render_mode, size
+        self._running = False  # between a reset and the end of its episode
         self.metadata = dict(self.metadata, render_fps=int(round(1 / self.task.control_period_s)))
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         obs = self.rigs.reset(np.array([0]), [self.np_random])
+        self._running = True
         return obs[0], {"outcome": "running"}
 
     def step(self, action):
-        if not self.action_space.contains(action):
-            raise ValueError(f"action must be 0 (left) or 1 (right), got {action!r}")
+        if not self._running:
+            raise RuntimeError(
+                "the episode has ended (terminated or truncated): call reset() before step()"
+                if self.rigs.t[0] > 0
+                else "call reset() before step()"
+            )
+        if isinstance(action, (bool, np.bool_)) or not self.action_space.contains(action):
+            raise ValueError(f"action {action!r} is outside the action space Discrete(2) (0 = steer left, 1 = right)")
         obs, reward, term, trunc, out = self.rigs.step(np.array([0]), np.array([int(action)]))
+        self._running = not (bool(term[0]) or bool(trunc[0]))
         return obs[0], float(reward[0]), bool(term[0]), bool(trunc[0]), {"outcome": OUTCOME_NAMES[int(out[0])]}
 
     def render(self):
@@ -185,15 +215,20 @@ class TruckTrailerVectorEnv(_Renders, VectorEnv):
         height: int = 352,
         threads: int | None = None,
     ):
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be positive, got {num_envs}")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        from memetic_mj.resources import MUJOCO_RIG_BYTES, check_fits
+
+        per_env = (MUJOCO_RIG_BYTES if backend == "mujoco" else 0) + 4096
+        check_fits(num_envs * per_env, f"num_envs={num_envs}", "use fewer environments")
         self.num_envs, self.task = num_envs, _task(config)
+        size = _render_settings(render_mode, width, height, self.task)
         self.rigs = _Rigs(num_envs, backend, self.task, discrete_obs, threads, record=render_mode is not None)
         self.single_observation_space = self.rigs.observation_space()
         self.single_action_space = spaces.Discrete(2)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self.render_mode, self.size = render_mode, (width, height)
+        self.render_mode, self.size = render_mode, size
         self._rngs = [seeding.np_random()[0] for _ in range(num_envs)]
         self._ended = np.zeros(num_envs, dtype=bool)
         self._obs = None
@@ -213,8 +248,11 @@ class TruckTrailerVectorEnv(_Renders, VectorEnv):
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
         actions = np.asarray(actions)
-        if actions.shape != (self.num_envs,) or not np.isin(actions, (0, 1)).all():
-            raise ValueError(f"actions must be {self.num_envs} values of 0 (left) or 1 (right), got {actions!r}")
+        if actions.shape != (self.num_envs,) or actions.dtype.kind not in "iu" or not np.isin(actions, (0, 1)).all():
+            raise ValueError(
+                f"actions {actions!r} are outside the action space {self.action_space} ({self.num_envs} integers, "
+                "each 0 = steer left or 1 = right)"
+            )
         n = self.num_envs
         reward, term, trunc = np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
         outcome = np.array(["running"] * n, dtype=object)

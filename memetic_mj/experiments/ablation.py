@@ -95,11 +95,19 @@ def variant_config(cfg: Config, v: Variant) -> Config:
 
 
 def parse_variants(text: str | None) -> list[str]:
-    """Comma list of variant names ("all" or None: every one); the default always comes first."""
-    names = list(VARIANTS) if not text or text == "all" else [n.strip() for n in text.split(",") if n.strip()]
+    """Comma list of variant names ("all" or None: every one); the default always comes first.
+    An empty list, or an empty name in it, is an error (never "all")."""
+    if text is None or text.strip() == "all":
+        names = list(VARIANTS)
+    else:
+        names = [n.strip() for n in text.split(",")]
+        if not all(names):
+            raise ConfigError(
+                f"--variants takes a comma list of variant names, got {text!r} (choose from: {', '.join(VARIANTS)})"
+            )
     unknown = [n for n in names if n not in VARIANTS]
-    if unknown or not names:
-        raise ConfigError(f"unknown variant(s) {','.join(unknown) or text!r} (choose from: {', '.join(VARIANTS)})")
+    if unknown:
+        raise ConfigError(f"unknown variant(s) {','.join(unknown)} (choose from: {', '.join(VARIANTS)})")
     return ["default"] + [n for n in dict.fromkeys(names) if n != "default"]
 
 

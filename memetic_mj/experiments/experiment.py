@@ -24,7 +24,6 @@ the saved lengths and the schedule, so nothing is trained again.
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -40,7 +39,9 @@ from memetic_mj.config import ConfigError
 from memetic_mj.experiments.context import RunContext
 from memetic_mj.experiments.execution import Checkpoints, execute
 from memetic_mj.experiments.spec import ExperimentSpec
-from memetic_mj.results_io import check_out_dir, check_output_dir, identity, load_json, load_npz, write_csv, write_json, write_npz
+from memetic_mj.readers import read_policies_npz, read_runs_npz
+from memetic_mj.resources import check_fits
+from memetic_mj.results_io import check_out_dir, check_output_dir, identity, load_json, write_csv, write_json, write_npz
 
 POLICY_LAYOUT = (
     "state = hitch_bin * n_bins + goal_bin, bins of equal width over (-90, 90) deg; action 0 = steer left "
@@ -157,22 +158,11 @@ def upgrade(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray]) -> l
     return ["runs.npz", "curve.csv"]
 
 
-def load_arrays(out: Path) -> dict[str, np.ndarray]:
-    """The per-run arrays of a finished experiment folder."""
-    arrays = load_npz(out / "runs.npz")
-    return arrays | {k: v for k, v in load_npz(out / "policies.npz").items() if v.ndim >= 2}
-
-
-def available_memory_bytes() -> int:
-    """Memory the system can give this process now (MemAvailable), or total physical memory."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+def load_arrays(out: Path, meta: dict | None = None) -> dict[str, np.ndarray]:
+    """The per-run arrays of a finished experiment folder, each file through its reader (with
+    ``meta``, its config.json record, the run counts must match it)."""
+    arrays = read_runs_npz(out / "runs.npz", meta)
+    return arrays | {k: v for k, v in read_policies_npz(out / "policies.npz", meta).items() if v.ndim >= 2}
 
 
 def check_memory(spec: ExperimentSpec, ex) -> None:
@@ -180,12 +170,9 @@ def check_memory(spec: ExperimentSpec, ex) -> None:
     local = ex.executor == "local"
     chunk = ex.chunk_runs or (spec.runs if local else -(-spec.runs // ex.n_workers()))
     need = spec.memory_bytes(chunk, 1 if local else ex.n_workers())
-    have = available_memory_bytes()
-    if need > 0.9 * have:
-        raise ConfigError(
-            f"this experiment needs about {need / 2**30:.1f} GiB of memory ({spec.runs} runs x {spec.trials_per_run} "
-            f"trials per run), more than the {have / 2**30:.1f} GiB available; use fewer runs or a smaller budget"
-        )
+    check_fits(
+        need, f"this experiment ({spec.runs} runs x {spec.trials_per_run} trials per run)", "use fewer runs or a smaller budget"
+    )
 
 
 def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> list[dict[str, Any]]:
@@ -200,7 +187,7 @@ def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> lis
     check_out_dir(out, meta)
     if is_complete(out, meta):
         try:
-            arrays = load_arrays(out)
+            arrays = load_arrays(out, meta)
         except ConfigError as exc:  # truncated or corrupt: train again
             ctx.log(f"{exc}; training again")
         else:

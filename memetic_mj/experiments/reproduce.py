@@ -32,7 +32,9 @@ from memetic_mj.experiments.execution import WorkerPool, ray_session
 from memetic_mj.experiments.experiment import train
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.learners import Config, get_learner, with_options
-from memetic_mj.results_io import check_out_dir, check_output_dir, load_json, write_csv
+from memetic_mj.readers import read_experiment_config, read_runs_npz
+from memetic_mj.resources import check_fits
+from memetic_mj.results_io import check_out_dir, check_output_dir, write_csv
 
 
 def _with(cfg: Config, sections: dict) -> Config:
@@ -92,6 +94,9 @@ def run_all(
         spec.validate()
         check_output_dir(folder[n])
         check_out_dir(folder[n], spec.meta())
+    need = sum(s.memory_bytes(ctx.ex.chunk_runs, ctx.ex.n_workers()) for s in specs.values())  # all at once, loaded together
+    runs = max((s.runs for s in specs.values()), default=0)
+    check_fits(need, f"this study ({len(specs)} experiments, up to {runs} runs each)", "use fewer runs or a smaller budget")
     total = sum(s.runs * s.trials_per_run for s in specs.values())
     with ctx.bar(total, "reproduce") as overall:
         if ctx.ex.executor not in ("processes", "ray") or len(specs) < 2:
@@ -119,8 +124,8 @@ def run_all(
                     f.result()
     loaded = {}
     for name, spec in specs.items():
-        with np.load(folder[name] / "runs.npz") as z:
-            loaded[name] = Loaded(spec, per_step_success(z["outcome"]), z["outcome"], z["length"])
+        z = read_runs_npz(folder[name] / "runs.npz", {"runs": spec.runs, "population": spec.population})
+        loaded[name] = Loaded(spec, per_step_success(z["outcome"]), z["outcome"], z["length"])
     return loaded
 
 
@@ -323,7 +328,7 @@ def reproduce(
     loaded = run_all(specs, out, ctx)
     figures(study, loaded, out, backend)
     claims = evaluate_claims(study, loaded)
-    trained_s = {n: load_json(out / n / "config.json").get("elapsed_s") for n in loaded}
+    trained_s = {n: read_experiment_config(out / n / "config.json").get("elapsed_s") for n in loaded}
     # the time recorded is the experiments' training time, so a rerun that loads them all
     # rewrites nothing
     total_s = sum(v for v in trained_s.values() if v)

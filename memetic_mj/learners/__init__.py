@@ -130,7 +130,11 @@ def load_config(path: str | Path | None) -> Config:
     """Load a TOML config file (``None`` gives the defaults), validated."""
     if path is None:
         return Config().validate()
-    return config_from_dict(read_toml(path))
+    data = read_toml(path)
+    try:
+        return config_from_dict(data)
+    except ConfigError as exc:  # the file the bad value came from, then the value
+        raise ConfigError(f"config file {path}: {exc}") from None
 
 
 def with_options(cfg: Config, learner: Learner, **values) -> Config:

@@ -115,11 +115,26 @@ class TrailerBacking(base.Task):
         s = self.config.steer_rad
         return specs.BoundedArray((), np.float64, -s, s, name="steer_rad")
 
-    def before_step(self, action, physics: Physics) -> None:
+    def check_action(self, action) -> np.ndarray:
+        """``action`` as a 1-element array, if it lies in :meth:`action_spec`'s space; a
+        ValueError naming the action and the space otherwise (never an ``assert``)."""
+        a = np.asarray(action)
         if self.discrete:
-            steer = steer_command(np.atleast_1d(action), self.config)
-        else:
-            steer = np.clip(np.atleast_1d(np.asarray(action, float)), -self.config.steer_rad, self.config.steer_rad)
+            ok = a.shape in ((), (1,)) and a.dtype.kind in "iu" and int(a.reshape(-1)[0]) in (0, 1)
+            if not ok:
+                raise ValueError(f"action {action!r} is outside the action space: one integer, 0 (steer left) or 1 (right)")
+            return a.reshape(1).astype(np.int64)
+        s = self.config.steer_rad
+        ok = a.shape in ((), (1,)) and a.dtype.kind in "iuf" and np.isfinite(a).all() and abs(float(a.reshape(-1)[0])) <= s
+        if not ok:
+            raise ValueError(
+                f"action {action!r} is outside the action space: one finite steering angle in [-{s:.6g}, {s:.6g}] rad"
+            )
+        return a.reshape(1).astype(float)
+
+    def before_step(self, action, physics: Physics) -> None:
+        a = self.check_action(action)
+        steer = steer_command(a, self.config) if self.discrete else a
         physics.data.ctrl[list(self.layout.ctrl)] = wheel_commands(steer, self.geom, self.config)[0]
 
     def get_observation(self, physics: Physics):
@@ -146,6 +161,28 @@ class TrailerBacking(base.Task):
         return None if self.outcome == Outcome.RUNNING else 0.0
 
 
+class Environment(control.Environment):
+    """dm-control's environment, stricter where the task's specs say so: an action outside
+    :meth:`action_spec` is a ValueError before anything moves, and a step after the episode's
+    last time step is an error (call ``reset()``) rather than a silent new episode."""
+
+    def step(self, action):
+        if self._reset_next_step:
+            raise RuntimeError(
+                "the episode has ended (its last time step was returned): call reset() before step()"
+                if self._started
+                else "call reset() before step()"
+            )
+        self._task.check_action(action)
+        return super().step(action)
+
+    def reset(self):
+        self._started = True
+        return super().reset()
+
+    _started = False
+
+
 def load(
     task: TaskConfig | None = None,
     discrete: bool = True,
@@ -156,7 +193,7 @@ def load(
     task = (task or TaskConfig()).validate()
     model, layout, _ = model_layout_geometry(task)
     physics = Physics.from_model(dm_wrapper.MjModel(copy.copy(model)))
-    return control.Environment(
+    return Environment(
         physics,
         TrailerBacking(task, discrete=discrete, seed=seed, starts=starts),
         time_limit=task.max_steps * task.control_period_s,

@@ -8,10 +8,10 @@ Nothing is recomputed: every number is the one its folder's ``claims.json`` hold
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from memetic_mj.config import ConfigError
+from memetic_mj.readers import read_claims_json
 
 _WORD = {
     "holds": "**holds**",
@@ -22,35 +22,16 @@ _WORD = {
 
 
 def load_claims(folder: Path) -> dict:
-    """A reproduce folder's ``claims.json`` (a clear error if it is missing or not one)."""
+    """A reproduce folder's ``claims.json``, through its reader (a clear error naming the file
+    and the field if it is missing or not a claims report)."""
     path = Path(folder) / "claims.json"
+    if Path(folder).is_file():
+        raise ConfigError(f"{folder} is a file, not a reproduce folder")
+    if not Path(folder).is_dir():
+        raise ConfigError(f"{folder}: no such folder")
     if not path.is_file():
         raise ConfigError(f"{folder} has no claims.json (run `memetic-mj reproduce --out {folder}` first)")
-    try:
-        data = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path} is not a claims report ({type(exc).__name__})") from None
-    if not isinstance(data, dict) or not isinstance(data.get("claims"), list):
-        raise ConfigError(f"{path} is not a claims report (no 'claims' list)")
-    for c in data["claims"]:
-        if not isinstance(c, dict) or not _CLAIM_KEYS <= set(c) or not isinstance(c["checks"], list) or c["verdict"] not in _WORD:
-            if isinstance(c, dict) and "holds" in c and "verdict" not in c:
-                raise ConfigError(f"{path} predates the four verdict words (rerun reproduce on its folder to rewrite it)")
-            raise ConfigError(f"{path} is not a claims report (a claim without {', '.join(sorted(_CLAIM_KEYS))})")
-        for ch in c["checks"]:
-            if not isinstance(ch, dict) or not _CHECK_KEYS <= set(ch) or (ch["evaluated"] and not _numbers(ch)):
-                raise ConfigError(f"{path} is not a claims report (claim {c['id']} has a comparison without its numbers)")
-    return data
-
-
-_CLAIM_KEYS = {"id", "figure", "claim", "test", "checks", "verdict"}
-_CHECK_KEYS = {"comparison", "at", "evaluated"}
-_NUMBERS = ({"mean_a", "mean_b", "p", "verdict"}, {"diff", "ci", "verdict"}, {"mean", "lower_bound", "upper_bound", "verdict"})
-
-
-def _numbers(check: dict) -> bool:
-    """Whether an evaluated comparison carries one of the claims report's sets of numbers."""
-    return any(keys <= set(check) for keys in _NUMBERS)
+    return read_claims_json(path)
 
 
 def _cell(check: dict | None, dropped: bool) -> str:

@@ -29,7 +29,7 @@ import numpy as np
 from memetic_mj.config import ConfigError
 from memetic_mj.experiments.reproduce import experiment_specs
 from memetic_mj.experiments.spec import ExperimentSpec
-from memetic_mj.results_io import load_json
+from memetic_mj.readers import read_bench_json, read_claims_json, read_runs_npz
 
 DEFAULT_LENGTH = 150.0
 """Control steps charged per trial for an experiment with no reference (about the kinematic mean)."""
@@ -50,8 +50,7 @@ def step_lengths(spec: ExperimentSpec, reference: Path | None) -> tuple[np.ndarr
     f = None if reference is None else reference / "runs.npz"
     if f is None or not f.is_file():
         return np.full(spec.steps, DEFAULT_LENGTH), f"default {DEFAULT_LENGTH:g}"
-    with np.load(f) as z:
-        ln = z["length"]
+    ln = read_runs_npz(f, what="--lengths-from")["length"]
     per_step = ln.reshape(ln.shape[0], ln.shape[1], -1).mean(axis=(0, 2))
     if len(per_step) >= spec.steps:
         return per_step[: spec.steps], str(reference)
@@ -76,7 +75,7 @@ def makespan(work: list[float], cores: int) -> float:
 
 
 def rate_from_bench(path: Path, backend: str) -> float:
-    data = load_json(path, "bench results")
+    data = read_bench_json(path)
     try:
         return float(data["mujoco_threads1"]["closed_loop"] if backend == "mujoco" else data["kinematic_robot_steps_per_s_N5000"])
     except (KeyError, TypeError):
@@ -139,16 +138,12 @@ def plan(
 def extra_runs_from_claims(path: Path) -> dict[str, int]:
     """From a claims.json: per experiment, the runs beyond those done that its unresolved checks
     need (``runs_needed.per_experiment`` minus each experiment's runs)."""
-    data = load_json(path, "claims report")
-    try:
-        need = data["runs_needed"]["per_experiment"]
-        done = {n: int(m["runs"]) for n, m in data["experiments"].items()}
-        extra = {n: max(int(v) - done.get(n, 0), 0) for n, v in need.items()}
-    except (KeyError, TypeError, ValueError, AttributeError):
-        raise ConfigError(f"{path} is not a claims report with runs needed (rerun reproduce to write one)") from None
-    if any(v < 0 for v in need.values()):
-        raise ConfigError(f"{path}: runs_needed holds a negative number")
-    return {n: v for n, v in extra.items() if v > 0}
+    data = read_claims_json(path)
+    if "runs_needed" not in data or "experiments" not in data:
+        raise ConfigError(f"{path} is not a claims report with runs needed (rerun reproduce to write one)")
+    need = data["runs_needed"]["per_experiment"]
+    done = {n: int(m.get("runs", 0)) for n, m in data["experiments"].items()}
+    return {n: v - done.get(n, 0) for n, v in need.items() if v > done.get(n, 0)}
 
 
 def _hms(hours: float) -> str:

@@ -8,13 +8,13 @@ runs, a config key, ...). The CSV behind the figure is written beside it.
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
 from memetic_mj.analysis.plotting import plot_curves
 from memetic_mj.config import ConfigError
-from memetic_mj.results_io import write_csv
+from memetic_mj.readers import read_curve_csv, read_experiment_config
+from memetic_mj.results_io import staged, write_csv
 
 X_AXES = ("trials_per_robot", "total_trials", "generation", "fleet_time_s")
 _IGNORED = ("command", "elapsed_s", "status", "memetic_mj_version", "outcome_codes", "learner", "backend", "generations")
@@ -28,39 +28,24 @@ def _flat(d: dict, prefix: str = "") -> dict:
     return out
 
 
-def _number(text: str):
-    """A CSV value as it was written: an int stays an int."""
-    try:
-        return int(text)
-    except ValueError:
-        return float(text)
-
-
 def read_experiment(folder: Path, x: str = "trials_per_robot") -> tuple[dict, list[dict]]:
     """(config.json, rows of the curve for axis ``x``) of an experiment folder: curve.csv, or
-    curve_time.csv for ``fleet_time_s`` where the folder has one; clear errors otherwise."""
+    curve_time.csv for ``fleet_time_s`` where the folder has one; each through its reader."""
     folder = Path(folder)
     if not folder.is_dir():
         raise ConfigError(f"{folder}: not a folder" if folder.exists() else f"{folder}: no such folder")
     cfg_file, curve_file = folder / "config.json", folder / "curve.csv"
     if not curve_file.is_file():
         raise ConfigError(f"{folder}: no curve.csv (not a finished experiment folder)")
-    try:
-        meta = json.loads(cfg_file.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{folder}: no config.json beside curve.csv") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"{cfg_file}: unreadable ({type(exc).__name__})") from None
+    if not cfg_file.is_file():
+        raise ConfigError(f"{folder}: no config.json beside curve.csv")
+    meta = read_experiment_config(cfg_file)
     if x == "fleet_time_s" and (folder / "curve_time.csv").is_file():
         curve_file = folder / "curve_time.csv"
-    try:
-        with open(curve_file, newline="") as f:
-            rows = list(csv.DictReader(f))
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise ConfigError(f"{curve_file}: unreadable ({type(exc).__name__})") from None
-    if not rows and curve_file.name == "curve_time.csv":
-        raise ConfigError(f"{curve_file}: no fleet-time window (the experiment ends before its first 150 s)")
-    if not rows or "success_rate" not in rows[0]:
+    rows = read_curve_csv(curve_file)
+    if not rows:
+        if curve_file.name == "curve_time.csv":
+            raise ConfigError(f"{curve_file}: no fleet-time window (the experiment ends before its first 150 s)")
         raise ConfigError(f"{curve_file}: no curve rows")
     return meta, rows
 
@@ -91,12 +76,13 @@ def plot_experiments(folders: list[Path], x: str, out: Path) -> list[dict]:
     names = labels([m for m, _ in read])
     series, table = [], []
     for folder, name, (_, rows) in zip(folders, names, read, strict=True):
-        pts = [(_number(r[x]), float(r["success_rate"]), float(r["ci95_low"]), float(r["ci95_high"]), r["runs"]) for r in rows]
+        pts = [(r[x], float(r["success_rate"]), float(r["ci95_low"]), float(r["ci95_high"]), r["runs"]) for r in rows]
         xs, ys, lo, hi = ([p[i] for p in pts] for i in range(4))
         series.append({"x": xs, "y": ys, "lo": lo, "hi": hi, "label": name})
         keys = (x, "success_rate", "ci95_low", "ci95_high", "runs")
         table += [{"folder": str(folder), "label": name} | dict(zip(keys, p, strict=True)) for p in pts]
     xlabel = "fleet time (simulated s)" if x == "fleet_time_s" else x.replace("_", " ")
-    plot_curves(Path(out), series, xlabel=xlabel, title=f"{len(series)} experiments (mean over runs, 95% CI)")
-    write_csv(Path(out).with_suffix(".csv"), table)
+    with staged():  # the figure and its table appear together, or neither
+        plot_curves(Path(out), series, xlabel=xlabel, title=f"{len(series)} experiments (mean over runs, 95% CI)")
+        write_csv(Path(out).with_suffix(".csv"), table)
     return table

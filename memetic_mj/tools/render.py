@@ -21,9 +21,9 @@ import numpy as np
 
 from memetic_mj.config import ConfigError, TaskConfig
 from memetic_mj.engine.trials import run_trials
-from memetic_mj.learners import config_from_dict
 from memetic_mj.learners.base import random_tables
-from memetic_mj.results_io import load_json, load_npz, publish
+from memetic_mj.readers import experiment_config, read_policies_npz
+from memetic_mj.results_io import adopt, atomic_write_bytes, staged
 from memetic_mj.rig.frames import FrameMaker, check_frame_size, make_renderer, overlay
 from memetic_mj.rig.mujoco_backend import MujocoBackend
 from memetic_mj.rig.observers import BackendObserver
@@ -119,20 +119,13 @@ def load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.G
     pf, cf = d / "policies.npz", d / "config.json"
     if not pf.exists() or not cf.exists():
         raise ConfigError(f"--policy {policy}: expected a train output folder with policies.npz and config.json")
-    meta = load_json(cf, "--policy")
-    arrays = load_npz(pf, "--policy")
-    try:
-        saved_task = config_from_dict({"task": meta["config"]["task"]}).task
-    except (KeyError, TypeError):
-        raise ConfigError(f"--policy {policy}: {cf} holds no task config (not written by memetic-mj train)") from None
-    tables = arrays.get("best", arrays.get("tables"))
-    if tables is None:
-        raise ConfigError(f"--policy {policy}: {pf} holds no policy tables ('best' or 'tables')")
+    meta, saved = experiment_config(cf, "--policy")
+    saved_task = saved.task
     if task is not None and task.n_states != saved_task.n_states:
         raise ConfigError(f"--policy {policy}: tables have {saved_task.n_states} states, the --config task has {task.n_states}")
     task = task or saved_task
-    if tables.ndim != 2 or tables.shape[1] != task.n_states or not np.isin(tables, (0, 1)).all():
-        raise ConfigError(f"--policy {policy}: policy tables of shape {tables.shape} do not fit a task of {task.n_states} states")
+    arrays = read_policies_npz(pf, meta, task.n_states, "--policy")
+    tables = arrays["best"] if "best" in arrays else arrays["tables"][:, 0]
     if not 0 <= run < tables.shape[0]:
         raise ConfigError(f"--run {run} is out of range: {policy} holds runs 0..{tables.shape[0] - 1}")
     return tables[run].astype(np.int8), task, f"{meta.get('learner', '?')} run {run} ({meta.get('backend', '?')})"
@@ -188,6 +181,7 @@ def render_video(
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir() or not os.access(parent, os.W_OK):
         raise ConfigError(f"--out {out}: folder {parent} does not exist or is not writable")
+    still_png = None
     still_at = next((i for i, (e, k, hold) in enumerate(plan) if e == 0 and k * dt >= 0.6 * (len(episodes[0].qpos) - 1) * dt), 0)
     maker = FrameMaker(model, width, height, camera)
     fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{out.stem}.", suffix=".mp4")
@@ -218,12 +212,13 @@ def render_video(
                 if still is not None and i == still_at:
                     import imageio.v3 as iio
 
-                    from memetic_mj.results_io import atomic_write_bytes
-
-                    atomic_write_bytes(Path(still), iio.imwrite("<bytes>", img, extension=".png"))
+                    still_png = iio.imwrite("<bytes>", img, extension=".png")
         finally:
             writer.close()
-        publish(tmp, out)
+        with staged():  # the video and its still appear together, or neither
+            if still is not None:
+                atomic_write_bytes(Path(still), still_png)
+            adopt(tmp, out)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)

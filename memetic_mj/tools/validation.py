@@ -67,6 +67,19 @@ class ValidationConfig:
     sweep: bool = False  # also the physics cost/fidelity sweep (memetic_mj.tools.physics_sweep)
 
 
+def memory_bytes(vc: ValidationConfig, cfg: Config) -> int:
+    """A generous estimate of the validation's memory: the MuJoCo rigs it holds at once (twice
+    the states while sampling them, the start states of one table, the learning runs), the
+    sampled states and their per-step errors, and the learning runs' trials."""
+    from memetic_mj.resources import MUJOCO_RIG_BYTES
+
+    task = cfg.task
+    rigs = max(2 * vc.n_states, vc.n_starts, vc.learning_runs if vc.learning else 0)
+    states = vc.n_states * (2 * 64 * 8 + 3 * task.max_steps * 8) + 2 * vc.n_states * (task.n_states + 64)
+    learning = 2 * vc.learning_runs * vc.learning_trials * 80 if vc.learning else 0
+    return rigs * (MUJOCO_RIG_BYTES + 2 * task.n_states + 256) + states + vc.n_tables * vc.n_starts * 16 + learning
+
+
 def train_rl(backend, cfg: Config, seed: int, runs: int, trials: int) -> dict[str, np.ndarray]:
     """The paper's RL trained on ``backend`` (runs of a seeded experiment)."""
     spec = ExperimentSpec(REFERENCE_LEARNER, backend.name, runs, trials, seed, cfg)
