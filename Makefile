@@ -51,7 +51,7 @@ size: $(STAMP)
 
 mutants: $(STAMP)
 	rm -rf mutants
-	$(BIN)/mutmut run --max-children 2 > /dev/null || true
+	NUMBA_DISABLE_JIT=1 $(BIN)/mutmut run --max-children 2 > /dev/null || true
 	$(BIN)/python benchmarks/mutation_report.py --out results/mutation/mutation.json
 
 clean:

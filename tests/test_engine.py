@@ -218,3 +218,13 @@ def test_a_client_can_be_told_of_finished_jobs_in_batches(cfg, batch, wait):
     ref = run_trials(be, tables, g, h, cfg.task)
     assert_array_equal(client.outcome, ref.outcome)
     assert_array_equal(client.length, ref.length)
+
+
+def test_visit_counts_count_every_index_each_time_it_occurs():
+    from memetic_mj.engine.visits import count_visits
+
+    counts = np.zeros(6, dtype=np.int64)
+    count_visits(counts, np.array([0, 3, 3, 5, 3]))
+    count_visits(counts, np.array([], dtype=np.int64))
+    count_visits(counts, np.array([5]))
+    np.testing.assert_array_equal(counts, [1, 0, 0, 3, 0, 2])

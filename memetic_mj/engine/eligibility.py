@@ -19,10 +19,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from memetic_mj.config import check, check_range
+from memetic_mj.jit import compiled
 
 RENORM_STEPS = 256
 
@@ -97,7 +97,6 @@ class SlotTraces:
         return self.scaled[ids] * self._pow[t - 1 - self.t0[ids] + 1][:, None]
 
 
-@numba.njit(cache=True, nogil=True)
 def _visit_kernel(scaled, prev, t0, ids, t, states, pow_, inv, increment, on_entry):  # pragma: no cover - compiled
     for j in range(ids.shape[0]):
         i, s = ids[j], states[j]
@@ -113,6 +112,9 @@ def _visit_kernel(scaled, prev, t0, ids, t, states, pow_, inv, increment, on_ent
                 continue
         true = scaled[i, s] * pow_[k + 1]
         scaled[i, s] = min(true + increment, 1.0) * inv[k + 1]
+
+
+_visit_kernel = compiled(_visit_kernel)
 
 
 def apply_feedback(

@@ -26,11 +26,11 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Protocol
 
-import numba
 import numpy as np
 
 from memetic_mj.config import TaskConfig
 from memetic_mj.engine.eligibility import SlotTraces, TraceConfig
+from memetic_mj.engine.visits import count_visits
 from memetic_mj.rig.geometry import Geometry
 from memetic_mj.rig.task import (
     Outcome,
@@ -401,7 +401,7 @@ class Engine:
             tr.visit(ids[sel], t[sel], states[sel])
         for c in self.counting:
             sel = slice(None) if len(self.clients) == 1 else self.slot_client[ids] == c
-            _count_kernel(self.clients[c].visits, self.slot_run[ids[sel]] * self.task.n_states + states[sel])
+            count_visits(self.clients[c].visits, self.slot_run[ids[sel]] * self.task.n_states + states[sel])
         actions = self.slot_table.reshape(-1)[ids * self.task.n_states + states]  # flat: 2x faster than [ids, states]
         if self.per_step_jobs:
             per_step = self.slot_per_step[ids]
@@ -410,12 +410,6 @@ class Engine:
                 sel = per_step & (cl == c)
                 actions[sel] = self.clients[c].act(self.slot_run[ids[sel]], t[sel], states[sel])
         return actions
-
-
-@numba.njit(cache=True, nogil=True)
-def _count_kernel(counts, index):  # pragma: no cover - compiled
-    for i in index:
-        counts[i] += 1
 
 
 @dataclass

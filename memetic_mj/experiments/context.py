@@ -94,7 +94,7 @@ class RunContext:
         from tqdm.auto import tqdm
 
         disable = None if self.progress is None else not self.progress  # None: a terminal only
-        return tqdm(total=total, desc=desc, unit=unit, disable=disable)
+        return tqdm(total=total, desc=desc, unit=unit, disable=disable, leave=False)  # erased when it closes
 
     def prefixed(self, prefix: str) -> RunContext:
         """The same context, its log lines prefixed (e.g. with an experiment's name)."""

@@ -21,10 +21,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from memetic_mj.config import check_range
+from memetic_mj.jit import compiled
 from memetic_mj.learners.base import Ask, Learner, Told
 from memetic_mj.rig.task import LEFT, RIGHT, sample_start
 from memetic_mj.rng import uniform
@@ -70,7 +70,6 @@ def _i64(x) -> np.ndarray:
     return np.ascontiguousarray(x, dtype=np.int64)
 
 
-@numba.njit(cache=True, nogil=True)
 def _td_run(q, z, r, s, a, target, alpha, gamma_lambda):  # pragma: no cover - compiled
     step = alpha * (target - q[r, s, a])
     z[r, s, a] = 1.0
@@ -80,13 +79,17 @@ def _td_run(q, z, r, s, a, target, alpha, gamma_lambda):  # pragma: no cover - c
             z[r, i, k] *= gamma_lambda
 
 
-@numba.njit(cache=True, nogil=True)
+_td_run = compiled(_td_run)
+
+
 def _td_kernel(q, z, runs, s, a, target, alpha, gamma_lambda):  # pragma: no cover - compiled
     for j in range(runs.shape[0]):
         _td_run(q, z, runs[j], s[j], a[j], target[j], alpha, gamma_lambda)
 
 
-@numba.njit(cache=True, nogil=True)
+_td_kernel = compiled(_td_kernel)
+
+
 def _act_kernel(q, z, u, prev_s, prev_a, runs, t, states, epsilon, alpha, gamma, gamma_lambda, actions):  # pragma: no cover
     """:func:`epsilon_greedy` from each run's current Q, then the TD update of its previous pair."""
     for j in range(runs.shape[0]):
@@ -105,6 +108,9 @@ def _act_kernel(q, z, u, prev_s, prev_a, runs, t, states, epsilon, alpha, gamma,
             _td_run(q, z, r, prev_s[r], prev_a[r], gamma * q[r, s, act], alpha, gamma_lambda)
         prev_s[r], prev_a[r] = s, act
         actions[j] = act
+
+
+_act_kernel = compiled(_act_kernel)
 
 
 class Sarsa(Learner):

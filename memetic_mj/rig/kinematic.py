@@ -31,10 +31,10 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from memetic_mj.config import TaskConfig
+from memetic_mj.jit import compiled
 from memetic_mj.rig.geometry import Geometry
 from memetic_mj.rig.observers import Observable
 from memetic_mj.rig.task import (
@@ -145,7 +145,6 @@ _X, _Y, _TH0, _TH1, _C0, _S0, _P, _Q = range(8)
 _NCOLS = 8
 
 
-@numba.njit(cache=True, nogil=True)
 def _step_kernel(st, ids, actions, k):  # pragma: no cover - compiled; tested through the backend
     for j in range(ids.shape[0]):
         i = ids[j]
@@ -167,7 +166,9 @@ def _step_kernel(st, ids, actions, k):  # pragma: no cover - compiled; tested th
         st[i, _P], st[i, _Q] = p, q
 
 
-@numba.njit(cache=True, nogil=True)
+_step_kernel = compiled(_step_kernel)
+
+
 def _observe_kernel(st, ids, hitch_offset, back, hitch, goal, dist):  # pragma: no cover - compiled
     two_pi = 2.0 * math.pi
     for j in range(ids.shape[0]):
@@ -184,12 +185,17 @@ def _observe_kernel(st, ids, hitch_offset, back, hitch, goal, dist):  # pragma: 
         dist[j] = math.sqrt(dx * dx + dy * dy)
 
 
-@numba.njit(cache=True, nogil=True)
+_observe_kernel = compiled(_observe_kernel)
+
+
 def _observe_states_kernel(st, ids, hitch_offset, back, limits, n_bins, out, states):  # pragma: no cover
     n = ids.shape[0]
     hitch, goal, dist = np.empty(n), np.empty(n), np.empty(n)
     _observe_kernel(st, ids, hitch_offset, back, hitch, goal, dist)
     classify_states_kernel(hitch, goal, dist, limits[0], limits[1], limits[2], n_bins, out, states)
+
+
+_observe_states_kernel = compiled(_observe_states_kernel)
 
 
 def action_constants(task: TaskConfig, geom: Geometry, n_actions: int = 2) -> np.ndarray:

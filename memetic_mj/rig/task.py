@@ -19,10 +19,10 @@ import math
 from dataclasses import dataclass
 from enum import IntEnum
 
-import numba
 import numpy as np
 
 from memetic_mj.config import TaskConfig
+from memetic_mj.jit import compiled
 from memetic_mj.rig.geometry import Geometry
 from memetic_mj.rng import Rng, uniform
 
@@ -97,17 +97,21 @@ def bin_edges_rad(n_bins: int) -> np.ndarray:
     return np.linspace(-np.pi / 2, np.pi / 2, n_bins + 1)
 
 
-@numba.njit(cache=True, nogil=True)
 def _bin(a, n_bins):  # pragma: no cover - compiled
     b = np.floor((a + math.pi / 2) * (n_bins / math.pi))
     return 0 if not b >= 0 else (n_bins - 1 if b > n_bins - 1 else int(b))  # NaN -> 0
 
 
-@numba.njit(cache=True, nogil=True)
+_bin = compiled(_bin)
+
+
 def _bin_kernel(hitch, goal, n_bins, hitch_bin, goal_bin):  # pragma: no cover - compiled
     for i in range(hitch.shape[0]):
         hitch_bin[i] = _bin(hitch[i], n_bins)
         goal_bin[i] = _bin(goal[i], n_bins)
+
+
+_bin_kernel = compiled(_bin_kernel)
 
 
 def _flat(*arrays):
@@ -168,7 +172,6 @@ def start_pose(goal: np.ndarray, hitch: np.ndarray, geom: Geometry, task: TaskCo
     return Pose(axle, truck_yaw, trailer_yaw)
 
 
-@numba.njit(cache=True, nogil=True)
 def _classify_kernel(hitch, goal, dist, max_hitch, max_goal, radius, out):  # pragma: no cover - compiled
     for i in range(dist.shape[0]):
         if dist[i] <= radius:
@@ -179,6 +182,9 @@ def _classify_kernel(hitch, goal, dist, max_hitch, max_goal, radius, out):  # pr
             out[i] = _MISSED_GOAL
         else:
             out[i] = _RUNNING
+
+
+_classify_kernel = compiled(_classify_kernel)
 
 
 def classify(hitch: np.ndarray, goal: np.ndarray, dist: np.ndarray, task: TaskConfig) -> np.ndarray:
@@ -208,12 +214,14 @@ def apply_limits(out: np.ndarray, task: TaskConfig, t=None, diverged=None) -> np
     return out
 
 
-@numba.njit(cache=True, nogil=True)
 def classify_states_kernel(hitch, goal, dist, max_hitch, max_goal, radius, n_bins, out, states):  # pragma: no cover
     """:func:`classify` and :func:`state_index` in one compiled pass (for compiled backends)."""
     _classify_kernel(hitch, goal, dist, max_hitch, max_goal, radius, out)
     for i in range(hitch.shape[0]):
         states[i] = _bin(hitch[i], n_bins) * n_bins + _bin(goal[i], n_bins)
+
+
+classify_states_kernel = compiled(classify_states_kernel)
 
 
 def classify_args(task: TaskConfig) -> tuple[float, float, float, int]:

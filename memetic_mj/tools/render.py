@@ -191,7 +191,7 @@ def render_video(
             tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264", quality=6, macro_block_size=16, ffmpeg_log_level="error"
         )
         try:
-            bar = tqdm(plan, desc="rendering", unit="frame", disable=None if progress is None else not progress)
+            bar = tqdm(plan, desc="rendering", unit="frame", disable=None if progress is None else not progress, leave=False)
             for i, (e, k, hold) in enumerate(bar):
                 ep = episodes[e]
                 step = min(k // layout.nsub, len(ep.decisions) - 1)
