@@ -166,3 +166,62 @@ def test_backend_integrators_agree_and_rk4_is_kept(cfg, geom, rng):
     gap = np.abs(states[0] - states[1]).max()
     assert 0 < gap < 1e-8
     assert TaskConfig().kinematic_integrator == "exact"
+
+
+def test_the_truck_turns_at_tan_steer_over_its_own_wheelbase(geom):
+    """On a rig whose wheelbase is not 1 m (the committed rig's is), the truck's yaw rate is
+    v tan(steer) / wheelbase: a formula that multiplies by the wheelbase would pass on 1 m."""
+    long = dataclasses.replace(geom, wheelbase_m=2.5)
+    st = np.zeros((1, 4))
+    new = kinematic_step(st, np.array([0.3]), -0.5, 0.1, long)
+    assert new[0, 2] == pytest.approx(-0.5 * math.tan(0.3) / 2.5 * 0.1, rel=1e-12)
+
+
+def test_rk4_backend_is_the_rk4_step_and_tells_its_observers(cfg, geom, rng):
+    """The "rk4" backend path is kinematic_step(..., task.kinematic_substeps, "rk4") exactly
+    (default 4 substeps), not the exact step, and notifies on_reset and on_step with the rigs."""
+
+    class Log:
+        def __init__(self):
+            self.events = []
+
+        def on_reset(self, be, ids):
+            self.events.append(("reset", tuple(ids)))
+
+        def on_step(self, be, ids, diverged):
+            self.events.append(("step", tuple(ids), tuple(diverged)))
+
+    st0, _ = _random_rollout(geom, rng, -0.5, n=8)
+    task = dataclasses.replace(cfg.task, kinematic_integrator="rk4", kinematic_substeps=3)
+    be = KinematicBackend(task, geom)
+    log = be.add_observer(Log())
+    be.allocate(8)
+    ids = np.arange(8)
+    be.reset(ids, Pose(st0[:, :2], st0[:, 2], st0[:, 3]))
+    actions = rng.integers(0, 2, size=8)
+    assert not be.step_actions(ids[2:], actions[2:]).any()
+    steer = steer_command(actions[2:], task)
+    ref = kinematic_step(st0[2:], steer, -task.speed_mps, task.control_period_s, geom, 3, "rk4")
+    assert np.array_equal(be.state[2:], ref) and np.array_equal(be.state[:2], st0[:2])
+    exact = kinematic_step(st0[2:], steer, -task.speed_mps, task.control_period_s, geom)
+    four = kinematic_step(st0[2:], steer, -task.speed_mps, task.control_period_s, geom, integrator="rk4")
+    assert np.abs(ref - exact).max() > 1e-12 and np.abs(four - ref).max() > 1e-14  # 3 substeps, not 4, not exact
+    assert np.array_equal(four, kinematic_step(st0[2:], steer, -task.speed_mps, task.control_period_s, geom, 4, "rk4"))
+    assert log.events == [("reset", tuple(range(8))), ("step", tuple(range(2, 8)), (False,) * 6)]
+    rear, y0, y1 = be.observe(ids)
+    assert rear.shape == (8, 2) and np.array_equal(rear, trailer_rear_xy(Pose(be.state[:, :2], y0, y1), geom))
+    assert np.array_equal(np.column_stack(be.observe_task(ids)), np.column_stack(observe(rear, y0, y1)))
+    out, states = be.observe_states(ids)
+    h, g, d = observe(rear, y0, y1)
+    assert np.array_equal(out, classify(h, g, d, task)) and np.array_equal(states, state_index(h, g, task.n_bins))
+    with pytest.raises(ValueError, match="integrator must be one of"):
+        kinematic_step(st0, np.zeros(8), -0.5, 0.1, geom, integrator="euler")
+
+
+def test_state_to_pose_splits_position_and_headings():
+    from memetic_mj.rig.kinematic import pose_to_state, state_to_pose
+
+    st = np.array([[1.0, 2.0, 0.3, -0.4], [5.0, 6.0, 1.0, 2.0]])
+    pose = state_to_pose(st)
+    assert pose.rear_axle_xy.shape == (2, 2) and np.array_equal(pose.rear_axle_xy, st[:, :2])
+    assert np.array_equal(pose_to_state(pose), st)

@@ -61,3 +61,38 @@ def test_sarsa_learns_and_is_deterministic(cfg):
     assert_array_equal(a["q"], b["q"])
     assert a["outcome"].shape == (4, 60, 1, 1) and a["tables"].shape == (4, 1, 64)
     assert np.abs(a["q"]).max() > 0
+
+
+def test_epsilon_greedy_on_hand_built_values_and_draws():
+    """Greedy where one action is better, the coin (u1 < 0.5: left) on ties and when exploring
+    (u0 < epsilon), at the boundaries exactly."""
+    q = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [0.5, 0.5], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    u = np.array([[0.9, 0.9], [0.9, 0.1], [0.9, 0.1], [0.9, 0.5], [0.1, 0.9], [0.2, 0.1], [0.1, 0.1]])
+    a = epsilon_greedy(q, u, 0.2)
+    assert a.dtype == np.int8
+    assert_array_equal(a, [LEFT, RIGHT, LEFT, RIGHT, RIGHT, LEFT, LEFT])
+    # u0 == epsilon is greedy (explore only below it); u1 == 0.5 is right
+    assert_array_equal(epsilon_greedy(q[4:6], np.array([[0.2, 0.9], [0.2, 0.9]]), 0.2), [LEFT, LEFT])
+
+
+def test_the_compiled_act_step_chooses_as_epsilon_greedy_does():
+    """The compiled per-step kernel picks exactly :func:`epsilon_greedy`'s actions on hand-built
+    values and draws (ties, exploration, both boundaries), and leaves Q alone on a first step."""
+    from memetic_mj.learners.sarsa import _act_kernel
+
+    rows = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [0.5, 0.5], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    draws = np.array([[0.9, 0.9], [0.9, 0.1], [0.9, 0.1], [0.9, 0.5], [0.1, 0.9], [0.2, 0.1], [0.1, 0.1], [0.9, 0.1]])
+    n = len(rows)
+    q = np.zeros((n, 3, 2))
+    q[:, 1] = rows
+    z = np.zeros_like(q)
+    u = draws[:, None, :].copy()
+    prev_s, prev_a = np.full(n, -1, np.int64), np.full(n, -1, np.int64)
+    actions = np.full(n, -1, np.int8)
+    runs, t, states = np.arange(n, dtype=np.int64), np.zeros(n, np.int64), np.ones(n, np.int64)
+    _act_kernel(q, z, u, prev_s, prev_a, runs, t, states, 0.2, 0.1, 1.0, 0.9, actions)
+    assert_array_equal(actions, epsilon_greedy(rows, draws, 0.2))
+    assert_array_equal(actions, [LEFT, RIGHT, LEFT, RIGHT, RIGHT, LEFT, LEFT, LEFT])
+    assert_array_equal(prev_s, 1)
+    assert_array_equal(prev_a, actions)
+    assert np.array_equal(q[:, 1], rows) and not z.any()  # no previous pair: no update
