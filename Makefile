@@ -18,8 +18,10 @@ $(STAMP): pyproject.toml
 reproduce: $(STAMP)
 	$(MJ) reproduce --backend kinematic --runs 100 --executor processes
 
+# -n auto: one test process per core (pytest-xdist), each test file kept in one process (its
+# module fixtures, and the Ray tests, which must not start clusters side by side)
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 lint: $(STAMP)
 	$(BIN)/ruff check memetic_mj tests benchmarks
