@@ -89,3 +89,18 @@ def test_score_update_and_flip():
     assert_allclose(s, [[0.15, 0.7, 1.0, 0.0]])  # clipped at 1
     assert t.tolist() == tables.tolist()
     assert scores.tolist() == [[0.05, 0.5, 0.95, 0.0]]  # inputs untouched
+
+
+def test_on_entry_a_slot_that_stays_does_not_hold_back_the_slots_after_it():
+    """On-entry traces: slot 0 stays in one cell while slot 1 (after it in the same call) moves;
+    slot 1's traces are its own sequence's, as if it were alone."""
+    cfg = TraceConfig(increment=0.1, decay=0.5, mode="on_entry")
+    st = SlotTraces(3, 4, cfg)
+    st.start(np.array([0, 1, 2]))
+    seqs = [[1, 1, 1], [2, 3, 0], [3, 3, 2]]
+    for t in range(3):
+        st.visit(np.array([0, 1, 2]), np.array([t] * 3), np.array([s[t] for s in seqs]))
+    got = st.final(np.array([0, 1, 2]), np.array([3, 3, 3]))
+    for i, s in enumerate(seqs):
+        assert_allclose(got[i], trace_reference(s, 4, cfg), atol=1e-15)
+    assert_allclose(got[1], [0.1, 0, 0.025, 0.05], atol=1e-15)

@@ -81,7 +81,7 @@ def test_the_compiled_act_step_chooses_as_epsilon_greedy_does():
     from memetic_mj.learners.sarsa import _act_kernel
 
     rows = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [0.5, 0.5], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
-    draws = np.array([[0.9, 0.9], [0.9, 0.1], [0.9, 0.1], [0.9, 0.5], [0.1, 0.9], [0.2, 0.1], [0.1, 0.1], [0.9, 0.1]])
+    draws = np.array([[0.9, 0.9], [0.9, 0.1], [0.9, 0.1], [0.9, 0.5], [0.1, 0.9], [0.2, 0.9], [0.1, 0.1], [0.9, 0.1]])
     n = len(rows)
     q = np.zeros((n, 3, 2))
     q[:, 1] = rows
