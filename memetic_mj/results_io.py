@@ -75,18 +75,21 @@ def _in_own(p: Path) -> bool:
     return any(f in OWN for f in (p, *p.parents))
 
 
+def _experiment_around(p: Path) -> Path | None:
+    """The experiment folder ``p`` is or lies in, if any."""
+    return next((f for f in (p, *p.parents) if is_experiment_folder(f)), None)
+
+
 def guard_folder(path, what: str = "output folder") -> None:
     """Refuse an output folder that is, or lies in, an experiment folder that is not this
     process's own output."""
     p = _resolve(path)
-    if _in_own(p):
-        return
-    for folder in (p, *p.parents):
-        if is_experiment_folder(folder):
-            raise ConfigError(
-                f"{what} {path} is {'' if folder == p else 'inside '}the experiment folder {folder}, whose files are "
-                "that experiment's results (write somewhere else)"
-            )
+    folder = None if _in_own(p) else _experiment_around(p)
+    if folder is not None:
+        raise ConfigError(
+            f"{what} {path} is {'' if folder == p else 'inside '}the experiment folder {folder}, whose files are "
+            "that experiment's results (write somewhere else)"
+        )
 
 
 def guard_output(path, what: str = "output") -> None:
@@ -98,12 +101,12 @@ def guard_output(path, what: str = "output") -> None:
         return
     if p in READ:
         raise ConfigError(f"{what} {path} is one of this command's inputs; writing it would overwrite it (choose another name)")
-    for folder in p.parents:
-        if is_experiment_folder(folder):
-            raise ConfigError(
-                f"{what} {path} is inside the experiment folder {folder}, whose files are that experiment's "
-                "results (write it somewhere else)"
-            )
+    folder = _experiment_around(p.parent)
+    if folder is not None:
+        raise ConfigError(
+            f"{what} {path} is inside the experiment folder {folder}, whose files are that experiment's "
+            "results (write it somewhere else)"
+        )
 
 
 # --- staging several outputs so that they appear together or not at all ---------------------
@@ -141,11 +144,28 @@ def adopt(tmp: str | Path, path: Path) -> None:
     ``path``: guarded like every output, and inside :func:`staged` renamed with the others."""
     path = Path(path)
     guard_output(path)
+    _place(tmp, path)
+
+
+def _named(exc: OSError, path: Path) -> OSError:
+    """``exc`` as an OSError naming the target ``path`` (not a temporary file)."""
+    return OSError(exc.errno or errno.EIO, exc.strerror or str(exc), str(path))
+
+
+def _place(tmp: str | Path, path: Path) -> None:
+    """Rename a finished temporary file to ``path``, or leave it to the enclosing :func:`staged`."""
     stage = _STAGE.get()
     if stage is not None:
         stage.append((str(tmp), path))
-    else:
+        return
+    try:
         publish(tmp, path)
+    except BaseException as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise _named(exc, path) from None
+        raise
 
 
 def _write_tmp(path: Path, data: bytes) -> str:
@@ -160,7 +180,7 @@ def _write_tmp(path: Path, data: bytes) -> str:
         if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
         if isinstance(exc, OSError):
-            raise OSError(exc.errno or errno.EIO, exc.strerror or str(exc), str(path)) from None
+            raise _named(exc, path) from None
         raise
     return tmp
 
@@ -177,19 +197,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             return
     except OSError:
         pass
-    tmp = _write_tmp(path, data)
-    stage = _STAGE.get()
-    if stage is not None:
-        stage.append((tmp, path))
-        return
-    try:
-        publish(tmp, path)
-    except BaseException as exc:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        if isinstance(exc, OSError):
-            raise OSError(exc.errno or errno.EIO, exc.strerror or str(exc), str(path)) from None
-        raise
+    _place(_write_tmp(path, data), path)
 
 
 def write_json(path: Path, obj: Any) -> None:

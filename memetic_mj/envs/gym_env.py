@@ -27,7 +27,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from memetic_mj.config import TaskConfig
+from memetic_mj.config import ConfigError, TaskConfig
 from memetic_mj.learners import load_config
 from memetic_mj.rig import make_backend
 from memetic_mj.rig.task import Outcome, Pose, observe, sample_start, start_pose, state_index, steer_command, trial_outcome
@@ -51,7 +51,7 @@ def _render_settings(render_mode, width, height, task: TaskConfig) -> tuple[int,
 
         try:
             check_frame_size(model_layout_geometry(task)[0], int(width), int(height))
-        except Exception as exc:
+        except ConfigError as exc:
             raise ValueError(str(exc).replace("--size ", "render size ")) from None
     return int(width), int(height)
 
