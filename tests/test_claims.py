@@ -550,3 +550,23 @@ def test_noisy_small_differences_are_not_resolved_with_the_runs_that_would_resol
     c5 = next(c for c in evaluate_claims(same) if c["id"] == 5)
     zero = next(ch for ch in c5["checks"] if ch["at"] == "300 trials per robot" and ch["comparison"] == "GA k=1 > RL")
     assert zero["verdict"] == "not resolved" and zero["runs_needed"] is None and "margin" in zero["runs_needed_why"]
+
+
+def test_runs_needed_total_takes_the_most_per_experiment_and_lists_the_unresolvable():
+    from memetic_mj.analysis.claims import runs_needed_total
+
+    claims = [
+        {"runs_needed": {"rl": 30, "ga_k1": 12}},
+        {},  # resolved: needs nothing
+        {"runs_needed": {"rl": 45, "memetic": None}},
+        {"runs_needed": {"memetic": 80, "ga_k10": 8, "ga_k1": 40}},
+    ]
+    out = runs_needed_total(claims, {"rl": 10, "ga_k1": 10, "memetic": 10, "ga_k10": 20})
+    assert out["per_experiment"] == {"rl": 45, "ga_k1": 40, "ga_k10": 8}  # a check no number resolves wins over any number
+    assert out["unresolvable"] == ["memetic"]
+    assert out["extra_runs"] == (45 - 10) + (40 - 10)
+    # more runs than needed add none; a missing one counts from 0
+    assert runs_needed_total(claims[:1], {"rl": 50})["extra_runs"] == 12
+    order = runs_needed_total([{"runs_needed": {"a": None}}, {"runs_needed": {"a": 5}}], {})
+    assert order["per_experiment"] == {} and order["unresolvable"] == ["a"]
+    assert runs_needed_total([], {"rl": 10}) == {"per_experiment": {}, "extra_runs": 0, "unresolvable": []}

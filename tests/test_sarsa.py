@@ -96,3 +96,19 @@ def test_the_compiled_act_step_chooses_as_epsilon_greedy_does():
     assert_array_equal(prev_s, 1)
     assert_array_equal(prev_a, actions)
     assert np.array_equal(q[:, 1], rows) and not z.any()  # no previous pair: no update
+
+
+def test_policies_are_greedy_with_ties_left_and_confidence_is_the_clipped_gap(cfg):
+    q = np.zeros((2, 4, 2))
+    q[0, :, R] = [0.3, -0.2, 0.0, 2.0]
+    q[0, :, L] = [0.1, 0.4, 0.0, -1.5]
+    q[1, :, R] = [-0.5, 0.5, 0.25, 0.0]
+    q[1, :, L] = [-0.4, 0.5, 0.75, 0.0]
+    p = LEARNER.policies(cfg, {"q": q})
+    want = np.array([[R, L, L, R], [L, L, L, L]], np.int8)
+    assert_array_equal(p["best"], want)
+    assert p["best"].dtype == np.int8 and p["tables"].shape == (2, 1, 4)
+    assert_array_equal(p["tables"][:, 0], want)
+    assert p["q"] is q
+    assert_allclose(LEARNER.confidence(p), [[0.2, 0.6, 0.0, 1.0], [0.1, 0.0, 0.5, 0.0]])
+    assert LEARNER.confidence({"best": want}) is None

@@ -213,7 +213,9 @@ def t_pdf(t, df) -> np.ndarray:
 
 def t_ppf(q, df) -> np.ndarray:
     """The ``q`` quantile of Student's t with ``df`` degrees of freedom (0 < q < 1): a
-    Cornish-Fisher start from the normal quantile, then Newton steps on :func:`t_sf`."""
+    Cornish-Fisher start from the normal quantile, then Newton steps on :func:`t_sf`. Quantiles
+    those steps have not reached after 50 (the far tails of few degrees of freedom: t(0.999, 1)
+    is 318) are found by bisection on a bracket doubled until it holds them."""
     q, df = np.broadcast_arrays(np.asarray(q, float), np.asarray(df, float))
     z = norm_ppf(q)
     x = z + (z**3 + z) / (4 * df) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * df**2)
@@ -221,9 +223,31 @@ def t_ppf(q, df) -> np.ndarray:
     for _ in range(50):
         step = (1.0 - t_sf(x, df) - q) / t_pdf(x, df)
         x = x - np.clip(step, -5.0, 5.0)
-        if np.all(np.abs(step) < 1e-12 * np.maximum(1.0, np.abs(x))):
-            break
+        ok = np.abs(step) < 1e-12 * np.maximum(1.0, np.abs(x))
+        if np.all(ok):
+            return x
+    far = ~ok
+    x = np.array(x, copy=True)
+    x[far] = _t_ppf_bisect(q[far], df[far])
     return x
+
+
+def _t_ppf_bisect(q: np.ndarray, df: np.ndarray) -> np.ndarray:
+    """:func:`t_ppf` by bisection (the far tails): the cdf is monotone, so this always converges."""
+    lo, hi = np.full(q.shape, -1.0), np.full(q.shape, 1.0)
+    for _ in range(1100):  # the bracket doubles until it holds q (|t| < 2^1100 covers every float)
+        low = 1.0 - t_sf(lo, df) > q
+        high = 1.0 - t_sf(hi, df) < q
+        if not (low.any() or high.any()):
+            break
+        lo, hi = np.where(low, 2 * lo, lo), np.where(high, 2 * hi, hi)
+    for _ in range(200):
+        mid = (lo + hi) / 2
+        below = 1.0 - t_sf(mid, df) < q
+        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+        if np.all(hi - lo <= 1e-13 * np.maximum(1.0, np.abs(mid))):
+            break
+    return (lo + hi) / 2
 
 
 def _cumulants(x: np.ndarray):
