@@ -16,7 +16,7 @@ from memetic_mj.config import ConfigError
 from memetic_mj.experiments.ablation import VARIANTS
 from memetic_mj.experiments.context import EXECUTORS, ExecConfig, RunContext
 from memetic_mj.gl import GL_HELP
-from memetic_mj.learners import REGISTRY, load_config, with_options
+from memetic_mj.learners import REGISTRY, load_config, with_options, with_regime
 from memetic_mj.resources import check_fits
 from memetic_mj.results_io import check_output_dir, check_output_file, guard_folder, reset_guard, write_json
 from memetic_mj.rig import BACKENDS, DEFAULT_BACKEND
@@ -27,6 +27,7 @@ EPILOG_TRAIN = """\
 examples:
   memetic-mj train rl --runs 100 --trials 1000 --seed 0 --out results/kinematic/rl
   memetic-mj train rl --config my_task.toml --runs 10 --trials 200
+  memetic-mj train rl --backend mujoco --regime friction=0.4,payload_kg=20 --runs 10 --trials 1000
 
 Rerunning the same command after an interruption resumes from the finished chunks in DIR/chunks;
 the same seed and config give byte-identical results whatever the executor, workers or chunks.
@@ -95,6 +96,25 @@ def _source_dir(path, flag: str, what: str) -> Path:
     if not p.is_dir():
         raise ConfigError(f"{flag} {path}: no such folder (expected {what})")
     return p
+
+
+REGIME_HELP = (
+    "physics regime of the MuJoCo rig, KEY=VALUE[,KEY=VALUE]: friction (sliding mu, model 1.5), speed_mps "
+    "(backing speed; the kinematic backend honours it), payload_kg (on the trailer bed), tyre_timeconst_s (contact "
+    "softness, model 0.02 s), steer_rate_radps (steering servo's top speed); e.g. friction=0.4,payload_kg=20. "
+    "Default: the model as it is. Joins a config file's [regime]"
+)
+
+
+def _add_regime_arg(p, extra: str = "") -> None:
+    p.add_argument("--regime", metavar="K=V,...", help=REGIME_HELP + extra)
+
+
+def _regime(a):
+    """The command line's --regime as a Regime (None when not given); bad text is one line."""
+    from memetic_mj.config import Regime
+
+    return None if getattr(a, "regime", None) is None else Regime.parse(a.regime)
 
 
 def _add_exec_args(p) -> None:
@@ -200,7 +220,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train one learner for R independent runs (vectorized together) and write "
         "config.json, curve.csv, runs.npz, policies.npz and curve.png to --out.",
         epilog=EPILOG_TRAIN.format(
-            sections=", ".join(f"[{k}]" for k in ("task", *dict.fromkeys(s for lr in REGISTRY.values() for s in lr.sections))),
+            sections=", ".join(
+                f"[{k}]" for k in ("task", "regime", *dict.fromkeys(s for lr in REGISTRY.values() for s in lr.sections))
+            ),
             learners="\n".join(f"  {n:<8} {lr.title} (default --trials {lr.default_trials})" for n, lr in REGISTRY.items()),
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -219,6 +241,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_learner_options(t)
     t.add_argument("--seed", type=_seed, default=0, help="experiment seed; run i uses SeedSequence(seed).spawn(runs)[i]")
     t.add_argument("--config", metavar="FILE.toml", help="task and learner settings (defaults: README table)")
+    _add_regime_arg(t)
     t.add_argument("--out", type=_path, metavar="DIR", help="output folder (default runs/<learner>-<backend>-seed<S>)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_exec_args(t)
@@ -246,6 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="comma list of the study's experiments to run (default all); claims needing a missing one are 'not evaluated'",
     )
     r.add_argument("--config", metavar="FILE.toml", help="task and learner settings")
+    _add_regime_arg(r, " (every experiment; a study's experiments may set their own in config.regime)")
     r.add_argument("--out", type=_path, metavar="DIR", help="output folder (default results/<backend>)")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     _add_exec_args(r)
@@ -299,6 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--size", default="640x480", metavar="WxH", help="per-camera frame size, multiples of 16")
     d.add_argument("--fps", type=_positive_int, default=30)
     d.add_argument("--config", metavar="FILE.toml", help="task settings (default: those saved with the policy)")
+    _add_regime_arg(d, " (on top of the policy's own: a kinematic-trained table shown on icy ground)")
     d.add_argument("--out", type=_path, required=True, metavar="FILE.mp4")
     d.add_argument("--still", type=_path, metavar="FILE.png", help="also save one frame (60%% into the first trial) as a PNG")
     d.add_argument("--no-progress", action="store_true")
@@ -355,6 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="a reproduce claims.json: plan only the extra runs its unresolved checks need (runs_needed)",
     )
     pn.add_argument("--config", metavar="FILE.toml", help="task and learner settings")
+    _add_regime_arg(pn)
     pn.add_argument(
         "--lengths-from",
         type=_path,
@@ -390,6 +416,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=_path, metavar="DIR", default="results/validation", help="output folder (default results/validation)"
     )
     v.add_argument("--config", metavar="FILE.toml", help="task settings")
+    _add_regime_arg(v, " (the rig in it is held against the kinematic model; only the speed changes the latter)")
     v.add_argument("--seed", type=_seed, default=0)
     v.add_argument("--states", type=_at_least(200), default=256, help="closed-loop states for the horizon test (>= 200)")
     v.add_argument("--tables", type=_at_least(10), default=12, help="policy tables for the success test (>= 10)")
@@ -424,6 +451,7 @@ def _cmd_train(a) -> int:
         cfg = with_options(load_config(a.config), learner, **{opt: getattr(a, opt) for opt in learner_options()})
     except ConfigError as exc:
         raise ConfigError(f"--{exc}" if "does not apply" in str(exc) else str(exc)) from None
+    cfg = with_regime(cfg, _regime(a))
     trials = a.trials if a.trials is not None else learner.default_trials
     spec = ExperimentSpec(a.learner, a.backend, a.runs, trials, a.seed, cfg)
     out = Path(a.out) if a.out else Path("runs") / f"{a.learner}-{a.backend}-seed{a.seed}"
@@ -476,7 +504,8 @@ def _cmd_plan(a) -> int:
         lengths = Path("results/kinematic") if Path("results/kinematic").is_dir() else None
     n_chunks = a.runs * len(only or study.experiments)
     check_fits(24 * n_chunks, f"planning {n_chunks:,} chunks (--runs {a.runs})", "plan fewer runs")
-    p = plan(study, a.backend, a.runs, a.seed, load_config(a.config), budgets, only, lengths, rate, cores, extra)
+    cfg = with_regime(load_config(a.config), _regime(a))
+    p = plan(study, a.backend, a.runs, a.seed, cfg, budgets, only, lengths, rate, cores, extra)
     if extra is not None:
         p["claims"] = str(a.claims)
     print(format_plan(p))
@@ -521,7 +550,7 @@ def _cmd_reproduce(a) -> int:
     from memetic_mj.experiments.reproduce import budget_floor, experiment_specs, reproduce
 
     study = load_study(a.study or PAPER)
-    cfg = load_config(a.config)
+    cfg = with_regime(load_config(a.config), _regime(a))
     out = (
         Path(a.out) if a.out else (Path("results") / a.backend if a.study is None else Path("runs") / f"{study.name}-{a.backend}")
     )
@@ -603,6 +632,10 @@ def _cmd_render(a) -> int:
     task = load_config(a.config).task if a.config else None
     rng = np.random.default_rng(a.seed)
     table, task, label = load_policy(a.policy, a.run, task, rng)
+    regime = _regime(a)
+    if regime is not None and not regime.nominal:
+        task = task.in_regime(regime)
+        label = f"{label} | regime {task.regime.label()}"
     model = model_layout_geometry(task)[0]
     check_frame_size(model, width, height)
     per_episode = task.max_steps * round(task.control_period_s / model.opt.timestep) * (model.nq + 3) * 8
@@ -649,7 +682,7 @@ def _cmd_validate(a) -> int:
     from memetic_mj.analysis.equivalence import check_studies
     from memetic_mj.tools.validation import VALIDATION_FILES, ValidationConfig, memory_bytes, validate
 
-    cfg = load_config(a.config)
+    cfg = with_regime(load_config(a.config), _regime(a))
     vc = ValidationConfig(
         seed=a.seed,
         n_states=a.states,

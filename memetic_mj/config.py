@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +48,110 @@ def check_range(name: str, value, lo=None, hi=None, lo_open: bool = False, hi_op
 
 
 @dataclass(frozen=True)
+class Regime:
+    """A physics regime: settings that change the MuJoCo rig away from its MJCF without editing
+    the file (applied with ``mujoco.MjSpec`` to the loaded model, :mod:`memetic_mj.rig.regime`).
+    A setting left out (None) is the model's own value; the empty regime is the nominal rig.
+    Only ``speed_mps`` has a kinematic meaning (it is the task's backing speed); the kinematic
+    backend refuses the others."""
+
+    friction: float | None = None
+    """Sliding friction coefficient mu of the tyre-ground contact (the model's: 1.5)."""
+    speed_mps: float | None = None
+    """Backing speed (m/s); sets task.speed_mps on both backends."""
+    payload_kg: float | None = None
+    """Payload on the trailer bed (kg): a uniform box over the bed, with that box's inertia."""
+    tyre_timeconst_s: float | None = None
+    """Contact softness: the time constant of the tyre-ground contact (MuJoCo solref[0], s; the
+    model's: 0.02). Larger is softer; at least twice the physics timestep."""
+    steer_rate_radps: float | None = None
+    """Steering rate limit: the fastest the steering servos' setpoint may move (rad/s); unlimited
+    in the model."""
+
+    RANGES = {
+        "friction": (0.0, 10.0),
+        "speed_mps": (0.0, 10.0),
+        "payload_kg": (0.0, 1000.0),
+        "tyre_timeconst_s": (0.0, 1.0),
+        "steer_rate_radps": (0.0, 1000.0),
+    }
+    """Each setting's range (lo, hi]."""
+
+    def validate(self) -> Regime:
+        for name, value in self.settings().items():
+            lo, hi = self.RANGES[name]
+            check_range(f"regime.{name}", value, lo, hi, lo_open=True)
+        return self
+
+    def settings(self) -> dict[str, float]:
+        """The settings that are set, by name (in the fields' order)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
+
+    def physics_settings(self) -> dict[str, float]:
+        """The settings with no kinematic meaning (all but the speed)."""
+        return {k: v for k, v in self.settings().items() if k != "speed_mps"}
+
+    @property
+    def nominal(self) -> bool:
+        return not self.settings()
+
+    def label(self) -> str:
+        """``friction=0.4,payload_kg=20`` (the command line's form); ``nominal`` when empty."""
+        return ",".join(f"{k}={v:g}" for k, v in self.settings().items()) or "nominal"
+
+    @classmethod
+    def from_table(cls, values: Any, where: str = "[regime]") -> Regime:
+        """A validated regime from a TOML table or a config.json object: known keys only, each a
+        finite number."""
+        if not isinstance(values, dict):
+            raise ConfigError(f"{where} must be a table of settings")
+        known = [f.name for f in fields(cls)]
+        kwargs = {}
+        for key, val in values.items():
+            if key not in known:
+                raise ConfigError(f"unknown regime setting 'regime.{key}' (known: {', '.join(known)})")
+            if isinstance(val, bool) or not isinstance(val, (int, float)):
+                raise ConfigError(f"'regime.{key}' must be a number, got {type(val).__name__} {val!r}")
+            kwargs[key] = float(val)
+        return cls(**kwargs).validate()
+
+    @classmethod
+    def parse(cls, text: str) -> Regime:
+        """A regime from the command line's ``KEY=VALUE[,KEY=VALUE...]`` (e.g.
+        ``friction=0.4,payload_kg=20``); ``nominal`` or an empty string is the nominal rig."""
+        text = text.strip()
+        if text in ("", "nominal"):
+            return cls()
+        values: dict[str, float] = {}
+        for item in text.split(","):
+            key, eq, val = (part.strip() for part in item.partition("="))
+            if not key or not eq or not val:
+                raise ConfigError(f"--regime: {item.strip()!r} is not KEY=VALUE (e.g. friction=0.4,payload_kg=20)")
+            if key in values:
+                raise ConfigError(f"--regime: {key} is given twice")
+            try:
+                number = float(val)
+            except ValueError:
+                raise ConfigError(f"--regime: {key}={val!r} is not a number") from None
+            values[key] = number
+        return cls.from_table(values, "--regime")
+
+    @classmethod
+    def coerce(cls, value: Any, where: str = "regime") -> Regime:
+        """A validated regime from what a Python API takes: a :class:`Regime`, a dict of settings
+        or the command line's ``K=V,...`` text (None: the nominal rig)."""
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value.validate()
+        if isinstance(value, dict):
+            return cls.from_table(value, where)
+        if isinstance(value, str):
+            return cls.parse(value)
+        raise ConfigError(f"{where} must be a Regime, a dict of settings or 'K=V,...' text, got {type(value).__name__}")
+
+
+@dataclass(frozen=True)
 class TaskConfig:
     """The trailer-backing task (Sec. 3). Geometry is *not* here: it is read from the model."""
 
@@ -79,6 +183,8 @@ class TaskConfig:
     """Kinematic backend's hitch-angle integrator: "exact" (closed form) or "rk4" (the first wave's)."""
     kinematic_substeps: int = 4
     """RK4 substeps per control step for the trailer angle (integrator "rk4" only)."""
+    regime: Regime = field(default_factory=Regime)
+    """The physics regime (its own ``[regime]`` section; :class:`Regime`)."""
 
     def validate(self) -> TaskConfig:
         f = self.model_file
@@ -106,7 +212,23 @@ class TaskConfig:
             f"task.kinematic_integrator must be 'exact' or 'rk4', got {self.kinematic_integrator!r}",
         )
         check_range("task.kinematic_substeps", self.kinematic_substeps, 1, 100, integer=True)
+        check(isinstance(self.regime, Regime), f"task.regime must be a Regime, got {type(self.regime).__name__}")
+        self.regime.validate()
+        speed = self.regime.speed_mps
+        check(
+            speed is None or speed == self.speed_mps,
+            f"regime.speed_mps ({speed}) and task.speed_mps ({self.speed_mps}) differ: set the speed in one place",
+        )
         return self
+
+    def in_regime(self, regime) -> TaskConfig:
+        """This task with ``regime``'s settings (a Regime, a dict or ``K=V,...`` text) joined to
+        its own regime, overriding the same settings; a regime speed becomes the task's."""
+        extra = Regime.coerce(regime)
+        if extra.nominal:
+            return self
+        merged = Regime(**(self.regime.settings() | extra.settings())).validate()
+        return with_regime_task(self, merged).validate()
 
     @property
     def model_file(self) -> Path:
@@ -121,6 +243,16 @@ class TaskConfig:
     @property
     def steer_rad(self) -> float:
         return math.radians(self.steer_deg)
+
+
+def with_regime_task(task: TaskConfig, regime: Regime, speed_given: bool = False) -> TaskConfig:
+    """``task`` in ``regime``: a regime's speed is the task's backing speed (unless the task's
+    speed was given explicitly: then the two must agree, which validation checks)."""
+    import dataclasses
+
+    if regime.speed_mps is not None and not speed_given:
+        task = dataclasses.replace(task, speed_mps=regime.speed_mps)
+    return dataclasses.replace(task, regime=regime)
 
 
 def field_docs(cls: type) -> dict[str, str]:

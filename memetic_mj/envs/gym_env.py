@@ -56,12 +56,16 @@ def _render_settings(render_mode, width, height, task: TaskConfig) -> tuple[int,
     return int(width), int(height)
 
 
-def _task(config) -> TaskConfig:
+def _task(config, regime=None) -> TaskConfig:
+    """The task of ``config`` (None, a TaskConfig or a TOML file) in ``regime`` (None, a Regime, a
+    dict of settings or ``"K=V,..."`` text), which joins the config's own."""
     if config is None:
-        return TaskConfig().validate()
-    if isinstance(config, TaskConfig):
-        return config.validate()
-    return load_config(config).task
+        task = TaskConfig().validate()
+    elif isinstance(config, TaskConfig):
+        task = config.validate()
+    else:
+        task = load_config(config).task
+    return task.in_regime(regime)
 
 
 class _Rigs:
@@ -162,8 +166,9 @@ class TruckTrailerEnv(_Renders, gym.Env):
         render_mode: str | None = None,
         width: int = 480,
         height: int = 352,
+        regime=None,
     ):
-        self.task = _task(config)
+        self.task = _task(config, regime)
         size = _render_settings(render_mode, width, height, self.task)
         self.rigs = _Rigs(1, backend, self.task, discrete_obs, threads=1, record=render_mode is not None)
         self.observation_space = self.rigs.observation_space()
@@ -214,6 +219,7 @@ class TruckTrailerVectorEnv(_Renders, VectorEnv):
         width: int = 480,
         height: int = 352,
         threads: int | None = None,
+        regime=None,
     ):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -221,7 +227,7 @@ class TruckTrailerVectorEnv(_Renders, VectorEnv):
 
         per_env = (MUJOCO_RIG_BYTES if backend == "mujoco" else 0) + 4096
         check_fits(num_envs * per_env, f"num_envs={num_envs}", "use fewer environments")
-        self.num_envs, self.task = num_envs, _task(config)
+        self.num_envs, self.task = num_envs, _task(config, regime)
         size = _render_settings(render_mode, width, height, self.task)
         self.rigs = _Rigs(num_envs, backend, self.task, discrete_obs, threads, record=render_mode is not None)
         self.single_observation_space = self.rigs.observation_space()

@@ -26,12 +26,12 @@ from memetic_mj.analysis.fleet import time_curve
 from memetic_mj.analysis.loaded import Loaded
 from memetic_mj.analysis.plotting import plot_curves, plot_panels
 from memetic_mj.analysis.study import STEP, Study, load_study
-from memetic_mj.config import ConfigError
+from memetic_mj.config import ConfigError, Regime
 from memetic_mj.experiments.context import RunContext
 from memetic_mj.experiments.execution import WorkerPool, ray_session
 from memetic_mj.experiments.experiment import train
 from memetic_mj.experiments.spec import ExperimentSpec
-from memetic_mj.learners import Config, get_learner, with_options
+from memetic_mj.learners import Config, get_learner, with_options, with_regime
 from memetic_mj.readers import read_experiment_config, read_runs_npz
 from memetic_mj.resources import check_fits
 from memetic_mj.results_io import check_out_dir, check_output_dir, write_csv
@@ -39,6 +39,9 @@ from memetic_mj.results_io import check_out_dir, check_output_dir, write_csv
 
 def _with(cfg: Config, sections: dict) -> Config:
     for section, values in sections.items():
+        if section == "regime":  # a study experiment's own physics regime (joins the command's)
+            cfg = with_regime(cfg, Regime.from_table(values, "a study experiment's config.regime"))
+            continue
         if section not in {f.name for f in dataclasses.fields(cfg)}:
             raise ConfigError(f"unknown config section [{section}] in a study experiment")
         try:

@@ -11,7 +11,7 @@ from memetic_mj import __version__
 from memetic_mj.config import ConfigError
 from memetic_mj.learners import Config, get_learner
 from memetic_mj.learners.base import Learner
-from memetic_mj.rig import BACKENDS
+from memetic_mj.rig import BACKENDS, check_kinematic_regime
 from memetic_mj.rig.geometry import load_geometry, model_fingerprint
 from memetic_mj.rig.task import Outcome
 
@@ -38,6 +38,12 @@ class ExperimentSpec:
         if self.seed < 0:
             raise ConfigError(f"the seed must be a non-negative integer, got {self.seed}")
         self.config.validate()
+        if self.backend == "kinematic":
+            check_kinematic_regime(self.config.task)
+        elif self.config.task.regime.physics_settings():  # the regime's model compiles, before any folder is made
+            from memetic_mj.rig.physics import model_layout_geometry
+
+            model_layout_geometry(self.config.task)
         lrn.check_budget(self.config, self.trials)
         return self
 
@@ -90,9 +96,14 @@ class ExperimentSpec:
 
     def _task_settings(self) -> dict[str, Any]:
         task = recorded(self.config.task)
+        task.pop("regime")  # its own section, where it is not nominal
         if self.backend != "kinematic":
             task.pop("kinematic_integrator", None)  # a kinematic-backend setting only
         return task
+
+    def _regime(self) -> dict[str, Any]:
+        regime = self.config.task.regime
+        return {} if regime.nominal else {"regime": regime.settings()}
 
     def meta(self) -> dict[str, Any]:
         geom = load_geometry(str(self.config.task.model_file))
@@ -106,7 +117,7 @@ class ExperimentSpec:
             "seed": self.seed,
             "population": self.population,
             "generations": self.steps if self.algo.generational else None,
-            "config": {"task": self._task_settings()} | {s: recorded(getattr(c, s)) for s in self.algo.sections},
+            "config": {"task": self._task_settings()} | self._regime() | {s: recorded(getattr(c, s)) for s in self.algo.sections},
             "geometry": dataclasses.asdict(geom),
             **physics,
             "outcome_codes": OUTCOME_NAMES,

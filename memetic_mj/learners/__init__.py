@@ -25,7 +25,7 @@ from dataclasses import field
 from pathlib import Path
 from typing import Any
 
-from memetic_mj.config import ConfigError, TaskConfig, build_section, read_toml
+from memetic_mj.config import ConfigError, Regime, TaskConfig, build_section, read_toml, with_regime_task
 from memetic_mj.engine.eligibility import TraceConfig
 from memetic_mj.learners import genetic, memetic, rl, sarsa
 from memetic_mj.learners.base import Learner
@@ -103,7 +103,13 @@ def _validate(self):
 
 
 def _to_dict(self) -> dict[str, Any]:
-    return dataclasses.asdict(self)
+    """Every section as a dict; the regime as its own section, and only where it is not nominal
+    (results of the nominal rig keep the shape they had before regimes existed)."""
+    out = dataclasses.asdict(self)
+    out["task"].pop("regime", None)
+    if not self.task.regime.nominal:
+        out["regime"] = self.task.regime.settings()
+    return out
 
 
 Config = dataclasses.make_dataclass(
@@ -120,10 +126,21 @@ def config_from_dict(data: dict[str, Any]) -> Config:
     if not isinstance(data, dict):
         raise ConfigError("a config must be a table of sections")
     for key in data:
-        if key not in SECTIONS:
-            raise ConfigError(f"unknown section '[{key}]' (known: {', '.join(SECTIONS)})")
+        if key not in SECTIONS and key != "regime":
+            raise ConfigError(f"unknown section '[{key}]' (known: {', '.join([*SECTIONS, 'regime'])})")
     parts = {name: build_section(cls, name, data.get(name, {})) for name, cls in SECTIONS.items()}
+    if "regime" in data:
+        speed_given = "speed_mps" in data.get("task", {})
+        parts["task"] = with_regime_task(parts["task"], Regime.from_table(data["regime"]), speed_given)
     return Config(**parts).validate()
+
+
+def with_regime(cfg: Config, regime: Regime | None) -> Config:
+    """``cfg`` with the command line's ``--regime`` (None: unchanged): its settings join (and
+    override) those of the config file's [regime] (:meth:`TaskConfig.in_regime`)."""
+    if regime is None or regime.nominal:
+        return cfg
+    return dataclasses.replace(cfg, task=cfg.task.in_regime(regime)).validate()
 
 
 def load_config(path: str | Path | None) -> Config:

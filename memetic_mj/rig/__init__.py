@@ -18,10 +18,24 @@ BACKENDS = ("kinematic", "mujoco")
 DEFAULT_BACKEND = "kinematic"
 
 
+def check_kinematic_regime(task: TaskConfig) -> None:
+    """The kinematic model has no tyres, masses or servos: a regime setting other than the speed
+    is refused on it, naming the settings."""
+    extra = task.regime.physics_settings()
+    if extra:
+        names = ", ".join(f"regime.{k}" for k in extra)
+        raise ConfigError(
+            f"{names}: no meaning on the kinematic backend (it rolls without slip, has no mass and steers at once); "
+            "use --backend mujoco, or only regime.speed_mps"
+        )
+
+
 def make_backend(name: str, task: TaskConfig, threads: int | None = None):
-    """A backend by name; its geometry is read from the task's model file."""
+    """A backend by name; its geometry is read from the task's model file. The kinematic backend
+    refuses a regime's physics settings (:func:`check_kinematic_regime`)."""
     geom = load_geometry(str(task.model_file))
     if name == "kinematic":
+        check_kinematic_regime(task)
         from memetic_mj.rig.kinematic import KinematicBackend
 
         return KinematicBackend(task, geom)

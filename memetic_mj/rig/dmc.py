@@ -188,9 +188,12 @@ def load(
     discrete: bool = True,
     seed: int | np.random.Generator | None = None,
     starts: Iterable[tuple[float, float]] | None = None,
+    regime=None,
 ) -> control.Environment:
-    """A ``control.Environment`` for the task (defaults: :class:`TaskConfig`)."""
-    task = (task or TaskConfig()).validate()
+    """A ``control.Environment`` for the task (defaults: :class:`TaskConfig`), in ``regime`` (a
+    :class:`~memetic_mj.config.Regime`, a dict of settings or ``"K=V,..."`` text; it joins the
+    task's own)."""
+    task = (task or TaskConfig()).validate().in_regime(regime)
     model, layout, _ = model_layout_geometry(task)
     physics = Physics.from_model(dm_wrapper.MjModel(copy.copy(model)))
     return Environment(

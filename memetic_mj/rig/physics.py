@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from memetic_mj.config import ConfigError, TaskConfig
-from memetic_mj.rig.geometry import Geometry, geometry_from_model, load_model
+from memetic_mj.rig.geometry import Geometry, geometry_from_model
 from memetic_mj.rig.task import Pose
 
 SPIN_JOINTS = (
@@ -102,8 +102,11 @@ def settled_height(model) -> float:
 
 
 def prepare_model(task: TaskConfig):
-    """Compile the task's model with the goal marker sized to the goal radius."""
-    model = load_model(task.model_file)
+    """Compile the task's model in the task's regime (:mod:`memetic_mj.rig.regime`), with the
+    goal marker sized to the goal radius."""
+    from memetic_mj.rig.regime import compile_model
+
+    model = compile_model(task.model_file, task.regime)
     gid = model.geom("goal").id
     model.geom_size[gid, 0] = task.goal_radius_m
     return model
@@ -188,7 +191,14 @@ def physics_values(task: TaskConfig) -> dict:
         "timestep_s": float(model.opt.timestep),
         "substeps": layout.nsub,
         "wheel_armature": sorted({round(float(model.dof_armature[model.jnt_dofadr[j]]), 6) for j in spin}),
-        "steer_kp": sorted({round(float(model.actuator_gainprm[a, 0]), 6) for a in steer}),
+        "steer_kp": sorted({round(float(-model.actuator_biasprm[a, 1]), 6) for a in steer}),
         "steer_kv": sorted({round(float(-model.actuator_biasprm[a, 2]), 6) for a in steer}),
         "drive_kv": sorted({round(float(model.actuator_gainprm[a, 0]), 6) for a in drive}),
-    }
+    } | _regime_record(model, task)
+
+
+def _regime_record(model, task: TaskConfig) -> dict:
+    from memetic_mj.rig.regime import regime_values
+
+    regime = task.regime
+    return {} if regime.nominal else {"regime": regime.settings() | {"model_holds": regime_values(model, regime)}}
