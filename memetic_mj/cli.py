@@ -242,6 +242,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=_seed, default=0, help="experiment seed; run i uses SeedSequence(seed).spawn(runs)[i]")
     t.add_argument("--config", metavar="FILE.toml", help="task and learner settings (defaults: README table)")
     _add_regime_arg(t)
+    t.add_argument(
+        "--init-from",
+        type=_path,
+        metavar="DIR",
+        help="warm start: run r starts from run r of this finished experiment (RL and SARSA from its table or action "
+        "values, GA and memetic learning from its population); e.g. a kinematic result trained on further on MuJoCo",
+    )
     t.add_argument("--out", type=_path, metavar="DIR", help="output folder (default runs/<learner>-<backend>-seed<S>)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_exec_args(t)
@@ -453,8 +460,10 @@ def _cmd_train(a) -> int:
         raise ConfigError(f"--{exc}" if "does not apply" in str(exc) else str(exc)) from None
     cfg = with_regime(cfg, _regime(a))
     trials = a.trials if a.trials is not None else learner.default_trials
-    spec = ExperimentSpec(a.learner, a.backend, a.runs, trials, a.seed, cfg)
+    spec = ExperimentSpec(a.learner, a.backend, a.runs, trials, a.seed, cfg, init_from=a.init_from)
     out = Path(a.out) if a.out else Path("runs") / f"{a.learner}-{a.backend}-seed{a.seed}"
+    if a.init_from is not None and Path(a.init_from).resolve() == out.resolve():
+        raise ConfigError("--init-from and --out name the same folder: a warm start cannot overwrite its source")
     rows = train(spec, out, _context(a))
     best = max(rows, key=lambda r: r["success_rate"])
     print(

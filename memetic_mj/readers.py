@@ -378,6 +378,6 @@ def read_policies_npz(path, meta: dict | None = None, n_states: int | None = Non
     visits = _array(path, arrays, "visits", "int", required=False)
     if visits is not None and visits.size and visits.min() < 0:
         _fail(path, "array 'visits'", "holds a negative count")
-    for key in ("fitness", "scores"):
+    for key in ("fitness", "scores", "q"):
         _array(path, arrays, key, "float", required=False)
     return arrays

@@ -20,7 +20,9 @@ import numpy as np
 from memetic_mj.config import ConfigError
 
 # Keys of config.json that do not make two experiments different.
-_INCIDENTAL = ("memetic_mj_version", "command", "elapsed_s", "status")
+_INCIDENTAL = ("memetic_mj_version", "command", "elapsed_s", "status", "init_from_folder")
+"""Keys of config.json that do not identify the results (a warm start's source is identified by
+its fingerprint, ``init_from``, wherever its folder is)."""
 
 
 def _umask() -> int:

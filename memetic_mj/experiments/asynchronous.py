@@ -37,12 +37,15 @@ class AsyncClient:
     a client of the engine; results land in the layout of the generational driver,
     ``(runs, steps, population, k)``, where step s is each robot's own s-th evaluation."""
 
-    def __init__(self, spec: ExperimentSpec, rngs: RunRngs, progress=None):
+    def __init__(self, spec: ExperimentSpec, rngs: RunRngs, progress=None, first: int = 0):
+        from memetic_mj.experiments.warm import warm_start
+
         self.spec, self.cfg, self.algo, self.rngs = spec, spec.config, spec.algo, rngs
         self.progress = progress
         r, self.steps = len(rngs), spec.steps
         self.p, self.k = spec.population, spec.trials_per_step
         self.state = self.algo.init(self.cfg, rngs, self.steps)
+        warm_start(spec, self.state, first, r)
         n = r * self.steps * self.p * self.k
         self.outcome = np.full(n, int(Outcome.RUNNING), dtype=np.int8)  # RUNNING until the engine writes it
         self.length = np.zeros(n, dtype=np.uint16)

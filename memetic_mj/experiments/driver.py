@@ -16,6 +16,7 @@ import numpy as np
 from memetic_mj.engine.trials import Engine, Job
 from memetic_mj.experiments.context import ExecConfig
 from memetic_mj.experiments.spec import ExperimentSpec
+from memetic_mj.experiments.warm import warm_start
 from memetic_mj.learners.base import Told
 from memetic_mj.rig import make_backend
 from memetic_mj.rng import RunRngs
@@ -26,13 +27,14 @@ TELL_BATCH, TELL_WAIT = 16, 4
 class LearnerClient:
     """Runs ``rngs`` (one stream per run) of ``spec``'s learner, as a client of the engine."""
 
-    def __init__(self, spec: ExperimentSpec, rngs: RunRngs, progress=None):
+    def __init__(self, spec: ExperimentSpec, rngs: RunRngs, progress=None, first: int = 0):
         self.spec, self.cfg, self.algo, self.rngs = spec, spec.config, spec.algo, rngs
         self.progress = progress
         r, steps = len(rngs), spec.steps
         p, k = spec.population, spec.trials_per_step
         self.m = p * k  # trials per run per step
         self.state = self.algo.init(self.cfg, rngs, steps)
+        warm_start(spec, self.state, first, r)  # runs [first, first + r) of a warm start: the source's arrays
         self.outcome = np.zeros(r * steps * self.m, dtype=np.int8)
         self.length = np.zeros(r * steps * self.m, dtype=np.uint16)
         self.trace_config = self.algo.trace_config(self.cfg)
@@ -94,19 +96,26 @@ class LearnerClient:
 
 
 def run_learner(
-    spec: ExperimentSpec, backend, rngs: RunRngs, progress=None, pool_size: int | None = None, lockstep: bool = False
+    spec: ExperimentSpec,
+    backend,
+    rngs: RunRngs,
+    progress=None,
+    pool_size: int | None = None,
+    lockstep: bool = False,
+    first: int = 0,
 ) -> dict:
     """Train the spec's learner for the runs ``rngs`` on ``backend``. ``pool_size`` (rig slots;
     default: every run's step at once) and ``lockstep`` (the batch engine's schedule, for
-    comparisons) never change the results."""
+    comparisons) never change the results. ``first``: the experiment's index of the first of
+    ``rngs``' runs (a warm start takes the source's runs from there)."""
     if spec.schedule == "async":
         from memetic_mj.experiments.asynchronous import AsyncClient
 
-        client = AsyncClient(spec, rngs, progress)
+        client = AsyncClient(spec, rngs, progress, first)
         pool = pool_size or len(rngs) * spec.population * spec.trials_per_step
         Engine(backend, spec.config.task, pool, lockstep=lockstep).run([client])
         return client.arrays()
-    client = LearnerClient(spec, rngs, progress)
+    client = LearnerClient(spec, rngs, progress, first)
     Engine(backend, spec.config.task, pool_size or len(rngs) * client.m, lockstep=lockstep).run([client])
     return client.arrays()
 
@@ -118,7 +127,7 @@ def run_chunk(spec: ExperimentSpec, a: int, b: int, ex: ExecConfig | None = None
     _fault_injection(a)
     backend = make_backend(spec.backend, spec.config.task, threads=ex.threads)
     rngs = RunRngs.from_seed(spec.seed, spec.runs, subset=range(a, b))
-    return run_learner(spec, backend, rngs, progress, ex.pool_size)
+    return run_learner(spec, backend, rngs, progress, ex.pool_size, first=a)
 
 
 def _fault_injection(a: int) -> None:

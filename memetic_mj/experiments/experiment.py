@@ -179,7 +179,7 @@ def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> lis
     """Validate, refuse a conflicting output folder up front, run (resuming from finished chunks),
     and save. A folder that already holds this experiment's finished results is left as it is."""
     ctx = (ctx or RunContext()).validate()
-    spec.validate()
+    spec = spec.validate().pinned()
     ctx.ex.preflight()
     check_output_dir(out)
     check_memory(spec, ctx.ex)

@@ -26,6 +26,19 @@ class ExperimentSpec:
     trials: int
     seed: int
     config: Config
+    init_from: str | None = None
+    """A saved experiment folder each run starts from (``train --init-from``; :mod:`.warm`)."""
+    init_sha256: str | None = None
+    """The fingerprint of ``init_from``'s policies.npz this experiment started from (set by
+    :meth:`pinned`; workers check it)."""
+
+    def pinned(self) -> ExperimentSpec:
+        """This spec with its warm start's source fingerprint fixed (no warm start: itself)."""
+        if self.init_from is None or self.init_sha256 is not None:
+            return self
+        from memetic_mj.experiments.warm import fingerprint
+
+        return dataclasses.replace(self, init_sha256=fingerprint(self.init_from))
 
     def validate(self) -> ExperimentSpec:
         lrn = get_learner(self.learner)
@@ -45,6 +58,10 @@ class ExperimentSpec:
 
             model_layout_geometry(self.config.task)
         lrn.check_budget(self.config, self.trials)
+        if self.init_from is not None:
+            from memetic_mj.experiments.warm import source_record
+
+            source_record(self)
         return self
 
     @property
@@ -105,6 +122,16 @@ class ExperimentSpec:
         regime = self.config.task.regime
         return {} if regime.nominal else {"regime": regime.settings()}
 
+    def _warm(self) -> dict[str, Any]:
+        if self.init_from is None:
+            return {}
+        from memetic_mj.experiments.warm import source_record
+
+        record = source_record(self)
+        if self.init_sha256 is not None and record["policies_sha256"] != self.init_sha256:
+            raise ConfigError(f"--init-from {self.init_from}: its policies.npz changed since this experiment began")
+        return {"init_from": record, "init_from_folder": str(self.init_from)}
+
     def meta(self) -> dict[str, Any]:
         geom = load_geometry(str(self.config.task.model_file))
         c = self.config
@@ -120,6 +147,7 @@ class ExperimentSpec:
             "config": {"task": self._task_settings()} | self._regime() | {s: recorded(getattr(c, s)) for s in self.algo.sections},
             "geometry": dataclasses.asdict(geom),
             **physics,
+            **self._warm(),
             "outcome_codes": OUTCOME_NAMES,
             "memetic_mj_version": __version__,
         }

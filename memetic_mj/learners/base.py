@@ -90,6 +90,9 @@ class Learner:
     options: dict[str, tuple[str, str]] = {}
     """Command-line overrides this learner takes: option name -> (section, key); ``train`` gets
     a flag ``--option-name`` for each, typed by the field."""
+    warm_keys: tuple[str, ...] = ("tables",)
+    """The arrays of a saved experiment's policies.npz a warm start (``train --init-from``) puts
+    into the state, run r from run r (:meth:`warm_start`)."""
     params: type | None = None
     """A plug-in learner's params dataclass (its TOML section ``sections[0]``); the built-in
     learners' are listed in :data:`memetic_mj.learners.SECTIONS`."""
@@ -140,6 +143,12 @@ class Learner:
 
     def tell_robots(self, cfg, state: dict, runs: np.ndarray, robots: np.ndarray, rngs: Rng, told: Told, last: np.ndarray):
         raise NotImplementedError(f"{self.name} has no asynchronous schedule")
+
+    def warm_start(self, cfg, state: dict, saved: dict[str, np.ndarray]) -> None:
+        """Start from saved arrays (``warm_keys``, each (runs, ...) as the state's) instead of the
+        initial ones, in place; every random draw of ``init`` has been made already."""
+        for key in self.warm_keys:
+            state[key][...] = saved[key]
 
     def finish(self, cfg, state: dict, runs: np.ndarray, rngs: Rng) -> None:
         """After the asynchronous schedule's last event of ``runs`` (default: nothing to do)."""

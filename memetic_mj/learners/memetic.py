@@ -169,6 +169,7 @@ class Memetic(Learner):
     name = "memetic"
     title = "memetic learning (splicing)"
     sections = ("rl", "memetic")
+    warm_keys = ("tables", "scores")
     default_trials = 500
     options = {"population": ("memetic", "population"), "schedule": ("memetic", "schedule")}
 

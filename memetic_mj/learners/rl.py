@@ -20,6 +20,7 @@ class RL(Learner):
     name = "rl"
     title = "RL with eligibility traces"
     sections = ("rl",)
+    warm_keys = ("tables", "scores")
     default_trials = 1000
     curve_block = 10
     generational = False

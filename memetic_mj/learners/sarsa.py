@@ -117,6 +117,7 @@ class Sarsa(Learner):
     name = "sarsa"
     title = "SARSA(lambda)"
     sections = ("sarsa",)
+    warm_keys = ("q",)
     default_trials = 1000
     curve_block = 10
     generational = False
