@@ -117,3 +117,15 @@ def test_validate_records_the_rig_from_the_compiled_model():
     pv = physics_values(TaskConfig())
     assert pv["substeps"] == round(0.1 / pv["timestep_s"]) and len(pv["model_sha256"]) == 64
     assert pv["steer_kp"] and pv["steer_kv"] and pv["drive_kv"] and pv["wheel_armature"]
+
+
+def test_the_report_names_the_physics_regime_it_validated():
+    from memetic_mj.config import Regime, TaskConfig
+    from memetic_mj.rig.physics import physics_values
+
+    rig = physics_values(TaskConfig().in_regime(Regime(friction=0.3, payload_kg=15.0)))
+    text = report(result(provenance={"memetic_mj_version": "9.9", "rig": rig}))
+    assert "**Physics regime: friction = 0.3, payload_kg = 15**" in text
+    assert "'friction': [0.3]" in text and "'payload_kg': 15.0" in text
+    nominal = report(result(provenance={"memetic_mj_version": "9.9", "rig": physics_values(TaskConfig().validate())}))
+    assert "Physics regime" not in nominal

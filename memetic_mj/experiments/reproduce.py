@@ -288,8 +288,9 @@ def figures(study: Study, loaded: dict[str, Loaded], out: Path, backend: str) ->
 
 def provenance(specs: dict[str, ExperimentSpec], backend: str) -> dict:
     """What the results ran on: the package version and, on MuJoCo, the model fingerprint and its
-    physics values (timestep, substeps, wheel armature, steering and drive gains) for each
-    distinct rig of the study."""
+    physics values (timestep, substeps, wheel armature, steering and drive gains, and a regime's
+    settings with what the model holds for them) for each distinct rig (model and regime) of the
+    study."""
     out: dict = {"memetic_mj_version": __version__, "backend": backend}
     if backend != "kinematic":
         from memetic_mj.rig.physics import physics_values
@@ -297,7 +298,7 @@ def provenance(specs: dict[str, ExperimentSpec], backend: str) -> dict:
         rigs = {}
         for spec in specs.values():
             pv = physics_values(spec.config.task)
-            rigs.setdefault(pv["model_sha256"], pv)
+            rigs.setdefault((pv["model_sha256"], spec.config.task.regime), pv)  # a rig: a model in a regime
         out["rigs"] = list(rigs.values())
     return out
 

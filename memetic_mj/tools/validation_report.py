@@ -61,6 +61,15 @@ def fidelity_section(result: dict) -> list[str]:
             f"{result['provenance'].get('memetic_mj_version')}.",
             "",
         ]
+        regime = rig.get("regime")
+        if regime:
+            settings = ", ".join(f"{k} = {v:g}" for k, v in regime.items() if k != "model_holds")
+            lines += [
+                f"**Physics regime: {settings}** (the model holds {regime.get('model_holds')}). The kinematic model "
+                "has no friction, mass or servo: only a regime speed changes it, so the bounds below say how far the "
+                "rig in this regime is from the kinematic model.",
+                "",
+            ]
     lines += ["| metric | value | bound | within |", "|---|---|---|---|"]
     for key, (label, bound) in METRICS.items():
         v = result[key]
