@@ -411,6 +411,38 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", type=_path, metavar="FILE", help="also write the numbers as JSON")
     b.add_argument("--quick", action="store_true", help="smaller measurements (a smoke test, not for quoting)")
 
+    tr = sub.add_parser(
+        "transfer",
+        help="drive saved policies on the MuJoCo rig across physics regimes, against the kinematic model",
+        description="Each run's best table of each source experiment, on the MuJoCo rig in every regime of a grid "
+        "(one setting at a time from the nominal rig) and on the kinematic model, from the same start states: the "
+        "success with its 95%% interval over runs, the drop from kinematic, and per source and setting the boundary "
+        "(the first value where success falls more than 5 pp below kinematic). Writes transfer.json, TRANSFER.md, "
+        "transfer.csv and transfer.png; chunked and resumable like reproduce.",
+        epilog="examples:\n  memetic-mj transfer results/kinematic --executor processes   # every learner, the default grid\n"
+        "  memetic-mj transfer results/kinematic/rl --values 'friction=1,0.5,0.2;speed_mps=1,2' --starts 200 --out runs/t",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    tr.add_argument(
+        "folders", nargs="+", type=_path, metavar="DIR", help="experiment folders, or reproduce folders (each experiment in it)"
+    )
+    g = tr.add_mutually_exclusive_group()
+    g.add_argument("--grid", type=_path, metavar="FILE.toml", help="a [grid] table: setting = [values, mild to harsh]")
+    g.add_argument(
+        "--values",
+        metavar="K=V,V;K=V",
+        help="the grid on the command line (default: friction=1,0.6,0.3,0.15;speed_mps=0.75,1,1.5,2;payload_kg=10,25,50,100)",
+    )
+    tr.add_argument(
+        "--starts", type=_positive_int, default=100, help="start states per table, shared by every table and regime (default 100)"
+    )
+    tr.add_argument("--seed", type=_seed, default=0, help="seed of the start states")
+    tr.add_argument(
+        "--out", type=_path, default="results/transfer", metavar="DIR", help="output folder (default results/transfer)"
+    )
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_exec_args(tr)
+
     v = sub.add_parser(
         "validate",
         help="hold the MuJoCo rig against the kinematic model and report how far apart they are",
@@ -687,6 +719,27 @@ def _cmd_bench(a) -> int:
     return 0
 
 
+def _cmd_transfer(a) -> int:
+    from memetic_mj.tools.transfer import DEFAULT_GRID, TRANSFER_FILES, check_grid, parse_grid, read_grid, transfer
+
+    grid = read_grid(a.grid) if a.grid else parse_grid(a.values) if a.values is not None else check_grid(DEFAULT_GRID, "grid")
+    out = check_output_dir(a.out, "--out")
+    guard_folder(out, "--out")
+    for name in TRANSFER_FILES:
+        check_output_file(out / name, "--out")
+    for f in a.folders:
+        _source_dir(f, "transfer", "an experiment or reproduce folder")
+    ctx = _context(a)
+    ex = ctx.ex if ctx.ex.chunk_runs else dataclasses.replace(ctx.ex, chunk_runs=10)  # resumable in small pieces
+    ctx.ex.preflight()
+    summary = transfer(a.folders, grid, a.starts, a.seed, out, ex, ctx.bar, progress_line("transfer"))
+    for b in summary["boundaries"]:
+        where = "none within the grid" if b["boundary"] is None else f"{b['boundary']:g} (drop {b['drop_pp']:+.1f} pp)"
+        print(f"{b['source']:>14s} {b['parameter']:>16s}: {where}")
+    print(f"-> {out}/TRANSFER.md")
+    return 0
+
+
 def _cmd_validate(a) -> int:
     from memetic_mj.analysis.equivalence import check_studies
     from memetic_mj.tools.validation import VALIDATION_FILES, ValidationConfig, memory_bytes, validate
@@ -755,6 +808,7 @@ def main(argv: list[str] | None = None) -> int:
             "plot": _cmd_plot,
             "plan": _cmd_plan,
             "compare": _cmd_compare,
+            "transfer": _cmd_transfer,
         }
         return cmds[args.command](args)
     except ConfigError as exc:

@@ -125,6 +125,8 @@ def run_chunk(spec: ExperimentSpec, a: int, b: int, ex: ExecConfig | None = None
     settings ``ex`` (MuJoCo threads, pool size; neither changes the results)."""
     ex = ex or ExecConfig()
     _fault_injection(a)
+    if not isinstance(spec, ExperimentSpec):  # another chunked job (e.g. a transfer job): runs, trials_per_run, run_chunk
+        return spec.run_chunk(a, b, ex, progress)
     backend = make_backend(spec.backend, spec.config.task, threads=ex.threads)
     rngs = RunRngs.from_seed(spec.seed, spec.runs, subset=range(a, b))
     return run_learner(spec, backend, rngs, progress, ex.pool_size, first=a)

@@ -1,0 +1,501 @@
+"""Transfer of learned policies across physics regimes (``memetic-mj transfer``).
+
+Each run's best table of each source experiment (e.g. every learner of ``results/kinematic``,
+all its runs) is driven on the MuJoCo rig in every regime of a grid, and on the kinematic model,
+from the same start states for every table and regime (common random numbers). Per source and
+regime: the success rate with its 95 % interval over runs, the kinematic model's (at the regime's
+speed: the only setting it has), and the drop from it (paired per run, same starts). Per source
+and grid parameter, the **boundary**: the first value in the grid's order (list each parameter
+from mild to harsh) at which the mean success falls more than 5 points below the kinematic
+model's, with the drop's interval; or none within the grid.
+
+The grid varies one setting at a time from the nominal rig (which is always evaluated). The
+work is split into jobs (a source on one backend in one regime), each chunked over runs like an
+experiment: on the executors, checkpointed, resumable (:mod:`memetic_mj.experiments.execution`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from memetic_mj.config import ConfigError, Regime, TaskConfig
+
+DROP_PP = 5.0
+"""A regime is past the boundary when success falls more than this many points below kinematic."""
+DEFAULT_GRID: dict[str, list[float]] = {
+    "friction": [1.0, 0.6, 0.3, 0.15],
+    "speed_mps": [0.75, 1.0, 1.5, 2.0],
+    "payload_kg": [10.0, 25.0, 50.0, 100.0],
+}
+"""The grid when none is given: the rig's nominal values are friction 1.5, speed 0.5 m/s and no
+payload; each list runs from mild to harsh."""
+POOL = 512
+"""Rig slots per chunk of a job (MuJoCo memory: 512 rigs about 0.25 GiB)."""
+TRANSFER_FILES = ("transfer.json", "TRANSFER.md", "transfer.png", "transfer.csv")
+
+
+# -- the grid -----------------------------------------------------------------------------------
+
+
+def check_grid(grid: dict, where: str) -> dict[str, list[float]]:
+    """A grid of regime settings to lists of values, each a valid regime on its own."""
+    if not isinstance(grid, dict) or not grid:
+        raise ConfigError(f"{where}: the grid must name at least one regime setting with a list of values")
+    out: dict[str, list[float]] = {}
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"{where}: {key} must have a non-empty list of values")
+        vals = []
+        for v in values:
+            vals.append(float(getattr(Regime.from_table({key: v}, where), key)))
+        if len(set(vals)) != len(vals):
+            raise ConfigError(f"{where}: {key} lists a value twice")
+        out[key] = vals
+    return out
+
+
+def parse_grid(text: str) -> dict[str, list[float]]:
+    """``friction=1,0.5,0.2;speed_mps=1,2`` (``;`` between settings, ``,`` between values)."""
+    grid: dict[str, list] = {}
+    for item in text.split(";"):
+        key, eq, vals = (p.strip() for p in item.partition("="))
+        if not key or not eq or not vals:
+            raise ConfigError(f"--values: {item.strip()!r} is not KEY=V,V,... (e.g. friction=1,0.5;speed_mps=1,2)")
+        if key in grid:
+            raise ConfigError(f"--values: {key} is given twice")
+        try:
+            grid[key] = [float(v) for v in vals.split(",")]
+        except ValueError:
+            raise ConfigError(f"--values: {key}={vals!r} holds something that is not a number") from None
+    return check_grid(grid, "--values")
+
+
+def read_grid(path: str | Path) -> dict[str, list[float]]:
+    """A TOML file with a ``[grid]`` table of setting = [values]."""
+    from memetic_mj.config import read_toml
+
+    data = read_toml(path)
+    unknown = sorted(set(data) - {"grid"})
+    if unknown or "grid" not in data:
+        raise ConfigError(f"grid file {path}: expected one [grid] table, got {', '.join(map(str, unknown)) or 'none'}")
+    return check_grid(data["grid"], f"grid file {path}")
+
+
+def regimes(grid: dict[str, list[float]]) -> list[tuple[str | None, float | None, Regime]]:
+    """(parameter, value, regime) of the nominal rig and each grid point, one setting at a time."""
+    out: list[tuple[str | None, float | None, Regime]] = [(None, None, Regime())]
+    out += [(k, v, Regime(**{k: v}).validate()) for k, vals in grid.items() for v in vals]
+    return out
+
+
+# -- sources ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Source:
+    name: str
+    folder: str
+    learner: str
+    runs: int
+    sha256: str
+    task: TaskConfig
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def sources(folders: list[str]) -> list[Source]:
+    """The experiments of ``folders``: an experiment folder itself, or each experiment in a
+    reproduce folder (its sub-folders with config.json and policies.npz, by name)."""
+    from memetic_mj.readers import experiment_config, read_policies_npz
+
+    found: list[Source] = []
+    for f in folders:
+        d = Path(f)
+        if not d.is_dir():
+            raise ConfigError(
+                f"{f}: {'a file, not' if d.exists() else 'no such folder; expected'} an experiment or reproduce folder"
+            )
+        if (d / "config.json").is_file():
+            dirs = [d]
+        else:
+            dirs = sorted(p for p in d.iterdir() if (p / "config.json").is_file() and (p / "policies.npz").is_file())
+            if not dirs:
+                raise ConfigError(
+                    f"{f}: no experiment in it (no config.json, and no sub-folder with config.json and policies.npz)"
+                )
+        for e in dirs:
+            meta, cfg = experiment_config(e / "config.json", "transfer")
+            if meta.get("status", "complete") != "complete":
+                raise ConfigError(f"{e}: the experiment is not finished (status {meta.get('status')!r})")
+            read_policies_npz(e / "policies.npz", meta, cfg.task.n_states, "transfer")
+            name = e.name
+            if any(s.name == name for s in found):
+                raise ConfigError(f"{e}: two sources are named {name}; give folders with different names")
+            if cfg.task.regime.physics_settings():
+                raise ConfigError(
+                    f"{e}: trained in regime {cfg.task.regime.label()}; transfer starts from results of the nominal rig"
+                )
+            found.append(Source(name, str(e), meta["learner"], int(meta["runs"]), _sha(e / "policies.npz"), cfg.task))
+    return found
+
+
+def best_tables(src: Source) -> np.ndarray:
+    """(runs, states) each run's best table, from a source whose policies.npz is unchanged."""
+    path = Path(src.folder) / "policies.npz"
+    if _sha(path) != src.sha256:
+        raise ConfigError(f"{path} changed while transfer was running")
+    with np.load(path) as z:
+        return np.asarray(z["best"] if "best" in z.files else z["tables"][:, 0], np.int8)
+
+
+def start_states(task: TaskConfig, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``n`` start states every table is driven from, in every regime (common random numbers)."""
+    from memetic_mj.rig.task import sample_start
+
+    return sample_start(np.random.default_rng(seed), (n,), task)
+
+
+# -- jobs -----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TransferJob:
+    """One source on one backend in one regime: runs x starts trials, chunked over runs (the
+    protocol :func:`memetic_mj.experiments.execution.execute` runs: ``runs``,
+    ``trials_per_run`` and ``run_chunk``)."""
+
+    source: Source
+    backend: str
+    regime: Regime
+    n_starts: int
+    seed: int
+
+    @property
+    def runs(self) -> int:
+        return self.source.runs
+
+    @property
+    def trials_per_run(self) -> int:
+        return self.n_starts
+
+    @property
+    def task(self) -> TaskConfig:
+        return self.source.task.in_regime(self.regime)
+
+    def meta(self) -> dict:
+        from memetic_mj.rig.geometry import model_fingerprint
+
+        return {
+            "transfer_job": 1,
+            "source": self.source.name,
+            "policies_sha256": self.source.sha256,
+            "backend": self.backend,
+            "regime": self.regime.settings(),
+            "n_starts": self.n_starts,
+            "seed": self.seed,
+            "model_sha256": model_fingerprint(self.task.model_file),
+        }
+
+    def run_chunk(self, a: int, b: int, ex=None, progress=None) -> dict[str, np.ndarray]:
+        from memetic_mj.engine.trials import run_trials
+        from memetic_mj.rig import make_backend
+
+        task = self.task
+        tables = best_tables(self.source)[a:b]
+        g, h = start_states(task, self.n_starts, self.seed)
+        n = (b - a) * self.n_starts
+        be = make_backend(self.backend, task, threads=getattr(ex, "threads", None))
+        res = run_trials(
+            be, np.repeat(tables, self.n_starts, axis=0), np.tile(g, b - a), np.tile(h, b - a), task, pool_size=min(n, POOL)
+        )
+        if progress is not None:
+            progress(n)
+        shape = (b - a, self.n_starts)
+        return {"outcome": res.outcome.reshape(shape).astype(np.int8), "length": res.length.reshape(shape).astype(np.uint16)}
+
+
+def jobs(srcs: list[Source], grid: dict[str, list[float]], n_starts: int, seed: int) -> list[TransferJob]:
+    """Every source on MuJoCo in every regime, and on the kinematic model at the nominal speed
+    and each speed of the grid (its only setting)."""
+    out = []
+    for s in srcs:
+        for _, _, r in regimes(grid):
+            out.append(TransferJob(s, "mujoco", r, n_starts, seed))
+        speeds = [Regime()] + [Regime(speed_mps=v) for v in grid.get("speed_mps", [])]
+        out += [TransferJob(s, "kinematic", r, n_starts, seed) for r in speeds]
+    return out
+
+
+def job_dir(out: Path, job: TransferJob) -> Path:
+    return out / "jobs" / job.source.name / f"{job.backend}-{job.regime.label()}"
+
+
+def run_job(job: TransferJob, out: Path, ex, bar, log, shared=None) -> dict[str, np.ndarray]:
+    """A job's arrays: loaded when its result file holds this job, else computed (resuming from
+    its chunks) and saved."""
+    from memetic_mj.experiments.execution import Checkpoints, execute
+    from memetic_mj.results_io import own_folder, write_npz
+
+    d = job_dir(out, job)
+    meta = job.meta()
+    ck = Checkpoints(d, meta)
+    done = d / "result.npz"
+    if done.is_file():
+        try:
+            with np.load(done) as z:
+                if str(z["_key"]) == ck.key:
+                    arrays = {k: z[k] for k in ("outcome", "length")}
+                    if arrays["outcome"].shape == (job.runs, job.n_starts):
+                        bar.update(job.runs * job.n_starts)
+                        return arrays
+        except Exception:  # corrupt or foreign: computed again
+            log(f"{done} is unreadable; computing it again")
+    d.mkdir(parents=True, exist_ok=True)
+    own_folder(d)  # this command's own job folder (its chunks, then its result)
+    arrays = execute(job, d, ex, meta, bar, log, shared)
+    write_npz(done, _key=np.array(ck.key), **arrays)
+    ck.clear()
+    return arrays
+
+
+# -- the summary ----------------------------------------------------------------------------------
+
+
+def _interval(x: np.ndarray) -> tuple[float, float]:
+    from memetic_mj.analysis.stats import welch_test
+
+    if len(x) < 2:
+        return float(x.mean()), float(x.mean())
+    return welch_test(x, None, 0.95)["ci"]
+
+
+def summarize(results: dict, srcs: list[Source], grid: dict, n_starts: int, seed: int) -> dict:
+    """transfer.json's content from the jobs' outcomes (``results[(source, backend, label)]``)."""
+    from memetic_mj.rig.task import Outcome
+
+    rows, boundaries = [], []
+    for s in srcs:
+        for param, value, r in regimes(grid):
+            mj = results[(s.name, "mujoco", r.label())]["outcome"]
+            kin_regime = Regime(speed_mps=r.speed_mps) if r.speed_mps is not None else Regime()
+            kin = results[(s.name, "kinematic", kin_regime.label())]["outcome"]
+            per_run = (mj == Outcome.SUCCESS).mean(axis=1)
+            kin_run = (kin == Outcome.SUCCESS).mean(axis=1)
+            drop = 100 * (kin_run - per_run)
+            lo, hi = _interval(per_run)
+            dlo, dhi = _interval(drop)
+            rows.append(
+                {
+                    "source": s.name,
+                    "learner": s.learner,
+                    "parameter": param or "nominal",
+                    "value": value,
+                    "regime": r.label(),
+                    "success": round(float(per_run.mean()), 4),
+                    "ci95": [round(max(lo, 0.0), 4), round(min(hi, 1.0), 4)],
+                    "kinematic": round(float(kin_run.mean()), 4),
+                    "drop_pp": round(float(drop.mean()), 2),
+                    "drop_ci95_pp": [round(dlo, 2), round(dhi, 2)],
+                    "abs_diff_pp": round(float(np.abs(drop).mean()), 2),
+                    "diverged": int((mj == Outcome.DIVERGED).sum()),
+                    "capped": int((mj == Outcome.CAPPED).sum()),
+                }
+            )
+        for param in grid:
+            mine = [x for x in rows if x["source"] == s.name and x["parameter"] == param]
+            first = next((x for x in mine if x["drop_pp"] > DROP_PP), None)
+            boundaries.append(
+                {
+                    "source": s.name,
+                    "learner": s.learner,
+                    "parameter": param,
+                    "boundary": None if first is None else first["value"],
+                    "drop_pp": None if first is None else first["drop_pp"],
+                    "drop_ci95_pp": None if first is None else first["drop_ci95_pp"],
+                    "confident": bool(first is not None and first["drop_ci95_pp"][0] > DROP_PP),
+                }
+            )
+    return {
+        "grid": grid,
+        "nominal_values": {k: v for k, v in nominal_values(srcs[0].task).items() if k in grid},
+        "n_starts": n_starts,
+        "seed": seed,
+        "drop_threshold_pp": DROP_PP,
+        "sources": [
+            {"name": s.name, "folder": s.folder, "learner": s.learner, "runs": s.runs, "policies_sha256": s.sha256} for s in srcs
+        ],
+        "rows": rows,
+        "boundaries": boundaries,
+    }
+
+
+def report(summary: dict) -> str:
+    """TRANSFER.md: one table per parameter (success with CI, kinematic, drop), then the boundaries."""
+    rows, grid = summary["rows"], summary["grid"]
+    srcs = [s["name"] for s in summary["sources"]]
+    lines = [
+        "# Transfer of learned policies across physics regimes",
+        "",
+        f"Each run's best table of {', '.join(f'`{s}`' for s in srcs)} on the MuJoCo rig, {summary['n_starts']} start "
+        f"states per table (the same for every table and regime, seed {summary['seed']}), against the kinematic model on "
+        "the same starts (at the regime's speed; it has no other setting). Success: mean over runs with its 95 % "
+        "interval; drop: kinematic minus MuJoCo in points, paired per run, with its 95 % interval.",
+        "",
+        "## The nominal rig",
+        "",
+        "| source | runs | success (95 % CI) | kinematic | drop (pp) | mean abs. difference (pp) | diverged |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    runs = {s["name"]: s["runs"] for s in summary["sources"]}
+    for x in (x for x in rows if x["parameter"] == "nominal"):
+        lines.append(
+            f"| {x['source']} | {runs[x['source']]} | {x['success']:.3f} [{x['ci95'][0]:.3f}, {x['ci95'][1]:.3f}] | "
+            f"{x['kinematic']:.3f} | {x['drop_pp']:+.1f} [{x['drop_ci95_pp'][0]:+.1f}, {x['drop_ci95_pp'][1]:+.1f}] | "
+            f"{x['abs_diff_pp']:.1f} | {x['diverged']} |"
+        )
+    for param, values in grid.items():
+        lines += [
+            "",
+            f"## {param}",
+            "",
+            "| source | " + " | ".join(f"{v:g}" for v in values) + " |",
+            "|---|" + "---|" * len(values),
+        ]
+        for s in srcs:
+            cells = []
+            for v in values:
+                x = next(r for r in rows if r["source"] == s and r["parameter"] == param and r["value"] == v)
+                cells.append(f"{x['success']:.3f} (kin {x['kinematic']:.3f}, {x['drop_pp']:+.1f} pp)")
+            lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        f"## Boundaries: the first value where success falls more than {summary['drop_threshold_pp']:g} pp below kinematic",
+        "",
+        "| source | " + " | ".join(grid) + " |",
+        "|---|" + "---|" * len(grid),
+    ]
+    for s in srcs:
+        cells = []
+        for param in grid:
+            b = next(x for x in summary["boundaries"] if x["source"] == s and x["parameter"] == param)
+            if b["boundary"] is None:
+                cells.append("none within the grid")
+            else:
+                lo, hi = b["drop_ci95_pp"]
+                sure = "" if b["confident"] else "; its interval reaches below the threshold"
+                cells.append(f"**{b['boundary']:g}** (drop {b['drop_pp']:+.1f} pp, 95 % CI [{lo:+.1f}, {hi:+.1f}]{sure})")
+        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def nominal_values(task: TaskConfig) -> dict[str, float]:
+    """Where the nominal rig sits on each parameter's axis (the figure's first point): the task's
+    speed, no payload, and the model's own friction and contact time constant."""
+    from memetic_mj.rig.physics import model_layout_geometry
+
+    model = model_layout_geometry(task)[0]
+    hit = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+    return {
+        "speed_mps": task.speed_mps,
+        "payload_kg": 0.0,
+        "friction": float(model.geom_friction[hit, 0].max()),
+        "tyre_timeconst_s": float(model.geom_solref[hit, 0].max()),
+    }
+
+
+def plot(path: Path, summary: dict) -> None:
+    """Success against each parameter (one panel each), a line per source with its interval,
+    the kinematic value dashed in the same colour."""
+    from memetic_mj.analysis.plotting import pyplot, save_figure
+
+    plt = pyplot()
+    grid = summary["grid"]
+    fig, axes = plt.subplots(1, len(grid), figsize=(5.2 * len(grid), 4.4), dpi=110, sharey=True, squeeze=False)
+    srcs = [s["name"] for s in summary["sources"]]
+    nominal = summary.get("nominal_values", {})
+    for ax, param in zip(axes[0], grid, strict=True):
+        for s in srcs:
+            pts = [x for x in summary["rows"] if x["source"] == s and x["parameter"] == param]
+            nom = next(x for x in summary["rows"] if x["source"] == s and x["parameter"] == "nominal")
+            if param in nominal:
+                pts = [dict(nom, value=nominal[param])] + pts
+            pts.sort(key=lambda x: x["value"])
+            xs = [x["value"] for x in pts]
+            (line,) = ax.plot(xs, [x["success"] for x in pts], "o-", markersize=3, label=s)
+            ax.fill_between(xs, [x["ci95"][0] for x in pts], [x["ci95"][1] for x in pts], color=line.get_color(), alpha=0.2, lw=0)
+            ax.plot(xs, [x["kinematic"] for x in pts], "--", color=line.get_color(), lw=0.9)
+        ax.set_xlabel(param)
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("success rate (MuJoCo; dashed: kinematic)")
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(f"Learned tables on the MuJoCo rig across regimes ({summary['n_starts']} starts per table)")
+    save_figure(fig, path)
+
+
+def csv_rows(summary: dict) -> list[dict]:
+    return [
+        {
+            "source": x["source"],
+            "parameter": x["parameter"],
+            "value": "" if x["value"] is None else x["value"],
+            "success_rate": x["success"],
+            "ci95_low": x["ci95"][0],
+            "ci95_high": x["ci95"][1],
+            "kinematic": x["kinematic"],
+            "drop_pp": x["drop_pp"],
+            "drop_ci95_low_pp": x["drop_ci95_pp"][0],
+            "drop_ci95_high_pp": x["drop_ci95_pp"][1],
+            "diverged": x["diverged"],
+        }
+        for x in summary["rows"]
+    ]
+
+
+def transfer(folders: list[str], grid: dict, n_starts: int, seed: int, out: Path, ex, bar_factory, log) -> dict:
+    """Evaluate every job (resuming), then write transfer.json, TRANSFER.md, transfer.csv and
+    transfer.png to ``out``."""
+    from memetic_mj.experiments.execution import WorkerPool
+    from memetic_mj.results_io import write_csv, write_json
+
+    srcs = sources(folders)
+    todo = jobs(srcs, grid, n_starts, seed)
+    total = sum(j.runs * j.n_starts for j in todo)
+    results = {}
+    with bar_factory(total, "transfer") as bar:
+        pool = WorkerPool(ex.n_workers()) if ex.executor == "processes" else None
+        try:
+            for j in todo:
+                results[(j.source.name, j.backend, j.regime.label())] = run_job(j, out, ex, bar, log, pool)
+        finally:
+            if pool is not None:
+                pool.close()
+    summary = summarize(results, srcs, grid, n_starts, seed)
+    write_json(out / "transfer.json", summary)
+    write_csv(out / "transfer.csv", csv_rows(summary))
+    _write_text(out / "TRANSFER.md", report(summary))
+    plot(out / "transfer.png", summary)
+    return summary
+
+
+def _write_text(path: Path, text: str) -> None:
+    from memetic_mj.results_io import atomic_write_bytes
+
+    atomic_write_bytes(path, text.encode())
+
+
+def cost(folders: list[str], grid: dict, n_starts: int) -> dict:
+    """What the transfer grid costs, before it runs: trials on each backend."""
+    srcs = sources(folders)
+    js = jobs(srcs, grid, n_starts, 0)
+    by = {b: sum(j.runs * j.n_starts for j in js if j.backend == b) for b in ("mujoco", "kinematic")}
+    return {"jobs": len(js), "trials": by}
+
+
+__all__ = ["DEFAULT_GRID", "TransferJob", "check_grid", "jobs", "parse_grid", "read_grid", "report", "summarize", "transfer"]
