@@ -441,6 +441,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=_path, default="results/transfer", metavar="DIR", help="output folder (default results/transfer)"
     )
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+    tr.add_argument(
+        "--plan",
+        action="store_true",
+        help="only project the grid's cost (core-hours, wall time on 1, this machine's and 16-256 cores) from --bench",
+    )
+    tr.add_argument("--bench", type=_path, default="results/bench.json", metavar="FILE", help="bench --json output (with --plan)")
     _add_exec_args(tr)
 
     v = sub.add_parser(
@@ -729,6 +735,14 @@ def _cmd_transfer(a) -> int:
         check_output_file(out / name, "--out")
     for f in a.folders:
         _source_dir(f, "transfer", "an experiment or reproduce folder")
+    if a.plan:
+        from memetic_mj.tools.plan import default_cores
+        from memetic_mj.tools.transfer import plan_transfer
+
+        p = plan_transfer(a.folders, grid, a.starts, a.chunk_runs or 10, Path(a.bench), [1, *default_cores()])
+        print(f"transfer grid: {p['jobs']} jobs, {p['trials']:,} trials; mean trial steps {p['mean_trial_steps']}")
+        print(f"{p['core_hours']:.2f} core-hours; " + "; ".join(f"on {c} cores {h:.2f} h" for c, h in p["wall_h"].items()))
+        return 0
     ctx = _context(a)
     ex = ctx.ex if ctx.ex.chunk_runs else dataclasses.replace(ctx.ex, chunk_runs=10)  # resumable in small pieces
     ctx.ex.preflight()

@@ -224,3 +224,24 @@ def test_bad_sources_and_targets_are_one_line_and_exit_2(src, tmp_path, capsys):
     )
     fails([str(ice), "--out", str(tmp_path / "o")], "transfer starts from results of the nominal rig")
     fails([str(src / "study" / "rl"), str(src / "study" / "rl"), "--out", str(tmp_path / "o")], "two sources are named rl")
+
+
+def test_plan_projects_the_grids_cost_from_the_bench(src, tmp_path, capsys):
+    bench = tmp_path / "bench.json"
+    bench.write_text(json.dumps({"mujoco_threads1": {"closed_loop": 8.0}, "kinematic_robot_steps_per_s_N5000": 400.0}))
+    folders = [str(src / "study")]
+    grid = {"friction": [0.3]}
+    p = T.plan_transfer(folders, grid, 10, 1, bench, [1, 2])
+    with np.load(src / "study" / "rl" / "runs.npz") as z:
+        rl_len = float(z["length"][:, -1].mean())
+    assert p["mean_trial_steps"]["rl"] == pytest.approx(rl_len, abs=0.05)
+    rl_mujoco = [r for r in p["rows"] if r["source"] == "rl" and r["backend"] == "mujoco"]
+    assert len(rl_mujoco) == 2 and rl_mujoco[0]["core_s"] == pytest.approx(3 * 10 * rl_len * 8 / 8.0, rel=1e-3, abs=0.05)
+    assert p["jobs"] == 2 * (2 + 1) and p["trials"] == (3 + 2) * 10 * 3
+    assert p["wall_h"]["2"] < p["wall_h"]["1"] and p["core_hours"] == pytest.approx(p["wall_h"]["1"], abs=0.01)
+    assert T.plan_transfer(folders, grid, 20, 1, bench, [1])["core_hours"] >= 2 * p["core_hours"] - 0.01
+    assert (
+        main(["transfer", *folders, "--values", "friction=0.3", "--plan", "--bench", str(bench), "--out", str(tmp_path / "o")])
+        == 0
+    )
+    assert "core-hours" in capsys.readouterr().out and not (tmp_path / "o").exists()

@@ -490,12 +490,37 @@ def _write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
-def cost(folders: list[str], grid: dict, n_starts: int) -> dict:
-    """What the transfer grid costs, before it runs: trials on each backend."""
+def plan_transfer(folders: list[str], grid: dict, n_starts: int, chunk_runs: int, bench: Path, cores: list[int]) -> dict:
+    """What the grid costs before it runs (``transfer --plan``): each job's trials times the mean
+    length of its source's last-step trials (control steps; a regime's own lengths differ) times
+    the substeps per decision, at ``bench``'s closed-loop speed per core; the wall time on each of
+    ``cores`` places chunks of ``chunk_runs`` runs largest first (:func:`memetic_mj.tools.plan.makespan`)."""
+    from memetic_mj.readers import read_runs_npz
+    from memetic_mj.rig.physics import model_layout_geometry
+    from memetic_mj.tools.plan import makespan, rate_from_bench
+
+    rates = {b: rate_from_bench(bench, b) for b in ("mujoco", "kinematic")}
     srcs = sources(folders)
-    js = jobs(srcs, grid, n_starts, 0)
-    by = {b: sum(j.runs * j.n_starts for j in js if j.backend == b) for b in ("mujoco", "kinematic")}
-    return {"jobs": len(js), "trials": by}
+    length = {}
+    for src in srcs:
+        ln = read_runs_npz(Path(src.folder) / "runs.npz", what="transfer")["length"]
+        length[src.name] = float(ln[:, -1].mean())
+    chunks, rows = [], []
+    for j in jobs(srcs, grid, n_starts, 0):
+        sub = model_layout_geometry(j.task)[1].nsub if j.backend == "mujoco" else 1
+        per_run = j.n_starts * length[j.source.name] * sub / rates[j.backend]  # core-seconds
+        chunks += [per_run * (min(a + chunk_runs, j.runs) - a) for a in range(0, j.runs, chunk_runs)]
+        rows.append(
+            {"source": j.source.name, "backend": j.backend, "regime": j.regime.label(), "core_s": round(per_run * j.runs, 1)}
+        )
+    return {
+        "jobs": len(rows),
+        "trials": int(sum(j.runs * j.n_starts for j in jobs(srcs, grid, n_starts, 0))),
+        "mean_trial_steps": {k: round(v, 1) for k, v in length.items()},
+        "core_hours": round(sum(chunks) / 3600, 2),
+        "wall_h": {str(c): round(makespan(chunks, c) / 3600, 3) for c in cores},
+        "rows": rows,
+    }
 
 
 __all__ = ["DEFAULT_GRID", "TransferJob", "check_grid", "jobs", "parse_grid", "read_grid", "report", "summarize", "transfer"]
