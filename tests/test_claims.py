@@ -570,3 +570,39 @@ def test_runs_needed_total_takes_the_most_per_experiment_and_lists_the_unresolva
     order = runs_needed_total([{"runs_needed": {"a": None}}, {"runs_needed": {"a": 5}}], {})
     assert order["per_experiment"] == {} and order["unresolvable"] == ["a"]
     assert runs_needed_total([], {"rl": 10}) == {"per_experiment": {}, "extra_runs": 0, "unresolvable": []}
+
+
+def test_the_small_helpers_of_the_checks():
+    from memetic_mj.analysis import claims as C
+    from memetic_mj.analysis.stats import RUNS_LIMIT, runs_needed
+
+    assert C._var(np.array([1.0, 2.0, 3.0])) == 1.0 and C._var(np.array([1.0, 3.0])) == 2.0  # ddof 1
+    assert C._var(np.array([5.0])) == 0.0 and C._var(np.array([])) == 0.0
+    assert C._num(3.0) == 3 and isinstance(C._num(3.0), int) and C._num(2.5) == 2.5 and isinstance(C._num(2.5), float)
+    assert C._where(500.0, "trial {}") == "trial 500" and C._where(2.5, "{} s") == "2.5 s"
+    assert C._needed(0.05, (0.01, 0.01), 0.045, 0.9) == {"runs_needed": runs_needed(0.05, (0.01, 0.01), 0.045, 0.9)}
+    assert C._needed(0.05, (0.01, 0.01), 0.045, 0.9) != C._needed(0.05, (0.01, 0.01), 0.045, 0.8)
+    none = C._needed(0.0, (0.01, 0.01), 0.045, 0.8)
+    assert none["runs_needed"] is None and f"up to {RUNS_LIMIT:,}" in none["runs_needed_why"]
+    assert none["runs_needed_why"].endswith("zero or the margin")
+
+
+def test_runs_by_experiment_takes_the_most_over_unresolved_checks_only():
+    from memetic_mj.analysis.claims import HOLDS, NOT_RESOLVED, _runs_by_experiment
+
+    checks = [
+        {"verdict": NOT_RESOLVED, "experiments": ["rl", "ga"], "runs_needed": 40},
+        {"verdict": HOLDS, "experiments": ["rl"], "runs_needed": 900},  # resolved: needs nothing
+        {"verdict": NOT_RESOLVED, "experiments": ["rl"], "runs_needed": 12},  # fewer than before: the most stays
+        {"verdict": NOT_RESOLVED, "experiments": ["ga", "memetic"], "runs_needed": None},
+        {"verdict": NOT_RESOLVED, "experiments": ["memetic"], "runs_needed": 30},
+    ]
+    assert _runs_by_experiment(checks) == {"rl": 40, "ga": None, "memetic": None}
+
+
+def test_value_on_the_generation_axis_is_none_for_a_learner_without_generations(cfg):
+    from memetic_mj.analysis.claims import value
+
+    w = world(cfg, PAPER)
+    assert value(w["rl"], "generation", 10, 10) is None
+    assert value(w["ga_k1"], "generation", 10, 10) is not None

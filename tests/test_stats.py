@@ -290,31 +290,68 @@ def test_runs_needed_large_n_steps_and_limit():
 
 
 def test_bootstrap_diff_by_its_definition():
-    a, b = np.array([0.9, 0.8, 1.0, 0.7]), np.array([0.5, 0.6, 0.4])
+    a, b = np.array([0.91, 0.83, 0.97, 0.72, 0.88]), np.array([0.51, 0.64, 0.37, 0.55])  # no lattice of means
     r = S.bootstrap_diff(a, b, n_boot=2000, seed=3, level=0.8)
     rng = np.random.default_rng(3)
-    ma = a[rng.integers(0, 4, size=(2000, 4))].mean(axis=1)
-    mb = b[rng.integers(0, 3, size=(2000, 3))].mean(axis=1)
+    ma = a[rng.integers(0, 5, size=(2000, 5))].mean(axis=1)
+    mb = b[rng.integers(0, 4, size=(2000, 4))].mean(axis=1)
     d = ma - mb
-    assert r["diff"] == pytest.approx(0.85 - 0.5)
-    assert r["ci"] == pytest.approx(tuple(np.quantile(d, [0.1, 0.9])))
+    assert r["diff"] == pytest.approx(a.mean() - b.mean())
+    assert r["ci"] == pytest.approx(tuple(np.quantile(d, [0.1, 0.9])), rel=1e-12)
     assert r["p"] == pytest.approx((np.count_nonzero(d <= 0) + 1) / 2001)
     assert r["p"] == pytest.approx(1 / 2001)  # a is above b in every resample
     rev = S.bootstrap_diff(b, a, n_boot=2000, seed=3)
     assert rev["p"] == pytest.approx(1.0) and rev["ci"][1] < 0
     tie = S.bootstrap_diff(np.array([1.0, 2.0]), np.array([1.0, 2.0]), n_boot=999, seed=1)
     assert 0.4 < tie["p"] < 0.9 and tie["diff"] == 0.0
+    # the report's defaults: 10,000 resamples, seed 0, a 90 % interval
+    assert S.bootstrap_diff(a, b) == S.bootstrap_diff(a, b, n_boot=10000, seed=0, level=0.9)
+    assert S.bootstrap_diff(a, b) != S.bootstrap_diff(a, b, n_boot=10001, seed=0, level=0.9)
+    assert S.bootstrap_diff(a, b)["ci"] != S.bootstrap_diff(a, b, seed=1)["ci"]
 
 
 def test_bootstrap_lower_bound_and_paired_by_their_definition():
-    x = np.array([0.2, 0.9, 0.4, 0.8, 0.6])
+    x = np.random.default_rng(8).uniform(0.2, 0.95, 12)  # many distinct resample means
     rng = np.random.default_rng(4)
-    m = x[rng.integers(0, 5, size=(3000, 5))].mean(axis=1)
-    assert S.bootstrap_lower_bound(x, level=0.9, n_boot=3000, seed=4) == pytest.approx(float(np.quantile(m, 0.1)))
+    m = x[rng.integers(0, 12, size=(3000, 12))].mean(axis=1)
+    assert S.bootstrap_lower_bound(x, level=0.9, n_boot=3000, seed=4) == pytest.approx(float(np.quantile(m, 0.1)), rel=1e-12)
     assert S.bootstrap_lower_bound(x, 0.99) < S.bootstrap_lower_bound(x, 0.9) < x.mean()
+    lb = S.bootstrap_lower_bound(x)  # the defaults: a 95 % bound, 10,000 resamples, seed 0
+    assert lb == S.bootstrap_lower_bound(x, 0.95, 10000, 0)
+    assert lb != S.bootstrap_lower_bound(x, 0.95, 10001, 0) and lb != S.bootstrap_lower_bound(x, 0.95, 10000, 1)
+    assert lb != S.bootstrap_lower_bound(x, 0.96, 10000, 0)
     r = S.bootstrap_paired(x - 0.5, n_boot=3000, seed=4, level=0.8)
-    assert r["diff"] == pytest.approx(0.08)
-    assert r["ci"] == pytest.approx(tuple(np.quantile(m - 0.5, [0.1, 0.9])))
+    assert r["diff"] == pytest.approx(x.mean() - 0.5)
+    assert r["ci"] == pytest.approx(tuple(np.quantile(m - 0.5, [0.1, 0.9])), rel=1e-12)
     assert S.bootstrap_paired(np.full(6, 0.25))["ci"] == (0.25, 0.25)
-    d = S.bootstrap_paired(x, seed=9)
-    assert d == S.bootstrap_paired(x, seed=9) and d != S.bootstrap_paired(x, seed=10)
+    d = S.bootstrap_paired(x)
+    assert d == S.bootstrap_paired(x, 10000, 0, 0.9) and d != S.bootstrap_paired(x, 10001, 0, 0.9)
+    assert d != S.bootstrap_paired(x, seed=10) and d != S.bootstrap_paired(x, level=0.91)
+    ints = S.bootstrap_paired(np.array([1, 0, 1, 1, 0]), seed=2)  # integer input: the same as float
+    assert ints == S.bootstrap_paired(np.array([1.0, 0.0, 1.0, 1.0, 0.0]), seed=2)
+
+
+def test_t_ppf_far_tails_one_at_a_time():
+    """The bisection of the far tails, each quantile alone (an array can hide a bracket bug)."""
+    for q, df, want in ((0.001, 1, -318.30883898555), (0.9995, 1, 636.61924876568), (0.0001, 1.5, -156.8)):
+        got = float(S.t_ppf(q, df))
+        if df == 1:
+            assert got == pytest.approx(want, rel=1e-9)
+        assert 1 - float(S.t_sf(got, df)) == pytest.approx(q, rel=1e-9)
+    far = S._t_ppf_bisect(np.array([0.001, 0.999, 1e-6]), np.array([1.0, 1.0, 2.0]))
+    np.testing.assert_allclose(far[:2], [np.tan(np.pi * (0.001 - 0.5)), np.tan(np.pi * (0.999 - 0.5))], rtol=1e-11)
+    assert far[2] == pytest.approx((2 * 1e-6 - 1) * np.sqrt(2 / (4 * 1e-6 * (1 - 1e-6))), rel=1e-9)
+    near = S._t_ppf_bisect(np.array([0.6, 0.4]), np.array([3.0, 3.0]))  # inside the first bracket
+    np.testing.assert_allclose(1 - S.t_sf(near, 3.0), [0.6, 0.4], atol=1e-13)
+
+
+def test_runs_needed_lands_where_its_search_lands():
+    """From the normal approximation upward, one run at a time below 50 and 2 % at a time above:
+    the numbers the claims reports give (start and step pinned, so the reports regenerate)."""
+    assert S.runs_needed(0.01, (0.05, 0.05), 0.05) == 6306
+    assert S.runs_needed(0.02, (0.03, 0.01), 0.045) == 656
+    assert S.runs_needed(0.005, (0.01,), 0.045) == 2626
+    assert S.runs_needed(0.03, (0.2, 0.1), 0.01) == 3412
+    assert S.runs_needed(0.03, (0.2, 0.1), 0.01, power=0.9) > 3412
+    assert S.runs_needed(5.0, (0.01, 0.01), 0.05) == 2  # the search's floor
+    assert S.runs_needed(1.0, (0.01,), 0.05) == 2
