@@ -53,7 +53,7 @@ size: $(STAMP)
 
 mutants: $(STAMP)
 	rm -rf mutants
-	NUMBA_DISABLE_JIT=1 $(BIN)/mutmut run --max-children 2 > /dev/null || true
+	$(BIN)/mutmut run --max-children 2 > /dev/null || true
 	$(BIN)/python benchmarks/mutation_report.py --out results/mutation/mutation.json
 
 clean:
