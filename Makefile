@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 MJ := $(BIN)/memetic-mj
 VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 
-.PHONY: reproduce ablate test lint bench validate mujoco videos calibrate mutants size clean
+.PHONY: reproduce ablate test lint bench validate mujoco videos calibrate mutants size transfer clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -50,6 +50,10 @@ calibrate: $(STAMP)
 
 size: $(STAMP)
 	$(BIN)/python benchmarks/size.py --json results/stats/size.json --md results/stats/SIZE.md
+
+# the learned tables of the kinematic study across physics regimes (resumes from results/transfer/jobs)
+transfer: $(STAMP)
+	$(MJ) transfer results/kinematic/rl results/kinematic/sarsa results/kinematic/ga_k1 results/kinematic/memetic --executor processes --out results/transfer
 
 mutants: $(STAMP)
 	rm -rf mutants
