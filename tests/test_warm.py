@@ -176,3 +176,37 @@ def test_an_asynchronous_learner_starts_warm_too(sources, tmp_path):
     spec = ExperimentSpec("memetic", "kinematic", 4, 6, 0, cfg, init_from=str(sources / "memetic")).validate().pinned()
     client = AsyncClient(spec, RunRngs.from_seed(0, 4, subset=range(2, 4)), first=2)
     np.testing.assert_array_equal(client.state["tables"], _saved(sources / "memetic")["tables"][2:4])
+
+
+def test_a_study_experiment_may_start_warm(sources, tmp_path):
+    from memetic_mj.analysis.study import load_study
+    from memetic_mj.experiments.reproduce import experiment_specs
+
+    study = tmp_path / "warm.toml"
+    study.write_text(
+        f"""
+[study]
+name = "warm"
+title = "warm starts"
+[budgets.b]
+default = 6
+[[experiments]]
+name = "cold"
+learner = "rl"
+budget = "b"
+[[experiments]]
+name = "warm"
+learner = "rl"
+budget = "b"
+init_from = "{(sources / "rl").as_posix()}"
+config.regime = {{ speed_mps = 0.7 }}
+"""
+    )
+    specs = experiment_specs(load_study(study), "kinematic", 3, 0, Config().validate())
+    assert specs["cold"].init_from is None and specs["warm"].init_from == str(sources / "rl")
+    assert specs["warm"].config.task.speed_mps == 0.7
+    specs["warm"].validate()
+    bad = study.read_text().replace(f'"{(sources / "rl").as_posix()}"', "3")
+    study.write_text(bad)
+    with pytest.raises(ConfigError, match="init_from must be a non-empty string"):
+        load_study(study)

@@ -13,7 +13,9 @@ FILE`` runs any other file of the same format. The format (README, "Write your o
     ``name``, ``learner`` (a registered learner, or one from an installed package's
     ``memetic_mj.learners`` entry point), ``budget`` (a budget's name), ``seed`` (added to the
     command's seed), optional ``schedule``, ``config`` (overrides by section), ``options``
-    (the learner's command-line options), ``label`` (legend), ``short`` (claims' wording) and
+    (the learner's command-line options; ``config.regime``: the experiment's physics regime),
+    ``init_from`` (a finished experiment folder, relative to the working directory, that each
+    run starts from: a warm start), ``label`` (legend), ``short`` (claims' wording) and
     ``marker``.
 ``[[figures]]``
     ``file``, ``title``, ``series`` (experiment names, or tables with ``experiment``, ``every``,
@@ -70,6 +72,8 @@ class StudyExperiment:
     schedule: str | None = None
     config: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)
+    init_from: str | None = None
+    """A finished experiment folder each run starts from (a warm start, ``train --init-from``)."""
 
 
 @dataclass(frozen=True)
@@ -374,7 +378,10 @@ def _figure(path: str, where: str, t: dict, names: dict) -> Figure:
 
 def _experiment(path: str, where: str, t: dict, budgets: dict) -> StudyExperiment:
     r = _Reader(
-        path, where, t, ("name", "learner", "budget", "seed", "label", "short", "marker", "schedule", "config", "options")
+        path,
+        where,
+        t,
+        ("name", "learner", "budget", "seed", "label", "short", "marker", "schedule", "config", "options", "init_from"),
     )
     name = r.str("name")
     if not name.replace("_", "").replace("-", "").isalnum():
@@ -398,6 +405,7 @@ def _experiment(path: str, where: str, t: dict, budgets: dict) -> StudyExperimen
         schedule=r.str("schedule", None),
         config=config,
         options=options,
+        init_from=r.str("init_from", None),
     )
 
 

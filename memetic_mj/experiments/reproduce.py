@@ -69,7 +69,8 @@ def experiment_specs(
             c = with_options(c, learner, **options)
         except ConfigError as exc:
             raise ConfigError(f"{study.path}: experiment {name}: {exc}") from None
-        specs[name] = ExperimentSpec(e.learner, backend, runs, study.budget(e.budget, backend, budgets), seed + e.seed, c)
+        trials = study.budget(e.budget, backend, budgets)
+        specs[name] = ExperimentSpec(e.learner, backend, runs, trials, seed + e.seed, c, init_from=e.init_from)
     return specs
 
 
