@@ -13,6 +13,7 @@ from memetic_mj.rig.task import Outcome
 from memetic_mj.tools import transfer as T
 
 VALUES = "friction=0.3;speed_mps=1.0"
+GRID = ["--values", VALUES, "--starts", "12", "--seed", "4"]  # every run of this file: the same jobs
 
 
 @pytest.fixture(scope="module")
@@ -26,24 +27,7 @@ def src(tmp_path_factory):
 @pytest.fixture(scope="module")
 def done(src):
     out = src / "t"
-    assert (
-        main(
-            [
-                "transfer",
-                str(src / "study"),
-                "--values",
-                VALUES,
-                "--starts",
-                "12",
-                "--seed",
-                "4",
-                "--no-progress",
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
+    assert main(["transfer", str(src / "study"), *GRID, "--no-progress", "--out", str(out)]) == 0
     return out
 
 
@@ -82,24 +66,14 @@ def test_outputs_and_resume(src, done, capsys):
     assert not list(done.glob("jobs/*/*/chunks"))  # chunks are cleared once a job's result is in
     stamps = [p.stat().st_mtime_ns for p in results]
     before = (done / "transfer.json").read_bytes()
-    args = ["transfer", str(src / "study"), "--values", VALUES, "--starts", "12", "--seed", "4", "--no-progress"]
+    args = ["transfer", str(src / "study"), *GRID, "--no-progress"]
     assert main([*args, "--out", str(done)]) == 0
     assert [p.stat().st_mtime_ns for p in results] == stamps and (done / "transfer.json").read_bytes() == before
     capsys.readouterr()
 
 
 def test_chunks_and_executor_do_not_change_the_numbers(src, done, tmp_path):
-    args = [
-        "transfer",
-        str(src / "study" / "rl"),
-        str(src / "study" / "sarsa"),
-        "--values",
-        VALUES,
-        "--starts",
-        "12",
-        "--seed",
-        "4",
-    ]
+    args = ["transfer", str(src / "study" / "rl"), str(src / "study" / "sarsa"), *GRID]
     assert (
         main(
             [

@@ -506,7 +506,8 @@ def plan_transfer(folders: list[str], grid: dict, n_starts: int, chunk_runs: int
         ln = read_runs_npz(Path(src.folder) / "runs.npz", what="transfer")["length"]
         length[src.name] = float(ln[:, -1].mean())
     chunks, rows = [], []
-    for j in jobs(srcs, grid, n_starts, 0):
+    todo = jobs(srcs, grid, n_starts, 0)
+    for j in todo:
         sub = model_layout_geometry(j.task)[1].nsub if j.backend == "mujoco" else 1
         per_run = j.n_starts * length[j.source.name] * sub / rates[j.backend]  # core-seconds
         chunks += [per_run * (min(a + chunk_runs, j.runs) - a) for a in range(0, j.runs, chunk_runs)]
@@ -515,7 +516,7 @@ def plan_transfer(folders: list[str], grid: dict, n_starts: int, chunk_runs: int
         )
     return {
         "jobs": len(rows),
-        "trials": int(sum(j.runs * j.n_starts for j in jobs(srcs, grid, n_starts, 0))),
+        "trials": int(sum(j.runs * j.n_starts for j in todo)),
         "mean_trial_steps": {k: round(v, 1) for k, v in length.items()},
         "core_hours": round(sum(chunks) / 3600, 2),
         "wall_h": {str(c): round(makespan(chunks, c) / 3600, 3) for c in cores},
