@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 MJ := $(BIN)/memetic-mj
 VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 
-.PHONY: reproduce ablate test lint bench validate mujoco videos calibrate mutants size transfer clean
+.PHONY: reproduce ablate test lint bench validate mujoco videos calibrate mutants size transfer regimes clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -54,6 +54,15 @@ size: $(STAMP)
 # the learned tables of the kinematic study across physics regimes (resumes from results/transfer/jobs)
 transfer: $(STAMP)
 	$(MJ) transfer results/kinematic/rl results/kinematic/sarsa results/kinematic/ga_k1 results/kinematic/memetic --executor processes --out results/transfer
+
+# the regimes study: RL, GA k=1 and memetic learning at 2 m/s on the rig, from scratch and warm
+# from results/kinematic, with kinematic references (memetic_mj/studies/regimes.toml), and videos
+# of a kinematic-trained policy and a rig-trained one in that regime
+REGIME := --regime speed_mps=2
+regimes: $(STAMP)
+	$(MJ) reproduce --study memetic_mj/studies/regimes.toml --backend mujoco --runs 10 --executor processes --out results/regimes
+	$(MJ) render --policy results/kinematic/memetic $(REGIME) $(VIDEO) --out results/regimes/kinematic_trained.mp4 --still results/regimes/kinematic_trained.png
+	$(MJ) render --policy results/regimes/memetic_warm $(REGIME) $(VIDEO) --out results/regimes/rig_trained.mp4 --still results/regimes/rig_trained.png
 
 mutants: $(STAMP)
 	rm -rf mutants

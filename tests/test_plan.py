@@ -1,5 +1,6 @@
 """``memetic-mj plan``: the study's cost model on hand-made numbers."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -107,3 +108,49 @@ def test_plan_bad_input_is_one_line_and_exit_2(tmp_path, args, needle):
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
     assert lines[0].startswith("memetic-mj: error:") and needle in lines[0], lines[0]
+
+
+def test_lengths_follow_the_speed_and_a_warm_start_begins_where_its_source_ended(tmp_path):
+    """Lengths measured at 0.5 m/s are halved at 1 m/s; a warm start with no reference of its
+    own is charged its source's last ten steps; an experiment pinned to another backend is
+    listed as left out, not costed at this backend's rate."""
+    ref = tmp_path / "ref"
+    assert main(["train", "rl", "--runs", "1", "--trials", "14", "--out", str(ref / "rl"), "--no-progress"]) == 0
+    own = np.load(ref / "rl" / "runs.npz")["length"].reshape(14).astype(float)
+    study = tmp_path / "s.toml"
+    study.write_text(
+        f"""
+[study]
+name = "s"
+[budgets.b]
+default = 4
+[[experiments]]
+name = "rl"
+learner = "rl"
+budget = "b"
+config.regime = {{ speed_mps = 1.0 }}
+[[experiments]]
+name = "warm"
+learner = "rl"
+budget = "b"
+init_from = "{(ref / "rl").as_posix()}"
+config.regime = {{ speed_mps = 1.0 }}
+[[experiments]]
+name = "kin"
+learner = "rl"
+budget = "b"
+backend = "kinematic"
+"""
+    )
+    p = plan(load_study(study), "mujoco", 1, 0, Config(), None, None, ref, rate=1.0, cores=[1])
+    rows = {r["experiment"]: r for r in p["experiments"]}
+    assert set(rows) == {"rl", "warm"} and p["left_out"] == {"kin": "kinematic"}
+    assert rows["rl"]["mean_trial_steps"] == round(own[:4].mean() / 2, 1) and "x 0.5/1 m/s" in rows["rl"]["lengths_from"]
+    assert rows["warm"]["mean_trial_steps"] == round(own[-10:].mean() / 2, 1) and "warm start" in rows["warm"]["lengths_from"]
+    # at the reference's own speed nothing is scaled; a missing reference is 150 steps at 0.5 m/s
+    same = plan(STUDY, "kinematic", 1, 0, Config(), {"trials_rl": 2}, ["rl"], ref, rate=1.0, cores=[1])
+    assert same["experiments"][0]["sim_steps"] == own[:2].sum() and "left_out" not in same
+    task = Config().task
+    fast = dataclasses.replace(Config(), task=dataclasses.replace(task, speed_mps=1.5))
+    k = plan(STUDY, "kinematic", 1, 0, fast, {"trials_rl": 2}, ["rl"], tmp_path / "none", rate=1.0, cores=[1])
+    assert k["experiments"][0]["mean_trial_steps"] == 50

@@ -103,6 +103,7 @@ at = [5]
         (("default = 10", "kinematic = 10"), "budgets.b gives no value for the mujoco backend"),
         (('claim = "words"', 'claim = "words"\nwaiting = ["zero"]'), "claims[0].waiting names 'zero'"),
         (("[[claims]]\nid = 1", "[[claims]]\nid = true"), "claims[0].id must be an integer or a string"),
+        (('learner = "rl"', 'learner = "rl"\nbackend = "brax"'), "experiments[0].backend must be one of kinematic, mujoco"),
     ],
 )
 def test_a_malformed_study_file_is_one_error_naming_the_file_and_field(tmp_path, edit, needle):
@@ -187,3 +188,48 @@ def _drop_opts(args: list[str], names: tuple[str, ...]) -> list[str]:
             continue
         out.append(a)
     return out
+
+
+def test_an_experiment_may_pin_its_backend(tmp_path):
+    """A pinned experiment runs on its own backend whatever the command says, with that
+    backend's budget; the report says which ran where, the figure names both backends, and the
+    rig's provenance lists only the rig's experiments."""
+    f = tmp_path / "mixed.toml"
+    f.write_text(
+        GOOD.replace("default = 10", "default = 10\nkinematic = 6").replace(
+            'name = "two"\nlearner = "memetic"', 'name = "two"\nlearner = "rl"\nbackend = "kinematic"'
+        )
+        + '[[figures]]\nfile = "f"\ntitle = "t"\naxis = "trials_per_robot"\nevery = 2\nseries = ["one", "two"]\n'
+    )
+    study = load_study(f)
+    specs = experiment_specs(study, "mujoco", 2, 0, Config())
+    assert (specs["one"].backend, specs["one"].trials) == ("mujoco", 10)
+    assert (specs["two"].backend, specs["two"].trials) == ("kinematic", 6)
+    specs = experiment_specs(study, "kinematic", 2, 0, Config())
+    assert {s.backend for s in specs.values()} == {"kinematic"}
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "memetic_mj.cli", "reproduce", "--study", str(f), "--backend", "mujoco"]
+    r = subprocess.run([*cmd, "--runs", "2", "--out", str(out), "--no-progress"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    report = json.loads((out / "claims.json").read_text())
+    assert report["experiments"]["two"]["backend"] == "kinematic" and "backend" not in report["experiments"]["one"]
+    assert json.loads((out / "two" / "config.json").read_text())["backend"] == "kinematic"
+    assert json.loads((out / "one" / "config.json").read_text())["backend"] == "mujoco"
+    assert len(report["provenance"]["rigs"]) == 1
+    assert (out / "f.png").is_file() and "two" in (out / "f.csv").read_text()
+
+
+def test_the_regimes_study_is_nine_experiments_at_2_mps():
+    """The shipped regimes study: RL, GA k=1 and memetic learning at 2 m/s, each from scratch
+    and warm on the rig and warm on the kinematic model, warm runs from results/kinematic."""
+    from memetic_mj.analysis.study import STUDIES_DIR
+
+    study = load_study(STUDIES_DIR / "regimes.toml")
+    specs = experiment_specs(study, "mujoco", 10, 0, Config())
+    assert len(specs) == 9 and {s.config.task.speed_mps for s in specs.values()} == {2.0}
+    for name in ("rl", "ga_k1", "memetic"):
+        assert specs[name].init_from is None and specs[name].backend == "mujoco"
+        assert specs[f"{name}_warm"].init_from == f"results/kinematic/{name}" and specs[f"{name}_warm"].backend == "mujoco"
+        assert specs[f"{name}_warm_kin"].init_from == f"results/kinematic/{name}"
+        assert specs[f"{name}_warm_kin"].backend == "kinematic"
+    assert specs["ga_k1"].config.ga.fitness_trials == 1 and (specs["rl"].trials, specs["memetic"].trials) == (1000, 300)

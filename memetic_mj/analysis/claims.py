@@ -333,6 +333,10 @@ def write_claims(
             "trials_per_evaluation": s.trials_per_step,
             "schedule": s.schedule,
         }
+        # what sets an experiment apart in a study that mixes them (absent where it does not)
+        | ({"backend": s.backend} if s.backend != backend else {})
+        | ({"regime": s.config.task.regime.label()} if not s.config.task.regime.nominal else {})
+        | ({"init_from": str(s.init_from)} if s.init_from is not None else {})
         for n, s in specs.items()
     }
     total = runs_needed_total(claims, {n: s.runs for n, s in specs.items()})

@@ -15,7 +15,9 @@ FILE`` runs any other file of the same format. The format (README, "Write your o
     command's seed), optional ``schedule``, ``config`` (overrides by section), ``options``
     (the learner's command-line options; ``config.regime``: the experiment's physics regime),
     ``init_from`` (a finished experiment folder, relative to the working directory, that each
-    run starts from: a warm start), ``label`` (legend), ``short`` (claims' wording) and
+    run starts from: a warm start), ``backend`` (``kinematic`` or ``mujoco``: the experiment
+    always runs there, whatever ``--backend`` says, e.g. a kinematic reference beside rig
+    experiments), ``label`` (legend), ``short`` (claims' wording) and
     ``marker``.
 ``[[figures]]``
     ``file``, ``title``, ``series`` (experiment names, or tables with ``experiment``, ``every``,
@@ -41,6 +43,7 @@ from typing import Any
 
 from memetic_mj.analysis.fleet import FLEET_WINDOW_S
 from memetic_mj.config import ConfigError, read_toml
+from memetic_mj.rig import BACKENDS
 
 STUDIES_DIR = Path(__file__).resolve().parent.parent / "studies"
 PAPER = STUDIES_DIR / "paper.toml"
@@ -74,6 +77,9 @@ class StudyExperiment:
     options: dict = field(default_factory=dict)
     init_from: str | None = None
     """A finished experiment folder each run starts from (a warm start, ``train --init-from``)."""
+    backend: str | None = None
+    """The backend this experiment always runs on, whatever the command's ``--backend`` (None:
+    the command's)."""
 
 
 @dataclass(frozen=True)
@@ -381,7 +387,8 @@ def _experiment(path: str, where: str, t: dict, budgets: dict) -> StudyExperimen
         path,
         where,
         t,
-        ("name", "learner", "budget", "seed", "label", "short", "marker", "schedule", "config", "options", "init_from"),
+        ("name", "learner", "budget", "seed", "label", "short", "marker", "schedule", "config", "options")
+        + ("init_from", "backend"),
     )
     name = r.str("name")
     if not name.replace("_", "").replace("-", "").isalnum():
@@ -406,6 +413,7 @@ def _experiment(path: str, where: str, t: dict, budgets: dict) -> StudyExperimen
         config=config,
         options=options,
         init_from=r.str("init_from", None),
+        backend=r.str("backend", None, choices=BACKENDS),
     )
 
 

@@ -55,8 +55,8 @@ def experiment_specs(
     study: Study, backend: str, runs: int, seed: int, cfg: Config, budgets: dict[str, int] | None = None
 ) -> dict[str, ExperimentSpec]:
     """Every experiment of ``study`` as a spec: ``cfg`` with the experiment's config overrides,
-    schedule and options, its budget on ``backend`` (``budgets`` overrides by name), and seed
-    ``seed`` + its own."""
+    schedule and options, on ``backend`` unless it pins its own, its budget there (``budgets``
+    overrides by name), and seed ``seed`` + its own."""
     unknown = sorted(set(budgets or {}) - set(study.budgets))
     if unknown:
         raise ConfigError(f"unknown budget {unknown[0]} (the study's budgets: {', '.join(study.budgets)})")
@@ -69,8 +69,9 @@ def experiment_specs(
             c = with_options(c, learner, **options)
         except ConfigError as exc:
             raise ConfigError(f"{study.path}: experiment {name}: {exc}") from None
-        trials = study.budget(e.budget, backend, budgets)
-        specs[name] = ExperimentSpec(e.learner, backend, runs, trials, seed + e.seed, c, init_from=e.init_from)
+        on = e.backend or backend  # an experiment may pin its backend (e.g. a kinematic reference)
+        trials = study.budget(e.budget, on, budgets)
+        specs[name] = ExperimentSpec(e.learner, on, runs, trials, seed + e.seed, c, init_from=e.init_from)
     return specs
 
 
@@ -260,7 +261,9 @@ def figures(study: Study, loaded: dict[str, Loaded], out: Path, backend: str) ->
         if not any(series for _, series in panels):
             continue
         runs = sorted({s["runs"] for _, series in panels for s in series})
-        tail = f"{backend} backend, mean of {'/'.join(map(str, runs))} runs, 95% CI"
+        on = sorted({loaded[s.experiment].spec.backend for p in fig.panels for s in p.series if s.experiment in loaded})
+        on_words = f"{backend} backend" if on == [backend] else f"{' and '.join(on)} backends"
+        tail = f"{on_words}, mean of {'/'.join(map(str, runs))} runs, 95% CI"
         if len(panels) == 1:
             panel, series = panels[0]
             plot_curves(out / f"{fig.file}.png", series, xlabel=panel.xlabel, title=f"{fig.title}\n{tail}")
@@ -298,6 +301,8 @@ def provenance(specs: dict[str, ExperimentSpec], backend: str) -> dict:
 
         rigs = {}
         for spec in specs.values():
+            if spec.backend == "kinematic":  # a study's pinned kinematic reference has no rig
+                continue
             pv = physics_values(spec.config.task)
             rigs.setdefault((pv["model_sha256"], spec.config.task.regime), pv)  # a rig: a model in a regime
         out["rigs"] = list(rigs.values())

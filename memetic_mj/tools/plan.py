@@ -26,12 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
-from memetic_mj.config import ConfigError
+from memetic_mj.config import ConfigError, TaskConfig
 from memetic_mj.experiments.reproduce import experiment_specs
 from memetic_mj.experiments.spec import ExperimentSpec
-from memetic_mj.readers import read_bench_json, read_claims_json, read_runs_npz
+from memetic_mj.readers import read_bench_json, read_claims_json, read_experiment_config, read_runs_npz
 
 DEFAULT_LENGTH = 150.0
+NOMINAL_SPEED = TaskConfig().speed_mps
+"""The speed :data:`DEFAULT_LENGTH` and the lengths of a folder without a recorded speed are at."""
 """Control steps charged per trial for an experiment with no reference (about the kinematic mean)."""
 
 
@@ -46,16 +48,47 @@ def substeps(spec: ExperimentSpec) -> int:
 
 
 def step_lengths(spec: ExperimentSpec, reference: Path | None) -> tuple[np.ndarray, str]:
-    """(steps,) mean trial length (control steps) in each step of ``spec``, and where it came from."""
+    """(steps,) mean trial length (control steps) in each step of ``spec``, and where it came from.
+
+    From ``reference`` (a finished experiment of the same name) if there is one; else, for a
+    warm start, the last ten steps of its source (a warm run starts where its source ended); else
+    :data:`DEFAULT_LENGTH`. A trial covers about the same ground whatever the speed, so lengths
+    measured at another speed are scaled by that speed over the spec's."""
+    speed = spec.config.task.speed_mps
     f = None if reference is None else reference / "runs.npz"
+    if (f is None or not f.is_file()) and spec.init_from is not None and (Path(spec.init_from) / "runs.npz").is_file():
+        src = Path(spec.init_from)
+        ln = read_runs_npz(src / "runs.npz", what="--init-from")["length"]
+        tail = ln.reshape(ln.shape[0], ln.shape[1], -1).mean(axis=(0, 2))[-10:].mean() * _speed_of(src) / speed
+        return np.full(spec.steps, tail), f"{src} (its end; warm start)" + _scaled(src, speed)
     if f is None or not f.is_file():
-        return np.full(spec.steps, DEFAULT_LENGTH), f"default {DEFAULT_LENGTH:g}"
+        return np.full(spec.steps, DEFAULT_LENGTH * NOMINAL_SPEED / speed), f"default {DEFAULT_LENGTH:g}" + (
+            f" x {NOMINAL_SPEED:g}/{speed:g} m/s" if speed != NOMINAL_SPEED else ""
+        )
     ln = read_runs_npz(f, what="--lengths-from")["length"]
-    per_step = ln.reshape(ln.shape[0], ln.shape[1], -1).mean(axis=(0, 2))
+    per_step = ln.reshape(ln.shape[0], ln.shape[1], -1).mean(axis=(0, 2)) * _speed_of(reference) / speed
     if len(per_step) >= spec.steps:
-        return per_step[: spec.steps], str(reference)
+        return per_step[: spec.steps], str(reference) + _scaled(reference, speed)
     tail = per_step[-10:].mean()
-    return np.concatenate([per_step, np.full(spec.steps - len(per_step), tail)]), f"{reference} (extended)"
+    return np.concatenate([per_step, np.full(spec.steps - len(per_step), tail)]), f"{reference} (extended)" + _scaled(
+        reference, speed
+    )
+
+
+def _speed_of(folder: Path) -> float:
+    """The backing speed an experiment folder was trained at (its config.json)."""
+    if not (folder / "config.json").is_file():
+        return NOMINAL_SPEED
+    cfg = read_experiment_config(folder / "config.json")
+    try:
+        return float(cfg["config"]["task"]["speed_mps"])
+    except (KeyError, TypeError, ValueError):
+        return NOMINAL_SPEED
+
+
+def _scaled(folder: Path, speed: float) -> str:
+    at = _speed_of(folder)
+    return "" if at == speed else f" x {at:g}/{speed:g} m/s"
 
 
 def run_work(spec: ExperimentSpec, lengths: np.ndarray) -> float:
@@ -104,6 +137,10 @@ def plan(
     if runs_per_experiment is not None:
         specs = {k: dataclasses.replace(v, runs=runs_per_experiment[k]) for k, v in specs.items() if runs_per_experiment.get(k)}
     rows, chunks = [], []
+    # an experiment the study pins to another backend costs at that backend's rate, which the
+    # bench file given is not: it is listed, and left out of the projection
+    pinned = {k: v.backend for k, v in specs.items() if v.backend != backend}
+    specs = {k: v for k, v in specs.items() if k not in pinned}
     for name, spec in specs.items():
         spec.validate()
         lengths, source = step_lengths(spec, None if lengths_from is None else lengths_from / name)
@@ -129,6 +166,7 @@ def plan(
         "unit": unit,
         "rate_per_core": rate,
         "experiments": rows,
+        **({"left_out": pinned} if pinned else {}),
         "sim_steps": round(total),
         "core_hours": round(total / rate / 3600, 2),
         "wall_h": {str(c): round(makespan(chunks, c) / rate / 3600, 3) for c in cores},
@@ -168,6 +206,9 @@ def format_plan(p: dict) -> str:  # pragma: no mutate block (report wording)
             f"{r['core_hours']:>12.2f}  {r['lengths_from']}"
         )
     lines += [f"{'total':<15}{'':>12}{'':>13}{p['sim_steps']:>22,}{p['core_hours']:>12.2f}", ""]
+    if p.get("left_out"):
+        pins = ", ".join(f"{k} ({v})" for k, v in p["left_out"].items())
+        lines += [f"left out (the study pins them to another backend, not costed at this rate): {pins}", ""]
     for c, h in p["wall_h"].items():
         lines.append(f"on {c:>4} cores: {_hms(h)}")
     return "\n".join(lines)
