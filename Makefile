@@ -61,8 +61,8 @@ transfer: $(STAMP)
 REGIME := --regime speed_mps=2
 regimes: $(STAMP)
 	$(MJ) reproduce --study memetic_mj/studies/regimes.toml --backend mujoco --runs 10 --executor processes --out results/regimes
-	$(MJ) render --policy results/kinematic/memetic $(REGIME) $(VIDEO) --out results/regimes/kinematic_trained.mp4 --still results/regimes/kinematic_trained.png
-	$(MJ) render --policy results/regimes/memetic_warm $(REGIME) $(VIDEO) --out results/regimes/rig_trained.mp4 --still results/regimes/rig_trained.png
+	$(MJ) render --policy results/kinematic/memetic $(REGIME) --pick failure $(VIDEO) --out results/regimes/kinematic_trained.mp4 --still results/regimes/kinematic_trained.png
+	$(MJ) render --policy results/regimes/memetic_warm $(REGIME) --pick success $(VIDEO) --out results/regimes/rig_trained.mp4 --still results/regimes/rig_trained.png
 
 mutants: $(STAMP)
 	rm -rf mutants

@@ -326,6 +326,13 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--run", type=int, default=0, help="which run's policy to show (default 0)")
     d.add_argument("--episodes", type=_positive_int, default=3, help="trials to show (default 3)")
     d.add_argument("--seed", type=_seed, default=0, help="seed for the start states (and the random policy)")
+    d.add_argument(
+        "--pick",
+        choices=("any", "failure", "success"),
+        default="any",
+        help="show only trials with that outcome: the first ones among the seed's start states, drawn in turn "
+        "(up to 200; the count drawn is printed and shown in the video). Default any: the first --episodes starts",
+    )
     d.add_argument("--camera", choices=("follow", "top_down", "both"), default="both", help="default both, side by side")
     d.add_argument("--size", default="640x480", metavar="WxH", help="per-camera frame size, multiples of 16")
     d.add_argument("--fps", type=_positive_int, default=30)
@@ -668,7 +675,7 @@ def _cmd_render(a) -> int:
 
     from memetic_mj.resources import MUJOCO_RIG_BYTES
     from memetic_mj.rig.physics import model_layout_geometry
-    from memetic_mj.tools.render import check_frame_size, load_policy, parse_size, render_video, simulate
+    from memetic_mj.tools.render import check_frame_size, load_policy, parse_size, render_video, simulate_picked
 
     width, height = parse_size(a.size)
     check_output_file(a.out, "--out", ".mp4")
@@ -689,7 +696,9 @@ def _cmd_render(a) -> int:
     check_fits(
         a.episodes * (per_episode + MUJOCO_RIG_BYTES), f"--episodes {a.episodes} (recorded substeps)", "render fewer episodes"
     )
-    episodes = simulate(task, table, a.episodes, rng)
+    episodes, drawn = simulate_picked(task, table, a.episodes, rng, a.pick)
+    if a.pick != "any":
+        label = f"{label} | {a.pick}s picked: the first {a.episodes} of {drawn} starts"
     t0 = time.perf_counter()
     n = render_video(
         episodes,
@@ -707,7 +716,8 @@ def _cmd_render(a) -> int:
     from memetic_mj.rig.task import Outcome
 
     outcomes = ", ".join(Outcome(e.outcome).name.lower() for e in episodes)
-    print(f"{n} frames ({a.camera}, {a.size}) in {dt:.1f} s = {n / dt:.1f} frames/s -> {a.out}; outcomes: {outcomes}")
+    picked = f" (the first of {drawn} start states with that outcome)" if a.pick != "any" else ""
+    print(f"{n} frames ({a.camera}, {a.size}) in {dt:.1f} s = {n / dt:.1f} frames/s -> {a.out}; outcomes: {outcomes}{picked}")
     return 0
 
 

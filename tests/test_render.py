@@ -145,3 +145,22 @@ def test_render_cli_and_missing_gl(tmp_path):
         text=True,
     )
     assert r.returncode == 2 and "multiples of 16" in r.stderr
+
+
+def test_pick_keeps_the_first_trials_with_that_outcome(cfg, short_episode):
+    """--pick failure keeps the first failures of the seed's start states in the order drawn;
+    --pick success of a policy that never succeeds is one clear error naming the count."""
+    from memetic_mj.rig.task import Outcome
+    from memetic_mj.tools.render import simulate_picked
+
+    table, _ = short_episode
+    eps, drawn = simulate_picked(cfg.task, table, 2, np.random.default_rng(5), "failure", max_starts=8)
+    plain = simulate(cfg.task, table, 8, np.random.default_rng(5))
+    assert drawn == 8 and len(eps) == 2 and all(e.outcome != Outcome.SUCCESS for e in eps)
+    for e, p in zip(eps, plain[:2], strict=True):
+        assert_array_equal(e.qpos, p.qpos)
+    with pytest.raises(ConfigError, match=r"--pick success: only 0 of 8 start states end in success"):
+        simulate_picked(cfg.task, table, 1, np.random.default_rng(5), "success", max_starts=8)
+    same, n = simulate_picked(cfg.task, table, 1, np.random.default_rng(0), "any")
+    assert n == 1
+    assert_array_equal(same[0].qpos, short_episode[1][0].qpos)

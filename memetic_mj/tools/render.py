@@ -103,6 +103,35 @@ def simulate(task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.
     return out
 
 
+PICKS = ("any", "failure", "success")
+
+
+def simulate_picked(
+    task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.Generator, pick: str, max_starts: int = 200
+) -> tuple[list[Episode], int]:
+    """``episodes`` recorded trials whose outcome is ``pick`` (a failure: anything but success),
+    from the start states ``rng`` draws in turn, batch by batch (at most ``max_starts``), and how
+    many starts were drawn. ``any`` is :func:`simulate`."""
+    if pick == "any":
+        return simulate(task, table, episodes, rng), episodes
+    if pick not in PICKS:
+        raise ConfigError(f"--pick must be one of {', '.join(PICKS)}, got {pick!r}")
+    kept: list[Episode] = []
+    drawn = 0
+    while len(kept) < episodes and drawn < max_starts:
+        batch = min(max(2 * episodes, 8), max_starts - drawn)
+        eps = simulate(task, table, batch, rng)
+        drawn += batch
+        want = [e for e in eps if (e.outcome == Outcome.SUCCESS) == (pick == "success")]
+        kept += want[: episodes - len(kept)]
+    if len(kept) < episodes:
+        raise ConfigError(
+            f"--pick {pick}: only {len(kept)} of {drawn} start states end in {pick} for this policy "
+            f"(asked for {episodes}); ask for fewer episodes or another --seed"
+        )
+    return kept, drawn
+
+
 def load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.Generator):
     """(table, task, label) for ``policy``: a train output folder, 'random', 'left' or 'right'."""
     if policy in ("random", "left", "right"):
