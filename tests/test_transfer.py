@@ -114,6 +114,19 @@ def test_the_boundary_is_the_first_value_past_the_threshold():
     assert b["boundary"] == 0.2 and b["drop_pp"] == pytest.approx(10.0)  # 5 pp exactly is not past it
     drops = [x["drop_pp"] for x in s["rows"] if x["parameter"] == "friction"]
     assert drops == [0.0, 5.0, 10.0, 60.0]
+    # the kinematic model stands in where every source is within 3 pp: here the nominal rig and friction 1
+    assert [x["stands_in"] for x in s["stand_in"]] == [True, True, False, False, False]
+    assert s["stand_in"][2] == {
+        "parameter": "friction",
+        "value": 0.5,
+        "regime": "friction=0.5",
+        "stands_in": False,
+        "outside": {"x": 5.0},
+    }
+    assert "| friction=0.2 | **no** | x +10.0 |" in T.report(s)
+    res[("x", "mujoco", "friction=0.5")] = outcome(0.85)  # 5 pp better than kinematic is as far off
+    assert T.summarize(res, [src], grid, 20, 0)["stand_in"][2]["outside"] == {"x": -5.0}
+    res[("x", "mujoco", "friction=0.5")] = outcome(0.75)
     res[("x", "mujoco", "friction=0.2")] = outcome(0.76)
     res[("x", "mujoco", "friction=0.1")] = outcome(0.78)
     assert T.summarize(res, [src], grid, 20, 0)["boundaries"][0]["boundary"] is None

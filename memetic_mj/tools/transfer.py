@@ -25,6 +25,9 @@ import numpy as np
 from memetic_mj.config import ConfigError, Regime, TaskConfig
 
 DROP_PP = 5.0
+STAND_IN_PP = 3.0
+"""The kinematic model may stand in for the rig in a regime where every source's mean success
+there is within this many points of the kinematic model's (either way)."""
 """A regime is past the boundary when success falls more than this many points below kinematic."""
 DEFAULT_GRID: dict[str, list[float]] = {
     "friction": [1.0, 0.6, 0.3, 0.15],
@@ -321,8 +324,17 @@ def summarize(results: dict, srcs: list[Source], grid: dict, n_starts: int, seed
                     "confident": bool(first is not None and first["drop_ci95_pp"][0] > DROP_PP),
                 }
             )
+    stand_in = []
+    for param, value, r in regimes(grid):
+        here = [x for x in rows if x["regime"] == r.label()]
+        outside = {x["source"]: x["drop_pp"] for x in here if abs(x["drop_pp"]) > STAND_IN_PP}
+        stand_in.append(
+            {"parameter": param or "nominal", "value": value, "regime": r.label(), "stands_in": not outside, "outside": outside}
+        )
     return {
         "grid": grid,
+        "stand_in_pp": STAND_IN_PP,
+        "stand_in": stand_in,
         "nominal_values": {k: v for k, v in nominal_values(srcs[0].task).items() if k in grid},
         "n_starts": n_starts,
         "seed": seed,
@@ -391,6 +403,16 @@ def report(summary: dict) -> str:
                 sure = "" if b["confident"] else "; its interval reaches below the threshold"
                 cells.append(f"**{b['boundary']:g}** (drop {b['drop_pp']:+.1f} pp, 95 % CI [{lo:+.1f}, {hi:+.1f}]{sure})")
         lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        f"## Where the kinematic model may stand in for the rig (every source within {summary['stand_in_pp']:g} pp)",
+        "",
+        "| regime | stands in | sources further than that (drop, pp) |",
+        "|---|---|---|",
+    ]
+    for x in summary["stand_in"]:
+        far = ", ".join(f"{k} {v:+.1f}" for k, v in x["outside"].items()) or "-"
+        lines.append(f"| {x['regime']} | {'yes' if x['stands_in'] else '**no**'} | {far} |")
     return "\n".join(lines) + "\n"
 
 
