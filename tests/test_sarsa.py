@@ -3,6 +3,7 @@
 import dataclasses
 
 import numpy as np
+import pytest
 from conftest import train
 from numpy.testing import assert_allclose, assert_array_equal
 
@@ -112,3 +113,23 @@ def test_policies_are_greedy_with_ties_left_and_confidence_is_the_clipped_gap(cf
     assert p["q"] is q
     assert_allclose(LEARNER.confidence(p), [[0.2, 0.6, 0.0, 1.0], [0.1, 0.0, 0.5, 0.0]])
     assert LEARNER.confidence({"best": want}) is None
+
+
+@pytest.mark.parametrize(
+    "field,ok,bad",
+    [
+        ("alpha", (1e-9, 1.0), (0.0, 1.0 + 1e-9, -0.1, float("nan"))),
+        ("lam", (0.0, 1.0), (-1e-9, 1.0 + 1e-9, float("inf"))),
+        ("epsilon", (0.0, 1.0), (-1e-9, 1.0 + 1e-9)),
+        ("gamma", (1e-9, 1.0), (0.0, 1.0 + 1e-9)),
+    ],
+)
+def test_sarsa_settings_are_checked_at_their_exact_limits(field, ok, bad):
+    """alpha and gamma in (0, 1], lambda and epsilon in [0, 1]: each limit is tested on both sides."""
+    from memetic_mj.config import ConfigError
+
+    for v in ok:
+        assert dataclasses.replace(SarsaConfig(), **{field: v}).validate() is not None
+    for v in bad:
+        with pytest.raises(ConfigError, match=f"sarsa.{field}"):
+            dataclasses.replace(SarsaConfig(), **{field: v}).validate()
