@@ -716,7 +716,7 @@ def _cmd_render(a) -> int:
     from memetic_mj.rig.task import Outcome
 
     outcomes = ", ".join(Outcome(e.outcome).name.lower() for e in episodes)
-    picked = f" (the first of {drawn} start states with that outcome)" if a.pick != "any" else ""
+    picked = f" (the first {len(episodes)} of {drawn} start states with that outcome)" if a.pick != "any" else ""
     print(f"{n} frames ({a.camera}, {a.size}) in {dt:.1f} s = {n / dt:.1f} frames/s -> {a.out}; outcomes: {outcomes}{picked}")
     return 0
 
