@@ -32,9 +32,9 @@ from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.readers import read_bench_json, read_claims_json, read_experiment_config, read_runs_npz
 
 DEFAULT_LENGTH = 150.0
+"""Control steps charged per trial for an experiment with no reference (about the kinematic mean)."""
 NOMINAL_SPEED = TaskConfig().speed_mps
 """The speed :data:`DEFAULT_LENGTH` and the lengths of a folder without a recorded speed are at."""
-"""Control steps charged per trial for an experiment with no reference (about the kinematic mean)."""
 
 
 def substeps(spec: ExperimentSpec) -> int:
@@ -55,24 +55,27 @@ def step_lengths(spec: ExperimentSpec, reference: Path | None) -> tuple[np.ndarr
     :data:`DEFAULT_LENGTH`. A trial covers about the same ground whatever the speed, so lengths
     measured at another speed are scaled by that speed over the spec's."""
     speed = spec.config.task.speed_mps
-    f = None if reference is None else reference / "runs.npz"
-    if (f is None or not f.is_file()) and spec.init_from is not None and (Path(spec.init_from) / "runs.npz").is_file():
-        src = Path(spec.init_from)
-        ln = read_runs_npz(src / "runs.npz", what="--init-from")["length"]
-        tail = ln.reshape(ln.shape[0], ln.shape[1], -1).mean(axis=(0, 2))[-10:].mean() * _speed_of(src) / speed
-        return np.full(spec.steps, tail), f"{src} (its end; warm start)" + _scaled(src, speed)
-    if f is None or not f.is_file():
-        return np.full(spec.steps, DEFAULT_LENGTH * NOMINAL_SPEED / speed), f"default {DEFAULT_LENGTH:g}" + (
-            f" x {NOMINAL_SPEED:g}/{speed:g} m/s" if speed != NOMINAL_SPEED else ""
-        )
-    ln = read_runs_npz(f, what="--lengths-from")["length"]
-    per_step = ln.reshape(ln.shape[0], ln.shape[1], -1).mean(axis=(0, 2)) * _speed_of(reference) / speed
+    if reference is None or not (reference / "runs.npz").is_file():
+        src = None if spec.init_from is None else Path(spec.init_from)
+        if src is not None and (src / "runs.npz").is_file():
+            per_step, note = _per_step(src, "--init-from", speed)
+            return np.full(spec.steps, per_step[-10:].mean()), f"{src} (its end; warm start){note}"
+        note = f" x {NOMINAL_SPEED:g}/{speed:g} m/s" if speed != NOMINAL_SPEED else ""
+        return np.full(spec.steps, DEFAULT_LENGTH * NOMINAL_SPEED / speed), f"default {DEFAULT_LENGTH:g}{note}"
+    per_step, note = _per_step(reference, "--lengths-from", speed)
     if len(per_step) >= spec.steps:
-        return per_step[: spec.steps], str(reference) + _scaled(reference, speed)
+        return per_step[: spec.steps], f"{reference}{note}"
     tail = per_step[-10:].mean()
-    return np.concatenate([per_step, np.full(spec.steps - len(per_step), tail)]), f"{reference} (extended)" + _scaled(
-        reference, speed
-    )
+    return np.concatenate([per_step, np.full(spec.steps - len(per_step), tail)]), f"{reference} (extended){note}"
+
+
+def _per_step(folder: Path, what: str, speed: float) -> tuple[np.ndarray, str]:
+    """A finished experiment's mean trial length per step, scaled from the speed it ran at to
+    ``speed``, and the note saying so (empty at the same speed)."""
+    ln = read_runs_npz(folder / "runs.npz", what=what)["length"]
+    at = _speed_of(folder)
+    note = "" if at == speed else f" x {at:g}/{speed:g} m/s"
+    return ln.reshape(ln.shape[0], ln.shape[1], -1).mean(axis=(0, 2)) * at / speed, note
 
 
 def _speed_of(folder: Path) -> float:
@@ -84,11 +87,6 @@ def _speed_of(folder: Path) -> float:
         return float(cfg["config"]["task"]["speed_mps"])
     except (KeyError, TypeError, ValueError):
         return NOMINAL_SPEED
-
-
-def _scaled(folder: Path, speed: float) -> str:
-    at = _speed_of(folder)
-    return "" if at == speed else f" x {at:g}/{speed:g} m/s"
 
 
 def run_work(spec: ExperimentSpec, lengths: np.ndarray) -> float:

@@ -25,10 +25,10 @@ import numpy as np
 from memetic_mj.config import ConfigError, Regime, TaskConfig
 
 DROP_PP = 5.0
+"""A regime is past the boundary when success falls more than this many points below kinematic."""
 STAND_IN_PP = 3.0
 """The kinematic model may stand in for the rig in a regime where every source's mean success
 there is within this many points of the kinematic model's (either way)."""
-"""A regime is past the boundary when success falls more than this many points below kinematic."""
 DEFAULT_GRID: dict[str, list[float]] = {
     "friction": [1.0, 0.6, 0.3, 0.15],
     "speed_mps": [0.75, 1.0, 1.5, 2.0],
