@@ -221,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
         "config.json, curve.csv, runs.npz, policies.npz and curve.png to --out.",
         epilog=EPILOG_TRAIN.format(
             sections=", ".join(
-                f"[{k}]" for k in ("task", "regime", *dict.fromkeys(s for lr in REGISTRY.values() for s in lr.sections))
+                f"[{k}]" for k in ("task", "regime", "fleet", *dict.fromkeys(s for lr in REGISTRY.values() for s in lr.sections))
             ),
             learners="\n".join(f"  {n:<8} {lr.title} (default --trials {lr.default_trials})" for n, lr in REGISTRY.items()),
         ),
@@ -324,6 +324,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="a train/reproduce experiment folder (its best table of --run), or a baseline policy",
     )
     d.add_argument("--run", type=int, default=0, help="which run's policy to show (default 0)")
+    d.add_argument(
+        "--robot",
+        type=int,
+        metavar="I",
+        help="a population learner's robot I of that run (default: the run's best); in a mixed fleet, on robot I's own build",
+    )
     d.add_argument("--episodes", type=_positive_int, default=3, help="trials to show (default 3)")
     d.add_argument("--seed", type=_seed, default=0, help="seed for the start states (and the random policy)")
     d.add_argument(
@@ -685,7 +691,7 @@ def _cmd_render(a) -> int:
         check_output_file(a.still, "--still", ".png")
     task = load_config(a.config).task if a.config else None
     rng = np.random.default_rng(a.seed)
-    table, task, label = load_policy(a.policy, a.run, task, rng)
+    table, task, label, build = load_policy(a.policy, a.run, task, rng, a.robot)
     regime = _regime(a)
     if regime is not None and not regime.nominal:
         task = task.in_regime(regime)
@@ -696,7 +702,7 @@ def _cmd_render(a) -> int:
     check_fits(
         a.episodes * (per_episode + MUJOCO_RIG_BYTES), f"--episodes {a.episodes} (recorded substeps)", "render fewer episodes"
     )
-    episodes, drawn = simulate_picked(task, table, a.episodes, rng, a.pick)
+    episodes, drawn = simulate_picked(task, table, a.episodes, rng, a.pick, build=build)
     if a.pick != "any":
         label = f"{label} | {a.pick}s picked: the first {a.episodes} of {drawn} starts"
     t0 = time.perf_counter()
@@ -711,6 +717,7 @@ def _cmd_render(a) -> int:
         label,
         progress=False if a.no_progress else None,
         still=Path(a.still) if a.still else None,
+        build=build,
     )
     dt = time.perf_counter() - t0
     from memetic_mj.rig.task import Outcome

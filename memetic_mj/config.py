@@ -15,6 +15,8 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 _PKG = Path(__file__).resolve().parent
 # The repository's models/ (source checkout, editable install) or the copy a wheel carries.
 MODELS_DIR = _PKG.parent / "models" if (_PKG.parent / "models").is_dir() else _PKG / "models"
@@ -151,6 +153,122 @@ class Regime:
         raise ConfigError(f"{where} must be a Regime, a dict of settings or 'K=V,...' text, got {type(value).__name__}")
 
 
+BUILD_PARAMS = ("wheelbase_m", "hitch_offset_m", "trailer_length_m")
+"""The build parameters a fleet may vary per robot (m), in the order of a build's row."""
+
+
+@dataclass(frozen=True)
+class Fleet:
+    """Robots of different build (its own ``[fleet]`` section): each robot's wheelbase, hitch
+    offset and trailer length, as lists (one value per robot, m) or spread uniformly around the
+    model's values (relative half-widths, drawn from the fleet's own ``seed``: the fleet is part
+    of the experiment's identity, the same in every run). Every other dimension is the model's.
+
+    Robot ``i`` drives build ``i % size``: a population learner's individual ``i``, a
+    single-robot learner's (RL's, SARSA's) run ``i``. The empty fleet is the model's rig for
+    every robot (the paper's fleet of identical robots)."""
+
+    size: int = 50
+    """Builds in the fleet (the paper's 50 robots); lists set it to their length."""
+    wheelbase_m: tuple[float, ...] = ()
+    """Each robot's wheelbase (m), or empty: the model's (spread by ``wheelbase_spread``)."""
+    hitch_offset_m: tuple[float, ...] = ()
+    """Each robot's hitch offset behind the rear axle (m), or empty: the model's (spread by
+    ``hitch_offset_spread``)."""
+    trailer_length_m: tuple[float, ...] = ()
+    """Each robot's trailer length, hitch to trailer axle (m), or empty: the model's (spread by
+    ``trailer_length_spread``)."""
+    wheelbase_spread: float = 0.0
+    """Relative half-width: wheelbase = model x (1 + spread u), u ~ U(-1, 1) per robot; in [0, 0.9]."""
+    hitch_offset_spread: float = 0.0
+    """Relative half-width of the hitch offset's spread, as for the wheelbase; in [0, 0.9]."""
+    trailer_length_spread: float = 0.0
+    """Relative half-width of the trailer length's spread, as for the wheelbase; in [0, 0.9]."""
+    seed: int = 0
+    """The seed of the builds' own random stream (a ``numpy.random.Generator``)."""
+
+    def validate(self) -> Fleet:
+        check_range("fleet.size", self.size, 1, 100_000, integer=True)
+        check_range("fleet.seed", self.seed, 0, 2**63 - 1, integer=True)
+        for name in BUILD_PARAMS:
+            values, spread = getattr(self, name), getattr(self, name.replace("_m", "_spread"))
+            check(isinstance(values, tuple), f"fleet.{name} must be a list of numbers")
+            check_range(f"fleet.{name.replace('_m', '_spread')}", spread, 0, 0.9)
+            if values:
+                check(spread == 0, f"fleet.{name} and fleet.{name.replace('_m', '_spread')} are both set: give one")
+                check(
+                    len(values) == self.size,
+                    f"fleet.{name} has {len(values)} values for a fleet of {self.size} (set fleet.size, or give one per robot)",
+                )
+                for i, v in enumerate(values):
+                    lo = -10.0 if name == "hitch_offset_m" else 0.0
+                    check_range(f"fleet.{name}[{i}]", v, lo, 10.0, lo_open=name != "hitch_offset_m")
+        return self
+
+    @property
+    def identical(self) -> bool:
+        """Every robot is the model's rig (no list, no spread)."""
+        return all(not getattr(self, n) and not getattr(self, n.replace("_m", "_spread")) for n in BUILD_PARAMS)
+
+    def builds(self, model: tuple[float, float, float]) -> np.ndarray:
+        """(size, 3) builds, columns :data:`BUILD_PARAMS`, around the ``model``'s values: four
+        uniforms per robot drawn from the fleet's seed whatever is set, so a spread's values
+        do not depend on the others."""
+        u = np.random.default_rng(self.seed).uniform(-1.0, 1.0, (self.size, len(BUILD_PARAMS)))
+        out = np.empty((self.size, len(BUILD_PARAMS)))
+        for j, name in enumerate(BUILD_PARAMS):
+            values, spread = getattr(self, name), getattr(self, name.replace("_m", "_spread"))
+            out[:, j] = np.asarray(values, float) if values else model[j] * (1.0 + spread * u[:, j])
+        return out
+
+    def settings(self) -> dict[str, Any]:
+        """What config.json records: the fields that differ from the identical fleet's."""
+        return {
+            f.name: (list(v) if isinstance(v, tuple) else v) for f in fields(self) if (v := getattr(self, f.name)) != f.default
+        }
+
+    @classmethod
+    def from_table(cls, values: Any, where: str = "[fleet]") -> Fleet:
+        """A validated fleet from a TOML table or a config.json object: known keys only; lists
+        of numbers for the per-robot values (setting ``size`` to their length unless given)."""
+        if not isinstance(values, dict):
+            raise ConfigError(f"{where} must be a table of settings")
+        known = {f.name: f for f in fields(cls)}
+        kwargs: dict[str, Any] = {}
+        for key, val in values.items():
+            if key not in known:
+                raise ConfigError(f"unknown fleet setting 'fleet.{key}' (known: {', '.join(known)})")
+            if key in BUILD_PARAMS:
+                if not isinstance(val, (list, tuple)) or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in val
+                ):
+                    raise ConfigError(f"'fleet.{key}' must be a list of numbers (m), one per robot, got {val!r}")
+                kwargs[key] = tuple(float(v) for v in val)
+            elif key in ("size", "seed"):
+                if isinstance(val, bool) or not isinstance(val, int):
+                    raise ConfigError(f"'fleet.{key}' must be an integer, got {val!r}")
+                kwargs[key] = val
+            else:
+                if isinstance(val, bool) or not isinstance(val, (int, float)):
+                    raise ConfigError(f"'fleet.{key}' must be a number, got {val!r}")
+                kwargs[key] = float(val)
+        lengths = {len(kwargs[k]) for k in BUILD_PARAMS if kwargs.get(k)}
+        if "size" not in kwargs and len(lengths) == 1:
+            kwargs["size"] = lengths.pop()
+        return cls(**kwargs).validate()
+
+    @classmethod
+    def coerce(cls, value: Any, where: str = "fleet") -> Fleet:
+        """A validated fleet from a :class:`Fleet`, a dict of settings or None (identical robots)."""
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value.validate()
+        if isinstance(value, dict):
+            return cls.from_table(value, where)
+        raise ConfigError(f"{where} must be a Fleet or a dict of settings, got {type(value).__name__}")
+
+
 @dataclass(frozen=True)
 class TaskConfig:
     """The trailer-backing task (Sec. 3). Geometry is *not* here: it is read from the model."""
@@ -185,6 +303,8 @@ class TaskConfig:
     """RK4 substeps per control step for the trailer angle (integrator "rk4" only)."""
     regime: Regime = field(default_factory=Regime)
     """The physics regime (its own ``[regime]`` section; :class:`Regime`)."""
+    fleet: Fleet = field(default_factory=Fleet)
+    """The robots' builds (its own ``[fleet]`` section; :class:`Fleet`)."""
 
     def validate(self) -> TaskConfig:
         f = self.model_file
@@ -214,6 +334,8 @@ class TaskConfig:
         check_range("task.kinematic_substeps", self.kinematic_substeps, 1, 100, integer=True)
         check(isinstance(self.regime, Regime), f"task.regime must be a Regime, got {type(self.regime).__name__}")
         self.regime.validate()
+        check(isinstance(self.fleet, Fleet), f"task.fleet must be a Fleet, got {type(self.fleet).__name__}")
+        self.fleet.validate()
         speed = self.regime.speed_mps
         check(
             speed is None or speed == self.speed_mps,

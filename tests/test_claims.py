@@ -606,3 +606,53 @@ def test_value_on_the_generation_axis_is_none_for_a_learner_without_generations(
     w = world(cfg, PAPER)
     assert value(w["rl"], "generation", 10, 10) is None
     assert value(w["ga_k1"], "generation", 10, 10) is not None
+
+
+_EXP = '\n[[experiments]]\nname = "{n}"\nlearner = "rl"\nbudget = "trials"\nseed = {i}\nlabel = "{n}"\nshort = "{n}"\n'
+INTERACTION_STUDY = """
+[study]
+name = "toy"
+title = "an interaction"
+[budgets.trials]
+default = 100
+{experiments}
+[[claims]]
+id = 1
+figure = "none"
+claim = "A's lead over B shrinks from the first setting to the second"
+[[claims.checks]]
+kind = "interaction"
+pairs = [["a1", "b1", "a2", "b2"]]
+axis = "trials_per_robot"
+at = [100]
+window = 10
+"""
+
+
+@pytest.mark.parametrize("leads, verdict", [((0.3, 0.1), "holds"), ((0.1, 0.3), "contradicted"), ((0.2, 0.2), "not resolved")])
+def test_an_interaction_check_tests_a_difference_of_differences(cfg, tmp_path, leads, verdict):
+    names = ("a1", "b1", "a2", "b2")
+    exps = "".join(_EXP.format(n=n, i=i) for i, n in enumerate(names))
+    path = tmp_path / "toy.toml"
+    path.write_text(INTERACTION_STUDY.format(experiments=exps))
+    study = load_study(path)
+    specs = experiment_specs(study, "kinematic", RUNS, 0, cfg)
+    rng = np.random.default_rng(0)
+    base = {"a1": 0.5 + leads[0], "b1": 0.5, "a2": 0.4 + leads[1], "b2": 0.4}
+    loaded = {n: Loaded(specs[n], np.clip(base[n] + rng.normal(0, 0.02, (RUNS, specs[n].steps)), 0, 1)) for n in names}
+    (claim,) = claims_mod.evaluate_claims(study, loaded)
+    assert claim["verdict"] == verdict
+    (row,) = claim["checks"]
+    assert row["comparison"] == "(a1 - b1) > (a2 - b2)"
+    assert row["mean_a"] == pytest.approx(leads[0], abs=0.01) and row["mean_b"] == pytest.approx(leads[1], abs=0.01)
+    assert "interaction" in claim["test"]
+
+
+def test_an_interaction_check_takes_quads(cfg, tmp_path):
+    from memetic_mj.config import ConfigError
+
+    exps = "".join(_EXP.format(n=n, i=i) for i, n in enumerate(("a1", "b1", "a2", "b2")))
+    path = tmp_path / "toy.toml"
+    path.write_text(INTERACTION_STUDY.format(experiments=exps).replace('["a1", "b1", "a2", "b2"]', '["a1", "b1"]'))
+    with pytest.raises(ConfigError, match=r"\[A, B, C, D\] quads"):
+        load_study(path)

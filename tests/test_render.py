@@ -164,3 +164,41 @@ def test_pick_keeps_the_first_trials_with_that_outcome(cfg, short_episode):
     same, n = simulate_picked(cfg.task, table, 1, np.random.default_rng(0), "any")
     assert n == 1
     assert_array_equal(same[0].qpos, short_episode[1][0].qpos)
+
+
+def test_a_mixed_fleets_robot_is_shown_on_its_own_build(tmp_path, cfg, monkeypatch):
+    """--robot I shows robot I's table on robot I's build: the rendered rig is that build's
+    model (its trailer axle where the build puts it), the run's best needs --robot, and a robot
+    out of range is one clear error."""
+    import dataclasses
+
+    from memetic_mj.experiments.experiment import train
+    from memetic_mj.experiments.spec import ExperimentSpec
+    from memetic_mj.learners import with_fleet
+
+    c = with_fleet(cfg, {"trailer_length_m": [1.5, 0.9]})
+    c = dataclasses.replace(c, memetic=dataclasses.replace(c.memetic, population=4))
+    exp = tmp_path / "mem"
+    train(ExperimentSpec("memetic", "kinematic", 1, 2, 0, c).validate(), exp)
+    rng = np.random.default_rng(0)
+    table, task, label, build = load_policy(str(exp), 0, None, rng, robot=3)
+    assert build == 1 and "robot 3" in label and "trailer 0.90 m" in label
+    assert not task.fleet.identical
+    with pytest.raises(ConfigError, match="--robot I"):
+        load_policy(str(exp), 0, None, rng)
+    with pytest.raises(ConfigError, match="--robot 4 is out of range"):
+        load_policy(str(exp), 0, None, rng, robot=4)
+    eps = simulate(task, table, 1, np.random.default_rng(0), build=build)
+    import memetic_mj.tools.render as render_mod
+    from memetic_mj.rig.geometry import geometry_from_model
+
+    shown = []
+
+    class Spy(render_mod.FrameMaker):
+        def __init__(self, model, *a, **k):
+            shown.append(geometry_from_model(model))
+            super().__init__(model, *a, **k)
+
+    monkeypatch.setattr(render_mod, "FrameMaker", Spy)
+    render_video(eps[:1], task, tmp_path / "r.mp4", 64, 48, "top_down", 2, label, progress=False, build=build)
+    assert shown[0].trailer_length_m == pytest.approx(0.9)

@@ -13,7 +13,11 @@ the tests' measured size at 10 runs stays within alpha; "alpha" below is that te
 - equivalence within +-margin: holds if the (1 - 2 alpha) interval of A - B lies inside the
   margin; contradicted if it lies wholly outside; otherwise not resolved;
 - threshold "mean > t": holds if the one-sided lower bound is above t; contradicted if the upper
-  bound is below it; otherwise not resolved.
+  bound is below it; otherwise not resolved;
+- interaction "A - B > C - D" (a difference of differences, e.g. a learner's lead over another
+  shrinking as a setting changes): the superiority test of the per-run differences A_i - B_i
+  against C_i - D_i, runs paired by index within each pair (the runs of different experiments
+  are independent, so each difference is an independent draw with variance var A + var B).
 
 A claim holds if every check holds, is contradicted if any check is contradicted, and is
 otherwise not resolved. Positions outside an experiment's budget (or an experiment not in the
@@ -107,6 +111,18 @@ def _equivalence(a, b, text: str, where: str, margin: float, alpha: float, power
     return c
 
 
+def _interaction(names, loaded, check, x, where: str, short: dict, power: float, points: str) -> dict:
+    """A - B > C - D: the superiority test of the per-run differences (module doc)."""
+    v = [value(loaded.get(n), check.axis, x, check.window, points) for n in names]
+    a, b, c, d = (short[n] for n in names)
+    text = check.comparison or f"({a} - {b}) > ({c} - {d})"
+    if any(x_ is None for x_ in v):
+        return {"comparison": text, "at": where, "evaluated": False}
+    n1, n2 = min(len(v[0]), len(v[1])), min(len(v[2]), len(v[3]))
+    row = _superiority(v[0][:n1] - v[1][:n1], v[2][:n2] - v[3][:n2], "", "", where, LEVEL_FACTOR * check.alpha, power)
+    return row | {"comparison": text, "means": [_r(x_.mean()) for x_ in v]}
+
+
 def _threshold(e, v, check, where: str, label: str, power: float, points: str) -> dict:
     text = check.comparison or f"{label} success > {check.threshold:g}"
     c = {"comparison": text, "at": where, "evaluated": v is not None}
@@ -177,6 +193,8 @@ def _describe(check) -> str:
         return f"superiority, one-sided at {a:g} (alpha {check.alpha:g}), {w}"
     if check.kind == "equivalence":
         return f"equivalence: the {_pct(1 - 2 * a)} interval of the difference within +-{check.margin:g}, {w}"
+    if check.kind == "interaction":
+        return f"interaction (A - B > C - D, runs paired by index), one-sided at {a:g} (alpha {check.alpha:g}), {w}"
     return f"threshold: the one-sided {_pct(1 - a)} bound of the mean against {check.threshold:g}, {w}"
 
 
@@ -221,7 +239,13 @@ def evaluate_claims(study, loaded: dict, points: str = "window") -> list[dict]:
                     row["experiments"] = [ch.series]
                     checks.append(row)
                     continue
-                for a, b in ch.pairs:
+                for names in ch.pairs:
+                    if ch.kind == "interaction":
+                        row = _interaction(names, loaded, ch, x, where, short, study.power, points)
+                        row["experiments"] = list(names)
+                        checks.append(row)
+                        continue
+                    a, b = names
                     va = value(loaded.get(a), ch.axis, x, ch.window, points)
                     vb = value(loaded.get(b), ch.axis, x, ch.window, points)
                     if ch.kind == "superiority":

@@ -73,6 +73,44 @@ def plot_panels(path: Path, panels: list[tuple[list[dict], str, str]], title: st
     save_figure(fig, path)
 
 
+@one_at_a_time
+def plot_sweep(path: Path, lines: list[dict], xlabel: str, title: str, ylabel: str = "success rate") -> None:
+    """Success against a setting: ``lines`` of dicts with ``x`` (numbers, or category names
+    shown side by side), ``y``, ``lo``, ``hi``, ``label`` and ``marker``; 95% CI error bars."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+    names = list(dict.fromkeys(x for line in lines for x in line["x"] if isinstance(x, str)))
+    for k, line in enumerate(lines):
+        if names:  # categories: one slot each, the lines' points side by side within it
+            xs = [names.index(x) + (k - (len(lines) - 1) / 2) * 0.8 / max(len(lines), 1) for x in line["x"]]
+        else:
+            xs = line["x"]
+        err = [
+            [y - lo for y, lo in zip(line["y"], line["lo"], strict=True)],
+            [hi - y for y, hi in zip(line["y"], line["hi"], strict=True)],
+        ]
+        ax.errorbar(
+            xs,
+            line["y"],
+            yerr=err,
+            marker=line.get("marker"),
+            markersize=5,
+            capsize=3,
+            label=line["label"],
+            linestyle="none" if names else "-",
+        )
+    if names:
+        ax.set_xticks(range(len(names)), names)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_ylim(0, 1)
+    ax.axhline(0.9, color="gray", linewidth=0.6, linestyle=":")
+    ax.grid(alpha=0.3)
+    ax.set_title(title)
+    ax.legend(loc="lower left", fontsize=8)
+    save_figure(fig, path)
+
+
 def save_figure(fig, path: Path) -> None:
     """Lay out, write as PNG (atomically) and close a figure."""
     fig.tight_layout()

@@ -23,9 +23,14 @@ FILE`` runs any other file of the same format. The format (README, "Write your o
     ``file``, ``title``, ``series`` (experiment names, or tables with ``experiment``, ``every``,
     ``window``, ``until``), ``axis`` or ``panels`` (each with ``axis``, optional ``xlabel`` and
     ``title``), ``every`` and ``window`` (numbers, or ``"step"``), ``until`` and ``only_with``.
+``[[sweeps]]``
+    success at one position against a setting: ``file``, ``title``, ``xlabel``, ``axis``,
+    ``at``, ``window`` and ``lines`` (each: ``label``, ``marker``, ``points``: [x, experiment]
+    pairs, x a number or, for categories side by side, a name).
 ``[[claims]]``
     ``id``, ``figure``, ``claim`` (the words), ``checks`` (each: ``kind`` threshold |
-    superiority | equivalence, ``series`` or ``pairs``, ``axis``, ``at``, optional ``window``,
+    superiority | equivalence | interaction, ``series`` or ``pairs`` ([A, B, C, D] quads for an
+    interaction: A - B > C - D), ``axis``, ``at``, optional ``window``,
     ``threshold``, ``margin``, ``alpha``, ``comparison`` and ``at_label``), ``report`` (as-found
     differences: ``key``, ``title``, ``pairs``, ``axis``, ``at``) and ``waiting``.
 
@@ -50,7 +55,7 @@ PAPER = STUDIES_DIR / "paper.toml"
 """The paper's study file, shipped in the package."""
 
 AXES = ("trials_per_robot", "generation", "total_trials", "fleet_time_s")
-KINDS = ("threshold", "superiority", "equivalence")
+KINDS = ("threshold", "superiority", "equivalence", "interaction")
 CLAIM_WINDOW = {"trials_per_robot": 10, "generation": 1, "total_trials": 100, "fleet_time_s": FLEET_WINDOW_S}
 """A check's default window (the value at x is each run's mean success over (x - window, x])."""
 AT_LABEL = {
@@ -149,6 +154,32 @@ class Claim:
 
 
 @dataclass(frozen=True)
+class SweepLine:
+    label: str
+    marker: str
+    points: tuple[tuple[float | str, str], ...]
+    """(x, experiment name) per point: x a number, or a category's name."""
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A figure of success at one position (``axis``, ``at``, ``window``) against a setting:
+    one line per learner or variant, one point per experiment (``[[sweeps]]``)."""
+
+    file: str
+    title: str
+    xlabel: str
+    axis: str
+    at: float
+    window: float
+    lines: tuple[SweepLine, ...]
+
+    @property
+    def experiments(self) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(n for line in self.lines for _, n in line.points))
+
+
+@dataclass(frozen=True)
 class Study:
     name: str
     title: str
@@ -162,6 +193,7 @@ class Study:
     path: str
     sha256: str
     ablation_claims: tuple | None = None
+    sweeps: tuple[Sweep, ...] = ()
 
     def budget(self, name: str, backend: str, override: dict[str, int] | None = None) -> int:
         """Trials per robot of budget ``name`` on ``backend`` (an override wins)."""
@@ -269,17 +301,20 @@ def _names(r: _Reader, key: str, names: dict, default: Any = ...) -> tuple[str, 
     return tuple(out)
 
 
-def _pairs(r: _Reader, names: dict) -> tuple[tuple[str, str], ...]:
+def _pairs(r: _Reader, names: dict, size: int = 2) -> tuple[tuple[str, ...], ...]:
+    """The ``pairs`` list: [A, B] pairs of experiment names (``size`` 4: [A, B, C, D] quads)."""
     pairs = []
+    form = "[A, B] pairs" if size == 2 else "[A, B, C, D] quads (A - B against C - D)"
     for p in r.list("pairs"):
-        if not (isinstance(p, list) and len(p) == 2 and all(isinstance(n, str) for n in p)):
-            r.fail(f"{r.where}.pairs must be a list of [A, B] pairs of experiment names, got {p!r}")
+        if not (isinstance(p, list) and len(p) == size and all(isinstance(n, str) for n in p)):
+            r.fail(f"{r.where}.pairs must be a list of {form} of experiment names, got {p!r}")
         for n in p:
             if n not in names:
                 r.fail(f"{r.where}.pairs names '{n}', which is not an experiment of the study (known: {', '.join(names)})")
-        if p[0] == p[1]:
-            r.fail(f"{r.where}.pairs compares '{p[0]}' with itself")
-        pairs.append((p[0], p[1]))
+        for a, b in zip(p[::2], p[1::2], strict=True):
+            if a == b:
+                r.fail(f"{r.where}.pairs compares '{a}' with itself")
+        pairs.append(tuple(p))
     return tuple(pairs)
 
 
@@ -324,11 +359,11 @@ def _check(path: str, where: str, t: dict, names: dict, alpha: float) -> Check:
     else:
         if r.has("series") or r.has("threshold"):
             r.fail(f"{where}: a {kind} check takes 'pairs', not a series or a threshold")
-        c["pairs"] = _pairs(r, names)
+        c["pairs"] = _pairs(r, names, 4 if kind == "interaction" else 2)
         if kind == "equivalence":
             c["margin"] = r.open_num("margin", ..., 0, 1)
         elif r.has("margin"):
-            r.fail(f"{where}: a superiority check takes no margin")
+            r.fail(f"{where}: a {kind} check takes no margin")
     return Check(**c)
 
 
@@ -382,6 +417,38 @@ def _figure(path: str, where: str, t: dict, names: dict) -> Figure:
     return Figure(file, r.str("title"), tuple(panels), _names(r, "only_with", names, default=[]))
 
 
+def _sweep(path: str, where: str, t: dict, names: dict) -> Sweep:
+    r = _Reader(path, where, t, ("file", "title", "xlabel", "axis", "at", "window", "lines"))
+    file = r.str("file")
+    if not file.replace("_", "").replace("-", "").isalnum():
+        r.fail(f"{where}.file must be a plain file name (letters, digits, - and _), got {file!r}")
+    axis = r.str("axis", choices=AXES)
+    at = r.num("at", lo=0)
+    window = r.num("window", CLAIM_WINDOW[axis], lo=0)
+    if at <= 0 or window <= 0:
+        r.fail(f"{where}.at and {where}.window must be positive")
+    lines = []
+    for i, line in enumerate(r.list("lines")):
+        lw = f"{where}.lines[{i}]"
+        lr = _Reader(path, lw, line, ("label", "marker", "points"))
+        points = []
+        for pt in lr.list("points"):
+            ok = isinstance(pt, list) and len(pt) == 2 and isinstance(pt[1], str)
+            ok = ok and (isinstance(pt[0], str) or (isinstance(pt[0], (int, float)) and not isinstance(pt[0], bool)))
+            if not ok:
+                lr.fail(f"{lw}.points must be a list of [x, experiment] pairs (x a number or a name), got {pt!r}")
+            if pt[1] not in names:
+                lr.fail(f"{lw}.points names '{pt[1]}', which is not an experiment of the study (known: {', '.join(names)})")
+            points.append((pt[0], pt[1]))
+        if len({isinstance(x, str) for x, _ in points}) > 1:
+            lr.fail(f"{lw}.points mixes numbers and names on the x axis")
+        lines.append(SweepLine(lr.str("label"), lr.str("marker", "o"), tuple(points)))
+    kinds = {isinstance(x, str) for line in lines for x, _ in line.points}
+    if len(kinds) > 1:
+        r.fail(f"{where}: the lines mix numbers and names on the x axis")
+    return Sweep(file, r.str("title"), r.str("xlabel", ""), axis, at, window, tuple(lines))
+
+
 def _experiment(path: str, where: str, t: dict, budgets: dict) -> StudyExperiment:
     r = _Reader(
         path,
@@ -423,7 +490,7 @@ def load_study(path: str | Path = PAPER) -> Study:
     p = Path(path)
     data = read_toml(p)
     shown = str(path)
-    top = _Reader(shown, "the file", data, ("study", "budgets", "experiments", "figures", "claims"))
+    top = _Reader(shown, "the file", data, ("study", "budgets", "experiments", "figures", "sweeps", "claims"))
     s = _Reader(shown, "[study]", top.table("study"), ("name", "title", "alpha", "power", "min_evaluated", "ablation_claims"))
     alpha = s.open_num("alpha", 0.05, 0, 0.5)
     budgets = {}
@@ -441,7 +508,8 @@ def load_study(path: str | Path = PAPER) -> Study:
     figures = tuple(
         _figure(shown, f"figures[{i}]", t, experiments) for i, t in enumerate(top.list("figures", [], nonempty=False))
     )
-    if len({f.file for f in figures}) < len(figures):
+    sweeps = tuple(_sweep(shown, f"sweeps[{i}]", t, experiments) for i, t in enumerate(top.list("sweeps", [], nonempty=False)))
+    if len({f.file for f in figures} | {f.file for f in sweeps}) < len(figures) + len(sweeps):
         top.fail("two figures share a file name")
     claims = []
     for i, t in enumerate(top.list("claims", [], nonempty=False)):
@@ -477,6 +545,7 @@ def load_study(path: str | Path = PAPER) -> Study:
         path=shown if p.resolve() != PAPER else "memetic_mj/studies/paper.toml",
         sha256=hashlib.sha256(p.read_bytes()).hexdigest(),
         ablation_claims=None if ablation is None else tuple(ablation),
+        sweeps=sweeps,
     )
 
 

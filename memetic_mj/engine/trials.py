@@ -70,7 +70,8 @@ class Job:
     flat index ``dest + j`` and, if the client asks for traces, its final traces to row
     ``trace_row + j`` of the client's ``traces`` buffer. ``run`` is passed to :meth:`Client.act`.
     Each of ``dest``, ``trace_row`` and ``run`` may instead be an array (m,) of per-trial values
-    (a job of trials from several runs).
+    (a job of trials from several runs). ``build`` is the build each trial's rig has (an index
+    into the backend's ``builds``, a fleet of robots of different build; one value or (m,)).
     """
 
     goal: np.ndarray
@@ -79,6 +80,7 @@ class Job:
     dest: int | np.ndarray
     trace_row: int | np.ndarray = 0
     run: int | np.ndarray = 0
+    build: int | np.ndarray = 0
     started: int = 0  # engine bookkeeping: trials handed to slots so far
     id: int = -1  # engine bookkeeping: index in the engine's job list
 
@@ -142,6 +144,7 @@ class Engine:
         """Run until every client is done (or for ``max_control_steps``, leaving trials unfinished)."""
         task, m, be = self.task, self.m, self.backend
         be.allocate(m)
+        self.mixed = len(getattr(be, "builds", ())) > 1  # a fleet of robots of different build
         # backends may observe the task and step discrete actions in one compiled pass
         self._observe_states = getattr(be, "observe_states", None)
         self._observe = getattr(be, "observe_task", None) or (lambda ids: observe(*be.observe(ids)))
@@ -237,7 +240,7 @@ class Engine:
     def _start(self, free: np.ndarray) -> np.ndarray:
         """Put queued trials, first come first served, into slots ``free`` (ascending); returns
         the slots started."""
-        at, goal, hitch = 0, [], []
+        at, goal, hitch, builds = 0, [], [], []
         while at < len(free) and self.queue:
             job = self.queue[0]
             j0 = job.started
@@ -258,10 +261,16 @@ class Engine:
                 self.slot_table[sl] = job.tables[j0 : j0 + k]
             goal.append(job.goal[j0 : j0 + k])
             hitch.append(job.hitch[j0 : j0 + k])
+            if self.mixed:
+                builds.append(job.build[j0 : j0 + k] if isinstance(job.build, np.ndarray) else np.full(k, job.build))
         used = free[:at]
         if not at:
             return used
-        self.backend.reset(used, start_pose(np.concatenate(goal), np.concatenate(hitch), self.backend.geom, self.task))
+        geom = self.backend.geom
+        if self.mixed:
+            self.backend.set_builds(used, np.concatenate(builds))
+            geom = self.backend.geometry_of(used)
+        self.backend.reset(used, start_pose(np.concatenate(goal), np.concatenate(hitch), geom, self.task))
         self.active[used] = True
         self.t[used] = 0
         if self.any_diverged:
@@ -428,9 +437,10 @@ class TrialResult:
 class _Batch:
     """A client with one job of N trials, for :func:`run_trials`."""
 
-    def __init__(self, tables, goal, hitch, n_states, trace):
+    def __init__(self, tables, goal, hitch, n_states, trace, builds=None):
         n = len(tables)
-        self.job = Job(np.asarray(goal, float), np.asarray(hitch, float), np.asarray(tables, np.int8), dest=0)
+        build = 0 if builds is None else np.asarray(builds, np.int64)
+        self.job = Job(np.asarray(goal, float), np.asarray(hitch, float), np.asarray(tables, np.int8), dest=0, build=build)
         self.outcome = np.zeros(n, dtype=np.int8)
         self.length = np.zeros(n, dtype=np.int32)
         self.trace_config = trace
@@ -452,18 +462,20 @@ def run_trials(
     trace: TraceConfig | None = None,
     on_step=None,
     pool_size: int | None = None,
+    builds: np.ndarray | None = None,
 ) -> TrialResult:
     """Run one trial for each of N rigs with policy ``tables`` (N, S) of actions 0/1.
 
     ``start_goal``/``start_hitch`` (N,) are start angles (rad), usually from
     :func:`memetic_mj.rig.task.sample_start`. With ``trace``, the final saturating eligibility
     traces (Eq. 1-2) are returned. ``on_step(t, ids, state, action)``, if given, sees every
-    decision; with the default pool (N slots) trial i runs in slot i from step 0.
+    decision; with the default pool (N slots) trial i runs in slot i from step 0. ``builds``
+    (N,): each trial's build, an index into the backend's ``builds`` (a mixed fleet).
     """
     tables = np.asarray(tables)
     n, n_states = tables.shape
     if n_states != task.n_states:
         raise ValueError(f"tables have {n_states} states, the task has {task.n_states}")
-    batch = _Batch(tables, start_goal, start_hitch, n_states, trace)
+    batch = _Batch(tables, start_goal, start_hitch, n_states, trace, builds)
     Engine(backend, task, pool_size or max(n, 1), on_step=on_step).run([batch])
     return TrialResult(batch.outcome, batch.length, batch.traces)

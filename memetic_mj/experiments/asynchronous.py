@@ -41,7 +41,7 @@ class AsyncClient:
         from memetic_mj.experiments.warm import warm_start
 
         self.spec, self.cfg, self.algo, self.rngs = spec, spec.config, spec.algo, rngs
-        self.progress = progress
+        self.progress, self.first = progress, first
         r, self.steps = len(rngs), spec.steps
         self.p, self.k = spec.population, spec.trials_per_step
         self.state = self.algo.init(self.cfg, rngs, self.steps)
@@ -71,7 +71,20 @@ class AsyncClient:
         dest = self._dest(runs, robots, self.step[runs, robots]).ravel()
         rows = ((runs * self.p + robots)[:, None] * k + np.arange(k)).ravel()
         tables = None if ask.tables is None else ask.tables.reshape(n * k, -1)
-        return [Job(ask.goal.reshape(-1), ask.hitch.reshape(-1), tables, dest=dest, trace_row=rows, run=np.repeat(runs, k))]
+        build = 0
+        if not self.cfg.task.fleet.identical:  # each trial on its robot's build
+            build = np.repeat(self.spec.builds_of(self.first + runs, robots), k)
+        return [
+            Job(
+                ask.goal.reshape(-1),
+                ask.hitch.reshape(-1),
+                tables,
+                dest=dest,
+                trace_row=rows,
+                run=np.repeat(runs, k),
+                build=build,
+            )
+        ]
 
     # -- engine protocol ------------------------------------------------------------------------
 

@@ -24,14 +24,14 @@ from memetic_mj.analysis.claims import evaluate_claims, write_claims
 from memetic_mj.analysis.curves import mean_ci95, per_step_success
 from memetic_mj.analysis.fleet import time_curve
 from memetic_mj.analysis.loaded import Loaded
-from memetic_mj.analysis.plotting import plot_curves, plot_panels
-from memetic_mj.analysis.study import STEP, Study, load_study
-from memetic_mj.config import ConfigError, Regime
+from memetic_mj.analysis.plotting import plot_curves, plot_panels, plot_sweep
+from memetic_mj.analysis.study import AT_LABEL, STEP, Study, load_study
+from memetic_mj.config import ConfigError, Fleet, Regime
 from memetic_mj.experiments.context import RunContext
 from memetic_mj.experiments.execution import WorkerPool, ray_session
 from memetic_mj.experiments.experiment import train
 from memetic_mj.experiments.spec import ExperimentSpec
-from memetic_mj.learners import Config, get_learner, with_options, with_regime
+from memetic_mj.learners import Config, get_learner, with_fleet, with_options, with_regime
 from memetic_mj.readers import read_experiment_config, read_runs_npz
 from memetic_mj.resources import check_fits
 from memetic_mj.results_io import check_out_dir, check_output_dir, write_csv
@@ -41,6 +41,9 @@ def _with(cfg: Config, sections: dict) -> Config:
     for section, values in sections.items():
         if section == "regime":  # a study experiment's own physics regime (joins the command's)
             cfg = with_regime(cfg, Regime.from_table(values, "a study experiment's config.regime"))
+            continue
+        if section == "fleet":  # a study experiment's robots of different build
+            cfg = with_fleet(cfg, Fleet.from_table(values, "a study experiment's config.fleet"))
             continue
         if section not in {f.name for f in dataclasses.fields(cfg)}:
             raise ConfigError(f"unknown config section [{section}] in a study experiment")
@@ -287,6 +290,50 @@ def figures(study: Study, loaded: dict[str, Loaded], out: Path, backend: str) ->
         ]
         write_csv(out / f"{fig.file}.csv", rows)
         written.append(fig.file)
+    return written + sweep_figures(study, loaded, out, backend)
+
+
+def sweep_figures(study: Study, loaded: dict[str, Loaded], out: Path, backend: str) -> list[str]:
+    """Draw every sweep of the study (success at one position against a setting) with a point
+    for each of its experiments that is loaded (PNG + the CSV behind it)."""
+    from memetic_mj.analysis.claims import value
+
+    written = []
+    for sw in study.sweeps:
+        lines, rows = [], []
+        for line in sw.lines:
+            pts = []
+            for x, name in line.points:
+                v = value(loaded.get(name), sw.axis, sw.at, sw.window)
+                if v is None:
+                    continue
+                mean, lo, hi = (float(a[0]) for a in mean_ci95(np.asarray(v, float)[:, None]))
+                pts.append((x, mean, lo, hi))
+                rows.append(
+                    {
+                        "line": line.label,
+                        "x": x,
+                        "experiment": name,
+                        "success_rate": mean,
+                        "ci95_low": lo,
+                        "ci95_high": hi,
+                        "runs": len(v),
+                    }
+                )
+            if pts:
+                xs, ys, los, his = (list(c) for c in zip(*pts, strict=True))
+                lines.append({"x": xs, "y": ys, "lo": los, "hi": his, "label": line.label, "marker": line.marker})
+        if not lines:
+            continue
+        runs = sorted({r["runs"] for r in rows})
+        on = sorted({loaded[r["experiment"]].spec.backend for r in rows})
+        on_words = f"{backend} backend" if on == [backend] else f"{' and '.join(on)} backends"
+        where = AT_LABEL[sw.axis].format(int(sw.at) if float(sw.at).is_integer() else sw.at)
+        w = int(sw.window) if float(sw.window).is_integer() else sw.window
+        tail = f"at {where} (window {w}), {on_words}, mean of {'/'.join(map(str, runs))} runs, 95% CI"
+        plot_sweep(out / f"{sw.file}.png", lines, xlabel=sw.xlabel, title=f"{sw.title}\n{tail}")
+        write_csv(out / f"{sw.file}.csv", rows)
+        written.append(sw.file)
     return written
 
 

@@ -7,8 +7,10 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from memetic_mj import __version__
-from memetic_mj.config import ConfigError
+from memetic_mj.config import BUILD_PARAMS, ConfigError
 from memetic_mj.learners import Config, get_learner
 from memetic_mj.learners.base import Learner
 from memetic_mj.rig import BACKENDS, check_kinematic_regime
@@ -87,6 +89,13 @@ class ExperimentSpec:
         """Steps (RL trials, or generations) within the trial budget."""
         return self.trials // self.trials_per_step
 
+    def builds_of(self, runs: np.ndarray, robots: np.ndarray) -> np.ndarray:
+        """The build (an index into the fleet, :class:`~memetic_mj.config.Fleet`) of robot
+        ``robots[i]`` of run ``runs[i]`` (experiment-wide run indices): robot i drives build
+        i % fleet size, where a single-robot learner's robot is its run."""
+        robot = np.asarray(runs if self.population == 1 else robots, dtype=np.int64)
+        return robot % self.config.task.fleet.size
+
     @property
     def trials_per_run(self) -> int:
         return self.population * self.steps * self.trials_per_step
@@ -114,6 +123,7 @@ class ExperimentSpec:
     def _task_settings(self) -> dict[str, Any]:
         task = recorded(self.config.task)
         task.pop("regime")  # its own section, where it is not nominal
+        task.pop("fleet")  # likewise, where the robots are not all the model's
         if self.backend != "kinematic":
             task.pop("kinematic_integrator", None)  # a kinematic-backend setting only
         return task
@@ -121,6 +131,15 @@ class ExperimentSpec:
     def _regime(self) -> dict[str, Any]:
         regime = self.config.task.regime
         return {} if regime.nominal else {"regime": regime.settings()}
+
+    def _builds(self) -> dict[str, Any]:
+        """Each robot's build, where the robots are not all the model's (column by parameter)."""
+        if self.config.task.fleet.identical:
+            return {}
+        from memetic_mj.rig.geometry import fleet_builds
+
+        builds = fleet_builds(self.config.task)
+        return {"builds": {name: builds[:, j].tolist() for j, name in enumerate(BUILD_PARAMS)}}
 
     def _warm(self) -> dict[str, Any]:
         if self.init_from is None:
@@ -144,13 +163,23 @@ class ExperimentSpec:
             "seed": self.seed,
             "population": self.population,
             "generations": self.steps if self.algo.generational else None,
-            "config": {"task": self._task_settings()} | self._regime() | {s: recorded(getattr(c, s)) for s in self.algo.sections},
+            "config": {"task": self._task_settings()}
+            | self._regime()
+            | ({"fleet": self.config.task.fleet.settings()} if not self.config.task.fleet.identical else {})
+            | {s: rec for s in self.algo.sections if (rec := recorded(getattr(c, s))) or not _optional(getattr(c, s))},
             "geometry": dataclasses.asdict(geom),
+            **self._builds(),
             **physics,
             **self._warm(),
             "outcome_codes": OUTCOME_NAMES,
             "memetic_mj_version": __version__,
         }
+
+
+def _optional(params) -> bool:
+    """Whether a params section may be left out of config.json when all of it is at its defaults
+    (a section added after the first results, whose fields are all ``omit_if_default``)."""
+    return all(f.metadata.get("omit_if_default") for f in dataclasses.fields(params))
 
 
 def recorded(params) -> dict[str, Any]:

@@ -25,9 +25,9 @@ from dataclasses import field
 from pathlib import Path
 from typing import Any
 
-from memetic_mj.config import ConfigError, Regime, TaskConfig, build_section, read_toml, with_regime_task
+from memetic_mj.config import ConfigError, Fleet, Regime, TaskConfig, build_section, read_toml, with_regime_task
 from memetic_mj.engine.eligibility import TraceConfig
-from memetic_mj.learners import genetic, memetic, rl, sarsa
+from memetic_mj.learners import comms, genetic, memetic, rl, sarsa
 from memetic_mj.learners.base import Learner
 
 REGISTRY: dict[str, Learner] = {m.LEARNER.name: m.LEARNER for m in (rl, genetic, memetic, sarsa)}
@@ -38,6 +38,7 @@ SECTIONS: dict[str, type] = {
     "ga": genetic.GAConfig,
     "memetic": memetic.MemeticConfig,
     "sarsa": sarsa.SarsaConfig,
+    "comms": comms.CommsConfig,
 }
 
 REFERENCE_LEARNER = "rl"
@@ -107,8 +108,11 @@ def _to_dict(self) -> dict[str, Any]:
     (results of the nominal rig keep the shape they had before regimes existed)."""
     out = dataclasses.asdict(self)
     out["task"].pop("regime", None)
+    out["task"].pop("fleet", None)
     if not self.task.regime.nominal:
         out["regime"] = self.task.regime.settings()
+    if not self.task.fleet.identical:
+        out["fleet"] = self.task.fleet.settings()
     return out
 
 
@@ -126,13 +130,23 @@ def config_from_dict(data: dict[str, Any]) -> Config:
     if not isinstance(data, dict):
         raise ConfigError("a config must be a table of sections")
     for key in data:
-        if key not in SECTIONS and key != "regime":
-            raise ConfigError(f"unknown section '[{key}]' (known: {', '.join([*SECTIONS, 'regime'])})")
+        if key not in SECTIONS and key not in ("regime", "fleet"):
+            raise ConfigError(f"unknown section '[{key}]' (known: {', '.join([*SECTIONS, 'regime', 'fleet'])})")
     parts = {name: build_section(cls, name, data.get(name, {})) for name, cls in SECTIONS.items()}
     if "regime" in data:
         speed_given = "speed_mps" in data.get("task", {})
         parts["task"] = with_regime_task(parts["task"], Regime.from_table(data["regime"]), speed_given)
+    if "fleet" in data:
+        parts["task"] = dataclasses.replace(parts["task"], fleet=Fleet.from_table(data["fleet"]))
     return Config(**parts).validate()
+
+
+def with_fleet(cfg: Config, fleet) -> Config:
+    """``cfg`` with the robots' builds ``fleet`` (a :class:`~memetic_mj.config.Fleet` or a dict of
+    settings; None: unchanged)."""
+    if fleet is None:
+        return cfg
+    return dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, fleet=Fleet.coerce(fleet))).validate()
 
 
 def with_regime(cfg: Config, regime: Regime | None) -> Config:

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from memetic_mj.config import check, check_range
+from memetic_mj.config import ConfigError, check, check_range
 from memetic_mj.learners.base import SCHEDULES, Ask, Learner, Told, random_tables
 from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
@@ -140,6 +140,29 @@ def next_generation(rng: Rng, tables: np.ndarray, fitness: np.ndarray, cfg: GACo
     return np.concatenate([elite, children], axis=1)
 
 
+def neighbourhood_generation(rng: Rng, tables: np.ndarray, fitness: np.ndarray, hears: np.ndarray, cfg: GAConfig) -> np.ndarray:
+    """One generation of the neighbourhood GA: robot i's next table is its own if it is among
+    the max(1, round(elite_fraction x |N(i)|)) fittest of the robots it hears N(i) (itself
+    included; ties by uniforms), else one child of two parents drawn by roulette among N(i),
+    two-point crossover (the first child) and mutation. With everyone heard this is the paper's
+    GA in distribution (5 elites of 50; each child is a pair's first child), though not in its
+    draws. ``hears`` (R, P, P). Draws per run: P tie uniforms, 2P parent, 2P cut, P L mutation."""
+    r, p, n_loci = tables.shape
+    tie = uniform(rng, (r, p))
+    f_i, f_d = fitness[:, :, None], fitness[:, None, :]
+    beats = (f_d > f_i) | ((f_d == f_i) & (tie[:, None, :] < tie[:, :, None]))  # [r, i, d]: d ranks above i
+    n_local = np.maximum(1, np.round(cfg.elite_fraction * hears.sum(axis=2)))
+    elite = (beats & hears).sum(axis=2) < n_local
+    cum = np.cumsum(np.where(hears, fitness[:, None, :], 0.0), axis=2)  # roulette over the heard
+    u = uniform(rng, (r, p, 2)) * cum[:, :, -1:]
+    parents = np.minimum((cum[:, :, None, :] <= u[..., None]).sum(axis=3), p - 1)
+    a, b = crossover_points(rng, (r, p), n_loci)
+    runs = np.arange(r)[:, None]
+    child, _ = two_point_crossover(tables[runs, parents[..., 0]], tables[runs, parents[..., 1]], a, b)
+    child = mutate(rng, child, cfg.mutation_rate)
+    return np.where(elite[..., None], tables, child)
+
+
 def steady_state_replace(
     rng: Rng, tables: np.ndarray, fitness: np.ndarray, evaluated: np.ndarray, robots: np.ndarray, cfg: GAConfig
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -171,7 +194,7 @@ class GA(Learner):
 
     name = "ga"
     title = "genetic algorithm"
-    sections = ("ga",)
+    sections = ("ga", "comms")
     default_trials = 500
     options = {
         "population": ("ga", "population"),
@@ -182,6 +205,15 @@ class GA(Learner):
 
     def schedule(self, cfg):
         return cfg.ga.schedule
+
+    def check_budget(self, cfg, trials: int) -> None:
+        super().check_budget(cfg, trials)
+        if not cfg.comms.channel_default:
+            raise ConfigError(
+                "comms.bandwidth, comms.loss and comms.latency apply to memetic learning; the GA reads comms.topology only"
+            )
+        if cfg.comms.topology != "all" and cfg.ga.schedule == "async":
+            raise ConfigError("the neighbourhood GA (comms.topology other than 'all') runs on the generational schedule only")
 
     def population(self, cfg):
         return cfg.ga.population
@@ -206,7 +238,12 @@ class GA(Learner):
         fitness = told.success.reshape(len(runs), ga.population, ga.fitness_trials).sum(axis=2) + ga.fitness_bonus
         state["fitness"][runs] = fitness
         tables = state["tables"][runs]
-        if not last:
+        if not last and cfg.comms.topology != "all":  # the neighbourhood GA
+            from memetic_mj.learners.comms import hearing
+
+            hears = hearing(rngs, cfg.comms, len(runs), ga.population)
+            state["tables"][runs] = neighbourhood_generation(rngs, tables, fitness, hears, ga)
+        elif not last:
             state["tables"][runs] = next_generation(rngs, tables, fitness, ga)
         else:
             state["best"][runs] = tables[np.arange(len(runs)), select_elites(rngs, fitness, 1)[:, 0]]

@@ -26,10 +26,16 @@ direct experience (Eq. 3) at once and, if it failed, imitates at once from the a
 scores all robots have at that moment on the fleet clock (its own updated ones included), with
 the same probabilities; then it starts its next trial. The draws per event are fixed: L
 retention uniforms, then L donor uniforms.
+
+Beyond the paper (Sec. 4's "more sophisticated splicing"), on both schedules: region splicing,
+confidence-gated splicing, build-aware donors and generalization (``MemeticConfig``'s last four
+fields), and a fleet that communicates imperfectly (:mod:`memetic_mj.learners.comms`). Any of
+them runs :func:`splice_fleet`; with none set, the learner runs the paper's code above.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,6 +45,8 @@ from memetic_mj.engine.eligibility import apply_feedback
 from memetic_mj.learners.base import SCHEDULES, Ask, Learner, Told, random_tables
 from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
+
+SPLICINGS = ("cell", "region")
 
 
 @dataclass(frozen=True)
@@ -56,6 +64,17 @@ class MemeticConfig:
     schedule: str = field(default="generational", metadata={"omit_if_default": True, "choices": SCHEDULES})
     """'generational' (the paper's) or 'async' (each robot learns and imitates as its own trial
     ends, Sec. 4)."""
+    splicing: str = field(default="cell", metadata={"omit_if_default": True, "choices": SPLICINGS})
+    """'cell' (the paper's: one locus at a time) or 'region' (an imitated cell brings its 3 x 3
+    neighbourhood of the state grid from the same donor)."""
+    donor_threshold: float = field(default=-1.0, metadata={"omit_if_default": True})
+    """Confidence-gated splicing: copy only where the donor's score exceeds this (-1: always)."""
+    build_scale: float = field(default=0.0, metadata={"omit_if_default": True})
+    """Build-aware donors: weight donor d by exp(-distance / scale), the distance between the
+    two robots' builds relative to the model's (0: builds are ignored)."""
+    generalization: float = field(default=0.0, metadata={"omit_if_default": True})
+    """Generalization: the direct update (Eq. 3) also moves each cell's 8 neighbours on the state
+    grid by this fraction of its own trace (0: off)."""
 
     def validate(self) -> MemeticConfig:
         check_range("memetic.population", self.population, 2, 100_000, integer=True)
@@ -72,7 +91,135 @@ class MemeticConfig:
             self.schedule in SCHEDULES,
             f"memetic.schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}",
         )
+        check(
+            self.splicing in SPLICINGS,
+            f"memetic.splicing must be one of {', '.join(SPLICINGS)}, got {self.splicing!r}",
+        )
+        check_range("memetic.donor_threshold", self.donor_threshold, -1, 1)
+        check_range("memetic.build_scale", self.build_scale, 0, 1e6)
+        check_range("memetic.generalization", self.generalization, 0, 1)
+        check(
+            not (self.imitate_before_flip and self.variant),
+            "memetic.imitate_before_flip is an ablation of the paper's splicing: it does not combine with "
+            "memetic.splicing, donor_threshold, build_scale or generalization",
+        )
         return self
+
+    @property
+    def variant(self) -> bool:
+        """Any splicing variant set (else the paper's splicing)."""
+        return self.splicing != "cell" or self.donor_threshold != -1.0 or self.build_scale != 0.0 or self.generalization != 0.0
+
+
+# the 3 x 3 neighbourhood on the (hitch bin, goal bin) grid: the cell itself, then its four edge
+# neighbours, then the corners (the order in which overlapping regions claim a cell)
+_OFFSETS = ((0, 0), (-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
+_OPPOSITE = tuple(_OFFSETS.index((-dh, -dg)) for dh, dg in _OFFSETS)
+
+
+@functools.lru_cache(maxsize=8)
+def neighbourhood(n_bins: int) -> np.ndarray:
+    """(9, S) for each offset of the 3 x 3 neighbourhood (centre first) and each state, the
+    state at that offset on the (hitch bin, goal bin) grid, or -1 past its edge."""
+    s = np.arange(n_bins * n_bins)
+    h, g = s // n_bins, s % n_bins
+    out = np.full((len(_OFFSETS), len(s)), -1, dtype=np.int64)
+    for o, (dh, dg) in enumerate(_OFFSETS):
+        hh, gg = h + dh, g + dg
+        ok = (hh >= 0) & (hh < n_bins) & (gg >= 0) & (gg < n_bins)
+        out[o, ok] = hh[ok] * n_bins + gg[ok]
+    return out
+
+
+def generalize(traces: np.ndarray, fraction: float, n_bins: int) -> np.ndarray:
+    """Traces (..., S) with each cell's 8 grid neighbours moved by ``fraction`` of its trace:
+    e'_l = e_l + fraction * sum of e_n over the neighbours n of l (the paper's "combine
+    splicing with generalization", Sec. 4)."""
+    nb = neighbourhood(n_bins)[1:]
+    padded = np.concatenate([traces, np.zeros((*traces.shape[:-1], 1))], axis=-1)  # index -1 reads 0
+    return traces + fraction * padded[..., nb].sum(axis=-2)
+
+
+@functools.lru_cache(maxsize=16)
+def build_similarity(task, population: int, scale: float) -> np.ndarray:
+    """(P, P) donor weights exp(-distance / scale) between robots i and d, the distance between
+    their builds (:meth:`memetic_mj.config.Fleet.builds`) relative to the model's values."""
+    from memetic_mj.rig.geometry import fleet_builds, load_geometry
+
+    g = load_geometry(str(task.model_file))
+    model = np.array([g.wheelbase_m, g.hitch_offset_m, g.trailer_length_m])
+    rel = fleet_builds(task)[np.arange(population) % task.fleet.size] / model
+    dist = np.linalg.norm(rel[:, None, :] - rel[None, :, :], axis=-1)
+    return np.exp(-dist / scale)
+
+
+def splice_fleet(
+    rng: Rng,
+    tables: np.ndarray,
+    scores: np.ndarray,
+    view_tables: np.ndarray,
+    view_scores: np.ndarray,
+    failed: np.ndarray,
+    hears: np.ndarray,
+    mc: MemeticConfig,
+    comms,
+    n_bins: int,
+    similarity: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Splicing on a fleet that communicates imperfectly, with the splicing variants: for the
+    imitators' own ``tables``/``scores`` (R, Q, L) after their direct updates, whose donors offer
+    ``view_tables``/``view_scores`` (R, P, L), ``failed`` (R, Q), ``hears`` (R, Q, P) whom each
+    imitator hears and ``similarity`` (R, Q, P) extra donor weights (or None). Returns (new
+    tables, new scores, the copied loci (R, Q, L)).
+
+    Per locus: keep with probability max(s, 0) (own score); else a donor among those heard,
+    with probability proportional to (its max(s, 0) + bonus) x its weight; copy only if the
+    donor's score exceeds ``donor_threshold``; 'region' splicing copies the donor's 3 x 3
+    neighbourhood of the cell too (a cell claimed by several regions takes the nearest centre's
+    donor, in :data:`_OFFSETS`' order); then at most ``bandwidth`` copies per imitator, and
+    each is lost with probability ``loss``. Draws per run: L retention, L donor uniforms per
+    imitator; then L priority uniforms (a bandwidth) and L loss uniforms (a loss)."""
+    r, q, n_loci = tables.shape
+    p = view_tables.shape[1]
+    retain = uniform(rng, (r, q, n_loci)) < np.maximum(scores, 0.0)
+    replace = np.asarray(failed, bool)[..., None] & ~retain
+    u = uniform(rng, (r, q, n_loci))
+    weight = hears.astype(float) if similarity is None else hears * similarity
+    donors = np.zeros((r, q, n_loci), dtype=np.int64)
+    rr, qq, ll = np.nonzero(replace)
+    cum = np.cumsum((np.maximum(view_scores[rr, :, ll], 0.0) + mc.allele_bonus) * weight[rr, qq, :], axis=1)
+    donors[rr, qq, ll] = np.minimum((cum <= (u[rr, qq, ll] * cum[:, -1])[:, None]).sum(axis=1), p - 1)
+    runs = np.arange(r)[:, None, None]
+    loci = np.arange(n_loci)
+    copied = replace & (np.maximum(view_scores[runs, donors, loci], 0.0) > mc.donor_threshold)
+    if mc.splicing == "region":
+        nb = neighbourhood(n_bins)
+        source = np.full((r, q, n_loci), -1, dtype=np.int64)
+        for o in range(len(nb)):
+            centre = nb[_OPPOSITE[o]]  # the centre whose region reaches each cell at offset o
+            ok = centre >= 0
+            take = np.zeros((r, q, n_loci), dtype=bool)
+            take[..., ok] = copied[..., centre[ok]]
+            take &= source < 0
+            cand = np.zeros((r, q, n_loci), dtype=np.int64)
+            cand[..., ok] = donors[..., centre[ok]]
+            source = np.where(take, cand, source)
+        copied, donors = source >= 0, np.maximum(source, 0)
+    if comms.bandwidth:
+        from memetic_mj.learners.comms import priority_cap
+
+        copied = priority_cap(rng, copied, comms.bandwidth)
+    if comms.loss:
+        copied &= uniform(rng, (r, q, n_loci)) >= comms.loss
+    at_donor = (runs, donors, loci)
+    new_tables = np.where(copied, view_tables[at_donor], tables).astype(tables.dtype)
+    if mc.imitated_score == "keep":
+        new_scores = scores
+    elif mc.imitated_score == "donor":
+        new_scores = np.where(copied, view_scores[at_donor], scores)
+    else:
+        new_scores = np.where(copied, 0.0, scores)
+    return new_tables, new_scores, copied
 
 
 def choose_donors(rng: Rng, scores: np.ndarray, bonus: float, where: np.ndarray | None = None) -> np.ndarray:
@@ -168,7 +315,7 @@ class Memetic(Learner):
 
     name = "memetic"
     title = "memetic learning (splicing)"
-    sections = ("rl", "memetic")
+    sections = ("rl", "memetic", "comms")
     warm_keys = ("tables", "scores")
     default_trials = 500
     options = {"population": ("memetic", "population"), "schedule": ("memetic", "schedule")}
@@ -192,6 +339,9 @@ class Memetic(Learner):
 
     def tell(self, cfg, state, runs, rngs, told: Told, last):
         mc = cfg.memetic
+        if mc.variant or not cfg.comms.default:
+            robots = np.broadcast_to(np.arange(mc.population), (len(runs), mc.population))
+            return self._learn_in_fleet(cfg, state, runs, robots, rngs, told.traces, told.feedback, ~told.success)
         if not mc.imitate_before_flip:
             scores, tables = apply_feedback(state["scores"][runs], state["tables"][runs], told.traces, told.feedback)
             state["tables"][runs], state["scores"][runs] = imitate(rngs, tables, scores, ~told.success, mc)
@@ -203,9 +353,37 @@ class Memetic(Learner):
         goal, hitch = sample_start(rngs, (len(runs), 1), cfg.task)
         return Ask(goal, hitch, state["tables"][runs, robots][:, None])
 
+    def _learn_in_fleet(self, cfg, state, runs, robots, rngs, traces, feedback, failed):
+        """The direct update and splicing of robots ``robots`` (n, Q) of ``runs`` (n,) with the
+        fleet's communication (``[comms]``) and the splicing variants (:func:`splice_fleet`):
+        traces (n, Q, S), feedback and failed (n, Q). Draws per run: the 'random' topology's
+        hearing uniforms, then :func:`splice_fleet`'s."""
+        from memetic_mj.learners.comms import History, hearing
+
+        mc, comms, n_bins = cfg.memetic, cfg.comms, cfg.task.n_bins
+        tables, scores = state["tables"], state["scores"]
+        rows = (np.broadcast_to(runs[:, None], robots.shape), robots)
+        own_t, own_s = tables[rows], scores[rows]
+        view = None
+        if comms.latency:
+            if "history" not in state:  # what every robot had before its first trial (a warm start's tables)
+                state["history"] = History(tables, scores, comms.latency)
+            state["history"].push(*rows, own_t, own_s)  # what the told robots had before this trial
+            view = state["history"].view(runs)
+        if mc.generalization:
+            traces = generalize(traces, mc.generalization, n_bins)
+        new_s, new_t = apply_feedback(own_s, own_t, traces, feedback)
+        tables[rows], scores[rows] = new_t, new_s
+        view_t, view_s = view if view is not None else (tables[runs], scores[runs])
+        hears = hearing(rngs, comms, len(runs), mc.population, robots)
+        sim = build_similarity(cfg.task, mc.population, mc.build_scale)[robots] if mc.build_scale else None
+        tables[rows], scores[rows], _ = splice_fleet(rngs, new_t, new_s, view_t, view_s, failed, hears, mc, comms, n_bins, sim)
+
     def tell_robots(self, cfg, state, runs, robots, rngs, told: Told, last):
         mc, tables, scores = cfg.memetic, state["tables"], state["scores"]
         traces, f, failed = told.traces[:, 0], told.feedback[:, 0], ~told.success[:, 0]
+        if mc.variant or not cfg.comms.default:
+            return self._learn_in_fleet(cfg, state, runs, robots[:, None], rngs, traces[:, None], f[:, None], failed[:, None])
         if mc.imitate_before_flip:
             signed = scores[runs, robots] + traces * f[:, None]
             scores[runs, robots] = signed  # the imitator sees its signed scores

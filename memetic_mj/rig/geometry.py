@@ -7,6 +7,7 @@ disagree about wheelbase, hitch offset, trailer length or overhang.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 from pathlib import Path
@@ -115,3 +116,29 @@ def model_fingerprint(path: str | Path) -> str:
 
     add(Path(path))
     return h.hexdigest()
+
+
+def fleet_builds(task) -> np.ndarray:
+    """(fleet size, 3) builds of the task's fleet (columns :data:`~memetic_mj.config.BUILD_PARAMS`),
+    spread around the geometry read from the task's model."""
+    g = load_geometry(str(task.model_file))
+    return task.fleet.builds((g.wheelbase_m, g.hitch_offset_m, g.trailer_length_m))
+
+
+def build_geometries(task, base: Geometry | None = None) -> list[Geometry]:
+    """One :class:`Geometry` per build of the task's fleet around ``base`` (default: the task's
+    model's); just ``[base]`` for identical robots."""
+    g = base or load_geometry(str(task.model_file))
+    if task.fleet.identical:
+        return [g]
+    return [
+        dataclasses.replace(g, wheelbase_m=float(w), hitch_offset_m=float(m), trailer_length_m=float(d))
+        for w, m, d in task.fleet.builds((g.wheelbase_m, g.hitch_offset_m, g.trailer_length_m))
+    ]
+
+
+def stack_geometries(geoms: list[Geometry], index: np.ndarray) -> Geometry:
+    """A :class:`Geometry` whose fields are arrays: ``geoms[index[j]]``'s values at ``j`` (the
+    task's vectorized functions broadcast over them)."""
+    cols = {f.name: np.array([getattr(g, f.name) for g in geoms]) for f in dataclasses.fields(Geometry)}
+    return Geometry(**{k: v[index] for k, v in cols.items()})

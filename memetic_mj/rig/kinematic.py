@@ -35,7 +35,7 @@ import numpy as np
 
 from memetic_mj.config import TaskConfig
 from memetic_mj.jit import compiled
-from memetic_mj.rig.geometry import Geometry
+from memetic_mj.rig.geometry import Geometry, build_geometries, stack_geometries
 from memetic_mj.rig.observers import Observable
 from memetic_mj.rig.task import (
     Pose,
@@ -145,23 +145,24 @@ _X, _Y, _TH0, _TH1, _C0, _S0, _P, _Q = range(8)
 _NCOLS = 8
 
 
-def _step_kernel(st, ids, actions, k):  # pragma: no cover - compiled; tested through the backend
+def _step_kernel(st, ids, actions, k, build):  # pragma: no cover - compiled; tested through the backend
     for j in range(ids.shape[0]):
         i = ids[j]
         a = actions[j]
+        kb = k[build[i], a]  # this rig's build's constants for its action
         c0, s0 = st[i, _C0], st[i, _S0]
-        st[i, _X] += c0 * k[a, 1] - s0 * k[a, 2]
-        st[i, _Y] += s0 * k[a, 1] + c0 * k[a, 2]
-        st[i, _C0] = c0 * k[a, 3] - s0 * k[a, 4]
-        st[i, _S0] = s0 * k[a, 3] + c0 * k[a, 4]
+        st[i, _X] += c0 * kb[1] - s0 * kb[2]
+        st[i, _Y] += s0 * kb[1] + c0 * kb[2]
+        st[i, _C0] = c0 * kb[3] - s0 * kb[4]
+        st[i, _S0] = s0 * kb[3] + c0 * kb[4]
         p0, q0 = st[i, _P], st[i, _Q]
-        p = k[a, 5] * p0 + k[a, 6] * q0
-        q = k[a, 7] * p0 + k[a, 8] * q0
+        p = kb[5] * p0 + kb[6] * q0
+        q = kb[7] * p0 + kb[8] * q0
         r = 1.0 / math.sqrt(p * p + q * q)
         p *= r
         q *= r
         beta = st[i, _TH0] - st[i, _TH1] + 2.0 * math.atan2(q0 * p - p0 * q, q0 * q + p0 * p)
-        st[i, _TH0] += k[a, 0]
+        st[i, _TH0] += kb[0]
         st[i, _TH1] = st[i, _TH0] - beta
         st[i, _P], st[i, _Q] = p, q
 
@@ -169,15 +170,16 @@ def _step_kernel(st, ids, actions, k):  # pragma: no cover - compiled; tested th
 _step_kernel = compiled(_step_kernel)
 
 
-def _observe_kernel(st, ids, hitch_offset, back, hitch, goal, dist):  # pragma: no cover - compiled
+def _observe_kernel(st, ids, hitch_offset, back, build, hitch, goal, dist):  # pragma: no cover - compiled
     two_pi = 2.0 * math.pi
     for j in range(ids.shape[0]):
         i = ids[j]
+        m, d = hitch_offset[build[i]], back[build[i]]  # this rig's build
         c0, s0, p, q = st[i, _C0], st[i, _S0], st[i, _P], st[i, _Q]
         cb, sb = q * q - p * p, 2.0 * p * q  # cos, sin of the hitch angle
         c1, s1 = c0 * cb + s0 * sb, s0 * cb - c0 * sb  # trailer heading
-        dx = -(st[i, _X] - hitch_offset * c0 - back * c1)  # trailer rear -> goal (the origin)
-        dy = -(st[i, _Y] - hitch_offset * s0 - back * s1)
+        dx = -(st[i, _X] - m * c0 - d * c1)  # trailer rear -> goal (the origin)
+        dy = -(st[i, _Y] - m * s0 - d * s1)
         y = st[i, _TH0] - st[i, _TH1] + math.pi
         # task.wrap_angle exactly: y % 2pi is y itself on [0, 2pi), so skip the fmod there
         hitch[j] = (y if 0.0 <= y < two_pi else y % two_pi) - math.pi
@@ -188,10 +190,10 @@ def _observe_kernel(st, ids, hitch_offset, back, hitch, goal, dist):  # pragma: 
 _observe_kernel = compiled(_observe_kernel)
 
 
-def _observe_states_kernel(st, ids, hitch_offset, back, limits, n_bins, out, states):  # pragma: no cover
+def _observe_states_kernel(st, ids, hitch_offset, back, build, limits, n_bins, out, states):  # pragma: no cover
     n = ids.shape[0]
     hitch, goal, dist = np.empty(n), np.empty(n), np.empty(n)
-    _observe_kernel(st, ids, hitch_offset, back, hitch, goal, dist)
+    _observe_kernel(st, ids, hitch_offset, back, build, hitch, goal, dist)
     classify_states_kernel(hitch, goal, dist, limits[0], limits[1], limits[2], n_bins, out, states)
 
 
@@ -214,18 +216,33 @@ class KinematicBackend(Observable):
     """N rigs of the kinematic model, one control step per :meth:`step`.
 
     Integrator "exact" (the default) runs the compiled exact step; "rk4" the first wave's
-    NumPy RK4 (``task.kinematic_substeps`` substeps), kept for comparisons."""
+    NumPy RK4 (``task.kinematic_substeps`` substeps), kept for comparisons.
+
+    A fleet of robots of different build (``task.fleet``) gives each slot the build of the
+    trial it runs (:meth:`set_builds`, before its reset): the kernels read each rig's
+    constants through its build index (0 for every slot of a fleet of identical robots)."""
 
     name = "kinematic"
 
     def __init__(self, task: TaskConfig, geom: Geometry):
         self.task, self.geom = task, geom
+        self.builds = build_geometries(task, geom)
         self.exact = task.kinematic_integrator == "exact"
         self._st = np.zeros((0, _NCOLS))
-        self._k = action_constants(task, geom)
-        self._back = geom.trailer_length_m + geom.rear_overhang_m
+        self._slot_build = np.zeros(0, dtype=np.int64)
+        self._k = np.stack([action_constants(task, g) for g in self.builds])  # (builds, actions, 9)
+        self._hitch = np.array([g.hitch_offset_m for g in self.builds])
+        self._back = np.array([g.trailer_length_m + g.rear_overhang_m for g in self.builds])
         *limits, self._nb = classify_args(task)
         self._limits = np.array(limits)
+
+    def set_builds(self, ids: np.ndarray, builds: np.ndarray) -> None:
+        """Slots ``ids`` hold rigs of builds ``builds`` (indices into :attr:`builds`) from now on."""
+        self._slot_build[ids] = builds
+
+    def geometry_of(self, ids: np.ndarray) -> Geometry:
+        """The geometry of rigs ``ids`` (the model's, or per-rig arrays for a mixed fleet)."""
+        return self.geom if len(self.builds) == 1 else stack_geometries(self.builds, self._slot_build[ids])
 
     @property
     def state(self) -> np.ndarray:
@@ -238,6 +255,7 @@ class KinematicBackend(Observable):
         """A fleet of ``n`` rig slots (their states are undefined until reset)."""
         if len(self._st) != n:
             self._st = np.zeros((n, _NCOLS))
+            self._slot_build = np.zeros(n, dtype=np.int64)
 
     def reset(self, ids: np.ndarray, pose: Pose) -> None:
         """Put rigs ``ids`` at ``pose``; every other rig is untouched."""
@@ -252,7 +270,7 @@ class KinematicBackend(Observable):
         """(trailer rear xy, truck yaw, trailer yaw) of rigs ``ids``."""
         st = self._st[ids, :4]
         pose = state_to_pose(st)
-        return trailer_rear_xy(pose, self.geom), st[:, 2], st[:, 3]
+        return trailer_rear_xy(pose, self.geometry_of(ids)), st[:, 2], st[:, 3]
 
     def observe_task(self, ids: np.ndarray):
         """(hitch angle, goal angle, goal distance) of rigs ``ids``: :func:`memetic_mj.rig.task.observe`
@@ -262,7 +280,7 @@ class KinematicBackend(Observable):
         ids = np.ascontiguousarray(ids, dtype=np.int64)
         n = len(ids)
         hitch, goal, dist = np.empty(n), np.empty(n), np.empty(n)
-        _observe_kernel(self._st, ids, self.geom.hitch_offset_m, self._back, hitch, goal, dist)
+        _observe_kernel(self._st, ids, self._hitch, self._back, self._slot_build, hitch, goal, dist)
         return hitch, goal, dist
 
     def observe_states(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -273,7 +291,7 @@ class KinematicBackend(Observable):
             return classify(h, g, d, self.task), state_index(h, g, self.task.n_bins)
         ids = np.ascontiguousarray(ids, dtype=np.int64)
         out, states = np.empty(len(ids), dtype=np.int8), np.empty(len(ids), dtype=np.int64)
-        _observe_states_kernel(self._st, ids, self.geom.hitch_offset_m, self._back, self._limits, self._nb, out, states)
+        _observe_states_kernel(self._st, ids, self._hitch, self._back, self._slot_build, self._limits, self._nb, out, states)
         return out, states
 
     def step_actions(self, ids: np.ndarray, actions: np.ndarray) -> np.ndarray:
@@ -281,7 +299,7 @@ class KinematicBackend(Observable):
         if not self.exact:
             return self.step(ids, steer_command(actions, self.task))
         ids = np.ascontiguousarray(ids, dtype=np.int64)
-        _step_kernel(self._st, ids, actions, self._k)
+        _step_kernel(self._st, ids, actions, self._k, self._slot_build)
         diverged = np.zeros(len(ids), dtype=bool)
         self._notify("on_step", ids, diverged)
         return diverged
@@ -294,7 +312,7 @@ class KinematicBackend(Observable):
             steer_rad,
             -t.speed_mps,
             t.control_period_s,
-            self.geom,
+            self.geometry_of(ids),
             t.kinematic_substeps,
             t.kinematic_integrator,
         )

@@ -17,13 +17,18 @@ import time
 import numpy as np
 
 from memetic_mj.config import TaskConfig
-from memetic_mj.rig.geometry import Geometry
+from memetic_mj.rig.geometry import Geometry, geometry_from_model, stack_geometries
 from memetic_mj.rig.observers import Observable
-from memetic_mj.rig.physics import model_layout_geometry, wheel_commands, write_start, yaw_from_xmat
+from memetic_mj.rig.physics import build_models, model_layout_geometry, wheel_commands, write_start, yaw_from_xmat
 from memetic_mj.rig.task import Pose
 
 
 class MujocoBackend(Observable):
+    """N rigs of the MuJoCo model. A fleet of robots of different build (``task.fleet``) has one
+    compiled model per build (:func:`memetic_mj.rig.regime.compile_builds`, its geometry read
+    back from its sites); each slot runs on the model of the build of the trial it holds
+    (``Batch.set_models``, set before its reset, :meth:`set_builds`)."""
+
     name = "mujoco"
 
     def __init__(self, task: TaskConfig, geom: Geometry | None = None, threads: int | None = None):
@@ -34,6 +39,24 @@ class MujocoBackend(Observable):
         self.batch = None
         self.n = 0
         self.physics_s = 0.0  # wall time spent inside Batch.step (the machine's physics cost)
+        self.builds, self.build_models = [self.geom], [self.model]
+        if not task.fleet.identical:
+            self.build_models = build_models(task, model_geom)
+            self.builds = [geometry_from_model(m, task.model_file) for m in self.build_models]
+        self._slot_build = np.zeros(0, dtype=np.int64)
+        self._models_stale = False
+
+    def set_builds(self, ids: np.ndarray, builds: np.ndarray) -> None:
+        """Slots ``ids`` run rigs of builds ``builds`` (indices into :attr:`builds`) from their
+        next reset on."""
+        ids = np.asarray(ids, dtype=np.int64)
+        if not np.array_equal(self._slot_build[ids], builds):
+            self._slot_build[ids] = builds
+            self._models_stale = True
+
+    def geometry_of(self, ids: np.ndarray) -> Geometry:
+        """The geometry of rigs ``ids`` (the model's, or per-rig arrays for a mixed fleet)."""
+        return self.geom if len(self.builds) == 1 else stack_geometries(self.builds, self._slot_build[ids])
 
     def allocate(self, n: int) -> None:
         """A fleet of ``n`` simulations (a new ``Batch`` if the size changes)."""
@@ -47,16 +70,22 @@ class MujocoBackend(Observable):
         self._qpos, self._qvel, self._ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self._site_xpos, self._xmat = b.bind("site_xpos"), b.bind("xmat")
         self._warn0 = np.zeros(n)
+        self._slot_build = np.zeros(n, dtype=np.int64)
+        self._models_stale = len(self.builds) > 1
 
     def reset(self, ids: np.ndarray, pose: Pose) -> None:
         """Put simulations ``ids`` at ``pose`` (the Batch's per-simulation reset, then the start
         state); every other simulation is untouched."""
         ids = np.asarray(ids, dtype=np.int64)
+        if self._models_stale:  # a mixed fleet's slots changed builds: each runs on its build's model
+            self.batch.set_models([self.build_models[b] for b in self._slot_build])
+            self._models_stale = False
         self.batch.reset(ids)
+        geom = self.geometry_of(ids)
         qpos, qvel = np.array(self._qpos[ids]), np.array(self._qvel[ids])
-        write_start(qpos, qvel, pose, self.layout, self.geom, self.task)
+        write_start(qpos, qvel, pose, self.layout, geom, self.task)
         self._qpos[ids], self._qvel[ids] = qpos, qvel
-        self._ctrl[ids] = wheel_commands(np.zeros(len(ids)), self.geom, self.task)
+        self._ctrl[ids] = wheel_commands(np.zeros(len(ids)), geom, self.task)
         self._settle(ids)
         self._notify("on_reset", ids)
 
@@ -90,7 +119,7 @@ class MujocoBackend(Observable):
     def step(self, ids: np.ndarray, steer_rad: np.ndarray) -> np.ndarray:
         """Advance rigs ``ids`` (ascending) one control period; returns a diverged flag per rig."""
         ids = np.asarray(ids, dtype=np.int64)
-        self._ctrl[ids] = wheel_commands(steer_rad, self.geom, self.task)
+        self._ctrl[ids] = wheel_commands(steer_rad, self.geometry_of(ids), self.task)
         diverged = self._diverged(ids, self._advance(ids))
         self._notify("on_step", ids, diverged)
         return diverged

@@ -112,6 +112,19 @@ def prepare_model(task: TaskConfig):
     return model
 
 
+def build_models(task: TaskConfig, base: Geometry) -> list:
+    """One model per build of the task's fleet (:func:`memetic_mj.rig.regime.compile_builds`:
+    the model's rig ``base`` with each build's wheelbase, hitch offset and trailer length), in
+    the task's regime, goal markers sized to the goal radius."""
+    from memetic_mj.rig.geometry import build_geometries
+    from memetic_mj.rig.regime import compile_builds
+
+    models = compile_builds(task.model_file, task.regime, base, build_geometries(task, base))
+    for m in models:
+        m.geom_size[m.geom("goal").id, 0] = task.goal_radius_m
+    return models
+
+
 @functools.lru_cache(maxsize=4)
 def _cached(task: TaskConfig):
     model = prepare_model(task)

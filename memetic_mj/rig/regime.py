@@ -121,3 +121,61 @@ def regime_values(model, regime: Regime) -> dict:
         ids = [model.actuator(n).id for n in STEER_ACTUATORS]
         out["steer_rate_radps"] = sorted({round(float(model.actuator_dynprm[i, 1]), 9) for i in ids})
     return out
+
+
+def apply_build(spec, base, build) -> None:
+    """Give the rig of ``spec`` (whose geometry is ``base``, a :class:`~memetic_mj.rig.geometry.
+    Geometry`) the wheelbase, hitch offset and trailer length of ``build``, in place:
+
+    - wheelbase: the ``front_axle`` site and the truck's child bodies at the front axle (the
+      steering knuckles) move to x = wheelbase;
+    - hitch offset: the ``hitch`` site and the ``trailer`` body (its origin is the hitch) move
+      to x = -offset;
+    - trailer length: everything in the trailer's frame (its bodies, sites, geoms and centre of
+      mass) is stretched along x by new / old length, and the ``trailer_rear`` site is put the
+      model's rear overhang behind the ``trailer_axle`` site.
+
+    Masses and inertias are the model's; every dimension a build does not set is too."""
+    import mujoco
+
+    w0, m0, d0 = base.wheelbase_m, base.hitch_offset_m, base.trailer_length_m
+    truck, trailer = spec.body("truck"), spec.body("trailer")
+    for b in truck.bodies:
+        if abs(b.pos[0] - w0) < 1e-9:
+            b.pos[0] = build.wheelbase_m
+    spec.site("front_axle").pos[0] = build.wheelbase_m
+    spec.site("hitch").pos[0] = spec.site("hitch").pos[0] + m0 - build.hitch_offset_m
+    trailer.pos[0] = trailer.pos[0] + m0 - build.hitch_offset_m
+    k = build.trailer_length_m / d0
+    for b in trailer.bodies:
+        b.pos[0] *= k
+    for s in trailer.sites:
+        s.pos[0] *= k
+    for g in trailer.geoms:
+        g.pos[0] *= k
+        if g.type == mujoco.mjtGeom.mjGEOM_BOX:
+            g.size[0] *= k
+        if np.isfinite(g.fromto[0]):
+            g.fromto[0] *= k
+            g.fromto[3] *= k
+    trailer.ipos[0] *= k
+    axle = spec.site("trailer_axle")
+    spec.site("trailer_rear").pos[0] = axle.pos[0] - base.rear_overhang_m
+
+
+def compile_builds(path: str | Path, regime: Regime, base, builds) -> list:
+    """One compiled model per build of ``builds`` (:class:`~memetic_mj.rig.geometry.Geometry`
+    each; the model's own where it equals ``base``), each in ``regime``."""
+    import mujoco
+
+    models = []
+    for build in builds:
+        spec = mujoco.MjSpec.from_file(str(path))
+        apply_build(spec, base, build)
+        apply_regime(spec, regime)
+        try:
+            models.append(spec.compile())
+        except ValueError as exc:
+            text = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip()) or "compile error"
+            raise ConfigError(f"model {path} with build {build} does not compile: {text}") from None
+    return models

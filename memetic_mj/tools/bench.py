@@ -35,13 +35,23 @@ def _best(fn, repeats: int) -> float:
 def kinematic_steps_per_s(cfg: Config, n: int, repeats: int, variant: str = "compiled") -> float:
     """Robot-control-steps/s of the trials engine on ``n`` kinematic rigs (one trial each of a
     random table, RL traces on). ``variant``: "compiled" (the backend's kernels), "numpy" (the
-    same exact step and observation in NumPy) or "rk4" (the first wave's NumPy RK4)."""
+    same exact step and observation in NumPy), "rk4" (the first wave's NumPy RK4) or "mixed"
+    (the compiled kernels on a fleet of 50 builds, every dimension spread by +-30 %, rig i of
+    build i % 50)."""
     from memetic_mj.engine.trials import run_trials
     from memetic_mj.learners.base import random_tables
     from memetic_mj.rig import make_backend
     from memetic_mj.rig.task import sample_start
 
     task = cfg.task if variant != "rk4" else dataclasses.replace(cfg.task, kinematic_integrator="rk4")
+    builds = None
+    if variant == "mixed":
+        from memetic_mj.config import Fleet
+
+        spread = 0.3
+        fleet = Fleet(wheelbase_spread=spread, hitch_offset_spread=spread, trailer_length_spread=spread, seed=1)
+        task = dataclasses.replace(task, fleet=fleet.validate())
+        builds = np.arange(n) % fleet.size
     be = make_backend("kinematic", task)
     if variant == "numpy":
         be.exact = False  # the NumPy path of the same exact step
@@ -51,7 +61,7 @@ def kinematic_steps_per_s(cfg: Config, n: int, repeats: int, variant: str = "com
         tables = random_tables(rng, (n, cfg.task.n_states))
         g, h = sample_start(rng, (n,), cfg.task)
         t0 = time.perf_counter()
-        res = run_trials(be, tables, g, h, cfg.task, cfg.rl)
+        res = run_trials(be, tables, g, h, task, cfg.rl, builds=builds)
         return res.length.sum() / (time.perf_counter() - t0)
 
     return _best(once, repeats)
@@ -215,6 +225,9 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     r["kinematic_robot_steps_per_s_N5000"] = kinematic_steps_per_s(cfg, n_kin, 10)
     for variant in ("numpy", "rk4"):
         r[f"kinematic_robot_steps_per_s_N5000_{variant}"] = kinematic_steps_per_s(cfg, n_kin, 5, variant)
+    # a mixed fleet beside the identical one, measured the same way (best of 10)
+    r["kinematic_robot_steps_per_s_N5000_mixed_fleet"] = kinematic_steps_per_s(cfg, n_kin, 10, "mixed")
+    r["mixed_fleet_over_identical"] = r["kinematic_robot_steps_per_s_N5000_mixed_fleet"] / r["kinematic_robot_steps_per_s_N5000"]
     n_mj, k_mj = (50, 60) if quick else (200, 400)
     for th in (1, 2):
         log(f"MuJoCo batch, {th} thread(s), N={n_mj}, {k_mj} control steps ...")
@@ -253,6 +266,11 @@ def format_table(r: dict) -> str:
         (
             "same, the rig's exact step and observation in NumPy / the first wave's NumPy RK4",
             f"{r['kinematic_robot_steps_per_s_N5000_numpy']:,.0f} / {r['kinematic_robot_steps_per_s_N5000_rk4']:,.0f}",
+        ),
+        (
+            "same, a mixed fleet of 50 builds (+-30 % every dimension)",
+            f"{r['kinematic_robot_steps_per_s_N5000_mixed_fleet']:,.0f} robot-control-steps/s "
+            f"({r['mixed_fleet_over_identical']:.2f} x the identical fleet)",
         ),
     ]
     for th in (1, 2):

@@ -79,8 +79,11 @@ class SubstepRecorder(BackendObserver):
         return np.array(qpos), np.array(rear)
 
 
-def simulate(task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.Generator, threads=1) -> list[Episode]:
-    """Run ``episodes`` trials of one policy table from sampled start states, recorded."""
+def simulate(
+    task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.Generator, threads=1, build: int = 0
+) -> list[Episode]:
+    """Run ``episodes`` trials of one policy table from sampled start states, recorded, on the
+    rig of the fleet's build ``build`` (0 for identical robots)."""
     be = MujocoBackend(task, threads=threads)
     rec = be.add_observer(SubstepRecorder())
     g, h = sample_start(rng, (episodes,), task)
@@ -90,7 +93,8 @@ def simulate(task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.
         hitch, goal, _ = observe(*be.observe(ids))
         log.append((t, ids.copy(), states.copy(), actions.copy(), hitch, goal))
 
-    res = run_trials(be, np.repeat(table[None], episodes, axis=0), g, h, task, on_step=on_step)
+    builds = np.full(episodes, build) if len(be.builds) > 1 else None
+    res = run_trials(be, np.repeat(table[None], episodes, axis=0), g, h, task, on_step=on_step, builds=builds)
     out = []
     for i in range(episodes):  # unpacking the recording, once per episode
         decisions = [
@@ -107,20 +111,20 @@ PICKS = ("any", "failure", "success")
 
 
 def simulate_picked(
-    task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.Generator, pick: str, max_starts: int = 200
+    task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.Generator, pick: str, max_starts: int = 200, build: int = 0
 ) -> tuple[list[Episode], int]:
     """``episodes`` recorded trials whose outcome is ``pick`` (a failure: anything but success),
     from the start states ``rng`` draws in turn, batch by batch (at most ``max_starts``), and how
     many starts were drawn. ``any`` is :func:`simulate`."""
     if pick == "any":
-        return simulate(task, table, episodes, rng), episodes
+        return simulate(task, table, episodes, rng, build=build), episodes
     if pick not in PICKS:
         raise ConfigError(f"--pick must be one of {', '.join(PICKS)}, got {pick!r}")
     kept: list[Episode] = []
     drawn = 0
     while len(kept) < episodes and drawn < max_starts:
         batch = min(max(2 * episodes, 8), max_starts - drawn)
-        eps = simulate(task, table, batch, rng)
+        eps = simulate(task, table, batch, rng, build=build)
         drawn += batch
         want = [e for e in eps if (e.outcome == Outcome.SUCCESS) == (pick == "success")]
         kept += want[: episodes - len(kept)]
@@ -132,15 +136,20 @@ def simulate_picked(
     return kept, drawn
 
 
-def load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.Generator):
-    """(table, task, label) for ``policy``: a train output folder, 'random', 'left' or 'right'."""
+def load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.Generator, robot: int | None = None):
+    """(table, task, label, build) for ``policy``: a train output folder, 'random', 'left' or
+    'right'. ``robot``: that individual's table of a population learner's run (default: the
+    run's best), on its own build of a mixed fleet (robot i drives build i % the fleet's size;
+    a single-robot learner's run r drives build r % size)."""
     if policy in ("random", "left", "right"):
+        if robot is not None:
+            raise ConfigError(f"--robot applies to a saved population, not the {policy} policy")
         task = (task or TaskConfig()).validate()
         if policy == "random":
             table = random_tables(rng, (task.n_states,))
         else:
             table = np.full(task.n_states, LEFT if policy == "left" else 1 - LEFT, dtype=np.int8)
-        return table, task, f"{policy} policy"
+        return table, task, f"{policy} policy", 0
     d = Path(policy)
     if not d.is_dir():
         what = "is a file, not" if d.exists() else "is neither random, left, right nor"
@@ -157,7 +166,28 @@ def load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.G
     tables = arrays["best"] if "best" in arrays else arrays["tables"][:, 0]
     if not 0 <= run < tables.shape[0]:
         raise ConfigError(f"--run {run} is out of range: {policy} holds runs 0..{tables.shape[0] - 1}")
-    return tables[run].astype(np.int8), task, f"{meta.get('learner', '?')} run {run} ({meta.get('backend', '?')})"
+    label = f"{meta.get('learner', '?')} run {run} ({meta.get('backend', '?')})"
+    population = arrays["tables"].shape[1]
+    if robot is None:
+        table, index = tables[run], run if population == 1 else None
+    else:
+        if population == 1:
+            raise ConfigError(f"--robot: {policy} is a single-robot learner's (its run {run} is one robot); leave --robot out")
+        if not 0 <= robot < population:
+            raise ConfigError(f"--robot {robot} is out of range: {policy} has robots 0..{population - 1}")
+        table, index = arrays["tables"][run, robot], robot
+        label += f" robot {robot}"
+    build = 0
+    if not task.fleet.identical:
+        if index is None:  # a run's best individual: which robot it is, is not saved
+            raise ConfigError(f"--policy {policy} is a mixed fleet: name the robot to show with --robot I (its build is I's)")
+        build = index % task.fleet.size
+        from memetic_mj.rig.geometry import build_geometries
+
+        g = build_geometries(task)[build]
+        label += f", build {build}: trailer {g.trailer_length_m:.2f} m, hitch {g.hitch_offset_m:.2f} m"
+        label += f", wheelbase {g.wheelbase_m:.2f} m"
+    return table.astype(np.int8), task, label, build
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -195,13 +225,18 @@ def render_video(
     progress: bool | None = None,
     frame_hook=None,
     still: Path | None = None,
+    build: int = 0,
 ) -> int:
     """Render ``episodes`` to ``out`` (MP4, written to a temporary name first), and one frame to
-    ``still`` (PNG) if given. Returns the frame count."""
+    ``still`` (PNG) if given; the rig is the fleet's build ``build``. Returns the frame count."""
     import imageio.v2 as imageio
     from tqdm.auto import tqdm
 
-    model, layout, _ = model_layout_geometry(task)
+    model, layout, geom = model_layout_geometry(task)
+    if not task.fleet.identical:
+        from memetic_mj.rig.physics import build_models
+
+        model = build_models(task, geom)[build]
     dt = model.opt.timestep
     plan = frame_plan(episodes, fps, dt)
     out = Path(out)
