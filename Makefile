@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 MJ := $(BIN)/memetic-mj
 VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 
-.PHONY: reproduce ablate test lint bench validate mujoco videos calibrate mutants size transfer regimes clean
+.PHONY: reproduce ablate test lint bench validate mujoco videos calibrate mutants size transfer regimes fleets clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -63,6 +63,9 @@ regimes: $(STAMP)
 	$(MJ) reproduce --study memetic_mj/studies/regimes.toml --backend mujoco --runs 10 --executor processes --out results/regimes
 	$(MJ) render --policy results/kinematic/memetic $(REGIME) --pick failure $(VIDEO) --out results/regimes/kinematic_trained.mp4 --still results/regimes/kinematic_trained.png
 	$(MJ) render --policy results/regimes/memetic_warm $(REGIME) --pick success $(VIDEO) --out results/regimes/rig_trained.mp4 --still results/regimes/rig_trained.png
+
+fleets: $(STAMP)
+	$(MJ) reproduce --study memetic_mj/studies/fleets.toml --backend kinematic --runs 100 --executor processes --out results/fleets
 
 mutants: $(STAMP)
 	rm -rf mutants

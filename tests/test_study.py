@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from memetic_mj.analysis.equivalence import study_positions
@@ -233,3 +234,86 @@ def test_the_regimes_study_is_nine_experiments_at_2_mps():
         assert specs[f"{name}_warm_kin"].init_from == f"results/kinematic/{name}"
         assert specs[f"{name}_warm_kin"].backend == "kinematic"
     assert specs["ga_k1"].config.ga.fitness_trials == 1 and (specs["rl"].trials, specs["memetic"].trials) == (1000, 300)
+
+
+def test_the_fleets_study_varies_one_thing_per_experiment_from_the_papers_fleet(tmp_path):
+    """The shipped fleet study: its baselines are the paper's fleet (identical robots, everyone
+    heard, plain splicing); every other experiment changes the build spread, one channel
+    setting, one topology or one splicing variant; its sweeps draw only its experiments, and a
+    sweep figure is written with its CSV."""
+    from memetic_mj.analysis.study import STUDIES_DIR
+    from memetic_mj.learners.comms import CommsConfig
+    from memetic_mj.learners.memetic import MemeticConfig
+
+    study = load_study(STUDIES_DIR / "fleets.toml")
+    specs = experiment_specs(study, "kinematic", 100, 0, Config())
+    for s in specs.values():
+        s.validate()
+        assert s.trials == 300 and s.backend == "kinematic"
+    for name in ("rl_s0", "ga_s0", "mem_s0"):
+        c = specs[name].config
+        assert c.task.fleet.identical and c.comms == CommsConfig() and c.memetic == MemeticConfig()
+    assert specs["mem_s50"].config.task.fleet.trailer_length_spread == 0.5
+    assert specs["aware_s50"].config.memetic.build_scale == 0.1
+    assert specs["loss50"].config.comms.loss == 0.5 and specs["loss50"].config.task.fleet.identical
+    assert specs["ga_ring"].config.comms.topology == "ring" and specs["ga_ring"].config.ga.fitness_trials == 1
+    assert len({s.seed for s in specs.values()}) == len(specs)
+    assert {n for sw in study.sweeps for n in sw.experiments} <= set(specs)
+    kinds = {ch.kind for c in study.claims for ch in c.checks}
+    assert "interaction" in kinds
+
+
+def test_a_sweep_figure_draws_one_point_per_loaded_experiment(cfg, tmp_path):
+    from memetic_mj.analysis.loaded import Loaded
+    from memetic_mj.experiments.reproduce import sweep_figures
+
+    text = """
+[study]
+name = "s"
+[budgets.trials]
+default = 100
+[[experiments]]
+name = "a"
+learner = "rl"
+budget = "trials"
+[[experiments]]
+name = "b"
+learner = "rl"
+budget = "trials"
+seed = 1
+[[sweeps]]
+file = "sw"
+title = "t"
+xlabel = "x"
+axis = "trials_per_robot"
+at = 100
+window = 50
+[[sweeps.lines]]
+label = "L"
+points = [[0, "a"], [0.5, "b"]]
+[[sweeps]]
+file = "cats"
+title = "t"
+axis = "trials_per_robot"
+at = 100
+[[sweeps.lines]]
+label = "L"
+points = [["one", "a"], ["two", "b"]]
+"""
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    study = load_study(path)
+    specs = experiment_specs(study, "kinematic", 6, 0, cfg)
+    loaded = {n: Loaded(specs[n], np.full((6, specs[n].steps), v)) for n, v in (("a", 0.8), ("b", 0.3))}
+    assert sweep_figures(study, loaded, tmp_path, "kinematic") == ["sw", "cats"]
+    rows = (tmp_path / "sw.csv").read_text().splitlines()
+    assert rows[0].startswith("line,x,experiment,success_rate") and len(rows) == 3
+    assert rows[1].split(",")[:4] == ["L", "0", "a", "0.800000"] and rows[2].split(",")[2] == "b"
+    assert (tmp_path / "sw.png").stat().st_size > 1000 and (tmp_path / "cats.png").is_file()
+    del loaded["b"]
+    sweep_figures(study, loaded, tmp_path, "kinematic")
+    assert len((tmp_path / "sw.csv").read_text().splitlines()) == 2  # only what is loaded
+    bad = text.replace('points = [["one", "a"], ["two", "b"]]', 'points = [["one", "a"], [2, "b"]]')
+    path.write_text(bad)
+    with pytest.raises(ConfigError, match="mixes numbers and names"):
+        load_study(path)
