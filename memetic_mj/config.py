@@ -49,6 +49,21 @@ def check_range(name: str, value, lo=None, hi=None, lo_open: bool = False, hi_op
     return value
 
 
+def _coerce(cls, value: Any, where: str):
+    """A validated ``cls`` (:class:`Regime` or :class:`Fleet`) from an instance, a dict of
+    settings, None (the default) or, where ``cls`` parses it, the command line's text."""
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value.validate()
+    if isinstance(value, dict):
+        return cls.from_table(value, where)
+    if isinstance(value, str) and hasattr(cls, "parse"):
+        return cls.parse(value)
+    forms = "a dict of settings or 'K=V,...' text" if hasattr(cls, "parse") else "or a dict of settings"
+    raise ConfigError(f"{where} must be a {cls.__name__}, {forms}, got {type(value).__name__}")
+
+
 @dataclass(frozen=True)
 class Regime:
     """A physics regime: settings that change the MuJoCo rig away from its MJCF without editing
@@ -142,15 +157,7 @@ class Regime:
     def coerce(cls, value: Any, where: str = "regime") -> Regime:
         """A validated regime from what a Python API takes: a :class:`Regime`, a dict of settings
         or the command line's ``K=V,...`` text (None: the nominal rig)."""
-        if value is None:
-            return cls()
-        if isinstance(value, cls):
-            return value.validate()
-        if isinstance(value, dict):
-            return cls.from_table(value, where)
-        if isinstance(value, str):
-            return cls.parse(value)
-        raise ConfigError(f"{where} must be a Regime, a dict of settings or 'K=V,...' text, got {type(value).__name__}")
+        return _coerce(cls, value, where)
 
 
 BUILD_PARAMS = ("wheelbase_m", "hitch_offset_m", "trailer_length_m")
@@ -260,13 +267,7 @@ class Fleet:
     @classmethod
     def coerce(cls, value: Any, where: str = "fleet") -> Fleet:
         """A validated fleet from a :class:`Fleet`, a dict of settings or None (identical robots)."""
-        if value is None:
-            return cls()
-        if isinstance(value, cls):
-            return value.validate()
-        if isinstance(value, dict):
-            return cls.from_table(value, where)
-        raise ConfigError(f"{where} must be a Fleet or a dict of settings, got {type(value).__name__}")
+        return _coerce(cls, value, where)
 
 
 @dataclass(frozen=True)

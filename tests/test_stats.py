@@ -224,6 +224,15 @@ def test_welch_df_never_below_one_and_level_widens():
     assert wide["p"] == narrow["p"]
 
 
+def test_t_bounds_default_to_95_percent():
+    rows = np.random.default_rng(3).normal(0.5, 0.1, (4, 10))
+    lo, hi = S.t_bound_arrays(rows)
+    lo95, hi95 = S.t_bound_arrays(rows, 0.95)
+    np.testing.assert_array_equal(lo, lo95)
+    np.testing.assert_array_equal(hi, hi95)
+    assert S.t_bounds(rows[0]) == (lo95[0], hi95[0])
+
+
 def test_t_bounds_are_one_sided_at_their_level():
     x = np.array([0.3, 0.6, 0.9, 0.6])  # symmetric
     lo, hi = S.t_bounds(x, level=0.9)
@@ -255,7 +264,16 @@ def _resolves(n, gap, variances, alpha, power=0.8):
 
 @pytest.mark.parametrize(
     "gap,variances,alpha",
-    [(0.05, (0.01, 0.01), 0.045), (0.2, (0.04,), 0.05), (-0.1, (0.02, 0.005), 0.05), (0.5, (0.3, 0.1), 0.01)],
+    [
+        (0.05, (0.01, 0.01), 0.045),
+        (0.2, (0.04,), 0.05),
+        (-0.1, (0.02, 0.005), 0.05),
+        (0.5, (0.3, 0.1), 0.01),
+        # a few runs, where the t quantiles' degrees of freedom decide the answer
+        (0.5, (0.04,), 0.05),
+        (0.6, (0.04, 0.01), 0.05),
+        (0.4, (0.02, 0.02), 0.05),
+    ],
 )
 def test_runs_needed_is_the_smallest_that_resolves(gap, variances, alpha):
     n = S.runs_needed(gap, variances, alpha)

@@ -42,14 +42,19 @@ def plot_curves(path: Path, series: list[dict], xlabel: str, title: str, ylabel:
     for s in series:
         (line,) = ax.plot(s["x"], s["y"], marker=s.get("marker"), markersize=3, label=s["label"])
         ax.fill_between(s["x"], s["lo"], s["hi"], color=line.get_color(), alpha=0.2, linewidth=0)
+    _success_axes(ax, xlabel, ylabel, title, loc="lower right")
+    save_figure(fig, path)
+
+
+def _success_axes(ax, xlabel: str, ylabel: str, title: str, **legend) -> None:
+    """Labels, the [0, 1] success range with its 0.9 line, a grid, the title and the legend."""
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_ylim(0, 1)
     ax.axhline(0.9, color="gray", linewidth=0.6, linestyle=":")
     ax.grid(alpha=0.3)
     ax.set_title(title)
-    ax.legend(loc="lower right")
-    save_figure(fig, path)
+    ax.legend(**legend)
 
 
 @one_at_a_time
@@ -101,13 +106,7 @@ def plot_sweep(path: Path, lines: list[dict], xlabel: str, title: str, ylabel: s
         )
     if names:
         ax.set_xticks(range(len(names)), names)
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_ylim(0, 1)
-    ax.axhline(0.9, color="gray", linewidth=0.6, linestyle=":")
-    ax.grid(alpha=0.3)
-    ax.set_title(title)
-    ax.legend(loc="lower left", fontsize=8)
+    _success_axes(ax, xlabel, ylabel, title, loc="lower left", fontsize=8)
     save_figure(fig, path)
 
 

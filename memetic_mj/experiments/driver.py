@@ -50,21 +50,10 @@ class LearnerClient:
     def _ask(self, runs: np.ndarray) -> list[Job]:
         a = self.algo.ask(self.cfg, self.state, runs, self.rngs.subset(runs))
         steps, m = self.spec.steps, self.m
+        builds = None
         if not self.cfg.task.fleet.identical:  # each trial on its robot's build
             robots = np.arange(m) // self.spec.trials_per_step
             builds = np.broadcast_to(self.spec.builds_of(self.first + runs[:, None], robots[None, :]), (len(runs), m))
-            return [
-                Job(
-                    goal=a.goal[i],
-                    hitch=a.hitch[i],
-                    tables=None if a.tables is None else a.tables[i],
-                    dest=(int(r) * steps + int(self.step[r])) * m,
-                    trace_row=int(r) * m,
-                    run=int(r),
-                    build=builds[i].copy(),
-                )
-                for i, r in enumerate(runs)
-            ]
         return [
             Job(
                 goal=a.goal[i],
@@ -73,6 +62,7 @@ class LearnerClient:
                 dest=(int(r) * steps + int(self.step[r])) * m,
                 trace_row=int(r) * m,
                 run=int(r),
+                build=0 if builds is None else builds[i].copy(),
             )
             for i, r in enumerate(runs)
         ]

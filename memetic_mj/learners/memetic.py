@@ -213,13 +213,7 @@ def splice_fleet(
         copied &= uniform(rng, (r, q, n_loci)) >= comms.loss
     at_donor = (runs, donors, loci)
     new_tables = np.where(copied, view_tables[at_donor], tables).astype(tables.dtype)
-    if mc.imitated_score == "keep":
-        new_scores = scores
-    elif mc.imitated_score == "donor":
-        new_scores = np.where(copied, view_scores[at_donor], scores)
-    else:
-        new_scores = np.where(copied, 0.0, scores)
-    return new_tables, new_scores, copied
+    return new_tables, imitated_scores(mc.imitated_score, copied, scores, view_scores, at_donor), copied
 
 
 def choose_donors(rng: Rng, scores: np.ndarray, bonus: float, where: np.ndarray | None = None) -> np.ndarray:
@@ -259,13 +253,17 @@ def imitate(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Imitation by splicing for the ``failed`` (R, P) individuals; returns new (tables, scores)."""
     new_tables, replace, at_donor = splice(rng, tables, scores, failed, cfg.allele_bonus)
-    if cfg.imitated_score == "keep":
-        new_scores = scores
-    elif cfg.imitated_score == "donor":
-        new_scores = np.where(replace, scores[at_donor], scores)
-    else:
-        new_scores = np.where(replace, 0.0, scores)
-    return new_tables, new_scores
+    return new_tables, imitated_scores(cfg.imitated_score, replace, scores, scores, at_donor)
+
+
+def imitated_scores(mode: str, replaced: np.ndarray, own: np.ndarray, donors: np.ndarray, at_donor) -> np.ndarray:
+    """The imitator's scores after splicing, by ``imitated_score`` ``mode``: its ``own`` ('keep'),
+    the donor's (``donors[at_donor]``) at each ``replaced`` locus ('donor'), or 0 there ('reset')."""
+    if mode == "keep":
+        return own
+    if mode == "donor":
+        return np.where(replaced, donors[at_donor], own)
+    return np.where(replaced, 0.0, own)
 
 
 def imitate_before_flip(
