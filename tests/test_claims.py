@@ -656,3 +656,119 @@ def test_an_interaction_check_takes_quads(cfg, tmp_path):
     path.write_text(INTERACTION_STUDY.format(experiments=exps).replace('["a1", "b1", "a2", "b2"]', '["a1", "b1"]'))
     with pytest.raises(ConfigError, match=r"\[A, B, C, D\] quads"):
         load_study(path)
+
+
+# -- each check's row on hand-built runs (every key, every verdict, the runs needed) -----------
+
+ALPHA = 0.0123456789  # a test level whose rounding shows: 1 - 2 alpha = 0.9753086422
+
+
+def _ga_spec(cfg, runs=8, trials=60, k=2):
+    from memetic_mj.experiments.spec import ExperimentSpec
+
+    c = dataclasses.replace(cfg, ga=dataclasses.replace(cfg.ga, population=5, fitness_trials=k))
+    return ExperimentSpec("ga", "kinematic", runs, trials, 0, c).validate()
+
+
+def test_last_position_on_each_axis(cfg):
+    spec = _ga_spec(cfg)  # 30 generations of 2 trials per robot, 5 robots
+    e = Loaded(spec, np.zeros((8, 30)))
+    assert claims_mod._last(e, "trials_per_robot") == 60.0
+    assert claims_mod._last(e, "total_trials") == 300.0
+    assert claims_mod._last(e, "generation") == 30.0
+
+
+@pytest.mark.parametrize(
+    "shift, spread, verdict",
+    [
+        (0.0, 0.002, "holds"),
+        (0.2, 0.002, "contradicted"),
+        (-0.2, 0.002, "contradicted"),
+        (0.04, 0.05, "not resolved"),  # the interval straddles +margin
+        (-0.04, 0.05, "not resolved"),  # ... and -margin, wholly below +margin
+    ],
+)
+def test_an_equivalence_row_by_hand(shift, spread, verdict):
+    from memetic_mj.analysis.stats import runs_needed, welch_test
+
+    rng = np.random.default_rng(1)
+    a = 0.6 + shift + rng.normal(0, spread, 12)
+    b = 0.6 + rng.normal(0, spread, 12)
+    row = claims_mod._equivalence(a, b, "A ~ B", "here", 0.05, ALPHA, 0.8)
+    t = welch_test(a, b, level=1 - 2 * ALPHA)
+    assert row["verdict"] == verdict
+    assert row["diff"] == round(t["diff"], 4) and row["ci"] == [round(t["ci"][0], 4), round(t["ci"][1], 4)]
+    assert row["ci_level"] == 0.975309 and row["margin"] == 0.05
+    assert (row["comparison"], row["at"], row["evaluated"]) == ("A ~ B", "here", True)
+    if verdict == "not resolved":
+        lo, hi = row["ci"]
+        assert (lo < 0.05 < hi) if shift > 0 else (lo < -0.05 < hi < 0.05)
+        want = runs_needed(0.05 - abs(t["diff"]), (np.var(a, ddof=1), np.var(b, ddof=1)), ALPHA, 0.8)
+        assert row["runs_needed"] == want and want > 12
+    else:
+        assert "runs_needed" not in row
+    assert claims_mod._equivalence(None, b, "A ~ B", "here", 0.05, ALPHA, 0.8) == {
+        "comparison": "A ~ B",
+        "at": "here",
+        "evaluated": False,
+    }
+
+
+def test_a_superiority_row_by_hand():
+    from memetic_mj.analysis.stats import welch_test
+
+    rng = np.random.default_rng(2)
+    b = 0.5 + rng.normal(0, 0.01, 10)
+    for shift, verdict in ((0.1, "holds"), (-0.1, "contradicted"), (0.002, "not resolved")):
+        a = 0.5 + shift + rng.normal(0, 0.01, 10)
+        row = claims_mod._superiority(a, b, "A", "B", "here", ALPHA, 0.8)
+        t = welch_test(a, b)
+        assert row["verdict"] == verdict and row["comparison"] == "A > B"
+        assert (row["p"], row["p_reverse"]) == (t["p"], t["p_reverse"])
+        assert (row["mean_a"], row["mean_b"]) == (round(a.mean(), 4), round(b.mean(), 4))
+        assert ("runs_needed" in row) == (verdict == "not resolved")
+
+
+@pytest.mark.parametrize("level, verdict", [(0.8, "holds"), (0.2, "contradicted"), (0.5, "not resolved")])
+def test_a_threshold_row_by_hand(cfg, level, verdict):
+    """A threshold check's row: the mean with its one-sided bounds at 1 - alpha, the verdict,
+    the runs needed when unresolved, and the curve behind it: the first window whose mean over
+    runs reaches the threshold (>=: a window exactly at it counts) and the last window's mean."""
+    from memetic_mj.analysis.stats import runs_needed, welch_test
+
+    spec = _ga_spec(cfg)
+    rng = np.random.default_rng(3)
+    steps = 30
+    success = np.zeros((8, steps))
+    success[:, 10:20] = 0.5  # windows of 10 trials per robot: (20, 40] is exactly at 0.5
+    noise = rng.normal(0, 0.003 if verdict != "not resolved" else 0.3, 8)
+    success[:, 20:] = np.clip(level + noise[:, None], 0, 1)
+    success[:, -1] = np.clip(success[:, -1] + 0.01, 0, 1)  # the last step differs from its window
+    e = Loaded(spec, success)
+    check = STUDY.claims[0].checks[0]
+    check = dataclasses.replace(
+        check, kind="threshold", axis="trials_per_robot", at=(60,), window=20, threshold=0.5, series="x", comparison=None
+    )
+    v = claims_mod.value(e, "trials_per_robot", 60, 20)
+    row = claims_mod._threshold(e, v, check, "at 60", "X", 0.8, "window")
+    alpha = claims_mod.LEVEL_FACTOR * check.alpha
+    t = welch_test(v, None, level=1 - 2 * alpha)
+    assert row["verdict"] == verdict and row["comparison"] == "X success > 0.5"
+    assert row["mean"] == round(v.mean(), 4)
+    assert (row["lower_bound"], row["upper_bound"]) == (round(t["ci"][0], 4), round(t["ci"][1], 4))
+    assert row["bound_level"] == round(1 - alpha, 6) and row["threshold"] == 0.5
+    assert row["first_window_reaching_threshold"] == 40
+    assert row["final_window_mean"] == round(success[:, 20:].mean(), 4)
+    if verdict == "not resolved":
+        assert row["runs_needed"] == runs_needed(v.mean() - 0.5, (np.var(v, ddof=1),), alpha, 0.8)
+    else:
+        assert "runs_needed" not in row
+    # read as single curve points (the ablation's variant), the curve is the steps ending there
+    row_p = claims_mod._threshold(e, v, check, "at 60", "X", 0.8, "point")
+    assert row_p["final_window_mean"] == round(success[:, -1].mean(), 4)
+    # on the total-trials axis the windows run to the last step's total (300 trials)
+    check_t = dataclasses.replace(check, axis="total_trials", window=100)
+    vt = claims_mod.value(e, "total_trials", 300, 100)
+    row_t = claims_mod._threshold(e, vt, check_t, "at 300", "X", 0.8, "window")
+    assert row_t["final_window_mean"] == round(success[:, 20:].mean(), 4)
+    assert row_t["first_window_reaching_threshold"] == 200
