@@ -32,6 +32,32 @@ def _best(fn, repeats: int) -> float:
     return max(fn() for _ in range(repeats))
 
 
+def kinematic_bare_step_per_s(cfg: Config, n: int, repeats: int, steps: int = 50) -> float:
+    """Robot-control-steps/s of the bare compiled step and observation on ``n`` kinematic rigs
+    (``observe_states`` then ``step_actions`` with fixed random actions, all rigs every step, no
+    engine, no learner): the ceiling the engine's rate is measured against."""
+    from memetic_mj.rig import make_backend
+    from memetic_mj.rig.task import sample_start, start_pose
+
+    be = make_backend("kinematic", cfg.task)
+    rng = np.random.default_rng(0)
+    be.allocate(n)
+    ids = np.arange(n, dtype=np.int64)
+    actions = rng.integers(0, 2, (steps, n)).astype(np.int64)
+
+    def once():
+        g, h = sample_start(rng, (n,), cfg.task)
+        be.reset(ids, start_pose(g, h, be.geom, cfg.task))
+        t0 = time.perf_counter()
+        for t in range(steps):
+            be.observe_states(ids)
+            be.step_actions(ids, actions[t])
+        return n * steps / (time.perf_counter() - t0)
+
+    once()  # compile
+    return _best(once, repeats)
+
+
 def kinematic_steps_per_s(cfg: Config, n: int, repeats: int, variant: str = "compiled") -> float:
     """Robot-control-steps/s of the trials engine on ``n`` kinematic rigs (one trial each of a
     random table, RL traces on). ``variant``: "compiled" (the backend's kernels), "numpy" (the
@@ -225,6 +251,8 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     r["kinematic_robot_steps_per_s_N5000"] = kinematic_steps_per_s(cfg, n_kin, 10)
     for variant in ("numpy", "rk4"):
         r[f"kinematic_robot_steps_per_s_N5000_{variant}"] = kinematic_steps_per_s(cfg, n_kin, 5, variant)
+    r["kinematic_bare_step_per_s_N5000"] = kinematic_bare_step_per_s(cfg, n_kin, 10)
+    r["kinematic_engine_over_bare_step"] = r["kinematic_robot_steps_per_s_N5000"] / r["kinematic_bare_step_per_s_N5000"]
     # a mixed fleet beside the identical one, measured the same way (best of 10)
     r["kinematic_robot_steps_per_s_N5000_mixed_fleet"] = kinematic_steps_per_s(cfg, n_kin, 10, "mixed")
     r["mixed_fleet_over_identical"] = r["kinematic_robot_steps_per_s_N5000_mixed_fleet"] / r["kinematic_robot_steps_per_s_N5000"]
@@ -266,6 +294,11 @@ def format_table(r: dict) -> str:
         (
             "same, the rig's exact step and observation in NumPy / the first wave's NumPy RK4",
             f"{r['kinematic_robot_steps_per_s_N5000_numpy']:,.0f} / {r['kinematic_robot_steps_per_s_N5000_rk4']:,.0f}",
+        ),
+        (
+            "the bare compiled step and observation alone, N=5,000",
+            f"{r['kinematic_bare_step_per_s_N5000']:,.0f} robot-control-steps/s "
+            f"(the engine reaches {r['kinematic_engine_over_bare_step']:.2f} of it)",
         ),
         (
             "same, a mixed fleet of 50 builds (+-30 % every dimension)",
