@@ -106,7 +106,11 @@ def plot_sweep(path: Path, lines: list[dict], xlabel: str, title: str, ylabel: s
         )
     if names:
         ax.set_xticks(range(len(names)), names)
+    import textwrap
+
+    title = "\n".join(textwrap.fill(line, 90) for line in title.split("\n"))
     _success_axes(ax, xlabel, ylabel, title, loc="lower left", fontsize=8)
+    ax.title.set_fontsize(10)
     save_figure(fig, path)
 
 
