@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 MJ := $(BIN)/memetic-mj
 VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 
-.PHONY: reproduce ablate test lint bench validate mujoco videos calibrate mutants size transfer regimes fleets clean
+.PHONY: reproduce ablate test lint bench validate mujoco videos calibrate mutants size transfer regimes fleets fleets-rig clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -66,6 +66,9 @@ regimes: $(STAMP)
 
 fleets: $(STAMP)
 	$(MJ) reproduce --study memetic_mj/studies/fleets.toml --backend kinematic --runs 100 --executor processes --out results/fleets
+
+fleets-rig: $(STAMP)
+	$(MJ) reproduce --study memetic_mj/studies/fleets_rig.toml --backend mujoco --runs 10 --executor processes --chunk-runs 1 --out results/fleets_rig
 
 mutants: $(STAMP)
 	rm -rf mutants

@@ -317,3 +317,15 @@ points = [["one", "a"], ["two", "b"]]
     path.write_text(bad)
     with pytest.raises(ConfigError, match="mixes numbers and names"):
         load_study(path)
+
+
+def test_the_fleets_rig_study_is_one_mixed_fleet_on_both_backends():
+    from memetic_mj.analysis.study import STUDIES_DIR
+
+    study = load_study(STUDIES_DIR / "fleets_rig.toml")
+    specs = experiment_specs(study, "mujoco", 10, 0, Config())
+    assert {s.config.task.fleet.trailer_length_spread for s in specs.values()} == {0.3}
+    for name in ("ga_s30", "mem_s30", "aware_s30"):
+        assert specs[name].backend == "mujoco" and specs[f"{name}_kin"].backend == "kinematic"
+        assert specs[name].config == specs[f"{name}_kin"].config and specs[name].trials == 200
+    assert specs["aware_s30"].config.memetic.build_scale == 0.1
