@@ -46,8 +46,8 @@ class MutantKernel:
     nor calls it shares the original's compiled code (compiled once, in the process mutmut forks
     from); only the mutated kernel and its callers are compiled again in each mutant's process."""
 
-    def __init__(self, fn, variants: dict):
-        self.fn, self.variants = fn, variants
+    def __init__(self, fn, variants: dict, inline: bool = False):
+        self.fn, self.variants, self.inline = fn, variants, inline
         self.module, self.name = fn.__module__, fn.__name__
         self._compiled: dict[str, object] = {}
 
@@ -76,7 +76,8 @@ class MutantKernel:
                 if isinstance(g.get(name), MutantKernel) and g[name] is not self:
                     g[name] = g[name].dispatcher(key)
             fn = types.FunctionType(variant.__code__, g, variant.__name__, variant.__defaults__, variant.__closure__)
-            self._compiled[key] = numba.njit(nogil=True)(fn)  # not cached on disk: the callees differ by mutant
+            opts = {"inline": "always"} if self.inline else {}
+            self._compiled[key] = numba.njit(nogil=True, **opts)(fn)  # not cached on disk: the callees differ by mutant
         return self._compiled[key]
 
     def __call__(self, *args):
@@ -86,10 +87,14 @@ class MutantKernel:
         return self.dispatcher(active)(*args)
 
 
-def compiled(fn):
+def compiled(fn, inline: bool = False):
     """``fn`` compiled by numba (nopython, cached on disk, releasing the GIL); under mutmut a
-    :class:`MutantKernel` that compiles the active variant (module text)."""
+    :class:`MutantKernel` that compiles the active variant (module text). ``inline=True`` for a
+    small per-rig function other kernels call in their loops: numba inlines it into each caller
+    (no call, no reference counting of its array arguments per rig)."""
     variants = _mutmut_variants(fn)
     if variants is not None:
-        return MutantKernel(fn, variants)
+        return MutantKernel(fn, variants, inline)
+    if inline:
+        return numba.njit(nogil=True, inline="always")(fn)
     return numba.njit(cache=True, nogil=True)(fn)

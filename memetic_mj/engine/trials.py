@@ -29,7 +29,7 @@ from typing import Protocol
 import numpy as np
 
 from memetic_mj.config import TaskConfig
-from memetic_mj.engine.eligibility import SlotTraces, TraceConfig
+from memetic_mj.engine.eligibility import RENORM_STEPS, SlotTraces, TraceConfig
 from memetic_mj.engine.visits import count_visits
 from memetic_mj.rig.geometry import Geometry
 from memetic_mj.rig.task import (
@@ -178,6 +178,8 @@ class Engine:
         self.held: list[list[int]] = [[] for _ in clients]
         self.held_since = [0] * len(clients)
         self.now = 0
+        self._lag = 1  # progress(): a running slot's trial takes at least t + _lag steps
+        fast = self._fast_path()
         for c, client in enumerate(clients):
             self._enqueue(c, client.start())
         self._fill()
@@ -189,6 +191,20 @@ class Engine:
                 if self._release(force=True) or self._poll():
                     continue  # the held jobs' clients had more work
                 break
+            if fast is not None and self.per_step_jobs:  # a per-step policy started: the general path from now on
+                fast.leave()
+                fast = None
+            if fast is not None:
+                n_run = fast(ids)
+                if not n_run:
+                    continue
+                self.max_t_seen = max(self.max_t_seen, step + 1)
+                step += 1
+                self.stats.control_steps += 1
+                self.stats.rig_steps += n_run
+                if self.holding:
+                    self._release()
+                continue
             t = self.t[ids]
             out, states = self._classify(ids, t)
             fin = out != _RUNNING
@@ -217,6 +233,99 @@ class Engine:
             if self.holding:
                 self._release()
         return self.stats
+
+    # -- the compiled fast path (memetic_mj.engine.fused) --------------------------------
+
+    def _fast_path(self):
+        """The fused control step for this run, or None where the general path is needed (several
+        clients, an ``on_step`` hook, backend observers, several trace stores, no compiled
+        classification). Called once the backend is allocated."""
+        be, clients = self.backend, self.clients
+        if len(clients) != 1 or self.on_step is not None or getattr(be, "observers", None):
+            return None
+        fused = getattr(be, "fused_state", None)
+        kin = fused() if fused is not None else None  # a backend whose step compiles into the pass
+        m, s = self.m, self.task.n_states
+        client = clients[0]
+        if self.groups:
+            tr = self.groups[0]
+            seq = np.full((m, RENORM_STEPS), -1, np.int16)  # each slot's raises, buffered (fused.decide_kernel)
+            traces = (tr.scaled, seq, tr.prev, tr.t0, tr._pow, tr._inv, float(tr.cfg.increment), tr.cfg.mode == "on_entry", True)
+            c_traces = client.traces
+        else:
+            z = np.zeros(1)
+            traces = (np.zeros((1, 1)), np.zeros((1, 1), np.int16), np.zeros(1, np.int64), np.zeros(1, np.int64), z, z, 0.0)
+            traces += (False, False)
+            c_traces = np.zeros((1, 1))
+        counting = bool(self.counting)
+        visits = client.visits if counting else np.zeros(1, np.int64)
+        out, states = np.empty(m, np.int8), np.empty(m, np.int64)
+        fin_ids, run_ids, done_jobs = np.empty(m, np.int64), np.empty(m, np.int64), np.empty(m, np.int64)
+        actions = np.empty(m, np.int8)
+        max_steps = int(self.task.max_steps)
+
+        def tail(ids):
+            """The arguments after the classification: slots, clocks, traces, buffers, outputs."""
+            return (
+                ids, out, states, self.t, max_steps, self.diverged, self.active, self.slot_table, s, *traces,
+                visits, counting, self.slot_run, self.slot_dest, self.slot_trace_row, self.slot_job,
+                client.outcome, client.length, c_traces, self.job_remaining, fin_ids, done_jobs, run_ids, actions,
+            )  # fmt: skip
+
+        def after(n_fin, n_done):
+            """Python's part of a fused step: the clients of completed jobs, polling, refills."""
+            if n_done:
+                self._completed(np.sort(done_jobs[:n_done]))
+            if self.polling:
+                self._lag = 0  # the running slots' clocks already count this step
+                self._poll()
+                self._lag = 1
+            if n_fin:
+                self._fill()
+
+        def leave():
+            """Apply the buffered raises, so that SlotTraces holds every running slot's traces."""
+            if self.groups:
+                from memetic_mj.engine.fused import flush_kernel
+
+                scaled, seq, _, t0, pow_, inv, inc = traces[:7]
+                flush_kernel(np.flatnonzero(self.active), self.t, scaled, seq, t0, pow_, inv, inc)
+
+        if kin is not None:
+            from memetic_mj.engine.fused import kinematic_step_kernel
+
+            def step_kinematic(ids):
+                n_fin, n_done, n_run = kinematic_step_kernel(*kin, *tail(ids))
+                after(n_fin, n_done)
+                return n_run
+
+            step_kinematic.leave = leave
+            return step_kinematic
+
+        from memetic_mj.engine.fused import decide_kernel
+
+        task = self.task
+
+        def step_generic(ids):
+            if self._observe_states is not None:
+                o, st = self._observe_states(ids)
+            else:
+                hitch, goal, dist = self._observe(ids)
+                o, st = classify(hitch, goal, dist, task), state_index(hitch, goal, task.n_bins)
+            n = len(ids)
+            out[:n], states[:n] = o, st
+            n_fin, n_done, n_run = decide_kernel(*tail(ids))
+            after(n_fin, n_done)
+            if n_run:
+                run = run_ids[:n_run].copy()
+                div = self._step(run, actions[:n_run].copy())
+                if div.any() or self.any_diverged:
+                    self.diverged[run] = div
+                    self.any_diverged = bool(self.diverged.any())
+            return n_run
+
+        step_generic.leave = leave
+        return step_generic
 
     # -- queue and slots ------------------------------------------------------------------
 
@@ -297,11 +406,12 @@ class Engine:
         """(dest, steps) of client ``c``'s trials now in slots: each one's flat buffer index and
         a lower bound on its final length. Called from ``poll``, right after a control step's
         outcomes, every such trial has been seen running after ``t`` steps, so it takes at
-        least ``t + 1``; a queued trial (not in a slot) is not listed and may take as few as 0."""
+        least ``t + 1`` (on the fast path its clock already reads ``t + 1`` then); a queued trial
+        (not in a slot) is not listed and may take as few as 0."""
         ids = np.flatnonzero(self.active)
         if len(self.clients) > 1:
             ids = ids[self.slot_client[ids] == c]
-        return self.slot_dest[ids], self.t[ids] + 1
+        return self.slot_dest[ids], self.t[ids] + self._lag
 
     def _in_group(self, ids: np.ndarray, g: int) -> np.ndarray | slice:
         """Selector of the slots ``ids`` whose client computes traces in store ``g``."""

@@ -39,9 +39,10 @@ from memetic_mj.rig.geometry import Geometry, build_geometries, stack_geometries
 from memetic_mj.rig.observers import Observable
 from memetic_mj.rig.task import (
     Pose,
+    _bin,
     classify,
     classify_args,
-    classify_states_kernel,
+    classify_one,
     observe,
     state_index,
     steer_command,
@@ -145,56 +146,79 @@ _X, _Y, _TH0, _TH1, _C0, _S0, _P, _Q = range(8)
 _NCOLS = 8
 
 
+def step_one(st, i, kb):  # pragma: no cover - compiled; tested through the backend
+    """Advance rig ``i`` (a row of the slot state ``st``) one control step with its action's
+    constants ``kb`` (a row of :func:`action_constants`)."""
+    c0, s0 = st[i, _C0], st[i, _S0]
+    st[i, _X] += c0 * kb[1] - s0 * kb[2]
+    st[i, _Y] += s0 * kb[1] + c0 * kb[2]
+    st[i, _C0] = c0 * kb[3] - s0 * kb[4]
+    st[i, _S0] = s0 * kb[3] + c0 * kb[4]
+    p0, q0 = st[i, _P], st[i, _Q]
+    p = kb[5] * p0 + kb[6] * q0
+    q = kb[7] * p0 + kb[8] * q0
+    r = 1.0 / math.sqrt(p * p + q * q)
+    p *= r
+    q *= r
+    beta = st[i, _TH0] - st[i, _TH1] + 2.0 * math.atan2(q0 * p - p0 * q, q0 * q + p0 * p)
+    st[i, _TH0] += kb[0]
+    st[i, _TH1] = st[i, _TH0] - beta
+    st[i, _P], st[i, _Q] = p, q
+
+
+step_one = compiled(step_one, inline=True)
+
+
 def _step_kernel(st, ids, actions, k, build):  # pragma: no cover - compiled; tested through the backend
     for j in range(ids.shape[0]):
         i = ids[j]
-        a = actions[j]
-        kb = k[build[i], a]  # this rig's build's constants for its action
-        c0, s0 = st[i, _C0], st[i, _S0]
-        st[i, _X] += c0 * kb[1] - s0 * kb[2]
-        st[i, _Y] += s0 * kb[1] + c0 * kb[2]
-        st[i, _C0] = c0 * kb[3] - s0 * kb[4]
-        st[i, _S0] = s0 * kb[3] + c0 * kb[4]
-        p0, q0 = st[i, _P], st[i, _Q]
-        p = kb[5] * p0 + kb[6] * q0
-        q = kb[7] * p0 + kb[8] * q0
-        r = 1.0 / math.sqrt(p * p + q * q)
-        p *= r
-        q *= r
-        beta = st[i, _TH0] - st[i, _TH1] + 2.0 * math.atan2(q0 * p - p0 * q, q0 * q + p0 * p)
-        st[i, _TH0] += kb[0]
-        st[i, _TH1] = st[i, _TH0] - beta
-        st[i, _P], st[i, _Q] = p, q
+        step_one(st, i, k[build[i], actions[j]])  # this rig's build's constants for its action
 
 
 _step_kernel = compiled(_step_kernel)
 
 
-def _observe_kernel(st, ids, hitch_offset, back, build, hitch, goal, dist):  # pragma: no cover - compiled
+def observe_one(st, i, m, d):  # pragma: no cover - compiled
+    """(hitch angle, goal angle, goal distance) of rig ``i`` of the slot state ``st``, whose build
+    has hitch offset ``m`` and trailer back ``d`` (length + rear overhang)."""
     two_pi = 2.0 * math.pi
+    c0, s0, p, q = st[i, _C0], st[i, _S0], st[i, _P], st[i, _Q]
+    cb, sb = q * q - p * p, 2.0 * p * q  # cos, sin of the hitch angle
+    c1, s1 = c0 * cb + s0 * sb, s0 * cb - c0 * sb  # trailer heading
+    dx = -(st[i, _X] - m * c0 - d * c1)  # trailer rear -> goal (the origin)
+    dy = -(st[i, _Y] - m * s0 - d * s1)
+    y = st[i, _TH0] - st[i, _TH1] + math.pi
+    # task.wrap_angle exactly: y % 2pi is y itself on [0, 2pi), so skip the fmod there
+    hitch = (y if 0.0 <= y < two_pi else y % two_pi) - math.pi
+    goal = math.atan2(s1 * dx - c1 * dy, -c1 * dx - s1 * dy)  # from the rearward spine
+    return hitch, goal, math.sqrt(dx * dx + dy * dy)
+
+
+observe_one = compiled(observe_one, inline=True)
+
+
+def _observe_kernel(st, ids, hitch_offset, back, build, hitch, goal, dist):  # pragma: no cover - compiled
     for j in range(ids.shape[0]):
         i = ids[j]
-        m, d = hitch_offset[build[i]], back[build[i]]  # this rig's build
-        c0, s0, p, q = st[i, _C0], st[i, _S0], st[i, _P], st[i, _Q]
-        cb, sb = q * q - p * p, 2.0 * p * q  # cos, sin of the hitch angle
-        c1, s1 = c0 * cb + s0 * sb, s0 * cb - c0 * sb  # trailer heading
-        dx = -(st[i, _X] - m * c0 - d * c1)  # trailer rear -> goal (the origin)
-        dy = -(st[i, _Y] - m * s0 - d * s1)
-        y = st[i, _TH0] - st[i, _TH1] + math.pi
-        # task.wrap_angle exactly: y % 2pi is y itself on [0, 2pi), so skip the fmod there
-        hitch[j] = (y if 0.0 <= y < two_pi else y % two_pi) - math.pi
-        goal[j] = math.atan2(s1 * dx - c1 * dy, -c1 * dx - s1 * dy)  # from the rearward spine
-        dist[j] = math.sqrt(dx * dx + dy * dy)
+        hitch[j], goal[j], dist[j] = observe_one(st, i, hitch_offset[build[i]], back[build[i]])  # this rig's build
 
 
 _observe_kernel = compiled(_observe_kernel)
 
 
+def observe_state_one(st, i, m, d, limits, n_bins):  # pragma: no cover - compiled
+    """(outcome code, discrete state) of rig ``i``: :func:`observe_one`, classified and binned."""
+    h, g, dist = observe_one(st, i, m, d)
+    return classify_one(h, g, dist, limits[0], limits[1], limits[2]), _bin(h, n_bins) * n_bins + _bin(g, n_bins)
+
+
+observe_state_one = compiled(observe_state_one, inline=True)
+
+
 def _observe_states_kernel(st, ids, hitch_offset, back, build, limits, n_bins, out, states):  # pragma: no cover
-    n = ids.shape[0]
-    hitch, goal, dist = np.empty(n), np.empty(n), np.empty(n)
-    _observe_kernel(st, ids, hitch_offset, back, build, hitch, goal, dist)
-    classify_states_kernel(hitch, goal, dist, limits[0], limits[1], limits[2], n_bins, out, states)
+    for j in range(ids.shape[0]):
+        i = ids[j]
+        out[j], states[j] = observe_state_one(st, i, hitch_offset[build[i]], back[build[i]], limits, n_bins)
 
 
 _observe_states_kernel = compiled(_observe_states_kernel)
@@ -293,6 +317,14 @@ class KinematicBackend(Observable):
         out, states = np.empty(len(ids), dtype=np.int8), np.empty(len(ids), dtype=np.int64)
         _observe_states_kernel(self._st, ids, self._hitch, self._back, self._slot_build, self._limits, self._nb, out, states)
         return out, states
+
+    def fused_state(self) -> tuple | None:
+        """The arrays :func:`memetic_mj.engine.fused.kinematic_step_kernel` reads and advances (the
+        slots' states, the builds' constants, the task's limits), or None where the step is not
+        the compiled exact one. Valid until the next :meth:`allocate`."""
+        if not self.exact:
+            return None
+        return (self._st, self._hitch, self._back, self._slot_build, self._limits, self._nb, self._k)
 
     def step_actions(self, ids: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """Advance rigs ``ids`` one control period under discrete ``actions`` (0 left, 1 right)."""

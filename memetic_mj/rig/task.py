@@ -172,16 +172,23 @@ def start_pose(goal: np.ndarray, hitch: np.ndarray, geom: Geometry, task: TaskCo
     return Pose(axle, truck_yaw, trailer_yaw)
 
 
+def classify_one(hitch, goal, dist, max_hitch, max_goal, radius):  # pragma: no cover - compiled
+    """The outcome code of one rig (:func:`classify`), for compiled code."""
+    if dist <= radius:
+        return _SUCCESS
+    if abs(hitch) > max_hitch:
+        return _JACKKNIFE
+    if abs(goal) > max_goal:
+        return _MISSED_GOAL
+    return _RUNNING
+
+
+classify_one = compiled(classify_one, inline=True)
+
+
 def _classify_kernel(hitch, goal, dist, max_hitch, max_goal, radius, out):  # pragma: no cover - compiled
     for i in range(dist.shape[0]):
-        if dist[i] <= radius:
-            out[i] = _SUCCESS
-        elif abs(hitch[i]) > max_hitch:
-            out[i] = _JACKKNIFE
-        elif abs(goal[i]) > max_goal:
-            out[i] = _MISSED_GOAL
-        else:
-            out[i] = _RUNNING
+        out[i] = classify_one(hitch[i], goal[i], dist[i], max_hitch, max_goal, radius)
 
 
 _classify_kernel = compiled(_classify_kernel)
@@ -214,18 +221,8 @@ def apply_limits(out: np.ndarray, task: TaskConfig, t=None, diverged=None) -> np
     return out
 
 
-def classify_states_kernel(hitch, goal, dist, max_hitch, max_goal, radius, n_bins, out, states):  # pragma: no cover
-    """:func:`classify` and :func:`state_index` in one compiled pass (for compiled backends)."""
-    _classify_kernel(hitch, goal, dist, max_hitch, max_goal, radius, out)
-    for i in range(hitch.shape[0]):
-        states[i] = _bin(hitch[i], n_bins) * n_bins + _bin(goal[i], n_bins)
-
-
-classify_states_kernel = compiled(classify_states_kernel)
-
-
 def classify_args(task: TaskConfig) -> tuple[float, float, float, int]:
-    """The task's limits as :func:`classify_states_kernel` takes them."""
+    """The task's limits as the compiled observation (:func:`classify_one`) takes them."""
     return (
         math.radians(task.max_hitch_angle_deg),
         math.radians(task.max_goal_angle_deg),

@@ -1,0 +1,162 @@
+"""The engine's control step in one compiled pass (the fast path of :class:`~memetic_mj.engine.trials.Engine`).
+
+Every control step the engine classifies each rig in a slot, records the trials that ended
+(outcome, length, final eligibility traces, its job's count of trials left), and for the rest
+decays and raises their traces, counts their visits, looks up their actions and advances their
+clocks. :func:`decide_kernel` does all of that for the slots of one client, with exactly the
+arithmetic of the engine's general path (:class:`~memetic_mj.engine.eligibility.SlotTraces`,
+:func:`~memetic_mj.engine.visits.count_visits`, :func:`~memetic_mj.rig.task.apply_limits`), so
+results are bit-identical; Python is left with the finished jobs and the slots to refill.
+It serves any backend that has classified its rigs; :func:`kinematic_step_kernel` adds
+the kinematic backend's observation before it and its exact step after it, so a kinematic
+control step is one call.
+
+The fast path applies while the engine has one client whose trials all run tables (no
+per-step policy), at most one trace store, no ``on_step`` hook and no backend observers; the
+engine falls back to its general path otherwise.
+
+The slot arrays (``t``, ``active``, ``slot_*``) are indexed by slot id; ``c_*`` are the client's
+buffers; ``tr`` is a trace store's arrays (scaled traces, previous state, renormalization
+clock, the powers of delta and their inverses; see SlotTraces), ``inc``/``on_entry``/``traces_on``
+its settings.
+"""
+
+from __future__ import annotations
+
+from memetic_mj.engine.eligibility import RENORM_STEPS
+from memetic_mj.jit import compiled
+from memetic_mj.rig.kinematic import observe_state_one, step_one
+from memetic_mj.rig.task import Outcome
+
+_RUNNING = int(Outcome.RUNNING)
+_CAPPED = int(Outcome.CAPPED)
+_DIVERGED = int(Outcome.DIVERGED)
+
+
+def replay(scaled, seq, i, n, pow_, inv, inc):  # pragma: no cover - compiled
+    """Apply slot ``i``'s first ``n`` buffered visits of its renormalization epoch (``seq[i, k]``:
+    the state raised at step k of the epoch, or -1 for none) to its stored traces, in order:
+    exactly :meth:`SlotTraces.visit`'s raises."""
+    for k in range(n):
+        s = seq[i, k]
+        if s >= 0:
+            true = scaled[i, s] * pow_[k + 1]
+            scaled[i, s] = min(true + inc, 1.0) * inv[k + 1]
+
+
+replay = compiled(replay, inline=True)
+
+
+def flush_kernel(ids, t, scaled, seq, t0, pow_, inv, inc):  # pragma: no cover - compiled
+    """Apply the buffered visits of slots ``ids`` (on ``t`` steps of their trials) to their
+    stored traces, for :class:`SlotTraces` to go on from (the engine leaving the fast path)."""
+    for j in range(ids.shape[0]):
+        i = ids[j]
+        replay(scaled, seq, i, t[i] - t0[i], pow_, inv, inc)
+
+
+flush_kernel = compiled(flush_kernel)
+
+
+def decide_kernel(  # pragma: no cover - compiled
+    ids, out, states, t, max_steps, diverged, active, slot_table, n_states,
+    scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
+    slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
+    fin_ids, done_jobs, run_ids, actions,
+):  # fmt: skip
+    """Slots ``ids`` whose rigs classify as ``out`` in ``states``: each trial that has ended is
+    recorded and its slot freed; each other one's traces are decayed and raised, its visit
+    counted, its action looked up and its clock advanced. Returns (trials ended, jobs completed,
+    slots still running), with those slots in ``fin_ids``/``run_ids``, the completed jobs in
+    ``done_jobs`` (in slot order) and the running slots' actions in ``actions``.
+
+    A raise is not applied to the slot's stored traces at once but buffered in ``seq`` (slot,
+    step of the renormalization epoch), and applied in order when the epoch or the trial ends
+    (:func:`replay`): the same operations on the same numbers, but a step writes one small
+    entry rather than a random one of a large table.
+
+    One loop with the decisions written out: a per-slot function of these many arrays, even
+    inlined, costs numba about 20x as much per slot."""
+    n_fin = 0
+    n_done = 0
+    n_run = 0
+    for j in range(ids.shape[0]):
+        i = ids[j]
+        o = out[j]
+        if diverged[i]:
+            o = _DIVERGED
+        elif o == _RUNNING and t[i] >= max_steps:
+            o = _CAPPED
+        if o != _RUNNING:  # the trial ended: record it and free the slot
+            d = slot_dest[i]
+            c_outcome[d] = o
+            c_length[d] = t[i]
+            if traces_on:
+                replay(scaled, seq, i, t[i] - t0[i], pow_, inv, inc)
+                row = slot_trace_row[i]
+                f = pow_[t[i] - t0[i]]  # SlotTraces.final: delta**(t - 1 - t0)
+                for c in range(n_states):
+                    c_traces[row, c] = scaled[i, c] * f
+            active[i] = False
+            job = slot_job[i]
+            job_remaining[job] -= 1
+            if job_remaining[job] == 0:
+                done_jobs[n_done] = job
+                n_done += 1
+            fin_ids[n_fin] = i
+            n_fin += 1
+            continue
+        s = states[j]
+        if traces_on:  # SlotTraces.visit, its raise buffered until the epoch ends or the trial does
+            k = t[i] - t0[i]
+            if k >= RENORM_STEPS:
+                replay(scaled, seq, i, k, pow_, inv, inc)
+                for c in range(n_states):
+                    scaled[i, c] *= pow_[k + 1]
+                t0[i] = t[i]
+                k = 0
+            entry = s
+            if on_entry:
+                if s == prev[i]:
+                    entry = -1
+                prev[i] = s
+            seq[i, k] = entry
+        if counting:
+            visits[slot_run[i] * n_states + s] += 1
+        t[i] += 1
+        actions[n_run] = slot_table[i, s]
+        run_ids[n_run] = i
+        n_run += 1
+    return n_fin, n_done, n_run
+
+
+decide_kernel = compiled(decide_kernel)
+
+
+def kinematic_step_kernel(  # pragma: no cover - compiled
+    st, hitch_offset, back, slot_build, limits, n_bins, kconst,
+    ids, out, states, t, max_steps, diverged, active, slot_table, n_states,
+    scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
+    slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
+    fin_ids, done_jobs, run_ids, actions,
+):  # fmt: skip
+    """The kinematic backend's observation of slots ``ids`` (into ``out``/``states``),
+    :func:`decide_kernel`, and the backend's exact step of the slots still running, in one call;
+    returns what :func:`decide_kernel` returns."""
+    for j in range(ids.shape[0]):
+        i = ids[j]
+        b = slot_build[i]
+        out[j], states[j] = observe_state_one(st, i, hitch_offset[b], back[b], limits, n_bins)
+    n_fin, n_done, n_run = decide_kernel(
+        ids, out, states, t, max_steps, diverged, active, slot_table, n_states,
+        scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
+        slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
+        fin_ids, done_jobs, run_ids, actions,
+    )  # fmt: skip
+    for j in range(n_run):
+        i = run_ids[j]
+        step_one(st, i, kconst[slot_build[i], actions[j]])
+    return n_fin, n_done, n_run
+
+
+kinematic_step_kernel = compiled(kinematic_step_kernel)
