@@ -25,11 +25,13 @@ import numpy as np
 
 from memetic_mj.engine.trials import Job
 from memetic_mj.experiments.spec import ExperimentSpec
+from memetic_mj.jit import compiled
 from memetic_mj.learners.base import Ask, Told
 from memetic_mj.rig.task import Outcome
 from memetic_mj.rng import RunRngs
 
 _NEVER = np.iinfo(np.int64).max
+_RUNNING_CODE = int(Outcome.RUNNING)
 
 
 class AsyncClient:
@@ -105,37 +107,29 @@ class AsyncClient:
     def poll(self, progress) -> list[Job]:
         """Handle every event that may go now (module doc); returns the next trials to run."""
         r, p = self.step.shape
-        live = self.step < self.steps  # robots with an evaluation in flight or pending
-        if not live.any():
+        if self.done_runs.all():
             return []
-        runs_all = np.repeat(np.arange(r), p).reshape(r, p)
-        cur = self._dest(runs_all.ravel(), np.tile(self._robot, r), np.minimum(self.step, self.steps - 1).ravel())
-        ended = self.outcome[cur] != Outcome.RUNNING  # (r p, k)
-        taken = np.where(ended, self.length[cur], 0).astype(np.int64)
-        dest, lower = progress()
-        if dest.size:  # trials in slots have taken at least `lower` steps
-            pos = (dest // (self.steps * p * self.k)) * p * self.k + dest % (p * self.k)
-            taken.reshape(-1)[pos] = lower
-        at = self.began + taken.reshape(r, p, self.k).sum(axis=2)  # end (ended) or a lower bound
-        key = np.where(live, at * p + self._robot, _NEVER)
-        pending = live & ended.reshape(r, p, self.k).all(axis=2)
-        jobs = []
+        dest, lower = progress()  # trials in slots have taken at least `lower` steps
+        key, pending = np.empty((r, p), np.int64), np.empty((r, p), bool)
+        _bounds_kernel(
+            self.outcome, self.length, self.step, self.steps, self.began, p, self.k,
+            np.ascontiguousarray(dest, np.int64), np.ascontiguousarray(lower, np.int64), key, pending,
+        )  # fmt: skip
+        go, robots, end = np.empty(r, np.int64), np.empty(r, np.int64), np.empty(r, np.int64)
+        jobs, any_event = [], False
         while True:
-            pk = np.where(pending, key, _NEVER)
-            first = pk.argmin(axis=1)
-            first_key = pk[np.arange(r), first]
-            others = np.where(pending, _NEVER, key).min(axis=1)  # the earliest a running robot can end
-            go = np.flatnonzero((first_key < others) & (first_key < _NEVER))
-            if not go.size:
+            n = _select_kernel(key, pending, go, robots, end)
+            if not n:
                 break
-            robots = first[go]
-            end = first_key[go] // p
-            more = self._event(go, robots, end)
-            pending[go, robots] = False
-            key[go, robots] = np.where(more, end * p + robots, _NEVER)  # its next evaluation starts now
+            any_event = True
+            g, rb, e = go[:n].copy(), robots[:n].copy(), end[:n].copy()
+            more = self._event(g, rb, e)
+            pending[g, rb] = False
+            key[g, rb] = np.where(more, e * p + rb, _NEVER)  # its next evaluation starts now
             if more.any():
-                jobs += self._next(go[more], robots[more])
-        self._finish_runs()
+                jobs += self._next(g[more], rb[more])
+        if any_event:
+            self._finish_runs()
         return jobs
 
     # -- events -----------------------------------------------------------------------------
@@ -173,3 +167,69 @@ class AsyncClient:
         out = {"outcome": self.outcome.reshape(shape), "length": self.length.reshape(shape)}
         visits = {"visits": self.visits.reshape(len(self.rngs), -1)}
         return out | self.algo.policies(self.cfg, self.state) | visits
+
+
+# -- the event clock, compiled ------------------------------------------------------------------
+
+
+def _bounds_kernel(outcome, length, step, steps, began, p, k, dest, lower, key, pending):  # pragma: no cover - compiled
+    """Each robot's event key (time * P + robot index: its evaluation's end, or a lower bound on
+    it while its trials run) and whether its evaluation has ended (``pending``), into ``key`` and
+    ``pending`` (runs, P). A robot with no evaluation left has key ``_NEVER``. The trials in
+    slots (flat buffer indices ``dest``) have taken at least ``lower`` steps; every other trial
+    of an evaluation in flight has either ended (its length) or not started (0)."""
+    r = step.shape[0]
+    for run in range(r):
+        for robot in range(p):
+            s = step[run, robot]
+            if s >= steps:
+                key[run, robot] = _NEVER
+                pending[run, robot] = False
+                continue
+            base = ((run * steps + s) * p + robot) * k
+            taken = 0
+            ended = True
+            for j in range(k):
+                if outcome[base + j] != _RUNNING_CODE:
+                    taken += length[base + j]
+                else:
+                    ended = False
+            key[run, robot] = began[run, robot] + taken  # the time, made a key below
+            pending[run, robot] = ended
+    per_run = steps * p * k
+    for j in range(dest.shape[0]):  # trials in slots: at least `lower` steps each
+        d = dest[j]
+        run = d // per_run
+        robot = (d % (p * k)) // k
+        key[run, robot] += lower[j]
+    for run in range(r):
+        for robot in range(p):
+            if key[run, robot] != _NEVER:
+                key[run, robot] = key[run, robot] * p + robot
+
+
+_bounds_kernel = compiled(_bounds_kernel)
+
+
+def _select_kernel(key, pending, go, robots, end):  # pragma: no cover - compiled
+    """The runs whose earliest ended evaluation (least key among ``pending``) may go: no other
+    robot of the run can still end before it. Writes each such run, its robot and the event's
+    time to ``go``/``robots``/``end``; returns how many."""
+    r, p = key.shape
+    n = 0
+    for run in range(r):
+        first, first_key, others = -1, _NEVER, _NEVER
+        for robot in range(p):
+            kk = key[run, robot]
+            if pending[run, robot]:
+                if kk < first_key:
+                    first, first_key = robot, kk
+            elif kk < others:
+                others = kk
+        if first >= 0 and first_key < others:
+            go[n], robots[n], end[n] = run, first, first_key // p
+            n += 1
+    return n
+
+
+_select_kernel = compiled(_select_kernel)
