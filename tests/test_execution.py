@@ -180,3 +180,38 @@ def _state(pid: int) -> str:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
     except OSError:
         return "Z"
+
+
+def _started_at(delay: float) -> float:
+    """A worker's task: sleeps ``delay`` s, returns when it started (the machine's monotonic clock)."""
+    t = time.monotonic()
+    time.sleep(delay)
+    return t
+
+
+def test_worker_pool_runs_queued_chunks_by_priority_then_submission():
+    from memetic_mj.experiments.execution import WorkerPool
+
+    with WorkerPool(1) as pool:
+        first = pool.submit(_started_at, 0.5, priority=9)[1]  # the one worker takes it at once
+        late = pool.at(5).submit(_started_at, 0.0)[1]
+        urgent_a = pool.submit(_started_at, 0.0, priority=1)[1]
+        urgent_b = pool.at(1).submit(_started_at, 0.0)[1]
+        starts = [f.result(timeout=60) for f in (first, urgent_a, urgent_b, late)]
+    assert starts == sorted(starts)  # 9 (running), then 1, 1 in submission order, then 5
+
+
+def test_worker_pool_fails_queued_chunks_of_a_broken_pool_so_their_owner_resubmits():
+    from concurrent.futures.process import BrokenProcessPool
+
+    from memetic_mj.experiments.execution import WorkerPool
+
+    with WorkerPool(1) as pool:
+        p, running = pool.submit(_started_at, 0.5)
+        _, queued = pool.submit(_started_at, 0.0)
+        pool.broken(p)  # as when a worker died: the pool is replaced
+        assert running.result(timeout=60) > 0  # what had started ends as it would
+        with pytest.raises(BrokenProcessPool):
+            queued.result(timeout=60)  # queued for the old pool: its owner resubmits it
+        p2, again = pool.submit(_started_at, 0.0)  # a fresh pool
+        assert p2 is not p and again.result(timeout=60) > 0

@@ -148,27 +148,77 @@ def _die_with_parent(parent: int) -> None:
 
 class WorkerPool:
     """Worker processes that several experiments' chunks share: ``reproduce`` runs its
-    experiments at once through one pool, so no core idles while one experiment finishes. A
-    pool that breaks (a worker died) is replaced on the next submit."""
+    experiments at once through one pool, so no core idles while one experiment finishes.
+
+    Chunks wait in a priority queue (lowest ``priority`` first, then in order of submission)
+    and go to the workers one at a time as workers free up, so the order of work is the
+    queue's whatever thread submitted first (``reproduce`` gives its experiments their order,
+    largest first, through :meth:`at`). A pool that breaks (a worker died) is replaced: its
+    chunks in flight fail with ``BrokenProcessPool`` and are resubmitted by their owner."""
 
     def __init__(self, workers: int):
         self.workers = workers
         self._pool: ProcessPoolExecutor | None = None
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
+        self._queue: list = []  # heap of (priority, seq, fn, args, future)
+        self._seq = 0
+        self._busy = 0
 
-    def submit(self, fn, *args):
-        """(the pool it went to, its future)."""
+    def at(self, priority: float) -> _Ranked:
+        """This pool, with every chunk submitted through the view at ``priority``."""
+        return _Ranked(self, priority)
+
+    def submit(self, fn, *args, priority: float = 0.0):
+        """(the pool it went to, its future): ``fn(*args)`` queued at ``priority``."""
+        import heapq
+        from concurrent.futures import Future
+
+        fut: Future = Future()
+        with self._lock:
+            pool = self._executor()
+            heapq.heappush(self._queue, (priority, self._seq, fn, args, fut, pool))
+            self._seq += 1
+            self._dispatch()
+        return pool, fut
+
+    def _executor(self) -> ProcessPoolExecutor:
         import multiprocessing as mp
 
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers,
+                mp_context=mp.get_context("spawn"),
+                initializer=_die_with_parent,
+                initargs=(os.getpid(),),
+            )
+        return self._pool
+
+    def _dispatch(self) -> None:
+        """Hand queued chunks to the workers while one is free (holding the lock)."""
+        import heapq
+
+        while self._busy < self.workers and self._queue:
+            *_, fn, args, fut, pool = heapq.heappop(self._queue)
+            if not fut.set_running_or_notify_cancel():
+                continue
+            try:
+                inner = pool.submit(fn, *args)
+            except Exception as exc:  # noqa: BLE001 - queued on a pool that broke since (shut down): its owner resubmits
+                fut.set_exception(exc if isinstance(exc, BrokenProcessPool) else BrokenProcessPool(str(exc)))
+                continue
+            self._busy += 1
+            inner.add_done_callback(lambda f, fut=fut: self._done(f, fut))
+
+    def _done(self, inner, fut) -> None:
         with self._lock:
-            if self._pool is None:
-                self._pool = ProcessPoolExecutor(
-                    max_workers=self.workers,
-                    mp_context=mp.get_context("spawn"),
-                    initializer=_die_with_parent,
-                    initargs=(os.getpid(),),
-                )
-            return self._pool, self._pool.submit(fn, *args)
+            self._busy -= 1
+            self._dispatch()
+        if inner.cancelled():
+            fut.set_exception(BrokenProcessPool("the chunk was cancelled"))
+        elif inner.exception() is not None:
+            fut.set_exception(inner.exception())
+        else:
+            fut.set_result(inner.result())
 
     def broken(self, pool: ProcessPoolExecutor) -> None:
         with self._lock:
@@ -179,6 +229,9 @@ class WorkerPool:
     def close(self) -> None:
         with self._lock:
             pool, self._pool = self._pool, None
+            queued, self._queue = self._queue, []
+        for *_, fut, _pool in queued:
+            fut.cancel()
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
 
@@ -189,11 +242,24 @@ class WorkerPool:
         self.close()
 
 
+class _Ranked:
+    """A view of a :class:`WorkerPool` that submits at one priority."""
+
+    def __init__(self, pool: WorkerPool, priority: float):
+        self.pool, self.priority = pool, priority
+
+    def submit(self, fn, *args):
+        return self.pool.submit(fn, *args, priority=self.priority)
+
+    def broken(self, pool) -> None:
+        self.pool.broken(pool)
+
+
 def _run_processes(spec, missing, ex: ExecConfig, bar, finished, log, shared: WorkerPool | None = None) -> None:
     todo = list(missing)
     retries = 0
     own = shared is None
-    pool = shared or WorkerPool(min(ex.n_workers(), len(todo)))
+    pool = shared if shared is not None else WorkerPool(min(ex.n_workers(), len(todo)))
     try:
         while todo:
             futures = {}

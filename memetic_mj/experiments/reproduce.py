@@ -120,14 +120,13 @@ def run_all(
                     stack.enter_context(ray_session(ctx.ex))
                 threads = stack.enter_context(ThreadPoolExecutor(len(specs)))
                 futures = {}
-                for name in order:  # submitted largest first: the queue is first come, first served
+                for rank, name in enumerate(order):  # the pool's queue takes chunks largest experiment first
                     spec = specs[name]
                     ex = ctx.ex
                     if ex.chunk_runs is None and processes:
                         ex = dataclasses.replace(ex, chunk_runs=_chunk_runs(spec, ctx.ex.n_workers(), len(specs)))
-                    sctx = dataclasses.replace(ctx, ex=ex, pool=pool)
+                    sctx = dataclasses.replace(ctx, ex=ex, pool=pool.at(rank) if processes else None)
                     futures[name] = threads.submit(_train_one, name, spec, folder[name], sctx, overall)
-                    time.sleep(0.05)  # keep the submission order in the shared queue
                 for f in futures.values():
                     f.result()
     loaded = {}
