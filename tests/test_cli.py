@@ -276,11 +276,15 @@ def test_reproduce_runs_experiments_at_once_through_one_pool(tmp_path, monkeypat
 
     seen = {}
     real = rep.train
-    monkeypatch.setattr(rep, "train", lambda spec, out, ctx: seen.setdefault(spec.learner, ctx) and real(spec, out, ctx))
+    monkeypatch.setattr(rep, "train", lambda spec, out, ctx: seen.setdefault(spec.learner, (spec, ctx)) and real(spec, out, ctx))
     args = ["reproduce", "--runs", "3", "--trials-rl", "10", "--trials-pop", "10", "--only", "rl,memetic", "--no-progress"]
     assert main([*args, "--executor", "processes", "--workers", "2", "--out", str(tmp_path / "p")]) == 0
-    assert seen["rl"].ex.chunk_runs == 3 and seen["memetic"].ex.chunk_runs == 3  # 2 workers, 2 experiments: 1 chunk each
-    assert seen["rl"].pool is not None and seen["rl"].pool is seen["memetic"].pool
+    ctx = {n: c for n, (_, c) in seen.items()}
+    assert ctx["rl"].ex.chunk_runs == 3 and ctx["memetic"].ex.chunk_runs == 3  # 2 workers, 2 experiments: 1 chunk each
+    rl, mem = ctx["rl"].pool, ctx["memetic"].pool  # views of one pool, each at its experiment's rank
+    assert rl.pool is not None and rl.pool is mem.pool
+    costlier = max(seen, key=lambda n: rep._cost(seen[n][0]))
+    assert sorted((rl.priority, mem.priority)) == [0, 1] and ctx[costlier].pool.priority == 0  # its chunks first
     assert main([*args, "--out", str(tmp_path / "l")]) == 0
     for name in ("rl", "memetic"):
         for f in ("curve.csv", "runs.npz", "policies.npz"):
