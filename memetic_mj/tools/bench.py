@@ -5,9 +5,13 @@
   tables; a rig whose trial ends is reset and starts the next at once) for a fixed number of
   control steps, of ``Batch.step`` open loop on the same model, rigs and thread count (no Python
   between substeps: the machine's limit), and of a plain dm-control ``env.step`` loop, with 1
-  and 2 threads; also one batch of one trial per rig, which ends waiting for its slowest rig;
+  and 2 threads (closed over open: the median of 5 repeats' ratios, each timed inside itself);
+  also one batch of one trial per rig, which ends waiting for its slowest rig;
 * trials/s of each registered learner on each backend (short runs), on the streaming engine and
-  on the lockstep schedule of a batch engine (every run waits for the slowest trial of all);
+  on the lockstep schedule of a batch engine (every run waits for the slowest trial of all); also
+  each asynchronous experiment of the paper's study beside its generational twin there (the
+  same config but for the schedule: ``memetic_async`` and ``memetic``, ``ga_k1_async_matched``
+  and ``ga_k1``), and the first's trials/s over the second's;
 * the processes executor's speed-up over one process for a 100-run x 50-generation kinematic
   memetic experiment (2 workers);
 * peak memory of a 100-run x 50-robot MuJoCo batch.
@@ -133,10 +137,13 @@ def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int, control_
 
     runs = [closed() for _ in range(repeats)]
     best = max(runs)  # the repeat with the fastest closed loop, its physics timed inside it
+    ratios = sorted(c / o for c, o, _ in runs)  # each repeat's closed loop over its own physics
     return {
         "closed_loop": best[0],
         "open_loop": best[1],
         "slot_utilization": best[2],
+        "closed_over_open_median": float(np.median(ratios)),
+        "closed_over_open_repeats": ratios,
         "open_loop_straight": _best(open_straight, repeats),
         "one_batch_closed_loop": _best(one_batch, repeats),
         "rigs": n,
@@ -241,6 +248,42 @@ def machine() -> dict:
     }
 
 
+def _async_pairs(cfg: Config) -> list[tuple[str, Config, str, Config]]:
+    """(name, config, twin, twin's config) of each asynchronous experiment of the paper's study
+    that has a generational twin there: the same learner and config but for the schedule."""
+    from memetic_mj.analysis.study import load_study
+    from memetic_mj.experiments.reproduce import experiment_specs
+
+    specs = experiment_specs(load_study(), "kinematic", 1, 0, cfg)
+
+    def generational(c: Config) -> Config:
+        on = {n: getattr(c, n) for n in ("ga", "memetic") if hasattr(getattr(c, n), "schedule")}
+        return dataclasses.replace(c, **{n: dataclasses.replace(v, schedule="generational") for n, v in on.items()})
+
+    pairs = []
+    for name, spec in specs.items():
+        if spec.schedule == "async":
+            gen = generational(spec.config)
+            twin = next((n for n, o in specs.items() if o.learner == spec.learner and o.config == gen), None)
+            if twin is not None:
+                pairs.append((name, spec.config, twin, specs[twin].config))
+    return pairs
+
+
+def _learner_cases(cfg: Config) -> list[tuple[str, object, Config]]:
+    """(key, learner, config) of the learners timed: every registered learner with its defaults,
+    then each pair of :func:`_async_pairs` (the twin left out where a learner's defaults are it)."""
+    from memetic_mj.analysis.study import load_study
+
+    learner = {n: e.learner for n, e in load_study().experiments.items()}
+    out = [(name, lrn, cfg) for name, lrn in REGISTRY.items()]
+    for name, c, twin, tc in _async_pairs(cfg):
+        for key, conf in ((twin, tc), (name, c)):
+            if not any(k == key and o == conf for k, _, o in out):
+                out.append((key, REGISTRY[learner[name]], conf))
+    return out
+
+
 def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     r = {"machine": machine()}
     reps = 1 if quick else 2
@@ -259,24 +302,29 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     n_mj, k_mj = (50, 60) if quick else (200, 400)
     for th in (1, 2):
         log(f"MuJoCo batch, {th} thread(s), N={n_mj}, {k_mj} control steps ...")
-        r[f"mujoco_threads{th}"] = mujoco_steps_per_s(cfg, n_mj, th, reps, k_mj)
+        # 5 repeats: closed/open is their median, so one noisy repeat does not decide it
+        r[f"mujoco_threads{th}"] = mujoco_steps_per_s(cfg, n_mj, th, 2 if quick else 5, k_mj)
         x = r[f"mujoco_threads{th}"]
-        x["closed_over_open"] = x["closed_loop"] / x["open_loop"]
+        x["closed_over_open"] = x["closed_over_open_median"]  # the median of the repeats' ratios
         x["closed_over_open_straight"] = x["closed_loop"] / x["open_loop_straight"]
     log("dm-control env.step loop ...")
     r["dm_control_env_step_physics_steps_per_s"] = dm_control_steps_per_s(cfg, 1.0 if quick else 3.0)
     best_closed = max(r["mujoco_threads1"]["closed_loop"], r["mujoco_threads2"]["closed_loop"])
     r["closed_loop_over_dm_control"] = best_closed / r["dm_control_env_step_physics_steps_per_s"]
-    log("learners, streaming and lockstep ...")
+    log("learners, streaming and lockstep; the asynchronous schedule beside the generational ...")
     r["trials_per_s"], r["trials_per_s_lockstep"] = {}, {}
     for backend, runs, budget in (("kinematic", 20, 5), ("mujoco", 4, 2)):
         if quick:
             runs, budget = 2, 2
-        for name, lrn in REGISTRY.items():
-            b = max(budget * lrn.curve_block, lrn.trials_per_step(cfg))
+        for name, lrn, c in _learner_cases(cfg):
+            b = max(budget * lrn.curve_block, lrn.trials_per_step(c))
             for key, lock in (("trials_per_s", False), ("trials_per_s_lockstep", True)):
-                args = (cfg, backend, name, runs, b, lock)
+                args = (c, backend, lrn.name, runs, b, lock)
                 r[key][f"{name}/{backend}"] = max(learner_trials_per_s(*args) for _ in range(reps))
+    tps = r["trials_per_s"]
+    r["async_over_generational"] = {
+        f"{a}/{be}": tps[f"{a}/{be}"] / tps[f"{g}/{be}"] for a, _, g, _ in _async_pairs(cfg) for be in ("kinematic", "mujoco")
+    }
     # 250 generations: a short experiment is dominated by the workers' start-up (about 1-2 s,
     # numba's cached kernels included), which 50 generations (5 s in one process) no longer hide
     log("processes executor vs one process (100 runs x 250 generations, kinematic) ...")
@@ -311,7 +359,8 @@ def format_table(r: dict) -> str:
         rows.append(
             (
                 f"MuJoCo closed loop, {th} thread(s)",
-                f"{x['closed_loop']:,.0f} physics steps/s ({x['closed_over_open']:.3f} of open loop; "
+                f"{x['closed_loop']:,.0f} physics steps/s ({x['closed_over_open']:.3f} of open loop, the median of "
+                f"{len(x.get('closed_over_open_repeats', ()))} repeats; "
                 f"{x['slot_utilization']:.3f} of slot-steps driving)",
             )
         )
@@ -338,6 +387,8 @@ def format_table(r: dict) -> str:
     )
     for k, v in r["trials_per_s"].items():
         rows.append((f"{k}", f"{v:,.0f} trials/s (lockstep schedule: {r['trials_per_s_lockstep'][k]:,.0f})"))
+    for k, v in r.get("async_over_generational", {}).items():
+        rows.append((f"{k}: asynchronous over generational", f"{v:.2f} x the trials/s"))
     e = r["executor_100_runs_kinematic"]
     rows.append(
         (
