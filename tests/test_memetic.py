@@ -195,3 +195,17 @@ def test_imitate_before_flip_must_be_a_boolean():
     with pytest.raises(ConfigError) as e:
         MemeticConfig(imitate_before_flip="yes").validate()
     assert str(e.value) == "memetic.imitate_before_flip must be true or false, got 'yes'"
+
+
+def test_count_at_most_is_the_roulette_count_including_ties_and_ends():
+    from memetic_mj.learners.memetic import count_at_most
+
+    rng = np.random.default_rng(0)
+    cum = np.cumsum(rng.integers(0, 3, (3, 7, 5)).astype(float) / 2, axis=1)  # steps of 0: ties
+    runs, loci = rng.integers(0, 3, 200), rng.integers(0, 5, 200)
+    u = rng.choice(np.unique(cum), 200) + rng.choice([-1e-12, 0.0, 1e-12], 200)  # at, just under and over a value
+    u[:3] = [-1.0, 0.0, 1e9]
+    want = (cum[runs, :, loci] <= u[:, None]).sum(axis=1)
+    got = count_at_most(cum, runs, loci, u)
+    assert got.dtype == np.int64 and (got == want).all()
+    assert got[0] == 0 and got[2] == 7

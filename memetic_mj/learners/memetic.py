@@ -42,6 +42,7 @@ import numpy as np
 
 from memetic_mj.config import check, check_range
 from memetic_mj.engine.eligibility import apply_feedback
+from memetic_mj.jit import compiled
 from memetic_mj.learners.base import SCHEDULES, Ask, Learner, Told, random_tables
 from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
@@ -188,7 +189,8 @@ def splice_fleet(
     donors = np.zeros((r, q, n_loci), dtype=np.int64)
     rr, qq, ll = np.nonzero(replace)
     cum = np.cumsum((np.maximum(view_scores[rr, :, ll], 0.0) + mc.allele_bonus) * weight[rr, qq, :], axis=1)
-    donors[rr, qq, ll] = np.minimum((cum <= (u[rr, qq, ll] * cum[:, -1])[:, None]).sum(axis=1), p - 1)
+    at = np.arange(len(rr))
+    donors[rr, qq, ll] = np.minimum(count_at_most(cum[:, :, None], at, np.zeros_like(at), u[rr, qq, ll] * cum[:, -1]), p - 1)
     runs = np.arange(r)[:, None, None]
     loci = np.arange(n_loci)
     copied = replace & (np.maximum(view_scores[runs, donors, loci], 0.0) > mc.donor_threshold)
@@ -230,8 +232,29 @@ def choose_donors(rng: Rng, scores: np.ndarray, bonus: float, where: np.ndarray 
     else:
         donors = np.zeros(scores.shape, dtype=np.int64)
         r, i, loc = np.nonzero(where)
-        donors[r, i, loc] = (cum[r, :, loc] <= u[r, i, loc][:, None]).sum(axis=1)
+        donors[r, i, loc] = count_at_most(cum, r, loc, u[r, i, loc])
     return np.minimum(donors, scores.shape[1] - 1)
+
+
+def count_at_most(cum: np.ndarray, runs: np.ndarray, loci: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """For each j, how many donors d have ``cum[runs[j], d, loci[j]] <= u[j]`` (the roulette's
+    pick): ``(cum[runs, :, loci] <= u[:, None]).sum(axis=1)``, without that (n, P) array."""
+    out = np.empty(len(u), dtype=np.int64)
+    _count_at_most_kernel(np.ascontiguousarray(cum, dtype=float), runs.astype(np.int64), loci.astype(np.int64), u, out)
+    return out
+
+
+def _count_at_most_kernel(cum, runs, loci, u, out):  # pragma: no cover - compiled
+    for j in range(u.shape[0]):
+        r, loc, x = runs[j], loci[j], u[j]
+        c = 0
+        for d in range(cum.shape[1]):
+            if cum[r, d, loc] <= x:
+                c += 1
+        out[j] = c
+
+
+_count_at_most_kernel = compiled(_count_at_most_kernel)
 
 
 def splice(rng: Rng, tables: np.ndarray, scores: np.ndarray, failed: np.ndarray, bonus: float):
@@ -300,7 +323,8 @@ def splice_robot(
     donors = np.zeros((n, n_loci), dtype=np.int64)
     i, loc = np.nonzero(replace)
     cum = np.cumsum(np.maximum(scores[runs[i], :, loc], 0.0) + bonus, axis=1)  # (replaced loci, P)
-    donors[i, loc] = np.minimum((cum <= (u[i, loc] * cum[:, -1])[:, None]).sum(axis=1), p - 1)
+    at = np.arange(len(i))
+    donors[i, loc] = np.minimum(count_at_most(cum[:, :, None], at, np.zeros_like(at), u[i, loc] * cum[:, -1]), p - 1)
     new = tables[runs, robots].copy()
     new[i, loc] = tables[runs[i], donors[i, loc], loc]
     return new, replace, donors
