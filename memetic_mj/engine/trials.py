@@ -238,8 +238,8 @@ class Engine:
 
     def _fast_path(self):
         """The fused control step for this run, or None where the general path is needed (several
-        clients, an ``on_step`` hook, backend observers, several trace stores, no compiled
-        classification). Called once the backend is allocated."""
+        clients, an ``on_step`` hook, backend observers; one client has at most one trace store).
+        Called once the backend is allocated."""
         be, clients = self.backend, self.clients
         if len(clients) != 1 or self.on_step is not None or getattr(be, "observers", None):
             return None
