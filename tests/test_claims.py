@@ -511,11 +511,12 @@ def test_as_found_rounds_the_difference_and_its_interval():
     from memetic_mj.analysis.claims import _as_found
     from memetic_mj.analysis.stats import welch_test
 
-    rng = np.random.default_rng(4)
+    rng = np.random.default_rng(6)
     a, b = rng.random(12), rng.random(12)
-    t = welch_test(a, b)
+    t = welch_test(a, b, level=1 - 2 * ALPHA)  # the interval at the check's level, not the default's
     assert all(round(v, 4) != round(v, 5) for v in (t["diff"], *t["ci"]))  # 4 places is a real rounding here
-    x = _as_found(a, b, "A", "B", "here", 0.05)
+    assert welch_test(a, b)["ci"] != t["ci"]
+    x = _as_found(a, b, "A", "B", "here", ALPHA)
     assert x == {
         "comparison": "A - B",
         "at": "here",
@@ -646,6 +647,109 @@ def test_an_interaction_check_tests_a_difference_of_differences(cfg, tmp_path, l
     assert row["comparison"] == "(a1 - b1) > (a2 - b2)"
     assert row["mean_a"] == pytest.approx(leads[0], abs=0.01) and row["mean_b"] == pytest.approx(leads[1], abs=0.01)
     assert "interaction" in claim["test"]
+
+
+def _interaction_world(cfg, tmp_path, leads, ramp=0.0, drop=()):
+    names = ("a1", "b1", "a2", "b2")
+    exps = "".join(_EXP.format(n=n, i=i) for i, n in enumerate(names))
+    path = tmp_path / "toy.toml"
+    path.write_text(INTERACTION_STUDY.format(experiments=exps))
+    study = load_study(path)
+    specs = experiment_specs(study, "kinematic", RUNS, 0, cfg)
+    rng = np.random.default_rng(0)
+    base = {"a1": 0.5 + leads[0], "b1": 0.5, "a2": 0.4 + leads[1], "b2": 0.4}
+    loaded = {}
+    for n in names:
+        if n in drop:
+            continue
+        steps = specs[n].steps
+        up = ramp * np.linspace(-1, 1, steps) * (n in ("a1", "a2"))  # the As climb: a last point is above its window
+        loaded[n] = Loaded(specs[n], np.clip(base[n] + up + rng.normal(0, 0.05, (RUNS, steps)), 0, 1))
+    return study, loaded
+
+
+@pytest.mark.parametrize("points", ["window", "point"])
+def test_an_unresolved_interaction_row_in_full(cfg, tmp_path, points):
+    from memetic_mj.analysis.stats import welch_test
+
+    study, loaded = _interaction_world(cfg, tmp_path, (0.2, 0.2), ramp=0.1)
+    (claim,) = claims_mod.evaluate_claims(study, loaded, points=points)
+    (row,) = claim["checks"]
+    (check,) = study.claims[0].checks
+    v = [claims_mod.value(loaded[n], "trials_per_robot", 100, 10, points) for n in ("a1", "b1", "a2", "b2")]
+    assert row["means"] == [round(float(x.mean()), 4) for x in v]
+    other = [claims_mod.value(loaded[n], "trials_per_robot", 100, 10, "window" if points == "point" else "point") for n in ("a1",)]
+    assert round(float(other[0].mean()), 4) != row["means"][0]  # the points setting decides the values
+    da, db = v[0] - v[1], v[2] - v[3]
+    alpha = claims_mod.LEVEL_FACTOR * check.alpha
+    t = welch_test(da, db)
+    assert row["verdict"] == "not resolved" and row["p"] == t["p"] and row["p_reverse"] == t["p_reverse"]
+    assert row["at"] == claims_mod._where(100, check.at_label) and row["at"]
+    assert row["experiments"] == ["a1", "b1", "a2", "b2"]
+    assert row["runs_needed"] == claims_mod._needed(t["diff"], (claims_mod._var(da), claims_mod._var(db)), alpha, study.power)[
+        "runs_needed"
+    ]
+    assert row["comparison"] == "(a1 - b1) > (a2 - b2)"
+
+
+def test_an_interaction_with_an_experiment_missing_is_not_evaluated(cfg, tmp_path):
+    study, loaded = _interaction_world(cfg, tmp_path, (0.3, 0.1), drop=("b2",))
+    (claim,) = claims_mod.evaluate_claims(study, loaded)
+    (row,) = claim["checks"]
+    where = claims_mod._where(100, study.claims[0].checks[0].at_label)
+    assert row == {"comparison": "(a1 - b1) > (a2 - b2)", "at": where, "evaluated": False, "experiments": ["a1", "b1", "a2", "b2"]}
+    assert claim["verdict"] == "not evaluated"
+
+
+THRESHOLD_STUDY = """
+[study]
+name = "toy"
+title = "a threshold"
+power = 0.7
+[budgets.trials]
+default = 100
+[[experiments]]
+name = "solo"
+learner = "rl"
+budget = "trials"
+seed = 0
+label = "The solo learner"
+short = "solo"
+[[claims]]
+id = 1
+figure = "none"
+claim = "solo reaches 0.6"
+[[claims.checks]]
+kind = "threshold"
+series = "solo"
+threshold = 0.6
+axis = "trials_per_robot"
+at = [100]
+window = 10
+"""
+
+
+@pytest.mark.parametrize("points", ["window", "point"])
+def test_a_threshold_check_through_the_study(cfg, tmp_path, points):
+    """The study's threshold row: labelled by the series' short name, at the study's power
+    and the points setting, naming its one experiment."""
+    path = tmp_path / "toy.toml"
+    path.write_text(THRESHOLD_STUDY)
+    study = load_study(path)
+    (spec,) = experiment_specs(study, "kinematic", RUNS, 0, cfg).values()
+    rng = np.random.default_rng(4)
+    success = np.clip(0.6 + np.linspace(-0.2, 0.02, spec.steps) + rng.normal(0, 0.1, (RUNS, spec.steps)), 0, 1)
+    e = Loaded(spec, success)
+    (claim,) = claims_mod.evaluate_claims(study, {"solo": e}, points=points)
+    (row,) = claim["checks"]
+    (check,) = study.claims[0].checks
+    v = claims_mod.value(e, "trials_per_robot", 100, 10, points)
+    want = claims_mod._threshold(e, v, check, row["at"], "solo", 0.7, points)
+    assert row == want | {"experiments": ["solo"]}
+    assert row["comparison"] == "solo success > 0.6" and row["verdict"] == "not resolved"
+    assert row["runs_needed"] != claims_mod._threshold(e, v, check, row["at"], "solo", 0.9, points)["runs_needed"]
+    other = claims_mod.value(e, "trials_per_robot", 100, 10, "point" if points == "window" else "window")
+    assert row["mean"] == round(float(v.mean()), 4) != round(float(other.mean()), 4)
 
 
 def test_an_interaction_check_takes_quads(cfg, tmp_path):

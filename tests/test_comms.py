@@ -369,3 +369,134 @@ def test_comms_is_recorded_only_where_it_is_not_the_papers(cfg):
     assert meta["config"]["memetic"]["splicing"] == "region"
     plain = ExperimentSpec("memetic", "kinematic", 2, 10, 0, cfg).validate().meta()
     assert "comms" not in plain["config"] and "splicing" not in plain["config"]["memetic"]
+
+
+def test_generalization_applies_to_every_robot_of_every_run_alike():
+    rng = np.random.default_rng(5)
+    e = rng.uniform(0, 1, (2, 3, 64)) * (rng.random((2, 3, 64)) < 0.1)
+    g = generalize(e, 0.4, 8)
+    assert g.shape == e.shape
+    for i in range(2):
+        for j in range(3):
+            assert np.allclose(g[i, j], generalize(e[i, j], 0.4, 8))
+    assert not np.allclose(g, e)
+
+
+def _fleet_reference(c, state, runs, robots, seed, traces, feedback, failed):
+    """The documented fleet update on copies: generalize the traces, the direct update, then
+    splicing from the updated tables of robots heard, weighted by build similarity."""
+    from memetic_mj.engine.eligibility import apply_feedback
+
+    mc = c.memetic
+    tables, scores = state["tables"].copy(), state["scores"].copy()
+    rngs = RunRngs.from_seed(seed, len(runs))
+    rows = (np.broadcast_to(runs[:, None], robots.shape), robots)
+    if mc.generalization:
+        traces = generalize(traces, mc.generalization, c.task.n_bins)
+    new_s, new_t = apply_feedback(scores[rows], tables[rows], traces, feedback)
+    tables[rows], scores[rows] = new_t, new_s
+    hears = hearing(rngs, c.comms, len(runs), mc.population, robots)
+    sim = build_similarity(c.task, mc.population, mc.build_scale)[robots] if mc.build_scale else None
+    t, s, _ = splice_fleet(rngs, new_t, new_s, tables[runs], scores[runs], failed, hears, mc, c.comms, c.task.n_bins, sim)
+    tables[rows], scores[rows] = t, s
+    return tables, scores
+
+
+@pytest.mark.parametrize(
+    "memetic, comms, fleet",
+    [
+        ({"generalization": 0.3}, {}, None),
+        ({}, {"topology": "random", "neighbours": 3}, None),
+        ({"build_scale": 0.5}, {}, {"trailer_length_m": [1.0, 2.0, 1.5]}),
+        ({"splicing": "region"}, {"topology": "ring", "neighbours": 2}, None),
+        ({"donor_threshold": 0.2, "generalization": 0.1}, {"bandwidth": 5, "loss": 0.2}, None),
+    ],
+)
+@pytest.mark.parametrize("schedule", ["generational", "async"])
+def test_the_learners_fleet_update_is_the_direct_update_then_splicing(cfg, memetic, comms, fleet, schedule):
+    """Memetic learning's tell (both schedules) with each variant and channel setting equals the
+    composition it documents, and that differs from the paper's splicing."""
+    c = config_from_dict({"memetic": {"population": 6, "schedule": schedule, **memetic}, "comms": comms})
+    if fleet:
+        c = with_fleet(c, fleet)
+    n_runs = 3
+    rngs = RunRngs.from_seed(0, n_runs)
+    state = MEMETIC.init(c, rngs, 8)
+    rng = np.random.default_rng(2)
+    state["scores"][:] = rng.uniform(0, 1, state["scores"].shape) * 0.4
+    state["tables"][:] = rng.integers(0, 2, state["tables"].shape)
+    runs = np.arange(n_runs)
+    plain_c = config_from_dict({"memetic": {"population": 6, "schedule": schedule}})
+    plain = {k: v.copy() for k, v in state.items()}
+    for step in range(3):
+        traces = rng.uniform(0, 1, (n_runs, 6, 64)) * (rng.random((n_runs, 6, 64)) < 0.3)
+        outcome = np.where(rng.random((n_runs, 6)) < 0.3, 1, 2).astype(np.int8)
+        told = Told(outcome, np.ones((n_runs, 6), np.int16), traces)
+        if schedule == "generational":
+            robots = np.broadcast_to(np.arange(6), (n_runs, 6))
+            want = _fleet_reference(c, state, runs, robots, 10 + step, traces, told.feedback, ~told.success)
+            MEMETIC.tell(c, state, runs, RunRngs.from_seed(10 + step, n_runs), told, False)
+            MEMETIC.tell(plain_c, plain, runs, RunRngs.from_seed(10 + step, n_runs), told, False)
+        else:
+            robot = np.array([step, (step * 5) % 6, 5 - step])
+            one = Told(outcome[:, :1], np.ones((n_runs, 1), np.int16), traces[:, :1])
+            want = _fleet_reference(c, state, runs, robot[:, None], 10 + step, traces[:, :1], one.feedback, ~one.success)
+            MEMETIC.tell_robots(c, state, runs, robot, RunRngs.from_seed(10 + step, n_runs), one, np.zeros(n_runs, bool))
+            MEMETIC.tell_robots(plain_c, plain, runs, robot, RunRngs.from_seed(10 + step, n_runs), one, np.zeros(n_runs, bool))
+        assert np.array_equal(state["tables"], want[0]) and np.array_equal(state["scores"], want[1])
+    assert not (np.array_equal(state["tables"], plain["tables"]) and np.array_equal(state["scores"], plain["scores"]))
+
+
+def test_hearing_for_some_imitators_is_their_rows_of_the_fleets():
+    ring = CommsConfig(topology="ring", neighbours=2)
+    robots = np.array([[3], [0]])
+    some = hearing(None, ring, 2, 6, robots)
+    assert some.shape == (2, 1, 6)
+    full = hearing(None, ring, 2, 6)
+    assert np.array_equal(some[0, 0], full[0, 3]) and np.array_equal(some[1, 0], full[1, 0])
+    rand = hearing(RunRngs.from_seed(3, 2), CommsConfig(topology="random", neighbours=2), 2, 6, robots)
+    assert rand.shape == (2, 1, 6) and rand[0, 0, 3] and rand[1, 0, 0] and (rand.sum(axis=2) == 3).all()
+
+
+@pytest.mark.parametrize("k", [5, 6, 10])
+def test_a_random_topology_with_as_many_neighbours_as_robots_hears_everyone(k):
+    hears = hearing(RunRngs.from_seed(4, 3), CommsConfig(topology="random", neighbours=k), 3, 6)
+    assert hears.all()
+    fewer = hearing(RunRngs.from_seed(4, 3), CommsConfig(topology="random", neighbours=4), 3, 6)
+    assert (fewer.sum(axis=2) == 5).all()
+
+
+def test_the_neighbourhood_ga_by_hand_from_its_documented_draws():
+    """Each robot by hand: an elite of the robots it hears keeps its table; any other gets the
+    first child of two roulette parents among those it hears, cut and mutated from the run's
+    draws in the documented order (P tie, 2P parent, 2P cut, P L mutation uniforms)."""
+    from memetic_mj.rng import uniform
+
+    r, p, rate = 6, 7, 0.05
+    rng = np.random.default_rng(6)
+    tables = rng.integers(0, 2, (r, p, L)).astype(np.int8)
+    fitness = rng.uniform(0.25, 3.0, (r, p))  # distinct: the tie uniforms never decide
+    hears = hearing(RunRngs.from_seed(1, r), CommsConfig(topology="random", neighbours=3), r, p)
+    got = neighbourhood_generation(RunRngs.from_seed(2, r), tables, fitness, hears, GAConfig(population=p, mutation_rate=rate))
+    draws = RunRngs.from_seed(2, r)
+    uniform(draws, (r, p))
+    u, cut, flip = uniform(draws, (r, p, 2)), uniform(draws, (r, p, 2)), uniform(draws, (r, p, L)) < rate
+    n_elite = 0
+    for rr in range(r):
+        for i in range(p):
+            heard = np.flatnonzero(hears[rr, i])
+            assert len(heard) == 4
+            if (fitness[rr, heard] > fitness[rr, i]).sum() < max(1, round(0.1 * len(heard))):
+                n_elite += 1
+                assert np.array_equal(got[rr, i], tables[rr, i])
+                continue
+            cum = np.cumsum(fitness[rr, heard])
+            p1, p2 = (heard[np.searchsorted(cum, u[rr, i, k] * cum[-1], side="right")] for k in (0, 1))
+            a = int(cut[rr, i, 0] * (L - 1)) + 1
+            b = int(cut[rr, i, 1] * (L - 2)) + 1
+            b += b >= a
+            lo, hi = min(a, b), max(a, b)
+            child = tables[rr, p1].copy()
+            child[lo:hi] = tables[rr, p2, lo:hi]
+            assert np.array_equal(got[rr, i], np.where(flip[rr, i], 1 - child, child)), (rr, i)
+    assert 0 < n_elite < r * p
