@@ -7,12 +7,12 @@ STAMP := $(VENV)/.installed
 MJ := $(BIN)/memetic-mj
 VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 
-.PHONY: reproduce ablate test lint bench validate mujoco videos calibrate mutants size transfer regimes fleets fleets-rig clean
+.PHONY: reproduce ablate test lint docs bench validate mujoco videos calibrate mutants size transfer regimes fleets fleets-rig clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[dev,ray,gym]"
+	$(BIN)/python -m pip install --quiet -e ".[dev,ray,gym,tensorboard,mlflow,docs]"
 	touch $(STAMP)
 
 reproduce: $(STAMP)
@@ -22,6 +22,10 @@ reproduce: $(STAMP)
 # module fixtures, and the Ray tests, which must not start clusters side by side)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n auto --dist loadfile
+
+# the documentation site into site/ (--strict: a broken link or a missing page fails)
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict --site-dir site
 
 lint: $(STAMP)
 	$(BIN)/ruff check memetic_mj tests benchmarks

@@ -200,8 +200,21 @@ def progress_line(prefix: str):
 
 
 def _context(a) -> RunContext:
+    from memetic_mj.tracking import parse_track
+
     ex = ExecConfig(a.executor, a.workers, a.chunk_runs, a.ray_address, a.threads, a.pool_size)
-    return RunContext(ex, progress=False if a.no_progress else None, log=progress_line("memetic-mj")).validate()
+    track = parse_track(getattr(a, "track", None))
+    return RunContext(ex, progress=False if a.no_progress else None, log=progress_line("memetic-mj"), track=track).validate()
+
+
+def _add_track_arg(p) -> None:
+    p.add_argument(
+        "--track",
+        metavar="KIND:WHERE",
+        help="also log the config, every curve point and the plots to a tracker: tensorboard:DIR (pip install "
+        "'memetic-mj[tensorboard]'; view with tensorboard --logdir DIR) or mlflow:URI, e.g. mlflow:sqlite:///mlflow.db "
+        "(pip install 'memetic-mj[mlflow]'); never changes the results, and a resumed run continues its tracked run",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -252,6 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", type=_path, metavar="DIR", help="output folder (default runs/<learner>-<backend>-seed<S>)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_exec_args(t)
+    _add_track_arg(t)
 
     r = sub.add_parser(
         "reproduce",
@@ -280,6 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=_path, metavar="DIR", help="output folder (default results/<backend>)")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     _add_exec_args(r)
+    _add_track_arg(r)
 
     ab = sub.add_parser(
         "ablate",
@@ -632,7 +647,7 @@ def _cmd_reproduce(a) -> int:
     check_output_dir(out, "--out")
     guard_folder(out, "--out")
     ctx = _context(a)
-    ctx = RunContext(ctx.ex, ctx.progress, progress_line("reproduce"))
+    ctx = dataclasses.replace(ctx, log=progress_line("reproduce"))
     claims = reproduce(a.backend, a.runs, out, a.seed, cfg, budgets, ctx=ctx, only=only, study=study)
     for c in claims:
         extra = f" (runs needed: {c['runs_needed']})" if c.get("runs_needed") else ""

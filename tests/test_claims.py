@@ -678,17 +678,18 @@ def test_an_unresolved_interaction_row_in_full(cfg, tmp_path, points):
     (check,) = study.claims[0].checks
     v = [claims_mod.value(loaded[n], "trials_per_robot", 100, 10, points) for n in ("a1", "b1", "a2", "b2")]
     assert row["means"] == [round(float(x.mean()), 4) for x in v]
-    other = [claims_mod.value(loaded[n], "trials_per_robot", 100, 10, "window" if points == "point" else "point") for n in ("a1",)]
-    assert round(float(other[0].mean()), 4) != row["means"][0]  # the points setting decides the values
+    other = claims_mod.value(loaded["a1"], "trials_per_robot", 100, 10, "window" if points == "point" else "point")
+    assert round(float(other.mean()), 4) != row["means"][0]  # the points setting decides the values
     da, db = v[0] - v[1], v[2] - v[3]
     alpha = claims_mod.LEVEL_FACTOR * check.alpha
     t = welch_test(da, db)
     assert row["verdict"] == "not resolved" and row["p"] == t["p"] and row["p_reverse"] == t["p_reverse"]
     assert row["at"] == claims_mod._where(100, check.at_label) and row["at"]
     assert row["experiments"] == ["a1", "b1", "a2", "b2"]
-    assert row["runs_needed"] == claims_mod._needed(t["diff"], (claims_mod._var(da), claims_mod._var(db)), alpha, study.power)[
-        "runs_needed"
-    ]
+    assert (
+        row["runs_needed"]
+        == claims_mod._needed(t["diff"], (claims_mod._var(da), claims_mod._var(db)), alpha, study.power)["runs_needed"]
+    )
     assert row["comparison"] == "(a1 - b1) > (a2 - b2)"
 
 
@@ -697,7 +698,8 @@ def test_an_interaction_with_an_experiment_missing_is_not_evaluated(cfg, tmp_pat
     (claim,) = claims_mod.evaluate_claims(study, loaded)
     (row,) = claim["checks"]
     where = claims_mod._where(100, study.claims[0].checks[0].at_label)
-    assert row == {"comparison": "(a1 - b1) > (a2 - b2)", "at": where, "evaluated": False, "experiments": ["a1", "b1", "a2", "b2"]}
+    quad = ["a1", "b1", "a2", "b2"]
+    assert row == {"comparison": "(a1 - b1) > (a2 - b2)", "at": where, "evaluated": False, "experiments": quad}
     assert claim["verdict"] == "not evaluated"
 
 

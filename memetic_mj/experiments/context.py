@@ -82,6 +82,7 @@ class RunContext:
     log: object = _stderr_log
     outer: object = None  # an overall progress bar that every bar of this context feeds instead
     pool: object = None  # a shared WorkerPool for the processes executor (reproduce), or None
+    track: object = None  # a tracker (memetic_mj.tracking), or the parent run a reproduce passes down
 
     def validate(self) -> RunContext:
         self.ex.validate()

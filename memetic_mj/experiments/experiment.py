@@ -42,6 +42,7 @@ from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.readers import read_policies_npz, read_runs_npz
 from memetic_mj.resources import check_fits
 from memetic_mj.results_io import check_out_dir, check_output_dir, identity, load_json, write_csv, write_json, write_npz
+from memetic_mj.tracking import TrackedBar, experiment_tags, open_run, params_of
 
 POLICY_LAYOUT = (
     "state = hitch_bin * n_bins + goal_bin, bins of equal width over (-90, 90) deg; action 0 = steer left "
@@ -49,6 +50,21 @@ POLICY_LAYOUT = (
     "individual for rl and sarsa), best[run, state] each run's best individual"
 )
 RAW = ("outcome", "length", "start_s", "end_s")
+
+
+def recorded_command(argv: list[str] | None = None) -> list[str]:
+    """The command line as config.json records it: without ``--track``, which never changes a
+    result (so a tracked run's files are byte-identical to an untracked one's)."""
+    argv = list(sys.argv if argv is None else argv)
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg == "--track":
+            skip = True
+        elif not arg.startswith("--track="):
+            out.append(arg)
+    return out
 
 
 def with_fleet_clock(spec: ExperimentSpec, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -115,7 +131,7 @@ def write_derived(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray]
 
 def save_experiment(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray], elapsed_s: float | None = None):
     """Write every output; ``config.json`` (status complete) last, once everything is in place."""
-    meta = spec.meta() | {"command": sys.argv, "elapsed_s": elapsed_s, "status": "complete"}
+    meta = spec.meta() | {"command": recorded_command(), "elapsed_s": elapsed_s, "status": "complete"}
     check_out_dir(out, meta)
     arrays = with_fleet_clock(spec, arrays)
     write_npz(out / "runs.npz", **{k: arrays[k] for k in RAW})
@@ -185,6 +201,22 @@ def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> lis
     check_memory(spec, ctx.ex)
     meta = spec.meta()
     check_out_dir(out, meta)
+    run = open_run(ctx.track, out, out.name)
+    if run is None:
+        return _train(spec, out, ctx, meta, None)
+    try:
+        run.start(params_of(meta), experiment_tags(spec))
+        rows = _train(spec, out, ctx, meta, run)
+        run.log_curve(rows, time_rows(spec, load_arrays(out, meta)))
+        run.log_files([out / "curve.png", out / "policy.png"], "images")
+    except BaseException:
+        run.close("KILLED")  # Ctrl-C or a failure: the rerun continues this run
+        raise
+    run.close()
+    return rows
+
+
+def _train(spec: ExperimentSpec, out: Path, ctx: RunContext, meta: dict, run) -> list[dict[str, Any]]:
     if is_complete(out, meta):
         try:
             arrays = load_arrays(out, meta)
@@ -195,9 +227,10 @@ def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> lis
             repaired = upgrade(out, spec, arrays) + write_derived(out, spec, arrays, only_missing=True)
             ctx.log(f"{out}: repaired {', '.join(repaired)}" if repaired else f"{out} already holds this experiment's results")
             return curve_rows(spec, arrays)
-    write_json(out / "config.json", meta | {"command": sys.argv, "status": "running"})
+    write_json(out / "config.json", meta | {"command": recorded_command(), "status": "running"})
     t0 = time.perf_counter()
-    with ctx.bar(spec.runs * spec.trials_per_run, f"{spec.learner}/{spec.backend}") as bar:
+    bar = ctx.bar(spec.runs * spec.trials_per_run, f"{spec.learner}/{spec.backend}")
+    with bar if run is None else TrackedBar(bar, run) as bar:
         arrays = execute(spec, out, ctx.ex, meta, bar, ctx.log, ctx.pool)
     rows = save_experiment(out, spec, arrays, round(time.perf_counter() - t0, 2))
     Checkpoints(out, meta).clear()

@@ -381,6 +381,27 @@ def reproduce(
     for s in specs.values():
         s.validate()
     ctx.ex.preflight()
+    parent = None
+    if ctx.track is not None:
+        from memetic_mj.tracking import TrackedRun
+
+        parent = ctx.track if isinstance(ctx.track, TrackedRun) else ctx.track.open(out, out.name)
+        ctx = dataclasses.replace(ctx, track=parent)
+        parent.start({"study": study.name, "backend": backend, "runs": str(runs), "experiments": ",".join(specs)}, {})
+    try:
+        claims = _reproduce(study, specs, backend, runs, out, ctx, command)
+    except BaseException:
+        if parent is not None:
+            parent.close("KILLED")
+        raise
+    if parent is not None:
+        parent.log_tags({f"claim_{c['id']}": c["verdict"] for c in claims})
+        parent.log_files(sorted(out.glob("*.png")) + [out / "CLAIMS.md"], "figures")
+        parent.close()
+    return claims
+
+
+def _reproduce(study, specs, backend, runs, out, ctx, command) -> list[dict]:
     loaded = run_all(specs, out, ctx)
     figures(study, loaded, out, backend)
     claims = evaluate_claims(study, loaded)
