@@ -1,0 +1,1 @@
+"""The streaming trials engine, eligibility traces, visit counts and the compiled control step."""

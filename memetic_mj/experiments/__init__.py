@@ -1,0 +1,1 @@
+"""Experiments: specs, the training loop, schedules, execution, train, reproduce and ablate."""

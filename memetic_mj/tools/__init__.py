@@ -1,0 +1,1 @@
+"""The commands beyond training: render, validate, bench, plan, plot, compare, transfer, and the docs reference."""

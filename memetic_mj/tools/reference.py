@@ -1,0 +1,168 @@
+"""The documentation site's generated reference pages (``docs/hooks.py`` builds them at every
+``mkdocs build``, so they cannot drift from the code):
+
+* :func:`cli_reference` - every subcommand of ``memetic-mj``, from the argparse parser itself:
+  its usage, description, every option with its default and help, and its epilog;
+* :func:`config_reference` - every config key of every section (``[task]``, ``[regime]``,
+  ``[fleet]``, each learner's and ``[comms]``), from the params dataclasses: type, default, unit,
+  the range its ``validate`` checks (read from the ``check_range`` calls in its source), the
+  choices and the field's docstring.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import inspect
+import textwrap
+
+UNITS = {
+    "_mps": "m/s",
+    "_m": "m",
+    "_s": "s",
+    "_deg": "deg",
+    "_kg": "kg",
+    "_radps": "rad/s",
+}
+
+
+def _esc(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    return {}
+
+
+def _option_row(action: argparse.Action, parser: argparse.ArgumentParser) -> str:
+    flags = ", ".join(f"`{s}`" for s in action.option_strings) or f"`{action.dest}`"
+    if action.metavar:
+        flags += f" `{action.metavar}`" if action.option_strings else ""
+    elif action.choices and action.option_strings and not isinstance(action, argparse._SubParsersAction):
+        flags += " `{" + ",".join(map(str, action.choices)) + "}`"
+    default = "" if action.default in (None, False, argparse.SUPPRESS) or action.nargs == 0 else f"`{action.default}`"
+    help_text = (action.help or "") % {"default": action.default, "prog": parser.prog} if action.help else ""
+    return f"| {flags} | {default} | {_esc(help_text)} |"
+
+
+def cli_reference() -> str:
+    """Markdown for every subcommand and option of ``memetic-mj``."""
+    from memetic_mj.cli import build_parser
+
+    parser = build_parser()
+    out = [
+        "# Command line",
+        "",
+        "Generated from the command line's own parser at every build of this site. `memetic-mj COMMAND --help` prints the same.",
+        "",
+        "```text",
+        parser.format_usage().strip(),
+        "```",
+        "",
+        _esc(parser.description or ""),
+        "",
+    ]
+    subs = _subcommands(parser)
+    out += ["| command | what it does |", "|---|---|"]
+    helps = {a.dest: a.help for a in parser._subparsers._group_actions[0]._choices_actions}
+    out += [f"| [`{name}`](#{name}) | {_esc(helps.get(name, ''))} |" for name in subs]
+    for name, sp in subs.items():
+        about = _esc(sp.description or helps.get(name, ""))
+        out += ["", f"## {name}", "", about, "", "```text", sp.format_usage().strip(), "```", ""]
+        for group in sp._action_groups:
+            actions = [a for a in group._group_actions if not isinstance(a, argparse._HelpAction)]
+            if not actions:
+                continue
+            title = {"positional arguments": "arguments", "options": "options"}.get(group.title, group.title)
+            out += [f"**{title}**", "", "| option | default | meaning |", "|---|---|---|"]
+            out += [_option_row(a, sp) for a in actions]
+            out.append("")
+        if sp.epilog:
+            out += ["```text", textwrap.dedent(sp.epilog).strip(), "```", ""]
+    return "\n".join(out) + "\n"
+
+
+def _ranges(cls: type) -> dict[str, str]:
+    """key -> the range its ``validate`` checks, from the literal-named ``check_range`` calls in
+    the class's source ({} where the source is not available)."""
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    except (OSError, TypeError, SyntaxError):
+        return {}
+    out = {}
+    for node in ast.walk(tree):
+        if not (isinstance(node, ast.Call) and getattr(node.func, "id", None) == "check_range" and len(node.args) >= 3):
+            continue
+        name = node.args[0]
+        if not (isinstance(name, ast.Constant) and isinstance(name.value, str)):
+            continue
+        key = name.value.split(".")[-1]
+        kw = {k.arg: k.value for k in node.keywords}
+        lo = ast.unparse(node.args[2]).replace("self.", "") if len(node.args) > 2 else None
+        hi = ast.unparse(node.args[3]).replace("self.", "") if len(node.args) > 3 else None
+        for k in ("lo", "hi"):
+            if k in kw:
+                v = ast.unparse(kw[k]).replace("self.", "")
+                lo, hi = (v, hi) if k == "lo" else (lo, v)
+        lo_open = isinstance(kw.get("lo_open"), ast.Constant) and kw["lo_open"].value
+        hi_open = isinstance(kw.get("hi_open"), ast.Constant) and kw["hi_open"].value
+        integer = isinstance(kw.get("integer"), ast.Constant) and kw["integer"].value
+        if lo in (None, "None") and hi in (None, "None"):
+            continue
+        text = f"{'(' if lo_open else '['}{lo if lo not in (None, 'None') else '-inf'}, "
+        text += f"{hi if hi not in (None, 'None') else 'inf'}{')' if hi_open else ']'}"
+        out[key] = text + (" integer" if integer else "")
+    if hasattr(cls, "RANGES"):
+        out |= {k: f"({lo:g}, {hi:g}]" for k, (lo, hi) in cls.RANGES.items()}
+    return out
+
+
+def _unit(name: str) -> str:
+    for suffix, unit in UNITS.items():
+        if name.endswith(suffix):
+            return unit
+    return ""
+
+
+def config_sections() -> dict[str, type]:
+    """Every TOML section of a config file and its params dataclass (plug-in learners' too)."""
+    from memetic_mj.config import Fleet, Regime, TaskConfig
+    from memetic_mj.learners import SECTIONS
+
+    return {"task": TaskConfig, "regime": Regime, "fleet": Fleet} | {k: v for k, v in SECTIONS.items() if k != "task"}
+
+
+def config_reference() -> str:
+    """Markdown of every config key (module doc)."""
+    from memetic_mj.config import field_docs
+
+    out = [
+        "# Configuration keys",
+        "",
+        "Generated from the config dataclasses at every build of this site. A TOML file (`--config FILE.toml`) "
+        "may hold any of these sections; every key is optional, and an unknown key or an out-of-range value is "
+        "one clear error. `config.json` beside every result records the values used.",
+        "",
+    ]
+    for section, cls in config_sections().items():
+        docs, ranges = field_docs(cls), _ranges(cls)
+        out += [f"## [{section}]", "", _esc((inspect.getdoc(cls) or "").split("\n\n")[0]), ""]
+        out += ["| key | type | default | unit | range | meaning |", "|---|---|---|---|---|---|"]
+        for f in dataclasses.fields(cls):
+            if not f.init or f.name.startswith("_"):
+                continue
+            default = f.default if f.default is not dataclasses.MISSING else None
+            if f.default_factory is not dataclasses.MISSING:  # a nested section
+                continue
+            kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+            choices = f.metadata.get("choices")
+            rng = ranges.get(f.name, "")
+            if choices:
+                rng = " \\| ".join(f"`{c}`" for c in choices)
+            out.append(f"| `{f.name}` | {_esc(kind)} | `{default!r}` | {_unit(f.name)} | {rng} | {_esc(docs.get(f.name, ''))} |")
+        out.append("")
+    return "\n".join(out) + "\n"
