@@ -511,6 +511,7 @@ def build_parser() -> argparse.ArgumentParser:
         "fidelity, into physics_sweep.csv and physics_frontier.png (about 2 min per variant)",
     )
     v.add_argument("--threads", type=_positive_int, help="MuJoCo batch threads (default: all cores)")
+    v.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
 
@@ -818,7 +819,12 @@ def _cmd_validate(a) -> int:
         f"validate ({vc.n_states} states, {vc.n_tables} tables x {vc.n_starts} starts)",
         "use fewer --states, --tables or --starts",
     )
-    r = validate(cfg, out, vc, progress=progress_line("validate"))
+    from memetic_mj.experiments.context import StageBar
+    from memetic_mj.tools.physics_sweep import SWEEP
+
+    stages = 3 + vc.learning + (len(SWEEP) if vc.sweep else 0) + bool(vc.learning and vc.studies)
+    with StageBar(stages, "validate", progress_line("validate"), None if not a.no_progress else False) as bar:
+        r = validate(cfg, out, vc, progress=bar)
     keys = [k for k in r if k.startswith(("horizon_", "success_rate_diff", "rl_curve_diff"))]
     print("\n".join(f"{k} = {r[k]:.4g}" for k in keys))
     print(f"-> {out}/validation.json")

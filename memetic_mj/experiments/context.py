@@ -129,3 +129,34 @@ class _Feed:
     def set_postfix_str(self, s: str) -> None:
         with self._lock:
             self.outer.set_postfix_str(s)
+
+
+class StageBar:
+    """A progress bar (with an ETA) over a command's stages, for work counted in stages rather
+    than trials (``validate``): each call ``bar(msg)`` starts the next stage, logs ``msg`` as a
+    progress line and shows it as the bar's description. The bar shows on a terminal only
+    (``progress`` None), never with False, and is erased when it closes."""
+
+    def __init__(self, stages: int, desc: str, log, progress: bool | None = None):
+        from tqdm.auto import tqdm
+
+        self.log = log
+        disable = None if progress is None else not progress
+        self.bar = tqdm(total=stages, desc=desc, unit="stage", disable=disable, leave=False)
+        self.started = 0
+
+    def __call__(self, msg: str) -> None:
+        if self.started:
+            self.bar.update(1)
+        self.started += 1
+        self.bar.set_postfix_str(msg[:60])
+        self.log(msg)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if exc[0] is None and self.started:
+            self.bar.update(1)
+        self.bar.close()
+        return False

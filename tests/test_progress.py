@@ -1,0 +1,68 @@
+"""Progress bars with an ETA on the long commands: a stage bar for validate."""
+
+import pytest
+
+from memetic_mj.cli import main
+from memetic_mj.experiments.context import StageBar
+
+
+class _Recorder:
+    made = []
+
+    def __init__(self, total=None, desc=None, unit=None, disable=None, leave=None):
+        self.total, self.desc, self.unit, self.disable = total, desc, unit, disable
+        self.n, self.closed, self.postfix = 0, False, []
+        _Recorder.made.append(self)
+
+    def update(self, n=1):
+        self.n += n
+
+    def set_postfix_str(self, s):
+        self.postfix.append(s)
+
+    def close(self):
+        self.closed = True
+
+
+@pytest.fixture
+def bars(monkeypatch):
+    import tqdm.auto
+
+    _Recorder.made = []
+    monkeypatch.setattr(tqdm.auto, "tqdm", _Recorder)
+    return _Recorder.made
+
+
+def test_a_stage_bar_counts_each_stage_and_logs_it(bars):
+    logged = []
+    with StageBar(3, "job", logged.append) as bar:
+        for msg in ("one", "two", "three"):
+            bar(msg)
+    (b,) = bars
+    assert (b.total, b.unit, b.n, b.closed, b.disable) == (3, "stage", 3, True, None)
+    assert logged == ["one", "two", "three"] and b.postfix == logged
+    with pytest.raises(RuntimeError), StageBar(3, "job", logged.append, progress=False) as bar:
+        bar("one")
+        raise RuntimeError
+    assert bars[1].disable is True and bars[1].n == 0 and bars[1].closed  # a failed stage is not counted done
+
+
+@pytest.mark.parametrize("extra, stages", [([], 3), (["--sweep"], None)])
+def test_validate_shows_a_bar_over_its_stages(tmp_path, bars, monkeypatch, extra, stages):
+    import memetic_mj.tools.validation as V
+    from memetic_mj.tools.physics_sweep import SWEEP
+
+    stages = stages or 3 + len(SWEEP)
+
+    def fake(cfg, out, vc, progress):
+        for i in range(stages):
+            progress(f"stage {i}")
+        return {"horizon_hitch_rms_deg": 0.1}
+
+    monkeypatch.setattr(V, "validate", fake)
+    assert main(["validate", "--out", str(tmp_path / "v"), *extra]) == 0
+    (b,) = bars
+    assert (b.total, b.n, b.unit) == (stages, stages, "stage")
+    bars.clear()
+    assert main(["validate", "--out", str(tmp_path / "v"), "--no-progress", *extra]) == 0
+    assert bars[0].disable is True
