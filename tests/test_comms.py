@@ -500,3 +500,50 @@ def test_the_neighbourhood_ga_by_hand_from_its_documented_draws():
             child[lo:hi] = tables[rr, p2, lo:hi]
             assert np.array_equal(got[rr, i], np.where(flip[rr, i], 1 - child, child)), (rr, i)
     assert 0 < n_elite < r * p
+
+
+def test_overlapping_regions_take_the_nearest_centres_donor_robot_0_included():
+    """Imitator 2 replaces cells 27 and 28 (side by side), from donors 0 and 1: each cell of the
+    two 3 x 3 regions takes the donor of its nearest centre, in the offsets' order (so robot 0,
+    the donor of cell 27, keeps cells 27's own column and those left of it)."""
+    tables = _labelled(1, 3)
+    scores = np.ones((1, 3, L))
+    scores[0, 2, [27, 28]] = 0.0  # the imitator's two replaced cells
+    scores[0, 0, 28] = scores[0, 1, 27] = 0.0  # only donor 0 is sure of 27, only donor 1 of 28
+    failed = np.array([[False, False, True]])
+    mc = MemeticConfig(splicing="region", allele_bonus=1e-12)
+    new, _, copied = splice_fleet(
+        np.random.default_rng(0), tables, scores, tables, scores, failed, np.ones((1, 3, 3), bool), mc, CommsConfig(), 8
+    )
+    from_0, from_1 = {18, 19, 26, 27, 34, 35}, {20, 21, 28, 29, 36, 37}
+    assert set(np.flatnonzero(new[0, 2] == 0)) == from_0 and set(np.flatnonzero(new[0, 2] == 1)) == from_1
+    assert set(np.flatnonzero(copied[0, 2])) == from_0 | from_1
+
+
+def test_a_donor_exactly_at_the_threshold_is_not_copied():
+    tables = _labelled(1, 2)
+    scores = np.full((1, 2, L), 0.4)  # donor 1 sits exactly on the threshold everywhere
+    scores[0, 0] = 0.0
+    mc = MemeticConfig(donor_threshold=0.4, allele_bonus=1e-12)
+    hears = np.ones((1, 2, 2), bool)
+    _, _, copied = splice_fleet(
+        np.random.default_rng(1), tables, scores, tables, scores, np.array([[True, False]]), hears, mc, CommsConfig(), 8
+    )
+    assert not copied.any()
+    lower = MemeticConfig(donor_threshold=0.39, allele_bonus=1e-12)
+    _, _, copied = splice_fleet(
+        np.random.default_rng(1), tables, scores, tables, scores, np.array([[True, False]]), hears, lower, CommsConfig(), 8
+    )
+    assert copied[0, 0].sum() > 50
+
+
+@pytest.mark.parametrize("mode", ["keep", "donor", "reset"])
+def test_everyone_heard_is_the_papers_splicing_for_each_imitated_score(rng, mode):
+    tables, scores, failed = _fleet(rng)
+    mc = MemeticConfig(imitated_score=mode)
+    want_t, want_s = imitate(RunRngs.from_seed(4, R), tables, scores, failed, mc)
+    hears = np.ones((R, P, P), dtype=bool)
+    got_t, got_s, _ = splice_fleet(RunRngs.from_seed(4, R), tables, scores, tables, scores, failed, hears, mc, CommsConfig(), 8)
+    assert np.array_equal(got_t, want_t) and np.array_equal(got_s, want_s)
+    if mode != "keep":
+        assert not np.array_equal(got_s, scores)
