@@ -10,64 +10,12 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import pytest
 
-PLUGIN = '''
-"""Random search: each step every robot tries a fresh random table; a run keeps its best."""
-from dataclasses import dataclass
-
-import numpy as np
-
-from memetic_mj.config import check_range
-from memetic_mj.learners.base import Ask, Learner, random_tables
-from memetic_mj.rig.task import sample_start
-
-
-@dataclass(frozen=True)
-class RandomSearchConfig:
-    population: int = 4
-    """Random tables tried at once per run."""
-
-    def validate(self):
-        check_range("random_search.population", self.population, 1, 10_000, integer=True)
-        return self
-
-
-class RandomSearch(Learner):
-    name = "random_search"
-    title = "random search (a plug-in)"
-    sections = ("random_search",)
-    params = RandomSearchConfig
-    default_trials = 10
-    options = {"population": ("random_search", "population")}
-
-    def population(self, cfg):
-        return cfg.random_search.population
-
-    def init(self, cfg, rngs, steps):
-        r, p, s = len(rngs), cfg.random_search.population, cfg.task.n_states
-        return {"tables": random_tables(rngs, (r, p, s)), "best": np.zeros((r, s), np.int8), "wins": np.full(r, -1)}
-
-    def ask(self, cfg, state, runs, rngs):
-        goal, hitch = sample_start(rngs, (len(runs), cfg.random_search.population), cfg.task)
-        return Ask(goal, hitch, state["tables"][runs])
-
-    def tell(self, cfg, state, runs, rngs, told, last):
-        wins = told.success.reshape(len(runs), -1)
-        i = wins.argmax(axis=1)
-        better = wins.max(axis=1) > state["wins"][runs]
-        tables = state["tables"][runs]
-        state["best"][runs[better]] = tables[np.arange(len(runs)), i][better]
-        state["wins"][runs[better]] = wins.max(axis=1)[better]
-        state["tables"][runs] = random_tables(rngs, tables.shape)
-
-    def policies(self, cfg, state):
-        return {"tables": state["tables"], "best": state["best"]}
-
-
-LEARNER = RandomSearch()
-'''
+DOC = Path(__file__).resolve().parent.parent / "docs" / "tutorials" / "own-learner.md"
+PLUGIN = DOC.read_text().split("```python\n", 1)[1].split("```", 1)[0]  # the tutorial's learner, as it is written there
 
 STUDY = """
 [study]
