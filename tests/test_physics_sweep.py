@@ -34,6 +34,21 @@ def test_a_variant_changes_only_what_it_names():
     assert m.nbody == base.nbody and np.allclose(m.body_pos, base.body_pos)  # geometry as it was
 
 
+def test_a_variant_sets_the_constraint_solver_it_names():
+    base = mujoco.MjModel.from_xml_path(str(MODELS_DIR / "truck_trailer.xml"))
+    over = dict(SWEEP[physics_sweep.CHOSEN])
+    plain = mujoco.MjModel.from_xml_string(variant_xml(MODELS_DIR / "truck_trailer.xml", over))
+    for key in ("iterations", "ls_iterations", "tolerance", "ls_tolerance", "solver", "jacobian"):
+        assert getattr(plain.opt, key) == getattr(base.opt, key), key  # left as the model has it
+    over |= {"iterations": 7, "ls_iterations": 4, "tolerance": 1e-5, "ls_tolerance": 0.02}
+    over |= {"solver": mujoco.mjtSolver.mjSOL_CG, "jacobian": mujoco.mjtJacobian.mjJAC_SPARSE}
+    over |= {"cone": mujoco.mjtCone.mjCONE_ELLIPTIC}
+    m = mujoco.MjModel.from_xml_string(variant_xml(MODELS_DIR / "truck_trailer.xml", over))
+    assert (m.opt.iterations, m.opt.ls_iterations, m.opt.tolerance, m.opt.ls_tolerance) == (7, 4, 1e-5, 0.02)
+    assert m.opt.solver == mujoco.mjtSolver.mjSOL_CG and m.opt.jacobian == mujoco.mjtJacobian.mjJAC_SPARSE
+    assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+
+
 def test_the_first_variant_is_the_first_wave_rig_and_every_variant_compiles():
     base = mujoco.MjModel.from_xml_path(str(MODELS_DIR / "truck_trailer.xml"))
     for name, over in SWEEP.items():

@@ -68,6 +68,13 @@ def variant_xml(model_file: Path, over: dict) -> str:
     spec.option.noslip_iterations = over.get("noslip", 0)
     if "cone" in over:
         spec.option.cone = over["cone"]
+    for key in ("iterations", "ls_iterations", "tolerance", "ls_tolerance"):  # the constraint solver
+        if key in over:
+            setattr(spec.option, key, over[key])
+    if "solver" in over:
+        spec.option.solver = over["solver"]
+    if "jacobian" in over:
+        spec.option.jacobian = over["jacobian"]
     for j in spec.joints:
         if j.name.endswith("_spin"):
             j.armature = over["spin_armature"]
