@@ -754,6 +754,98 @@ def test_a_threshold_check_through_the_study(cfg, tmp_path, points):
     assert row["mean"] == round(float(v.mean()), 4) != round(float(other.mean()), 4)
 
 
+COMPOSED_STUDY = """
+[study]
+name = "toy"
+title = "every kind of check"
+power = 0.7
+[budgets.trials]
+default = 100
+{experiments}
+[[claims]]
+id = 1
+figure = "none"
+claim = "every kind of check at two positions"
+[[claims.checks]]
+kind = "threshold"
+series = "a1"
+threshold = 0.6
+axis = "trials_per_robot"
+at = [50, 100]
+window = 10
+[[claims.checks]]
+kind = "interaction"
+pairs = [["a1", "b1", "a2", "b2"], ["a2", "b2", "a1", "b1"]]
+axis = "trials_per_robot"
+at = [50, 100]
+window = 10
+[[claims.checks]]
+kind = "equivalence"
+pairs = [["a1", "a2"]]
+axis = "trials_per_robot"
+at = [50, 100]
+window = 10
+margin = 0.05
+[[claims.report]]
+key = "as_found"
+title = "a1 against b1, as found"
+pairs = [["a1", "b1"]]
+axis = "trials_per_robot"
+at = [50, 100]
+"""
+
+
+@pytest.mark.parametrize("points", ["window", "point"])
+def test_evaluate_claims_gives_every_row_of_every_check_at_every_position(cfg, tmp_path, points):
+    """Each check's rows are its row function's, for every position and every pair or quad, with
+    the study's power and the points setting; the report rows too."""
+    names = ("a1", "b1", "a2", "b2")
+    path = tmp_path / "toy.toml"
+    path.write_text(COMPOSED_STUDY.format(experiments="".join(_EXP.format(n=n, i=i) for i, n in enumerate(names))))
+    study = load_study(path)
+    specs = experiment_specs(study, "kinematic", RUNS, 0, cfg)
+    rng = np.random.default_rng(5)
+    base = {"a1": 0.6, "b1": 0.5, "a2": 0.61, "b2": 0.45}
+    loaded = {}
+    for n in names:
+        ramp = 0.1 * np.linspace(-1, 1, specs[n].steps)
+        loaded[n] = Loaded(specs[n], np.clip(base[n] + ramp + rng.normal(0, 0.15, (RUNS, specs[n].steps)), 0, 1))
+    (claim,) = claims_mod.evaluate_claims(study, loaded, points=points)
+    th, inter, eq = study.claims[0].checks
+    short = {n: n for n in names}
+    want = []
+    for x in (50, 100):
+        where = claims_mod._where(x, th.at_label)
+        v = claims_mod.value(loaded["a1"], "trials_per_robot", x, 10, points)
+        want.append(claims_mod._threshold(loaded["a1"], v, th, where, "a1", 0.7, points) | {"experiments": ["a1"]})
+    for x in (50, 100):
+        where = claims_mod._where(x, inter.at_label)
+        for quad in inter.pairs:
+            want.append(claims_mod._interaction(quad, loaded, inter, x, where, short, 0.7, points) | {"experiments": list(quad)})
+    for x in (50, 100):
+        where = claims_mod._where(x, eq.at_label)
+        va, vb = (claims_mod.value(loaded[n], "trials_per_robot", x, 10, points) for n in ("a1", "a2"))
+        row = claims_mod._equivalence(va, vb, "|a1 - a2| < 0.05", where, 0.05, claims_mod.LEVEL_FACTOR * eq.alpha, 0.7)
+        want.append(row | {"experiments": ["a1", "a2"]})
+    assert claim["checks"] == want
+    assert any(r.get("verdict") == "not resolved" and "runs_needed" in r for r in want[6:])  # the power is used
+    rp = study.claims[0].report[0]
+    found = [
+        claims_mod._as_found(
+            claims_mod.value(loaded["a1"], "trials_per_robot", x, rp.window, points),
+            claims_mod.value(loaded["b1"], "trials_per_robot", x, rp.window, points),
+            "a1",
+            "b1",
+            claims_mod._where(x, rp.at_label),
+            claims_mod.LEVEL_FACTOR * study.alpha,
+        )
+        for x in (50, 100)
+    ]
+    assert claim["as_found"] == found
+    other = claims_mod.evaluate_claims(study, loaded, points="point" if points == "window" else "window")[0]
+    assert other["as_found"] != found and other["checks"] != want
+
+
 def test_an_interaction_check_takes_quads(cfg, tmp_path):
     from memetic_mj.config import ConfigError
 
