@@ -947,6 +947,7 @@ def test_a_threshold_row_by_hand(cfg, level, verdict):
     check = dataclasses.replace(
         check, kind="threshold", axis="trials_per_robot", at=(60,), window=20, threshold=0.5, series="x", comparison=None
     )
+    check = dataclasses.replace(check, alpha=ALPHA)  # a level whose rounding shows
     v = claims_mod.value(e, "trials_per_robot", 60, 20)
     row = claims_mod._threshold(e, v, check, "at 60", "X", 0.8, "window")
     alpha = claims_mod.LEVEL_FACTOR * check.alpha
@@ -954,7 +955,7 @@ def test_a_threshold_row_by_hand(cfg, level, verdict):
     assert row["verdict"] == verdict and row["comparison"] == "X success > 0.5"
     assert row["mean"] == round(v.mean(), 4)
     assert (row["lower_bound"], row["upper_bound"]) == (round(t["ci"][0], 4), round(t["ci"][1], 4))
-    assert row["bound_level"] == round(1 - alpha, 6) and row["threshold"] == 0.5
+    assert row["bound_level"] == round(1 - alpha, 6) != round(1 - alpha, 7) and row["threshold"] == 0.5
     assert row["first_window_reaching_threshold"] == 40
     assert row["final_window_mean"] == round(success[:, 20:].mean(), 4)
     if verdict == "not resolved":
