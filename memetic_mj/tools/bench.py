@@ -179,31 +179,52 @@ def learner_trials_per_s(cfg: Config, backend: str, learner: str, runs: int, bud
     return runs * spec.trials_per_run / (time.perf_counter() - t0)
 
 
+def _warm_worker(i: int) -> int:
+    """A worker's first task: load the compiled kernels (numba's cache) and the model, as its
+    first chunk would, then hold the worker a moment so that each worker gets one."""
+    from memetic_mj.experiments.driver import run_chunk
+    from memetic_mj.experiments.spec import ExperimentSpec
+    from memetic_mj.learners import POPULATION_LEARNER, Config
+
+    run_chunk(ExperimentSpec(POPULATION_LEARNER, "kinematic", 1, 2, 0, Config().validate()).validate(), 0, 1)
+    time.sleep(0.3)
+    return i
+
+
 def executor_speedup(cfg: Config, runs: int, generations: int, workers: int, repeats: int = 2) -> dict:
-    """Trials/s of one process and of ``workers`` processes on the same experiment, best of ``repeats``
-    each (like every other figure here), and whether their curves are byte-identical."""
+    """Trials/s of one process and of ``workers`` processes on the same experiment, best of
+    ``repeats`` each (like every other figure here), and whether their curves are byte-identical.
+    ``processes``: long-lived workers, started and warmed once (as ``reproduce``'s shared pool
+    is for all its experiments' chunks); ``processes_cold``: a fresh pool per experiment, its
+    start-up included (what one ``train --executor processes`` pays)."""
     import tempfile
     from pathlib import Path
 
     from memetic_mj.experiments.context import ExecConfig, RunContext
+    from memetic_mj.experiments.execution import WorkerPool
     from memetic_mj.experiments.experiment import train
     from memetic_mj.experiments.spec import ExperimentSpec
     from memetic_mj.learners import POPULATION_LEARNER
 
     spec = ExperimentSpec(POPULATION_LEARNER, "kinematic", runs, generations, 0, cfg).validate()
     trials = runs * spec.population * generations
-    out = {"local": 0.0, "processes": 0.0, "repeats": repeats, "generations": generations}
+    out = {"local": 0.0, "processes": 0.0, "processes_cold": 0.0, "repeats": repeats, "generations": generations}
     curves = set()
-    with tempfile.TemporaryDirectory() as d:
+    proc = ExecConfig("processes", workers)
+    with tempfile.TemporaryDirectory() as d, WorkerPool(workers) as pool:
+        for f in [pool.submit(_warm_worker, i)[1] for i in range(workers)]:
+            f.result()
+        cases = (("local", ExecConfig(), None), ("processes", proc, pool), ("processes_cold", proc, None))
         for rep in range(repeats):
-            for name, ex in (("local", ExecConfig()), ("processes", ExecConfig("processes", workers))):
+            for name, ex, shared in cases:
                 folder = Path(d) / f"{name}{rep}"
                 t0 = time.perf_counter()
-                train(spec, folder, RunContext(ex, progress=False, log=lambda m: None))
+                train(spec, folder, RunContext(ex, progress=False, log=lambda m: None, pool=shared))
                 out[name] = max(out[name], trials / (time.perf_counter() - t0))
                 curves.add((folder / "curve.csv").read_bytes())
     out["identical"] = len(curves) == 1
     out["speedup"] = out["processes"] / out["local"]
+    out["speedup_cold"] = out["processes_cold"] / out["local"]
     return out
 
 
@@ -393,7 +414,8 @@ def format_table(r: dict) -> str:
     rows.append(
         (
             f"processes (2) vs local, 100 runs x {e['generations']} gen.",
-            f"{e['processes']:,.0f} vs {e['local']:,.0f} trials/s = {e['speedup']:.2f}x (identical results: {e['identical']})",
+            f"{e['processes']:,.0f} vs {e['local']:,.0f} trials/s = {e['speedup']:.2f}x with long-lived workers, "
+            f"{e['speedup_cold']:.2f}x with the pool's start-up (identical results: {e['identical']})",
         )
     )
     mem = r["mujoco_batch_5000"]
