@@ -601,6 +601,15 @@ def test_runs_by_experiment_takes_the_most_over_unresolved_checks_only():
     assert _runs_by_experiment(checks) == {"rl": 40, "ga": None, "memetic": None}
 
 
+def test_value_on_the_fleet_clock_takes_the_checks_window(cfg):
+    from memetic_mj.analysis.claims import value
+
+    e = world(cfg, PAPER)["memetic_async"]
+    wide = value(e, "fleet_time_s", 1500, 600)
+    assert np.array_equal(wide, e.at_time(1500, 600))
+    assert not np.array_equal(wide, e.at_time(1500, 150))
+
+
 def test_value_on_the_generation_axis_is_none_for_a_learner_without_generations(cfg):
     from memetic_mj.analysis.claims import value
 
