@@ -162,10 +162,16 @@ def _reference(spec):
     "learner, over",
     [("memetic", {}), ("memetic", {"imitated_score": "donor"}), ("ga", {"fitness_trials": 2}), ("ga", {})],
 )
-def test_engine_follows_the_fleet_clock_event_order(learner, over):
+def test_engine_follows_the_fleet_clock_event_order(learner, over, monkeypatch):
+    """Whatever the pool size and however often the events are handled while trials run
+    (every control step, every 3, the default), the results are the one-robot-at-a-time event
+    simulation's."""
+    import memetic_mj.experiments.asynchronous as A
+
     spec = _spec(learner, schedule="async", **over)
     outcome, length, end_at, pol = _reference(spec)
-    for pool in (None, 4, 1):
+    for pool, every in ((None, A.POLL_EVERY), (4, 1), (1, 3), (None, 1)):
+        monkeypatch.setattr(A, "POLL_EVERY", every)
         be = make_backend("kinematic", spec.config.task)
         got = run_learner(spec, be, RunRngs.from_seed(spec.seed, spec.runs), pool_size=pool)
         assert_array_equal(got["outcome"], outcome)

@@ -31,6 +31,10 @@ from memetic_mj.rig.task import Outcome
 from memetic_mj.rng import RunRngs
 
 _NEVER = np.iinfo(np.int64).max
+POLL_EVERY = 8
+"""Control steps between the passes that handle events while trials run, on the kinematic
+backend (:meth:`AsyncClient.poll`). On MuJoCo, where the physics outweighs a pass, events are
+handled every control step, so that no rig idles."""
 _RUNNING_CODE = int(Outcome.RUNNING)
 
 
@@ -59,6 +63,7 @@ class AsyncClient:
         self.began = np.zeros((r, self.p), dtype=np.int64)  # fleet step its current evaluation began
         self.done_runs = np.zeros(r, dtype=bool)
         self._robot = np.arange(self.p)
+        self._polls = 0
 
     # -- where a robot's trials live ----------------------------------------------------------
 
@@ -105,11 +110,20 @@ class AsyncClient:
         return self.algo.act(self.cfg, self.state, runs, t, states)
 
     def poll(self, progress) -> list[Job]:
-        """Handle every event that may go now (module doc); returns the next trials to run."""
+        """Handle every event that may go now (module doc); returns the next trials to run.
+        While trials of this client are running on the kinematic backend, events are handled
+        every :data:`POLL_EVERY` control steps only: more of them are then ready at once, so each pass of the learner
+        handles more runs' events together. A robot whose evaluation has ended waits those steps
+        before its next one enters the engine; that changes no result, since a trial's place on
+        the fleet clock comes from the event, not from when the engine runs it."""
         r, p = self.step.shape
         if self.done_runs.all():
             return []
+        self._polls += 1
         dest, lower = progress()  # trials in slots have taken at least `lower` steps
+        every = POLL_EVERY if self.spec.backend == "kinematic" else 1
+        if len(dest) and self._polls % every:
+            return []
         key, pending = np.empty((r, p), np.int64), np.empty((r, p), bool)
         _bounds_kernel(
             self.outcome, self.length, self.step, self.steps, self.began, p, self.k,
