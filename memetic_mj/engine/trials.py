@@ -22,6 +22,7 @@ slot, pool size or neighbours it had: results do not depend on the pool size.
 
 from __future__ import annotations
 
+import functools
 from collections import deque
 from dataclasses import dataclass
 from typing import Protocol
@@ -188,7 +189,7 @@ class Engine:
             self.now = step
             ids = np.flatnonzero(self.active)
             if not ids.size:
-                if self._release(force=True) or self._poll():
+                if self._release(force=True) or self._poll(idle=True):
                     continue  # the held jobs' clients had more work
                 break
             if fast is not None and self.per_step_jobs:  # a per-step policy started: the general path from now on
@@ -390,11 +391,15 @@ class Engine:
         self.stats.trials += at
         return used
 
-    def _poll(self) -> bool:
-        """Let every polling client queue what it has decided; returns whether any queued work."""
+    def _poll(self, idle: bool = False) -> bool:
+        """Let every polling client queue what it has decided; returns whether any queued work.
+        ``idle``: no slot is running, so a client that decides only every few steps must decide
+        now (the progress callable's ``idle`` attribute says so)."""
         queued = False
         for c in self.polling:
-            jobs = self.clients[c].poll(lambda c=c: self.progress(c))
+            progress = functools.partial(self.progress, c)
+            progress.idle = idle
+            jobs = self.clients[c].poll(progress)
             if jobs:
                 self._enqueue(c, jobs)
                 queued = True

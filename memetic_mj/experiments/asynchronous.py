@@ -120,10 +120,10 @@ class AsyncClient:
         if self.done_runs.all():
             return []
         self._polls += 1
-        dest, lower = progress()  # trials in slots have taken at least `lower` steps
         every = POLL_EVERY if self.spec.backend == "kinematic" else 1
-        if len(dest) and self._polls % every:
-            return []
+        if self._polls % every and not getattr(progress, "idle", True):
+            return []  # trials are running: decide at the next pass
+        dest, lower = progress()  # trials in slots have taken at least `lower` steps
         key, pending = np.empty((r, p), np.int64), np.empty((r, p), bool)
         _bounds_kernel(
             self.outcome, self.length, self.step, self.steps, self.began, p, self.k,
