@@ -33,7 +33,7 @@ Rerunning the same command after an interruption resumes from the finished chunk
 the same seed and config give byte-identical results whatever the executor, workers or chunks.
 
 The TOML file may hold the sections {sections}; every key is optional and unknown keys are
-errors (see README, "Configuration"). The output folder receives config.json, curve.csv,
+errors (every key: the config reference of the docs site, `make docs`). The output folder receives config.json, curve.csv,
 runs.npz, policies.npz and curve.png.
 
 learners:
@@ -253,7 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_learner_options(t)
     t.add_argument("--seed", type=_seed, default=0, help="experiment seed; run i uses SeedSequence(seed).spawn(runs)[i]")
-    t.add_argument("--config", metavar="FILE.toml", help="task and learner settings (defaults: README table)")
+    t.add_argument("--config", metavar="FILE.toml", help="task and learner settings (every key: the docs' config reference)")
     _add_regime_arg(t)
     t.add_argument(
         "--init-from",
@@ -277,7 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
         "Experiments whose sub-folder already holds complete results are loaded instead of rerun.",
         epilog="examples:\n  memetic-mj reproduce --backend kinematic --runs 100 --executor processes   # the paper, "
         "minutes on 2 cores\n  memetic-mj reproduce --study my_study.toml --runs 10 --out runs/mine   # your own study "
-        "(README: Write your own study)",
+        "(docs/tutorials/own-study.md)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_study_args(r, "a study file (default: the paper's)")

@@ -84,12 +84,12 @@ def test_vector_env_rejects_bad_actions():
         vec.step(np.array([0, 2]))
 
 
-def test_the_readme_q_learning_example_runs(capsys):
+def test_the_tutorials_q_learning_example_runs(capsys):
     import re
     from pathlib import Path
 
-    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    readme = (Path(__file__).parent.parent / "docs" / "tutorials" / "own-code.md").read_text()  # the tutorial page
     code = next(b for b in re.findall(r"```python\n(.*?)```", readme, re.S) if "make_vec" in b)
-    assert "range(20_000)" in code  # shortened below; a changed README must change this test too
+    assert "range(20_000)" in code  # shortened below; a changed tutorial must change this test too
     exec(code.replace("range(20_000)", "range(300)"), {})
     assert "success rate" in capsys.readouterr().out

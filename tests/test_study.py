@@ -1,6 +1,6 @@
 """Study files: the paper's study is one, any study is one. Pinned: the paper's file says what
 the second wave's code said (experiments, seeds, budgets, positions), every malformed file is one
-error naming the file and the field, and the README's worked example runs as documented."""
+error naming the file and the field, and the tutorial's worked example runs as documented."""
 
 import json
 import re
@@ -17,7 +17,7 @@ from memetic_mj.config import ConfigError
 from memetic_mj.experiments.reproduce import experiment_specs
 from memetic_mj.learners import Config
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+README = Path(__file__).resolve().parent.parent / "docs" / "tutorials" / "own-study.md"  # the tutorial page
 
 
 def test_the_paper_study_is_the_papers_experiments_and_claims():
@@ -141,19 +141,19 @@ def test_bad_study_input_through_the_cli_is_one_line_and_nothing_is_written(tmp_
 def _readme_study() -> str:
     text = README.read_text()
     m = re.search(r"<!-- study-example -->\n```toml\n(.*?)```", text, re.S)
-    assert m, "README lacks the worked study example"
+    assert m, "the tutorial lacks the worked study example"
     return m.group(1)
 
 
 def _readme_command() -> list[str]:
     m = re.search(r"<!-- study-command -->\n```(?:bash)?\n(.*?)```", README.read_text(), re.S)
-    assert m, "README lacks the study example's command"
+    assert m, "the tutorial lacks the study example's command"
     line = m.group(1).strip().splitlines()[0]
     assert line.startswith("memetic-mj reproduce --study ")
     return line.split()[1:]
 
 
-def test_the_readme_study_example_runs_as_documented(tmp_path):
+def test_the_tutorials_study_example_runs_as_documented(tmp_path):
     """The worked example (two experiments of its own, one figure, two claims) with the
     documented command, at a small size: every claim gets one of the four words and every
     unresolved check its runs needed."""
