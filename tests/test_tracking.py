@@ -65,8 +65,12 @@ def test_tensorboard_holds_every_curve_point_config_and_plots(tmp_path, learner)
     got = {(tag, e.step): e.value for tag in ea.Tags()["scalars"] if tag != "trials_done" for e in ea.Scalars(tag)}
     want = _expected(out)
     assert set(got) == set(want)
-    # TensorBoard keeps float32: the printed value to float32's precision
-    assert all(got[k] == pytest.approx(want[k], rel=6e-8, abs=5e-7) for k in want)
+    # TensorBoard keeps scalars as float32: every rate (in [0, 1]) is the printed value to its 6
+    # decimals; a mean length (steps, in the hundreds) to float32's 7 significant digits
+    rates = [k for k in want if not k[0].startswith("mean_length")]
+    assert len(rates) > len(want) // 2
+    assert all(round(got[k], 6) == want[k] for k in rates)
+    assert all(got[k] == pytest.approx(want[k], rel=6e-8, abs=5e-7) for k in want if k not in rates)
     assert ("success_rate/generation" in {k for k, _ in got}) == (learner == "memetic")
     meta = json.loads((out / "config.json").read_text())
     assert ea.Scalars("trials_done")[-1].value == meta["runs"] * meta["trials"] * meta["population"]  # every trial of every robot
