@@ -26,7 +26,6 @@ LINK = re.compile(r"(\]\()(results/[^)\s]+)(\))")
 
 
 def _gallery(folder: Path) -> str:
-    rel = folder.relative_to(RESULTS)
     figs = sorted(folder.glob("*.png"))
     videos = sorted(folder.glob("*.mp4"))
     out = []
@@ -44,7 +43,6 @@ def _gallery(folder: Path) -> str:
             if (d / "policy.png").is_file():
                 out += [f"![{d.name} policy]({d.name}/policy.png){{ loading=lazy }}"]
             out.append("")
-    del rel
     return "\n".join(out) + "\n"
 
 

@@ -134,10 +134,6 @@ class TrackedRun:
     def __init__(self, tracker: Tracker, folder: Path, ref: str, state: dict):
         self.tracker, self.folder, self.ref, self.state = tracker, folder, ref, state
 
-    @property
-    def id(self) -> str:
-        return self.ref
-
     def _save(self) -> None:
         rec = _read_record(self.folder)
         rec[self.tracker.key] = {"run": self.ref, **self.state}

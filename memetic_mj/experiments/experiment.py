@@ -203,11 +203,11 @@ def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> lis
     check_out_dir(out, meta)
     run = open_run(ctx.track, out, out.name)
     if run is None:
-        return _train(spec, out, ctx, meta, None)
+        return _train(spec, out, ctx, meta, None)[0]
     try:
         run.start(params_of(meta), experiment_tags(spec))
-        rows = _train(spec, out, ctx, meta, run)
-        run.log_curve(rows, time_rows(spec, load_arrays(out, meta)))
+        rows, arrays = _train(spec, out, ctx, meta, run)
+        run.log_curve(rows, time_rows(spec, arrays))
         run.log_files([out / "curve.png", out / "policy.png"], "images")
     except BaseException:
         run.close("KILLED")  # Ctrl-C or a failure: the rerun continues this run
@@ -216,7 +216,9 @@ def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> lis
     return rows
 
 
-def _train(spec: ExperimentSpec, out: Path, ctx: RunContext, meta: dict, run) -> list[dict[str, Any]]:
+def _train(spec: ExperimentSpec, out: Path, ctx: RunContext, meta: dict, run) -> tuple[list[dict[str, Any]], dict]:
+    """The curve rows and the per-run arrays of ``out``'s experiment: loaded if it is complete,
+    else trained (resuming from finished chunks) and saved."""
     if is_complete(out, meta):
         try:
             arrays = load_arrays(out, meta)
@@ -226,7 +228,7 @@ def _train(spec: ExperimentSpec, out: Path, ctx: RunContext, meta: dict, run) ->
             Checkpoints(out, meta).clear()  # left over from an interrupted save
             repaired = upgrade(out, spec, arrays) + write_derived(out, spec, arrays, only_missing=True)
             ctx.log(f"{out}: repaired {', '.join(repaired)}" if repaired else f"{out} already holds this experiment's results")
-            return curve_rows(spec, arrays)
+            return curve_rows(spec, arrays), arrays
     write_json(out / "config.json", meta | {"command": recorded_command(), "status": "running"})
     t0 = time.perf_counter()
     bar = ctx.bar(spec.runs * spec.trials_per_run, f"{spec.learner}/{spec.backend}")
@@ -234,4 +236,4 @@ def _train(spec: ExperimentSpec, out: Path, ctx: RunContext, meta: dict, run) ->
         arrays = execute(spec, out, ctx.ex, meta, bar, ctx.log, ctx.pool)
     rows = save_experiment(out, spec, arrays, round(time.perf_counter() - t0, 2))
     Checkpoints(out, meta).clear()
-    return rows
+    return rows, arrays
