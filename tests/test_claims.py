@@ -639,26 +639,7 @@ window = 10
 """
 
 
-@pytest.mark.parametrize("leads, verdict", [((0.3, 0.1), "holds"), ((0.1, 0.3), "contradicted"), ((0.2, 0.2), "not resolved")])
-def test_an_interaction_check_tests_a_difference_of_differences(cfg, tmp_path, leads, verdict):
-    names = ("a1", "b1", "a2", "b2")
-    exps = "".join(_EXP.format(n=n, i=i) for i, n in enumerate(names))
-    path = tmp_path / "toy.toml"
-    path.write_text(INTERACTION_STUDY.format(experiments=exps))
-    study = load_study(path)
-    specs = experiment_specs(study, "kinematic", RUNS, 0, cfg)
-    rng = np.random.default_rng(0)
-    base = {"a1": 0.5 + leads[0], "b1": 0.5, "a2": 0.4 + leads[1], "b2": 0.4}
-    loaded = {n: Loaded(specs[n], np.clip(base[n] + rng.normal(0, 0.02, (RUNS, specs[n].steps)), 0, 1)) for n in names}
-    (claim,) = claims_mod.evaluate_claims(study, loaded)
-    assert claim["verdict"] == verdict
-    (row,) = claim["checks"]
-    assert row["comparison"] == "(a1 - b1) > (a2 - b2)"
-    assert row["mean_a"] == pytest.approx(leads[0], abs=0.01) and row["mean_b"] == pytest.approx(leads[1], abs=0.01)
-    assert "interaction" in claim["test"]
-
-
-def _interaction_world(cfg, tmp_path, leads, ramp=0.0, drop=()):
+def _interaction_world(cfg, tmp_path, leads, ramp=0.0, drop=(), noise=0.05):
     names = ("a1", "b1", "a2", "b2")
     exps = "".join(_EXP.format(n=n, i=i) for i, n in enumerate(names))
     path = tmp_path / "toy.toml"
@@ -673,8 +654,19 @@ def _interaction_world(cfg, tmp_path, leads, ramp=0.0, drop=()):
             continue
         steps = specs[n].steps
         up = ramp * np.linspace(-1, 1, steps) * (n in ("a1", "a2"))  # the As climb: a last point is above its window
-        loaded[n] = Loaded(specs[n], np.clip(base[n] + up + rng.normal(0, 0.05, (RUNS, steps)), 0, 1))
+        loaded[n] = Loaded(specs[n], np.clip(base[n] + up + rng.normal(0, noise, (RUNS, steps)), 0, 1))
     return study, loaded
+
+
+@pytest.mark.parametrize("leads, verdict", [((0.3, 0.1), "holds"), ((0.1, 0.3), "contradicted"), ((0.2, 0.2), "not resolved")])
+def test_an_interaction_check_tests_a_difference_of_differences(cfg, tmp_path, leads, verdict):
+    study, loaded = _interaction_world(cfg, tmp_path, leads, noise=0.02)
+    (claim,) = claims_mod.evaluate_claims(study, loaded)
+    assert claim["verdict"] == verdict
+    (row,) = claim["checks"]
+    assert row["comparison"] == "(a1 - b1) > (a2 - b2)"
+    assert row["mean_a"] == pytest.approx(leads[0], abs=0.01) and row["mean_b"] == pytest.approx(leads[1], abs=0.01)
+    assert "interaction" in claim["test"]
 
 
 @pytest.mark.parametrize("points", ["window", "point"])
