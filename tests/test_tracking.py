@@ -50,6 +50,11 @@ def _expected(folder):
     return want
 
 
+def _without_out(command):
+    i = command.index("--out")
+    return command[:i] + command[i + 2 :]
+
+
 def _train(args, out, *extra):
     assert main([*args, "--out", str(out), "--no-progress", *extra]) == 0
 
@@ -110,16 +115,30 @@ def test_mlflow_holds_every_curve_point_config_and_plots(tmp_path, learner):
     assert {a.path for a in client.list_artifacts(run_id)} >= {"curve.png", "policy.png"}
 
 
-def test_a_tracked_run_writes_byte_identical_results(tmp_path):
+def test_the_recorded_command_leaves_the_tracker_out():
+    from memetic_mj.experiments.experiment import recorded_command
+
+    plain = ["memetic-mj", "train", "rl", "--runs", "3"]
+    assert recorded_command([*plain, "--track", "tensorboard:logs"]) == plain
+    assert recorded_command([*plain[:2], "--track=mlflow:sqlite:///m.db", *plain[2:]]) == plain
+    assert recorded_command(plain) == plain
+
+
+def test_a_tracked_run_writes_byte_identical_results(tmp_path, monkeypatch):
     args = CASES["memetic"]
-    _train(args, tmp_path / "plain")
-    _train(args, tmp_path / "tb", "--track", f"tensorboard:{tmp_path / 'logs'}")
-    _train(args, tmp_path / "ml", "--track", f"mlflow:sqlite:///{tmp_path / 'm.db'}")
+    for folder, extra in (
+        ("plain", []),
+        ("tb", ["--track", f"tensorboard:{tmp_path / 'logs'}"]),
+        ("ml", [f"--track=mlflow:sqlite:///{tmp_path / 'm.db'}"]),
+    ):  # the command line as a shell would pass it, which config.json records
+        out = ["--out", str(tmp_path / folder), "--no-progress", *extra]
+        monkeypatch.setattr("sys.argv", ["memetic-mj", *args, *out])
+        _train(args, tmp_path / folder, *extra)
     for folder in ("tb", "ml"):
         for f in RESULT_FILES:
             a, b = (tmp_path / "plain" / f).read_bytes(), (tmp_path / folder / f).read_bytes()
             if f == "config.json":  # the same but for where it was written and how long it took
-                a, b = (json.loads(x) | {"elapsed_s": 0, "command": json.loads(x)["command"][-3:]} for x in (a, b))
+                a, b = (json.loads(x) | {"elapsed_s": 0, "command": _without_out(json.loads(x)["command"])} for x in (a, b))
             assert a == b, (folder, f)
     assert "--track" not in json.loads((tmp_path / "tb" / "config.json").read_text())["command"]
 
