@@ -160,7 +160,13 @@ def _reference(spec):
 
 @pytest.mark.parametrize(
     "learner, over",
-    [("memetic", {}), ("memetic", {"imitated_score": "donor"}), ("ga", {"fitness_trials": 2}), ("ga", {})],
+    [
+        ("memetic", {}),
+        ("memetic", {"imitated_score": "donor"}),
+        ("ga", {"fitness_trials": 2}),
+        ("ga", {}),
+        ("ga", {"steady_state": "keep_if_top"}),
+    ],
 )
 def test_engine_follows_the_fleet_clock_event_order(learner, over, monkeypatch):
     """Whatever the pool size and however often the events are handled while trials run
@@ -179,6 +185,180 @@ def test_engine_follows_the_fleet_clock_event_order(learner, over, monkeypatch):
         for key in ("tables", "best"):
             assert_array_equal(got[key], pol[key])
     assert_array_equal(fleet_steps(length, "async")[1], end_at)  # the saved clock is the one events followed
+
+
+COMPILED_CASES = [
+    ("ga", {}),
+    ("ga", {"steady_state": "keep_if_top"}),
+    ("ga", {"fitness_trials": 3}),
+    ("ga", {"population": 7, "elite_fraction": 0.3, "mutation_rate": 0.3}),
+    ("ga", {"elite_fraction": 0.0, "fitness_bonus": 2.0}),
+    ("ga", {"steady_state": "keep_if_top", "elite_fraction": 0.5, "fitness_trials": 2}),
+    ("memetic", {}),
+    ("memetic", {"imitated_score": "donor"}),
+    ("memetic", {"imitated_score": "reset", "allele_bonus": 0.5}),
+    ("memetic", {"imitate_before_flip": True}),
+    ("memetic", {"imitate_before_flip": True, "imitated_score": "donor"}),
+]
+
+
+@pytest.mark.parametrize("learner, over", COMPILED_CASES)
+def test_the_compiled_event_handler_is_the_learners_own_tell_and_ask(learner, over, monkeypatch):
+    """A learner's compiled event handler gives the results of its ``tell_robots`` and
+    ``ask_robots`` called one event at a time, and leaves every run's stream where they leave
+    it, however few events' uniforms are drawn ahead (1: a run's draws run out at almost every
+    event and the unused ones are given back)."""
+    import memetic_mj.experiments.asynchronous as A
+
+    spec = _spec(learner, runs=3, trials=12, schedule="async", **over)
+    assert spec.algo.compiled_events(spec.config) is not None
+
+    def run(fast: bool, per_draw: int = A.EVENTS_PER_DRAW):
+        monkeypatch.setattr(A, "EVENTS_PER_DRAW", per_draw)
+        if not fast:
+            monkeypatch.setattr(type(spec.algo), "compiled_events", lambda self, cfg: None)
+        rngs = RunRngs.from_seed(spec.seed, spec.runs)
+        got = run_learner(spec, make_backend("kinematic", spec.config.task), rngs, pool_size=5)
+        monkeypatch.undo()
+        return got, rngs.state()
+
+    want, want_streams = run(False)
+    for per_draw in (A.EVENTS_PER_DRAW, 1):
+        got, streams = run(True, per_draw)
+        assert got.keys() == want.keys()
+        for key in want:
+            assert_array_equal(got[key], want[key], err_msg=key)
+        assert streams == want_streams
+
+
+def _clock(runs, p, k, steps, n_states, seeds, draws, rng):
+    """An EventClock with one ended evaluation per run (robot ``robot[r]``, at step ``at[r]``),
+    every other robot of the run still running with a later bound; run r's uniforms drawn
+    from a Generator seeded ``seeds[r]``."""
+    from memetic_mj.learners.base import EventClock
+
+    robot = rng.integers(0, p, runs)
+    at = rng.integers(0, steps, runs)
+    at[:3] = steps - 1  # some runs' last evaluation: told, not asked again
+    step = np.tile(at[:, None], (1, p))
+    began = rng.integers(0, 50, (runs, p))
+    key = (began + 100) * p + np.arange(p)
+    end = rng.integers(0, 50, runs)
+    key[np.arange(runs), robot] = end * p + robot
+    pending = np.zeros((runs, p), bool)
+    pending[np.arange(runs), robot] = True
+    outcome = rng.integers(1, 4, runs * steps * p * k).astype(np.int8)
+    u = np.stack([np.random.default_rng(sd).random(draws) for sd in seeds])
+    n = runs * p
+    clock = EventClock(
+        key=key, pending=pending, outcome=outcome, length=np.ones_like(outcome, np.uint16), step=step, began=began,
+        steps=steps, k=k, u=u, pos=np.zeros(runs, np.int64), fill=np.full(runs, draws, np.int64),
+        starved=np.zeros(runs, bool), out_run=np.empty(n, np.int64), out_robot=np.empty(n, np.int64),
+        out_goal=np.empty((n, k)), out_hitch=np.empty((n, k)), out_tables=np.empty((n, n_states), np.int8),
+        n_out=np.zeros(1, np.int64), traces=rng.random((n * k, n_states)),
+    )  # fmt: skip
+    return clock, robot, end
+
+
+@pytest.mark.parametrize("over", [{}, {"steady_state": "keep_if_top"}, {"fitness_trials": 2, "elite_fraction": 0.34}])
+def test_the_compiled_ga_event_is_tell_robots_then_ask_robots_on_any_state(over):
+    """On arbitrary states (fitness with ties, robots without a fitness holding one, some runs'
+    last evaluation), one event per run through the compiled handler leaves the state, the
+    clock and the next evaluations exactly as ``tell_robots`` then ``ask_robots`` do with the
+    same streams, and uses exactly their draws."""
+    rng = np.random.default_rng(5)
+    runs, p, steps = 400, 6, 4
+    spec = _spec("ga", runs=runs, trials=steps, population=p, schedule="async", **over)
+    algo, cfg, k, n_states = spec.algo, spec.config, spec.trials_per_step, spec.config.task.n_states
+    draws, handle = algo.compiled_events(cfg)
+    seeds = rng.integers(0, 2**32, runs)
+    clock, robot, end = _clock(runs, p, k, steps, n_states, seeds, draws + 3, rng)
+    state = {
+        "tables": rng.integers(0, 2, (runs, p, n_states)).astype(np.int8),
+        "fitness": cfg.ga.fitness_bonus + rng.integers(0, k + 1, (runs, p)).astype(float),
+        "evaluated": rng.random((runs, p)) < 0.7,
+        "best": np.zeros((runs, n_states), np.int8),
+    }
+    want = {key: v.copy() for key, v in state.items()}
+    at = clock.step[np.arange(runs), robot].copy()
+    base = ((np.arange(runs) * steps + at) * p + robot) * k
+    dest = base[:, None] + np.arange(k)
+    streams = RunRngs([np.random.default_rng(sd) for sd in seeds])
+    told = Told(clock.outcome[dest], clock.length[dest])
+    last = at == steps - 1
+    all_runs = np.arange(runs)
+    algo.tell_robots(cfg, want, all_runs, robot, streams, told, last)
+    more = np.flatnonzero(~last)
+    ask = algo.ask_robots(cfg, want, more, robot[more], streams.subset(more))
+    assert handle(cfg, state, clock) == runs
+    for key in want:
+        assert_array_equal(state[key], want[key], err_msg=key)
+    n = int(clock.n_out[0])
+    assert n == len(more)
+    assert_array_equal(clock.out_run[:n], more)
+    assert_array_equal(clock.out_robot[:n], robot[more])
+    assert_array_equal(clock.out_goal[:n], ask.goal)
+    assert_array_equal(clock.out_hitch[:n], ask.hitch)
+    assert_array_equal(clock.out_tables[:n], ask.tables[:, 0])
+    probe = np.stack([g.random(1) for g in streams.generators])[:, 0]  # each stream's next uniform ...
+    assert_array_equal(probe, clock.u[all_runs, clock.pos])  # ... is the first the handler left unused
+    assert_array_equal(clock.step[all_runs, robot], at + 1)
+    assert_array_equal(clock.began[all_runs, robot], end)
+    assert not clock.pending.any() and not clock.starved.any()
+    assert_array_equal(clock.key[all_runs, robot], np.where(last, np.iinfo(np.int64).max, end * p + robot))
+
+
+@pytest.mark.parametrize(
+    "over",
+    [{}, {"imitated_score": "donor"}, {"imitated_score": "reset", "allele_bonus": 0.3}, {"imitate_before_flip": True},
+     {"imitate_before_flip": True, "imitated_score": "donor"}],
+)  # fmt: skip
+def test_the_compiled_memetic_event_is_tell_robots_then_ask_robots_on_any_state(over):
+    """On arbitrary states (signed scores, ties, some runs' last trial), one event per run
+    through the compiled handler leaves tables, scores, the clock and the next trials exactly
+    as ``tell_robots`` then ``ask_robots`` do with the same streams, and uses their draws."""
+    rng = np.random.default_rng(8)
+    runs, p, steps = 300, 5, 4
+    spec = _spec("memetic", runs=runs, trials=steps, population=p, schedule="async", **over)
+    algo, cfg, n_states = spec.algo, spec.config, spec.config.task.n_states
+    draws, handle = algo.compiled_events(cfg)
+    seeds = rng.integers(0, 2**32, runs)
+    clock, robot, end = _clock(runs, p, 1, steps, n_states, seeds, draws + 2, rng)
+    scores = rng.random((runs, p, n_states)) * 1.4 - 0.2
+    scores[rng.random(scores.shape) < 0.2] = 0.5  # ties
+    state = {"tables": rng.integers(0, 2, (runs, p, n_states)).astype(np.int8), "scores": scores}
+    want = {key: v.copy() for key, v in state.items()}
+    all_runs = np.arange(runs)
+    at = clock.step[all_runs, robot].copy()
+    dest = ((all_runs * steps + at) * p + robot)[:, None]
+    streams = RunRngs([np.random.default_rng(sd) for sd in seeds])
+    told = Told(clock.outcome[dest], clock.length[dest], clock.traces[all_runs * p + robot][:, None])
+    last = at == steps - 1
+    algo.tell_robots(cfg, want, all_runs, robot, streams, told, last)
+    more = np.flatnonzero(~last)
+    ask = algo.ask_robots(cfg, want, more, robot[more], streams.subset(more))
+    assert handle(cfg, state, clock) == runs
+    for key in want:
+        assert_array_equal(state[key], want[key], err_msg=key)
+    n = int(clock.n_out[0])
+    assert_array_equal(clock.out_run[:n], more)
+    assert_array_equal(clock.out_robot[:n], robot[more])
+    assert_array_equal(clock.out_goal[:n], ask.goal)
+    assert_array_equal(clock.out_hitch[:n], ask.hitch)
+    assert_array_equal(clock.out_tables[:n], ask.tables[:, 0])
+    probe = np.stack([g.random(1) for g in streams.generators])[:, 0]
+    assert_array_equal(probe, clock.u[all_runs, clock.pos])
+    assert_array_equal(clock.key[all_runs, robot], np.where(last, np.iinfo(np.int64).max, end * p + robot))
+
+
+def test_the_fleets_communication_and_splicing_variants_have_no_compiled_handler():
+    """Memetic learning with a splicing variant or an imperfect channel runs tell_robots per
+    pass (the compiled handler is the paper's splicing only)."""
+    for over in ({"splicing": "region"}, {"donor_threshold": 0.5}, {"generalization": 0.1}):
+        assert _spec("memetic", schedule="async", **over).algo.compiled_events(_spec("memetic", **over).config) is None
+    cfg = dataclasses.replace(_spec("memetic").config, comms=dataclasses.replace(Config().comms, loss=0.5))
+    assert _spec("memetic").algo.compiled_events(cfg) is None
+    assert _spec("memetic").algo.compiled_events(_spec("memetic").config) is not None
 
 
 def test_async_client_shares_an_engine_with_other_clients():

@@ -26,7 +26,7 @@ import numpy as np
 from memetic_mj.engine.trials import Job
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.jit import compiled
-from memetic_mj.learners.base import Ask, Told
+from memetic_mj.learners.base import Ask, EventClock, Told
 from memetic_mj.rig.task import Outcome
 from memetic_mj.rng import RunRngs
 
@@ -36,6 +36,9 @@ POLL_EVERY = 8
 backend (:meth:`AsyncClient.poll`). On MuJoCo, where the physics outweighs a pass, events are
 handled every control step, so that no rig idles."""
 _RUNNING_CODE = int(Outcome.RUNNING)
+EVENTS_PER_DRAW = 32
+"""Events' worth of uniforms drawn ahead per run for a compiled event handler (the draws left
+over are given back to the run's stream, :meth:`AsyncClient._give_back`)."""
 
 
 class AsyncClient:
@@ -64,6 +67,20 @@ class AsyncClient:
         self.done_runs = np.zeros(r, dtype=bool)
         self._robot = np.arange(self.p)
         self._polls = 0
+        fast = self.algo.compiled_events(self.cfg)
+        self._handle = None if fast is None else fast[1]
+        if fast is not None:  # the learner's compiled event handler, on pre-drawn uniforms
+            b = fast[0] * EVENTS_PER_DRAW
+            self.clock = EventClock(
+                key=np.empty((r, self.p), np.int64), pending=np.empty((r, self.p), bool),
+                outcome=self.outcome, length=self.length, step=self.step, began=self.began,
+                steps=self.steps, k=self.k, u=np.zeros((r, b)), pos=np.zeros(r, np.int64),
+                fill=np.zeros(r, np.int64), starved=np.zeros(r, bool),
+                out_run=np.empty(r * self.p, np.int64), out_robot=np.empty(r * self.p, np.int64),
+                out_goal=np.empty((r * self.p, self.k)), out_hitch=np.empty((r * self.p, self.k)),
+                out_tables=np.empty((r * self.p, self.cfg.task.n_states), np.int8), n_out=np.zeros(1, np.int64),
+                traces=self.traces if self.traces is not None else np.zeros((0, 0)),
+            )  # fmt: skip
 
     # -- where a robot's trials live ----------------------------------------------------------
 
@@ -124,11 +141,16 @@ class AsyncClient:
         if self._polls % every and not getattr(progress, "idle", True):
             return []  # trials are running: decide at the next pass
         dest, lower = progress()  # trials in slots have taken at least `lower` steps
-        key, pending = np.empty((r, p), np.int64), np.empty((r, p), bool)
+        if self._handle is not None:
+            key, pending = self.clock.key, self.clock.pending
+        else:
+            key, pending = np.empty((r, p), np.int64), np.empty((r, p), bool)
         _bounds_kernel(
             self.outcome, self.length, self.step, self.steps, self.began, p, self.k,
             np.ascontiguousarray(dest, np.int64), np.ascontiguousarray(lower, np.int64), key, pending,
         )  # fmt: skip
+        if self._handle is not None:
+            return self._poll_compiled()
         go, robots, end = np.empty(r, np.int64), np.empty(r, np.int64), np.empty(r, np.int64)
         jobs, any_event = [], False
         while True:
@@ -145,6 +167,45 @@ class AsyncClient:
         if any_event:
             self._finish_runs()
         return jobs
+
+    def _poll_compiled(self) -> list[Job]:
+        """:meth:`poll`'s events through the learner's compiled handler: it goes through each
+        run's events that may go, in order, on uniforms drawn ahead from the run's own stream;
+        a run whose uniforms run out gets more and the handler goes on."""
+        c = self.clock
+        c.n_out[0] = 0
+        events = 0
+        while True:
+            c.starved[:] = False
+            events += self._handle(self.cfg, self.state, c)
+            starved = np.flatnonzero(c.starved)
+            if not starved.size:
+                break
+            self._give_back(starved)
+            for run in starved:
+                self.rngs.generators[run].random(out=c.u[run])
+            c.pos[starved], c.fill[starved] = 0, c.u.shape[1]
+        if not events:
+            return []
+        if self.progress is not None:
+            self.progress(events * self.k)
+        self._finish_runs()
+        n = int(c.n_out[0])
+        if not n:
+            return []
+        runs, robots = c.out_run[:n].copy(), c.out_robot[:n].copy()
+        tables = np.repeat(c.out_tables[:n, None], self.k, axis=1)
+        return self._jobs(runs, robots, Ask(c.out_goal[:n].copy(), c.out_hitch[:n].copy(), tables))
+
+    def _give_back(self, runs: np.ndarray) -> None:
+        """Rewind each of ``runs``' streams by the uniforms drawn ahead and not used, so that
+        it stands where the draws the handler used leave it."""
+        c = self.clock
+        for run in runs:
+            left = int(c.fill[run] - c.pos[run])
+            if left:
+                self.rngs.generators[run].bit_generator.advance(-left)
+        c.pos[runs] = c.fill[runs] = 0
 
     # -- events -----------------------------------------------------------------------------
 
@@ -173,6 +234,8 @@ class AsyncClient:
     def _finish_runs(self) -> None:
         over = np.flatnonzero(~self.done_runs & (self.step >= self.steps).all(axis=1))
         if over.size:
+            if self._handle is not None:
+                self._give_back(over)
             self.algo.finish(self.cfg, self.state, over, self.rngs.subset(over))
             self.done_runs[over] = True
 

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from memetic_mj.config import ConfigError
+from memetic_mj.jit import compiled
 from memetic_mj.rig.task import Outcome, random_tables
 from memetic_mj.rng import Rng
 
@@ -67,6 +68,65 @@ class Told:
     def feedback(self) -> np.ndarray:
         """+1 for success, -1 for failure (Eq. 3's f)."""
         return np.where(self.success, 1.0, -1.0)
+
+
+@dataclass
+class EventClock:
+    """What a learner's compiled event handler (:meth:`Learner.compiled_events`) works on: the
+    asynchronous client's fleet clock and trial buffers, and each run's pre-drawn uniforms.
+
+    ``key``/``pending`` (R, P): each robot's event key (time * P + robot) and whether its
+    evaluation has ended; ``outcome``/``length``: the flat trial buffers, (R, steps, P, k);
+    ``step``/``began`` (R, P): evaluations completed and the fleet step the current one began.
+    ``u`` (R, B): run r's next uniforms from its own stream are ``u[r, pos[r]:fill[r]]``. A
+    handler goes through each run's events in (time, robot) order as long as they may go (no
+    other robot of the run can still end before), and stops a run (``starved[r] = True``)
+    rather than start an event whose draws are not all in ``u``. It writes each next evaluation
+    to ``out_*`` (``n_out[0]`` of them: run, robot, start angles (k,) and table) and returns the
+    number of events handled."""
+
+    key: np.ndarray
+    pending: np.ndarray
+    outcome: np.ndarray
+    length: np.ndarray
+    step: np.ndarray
+    began: np.ndarray
+    steps: int
+    k: int
+    u: np.ndarray
+    pos: np.ndarray
+    fill: np.ndarray
+    starved: np.ndarray
+    out_run: np.ndarray
+    out_robot: np.ndarray
+    out_goal: np.ndarray
+    out_hitch: np.ndarray
+    out_tables: np.ndarray
+    n_out: np.ndarray
+    traces: np.ndarray
+    """(R x P x k, S): each robot's last trials' final eligibility traces, if the learner asks
+    for them (else an empty array)."""
+
+
+def next_event(key, pending, run):  # pragma: no cover - compiled
+    """For a compiled event handler: the robot of run ``run`` whose event may go now (the least
+    key among the ``pending`` robots, if no other robot of the run has a lower one), and its
+    key; (-1, 0) if none may."""
+    never = np.iinfo(np.int64).max
+    first, first_key, others = -1, never, never
+    for robot in range(key.shape[1]):
+        kk = key[run, robot]
+        if pending[run, robot]:
+            if kk < first_key:
+                first, first_key = robot, kk
+        elif kk < others:
+            others = kk
+    if first < 0 or first_key >= others:
+        return -1, 0
+    return first, first_key
+
+
+next_event = compiled(next_event, inline=True)
 
 
 SCHEDULES = ("generational", "async")
@@ -149,6 +209,14 @@ class Learner:
         initial ones, in place; every random draw of ``init`` has been made already."""
         for key in self.warm_keys:
             state[key][...] = saved[key]
+
+    def compiled_events(self, cfg) -> tuple[int, Any] | None:
+        """The asynchronous schedule's fast path, if this learner has one for ``cfg``: (the
+        uniforms one event draws at most, ``handle(cfg, state, clock)``), where ``handle`` does
+        what ``tell_robots`` then ``ask_robots`` do, event by event and with the same draws, on
+        an :class:`EventClock` (its doc). None (the default): the client calls ``tell_robots``
+        and ``ask_robots`` on one event per run at a time."""
+        return None
 
     def finish(self, cfg, state: dict, runs: np.ndarray, rngs: Rng) -> None:
         """After the asynchronous schedule's last event of ``runs`` (default: nothing to do)."""

@@ -38,7 +38,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from memetic_mj.config import ConfigError, check, check_range
-from memetic_mj.learners.base import SCHEDULES, Ask, Learner, Told, random_tables
+from memetic_mj.jit import compiled
+from memetic_mj.learners.base import SCHEDULES, Ask, EventClock, Learner, Told, next_event, random_tables
 from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
 
@@ -188,6 +189,129 @@ def steady_state_replace(
     return np.where(elite[:, None], tables[rows, robots], child), elite
 
 
+def _steady_state_events(
+    key,
+    pending,
+    outcome,
+    length,
+    step,
+    began,
+    steps,
+    k,
+    u,
+    pos,
+    fill,
+    starved,
+    out_run,
+    out_robot,
+    out_goal,
+    out_hitch,
+    out_tables,
+    n_out,
+    tables,
+    fitness,
+    evaluated,
+    n_elite,
+    matched,
+    bonus,
+    rate,
+    goal_scale,
+    hitch_scale,
+):  # pragma: no cover - compiled
+    """:meth:`GA.tell_robots` then :meth:`GA.ask_robots` for every event that may go
+    (:class:`~memetic_mj.learners.base.EventClock`), run by run, with the draws of
+    :func:`steady_state_replace` and :func:`~memetic_mj.rig.task.sample_start` in their order."""
+    r, p, n_loci = tables.shape
+    never = np.iinfo(np.int64).max
+    draws = (p if matched else 0) + 4 + n_loci + 2 * k
+    cum = np.empty(p)
+    child = np.empty(n_loci, tables.dtype)
+    events = 0
+    for run in range(r):
+        while True:
+            first, first_key = next_event(key, pending, run)
+            if first < 0:
+                break
+            if fill[run] - pos[run] < draws:
+                starved[run] = True
+                break
+            i, end = first, first_key // p
+            s = step[run, i]
+            base = ((run * steps + s) * p + i) * k
+            wins = 0
+            for j in range(k):
+                if outcome[base + j] == 1:
+                    wins += 1
+            fitness[run, i] = wins + bonus
+            evaluated[run, i] = True
+            at = pos[run]
+            own = fitness[run, i]
+            if matched:  # rank by (-fitness, tie uniform, index) among the evaluated: lexsort's order
+                tie_i = u[run, at + i]
+                ahead = 0
+                for j in range(p):
+                    if evaluated[run, j] and j != i:
+                        f = fitness[run, j]
+                        if f > own or (f == own and (u[run, at + j] < tie_i or (u[run, at + j] == tie_i and j < i))):
+                            ahead += 1
+                at += p
+            else:
+                ahead = 0
+                for j in range(p):
+                    if evaluated[run, j] and fitness[run, j] > own:
+                        ahead += 1
+            elite = ahead < n_elite
+            total = 0.0
+            for j in range(p):
+                total += fitness[run, j] if evaluated[run, j] else 0.0
+                cum[j] = total
+            x0, x1 = u[run, at] * total, u[run, at + 1] * total
+            c0 = c1 = 0
+            for j in range(p):
+                c0 += cum[j] <= x0
+                c1 += cum[j] <= x1
+            p0, p1 = min(c0, p - 1), min(c1, p - 1)
+            a = np.int64(np.floor(u[run, at + 2] * (n_loci - 1))) + 1
+            b = np.int64(np.floor(u[run, at + 3] * (n_loci - 2))) + 1
+            if b >= a:
+                b += 1
+            lo, hi = min(a, b), max(a, b)
+            at += 4
+            for locus in range(n_loci):
+                v = tables[run, p1, locus] if lo <= locus < hi else tables[run, p0, locus]
+                if u[run, at + locus] < rate:
+                    v = 1 - v
+                child[locus] = v
+            at += n_loci
+            last = s == steps - 1
+            if not last and not elite:
+                tables[run, i] = child
+                if matched:  # an untested child has no fitness until its evaluation ends
+                    evaluated[run, i] = False
+                    fitness[run, i] = 0.0
+            step[run, i] = s + 1
+            began[run, i] = end
+            pending[run, i] = False
+            events += 1
+            if last:
+                key[run, i] = never
+            else:
+                key[run, i] = end * p + i  # its next evaluation starts now
+                o = n_out[0]
+                out_run[o], out_robot[o] = run, i
+                for j in range(k):
+                    out_goal[o, j] = goal_scale * (2 * u[run, at + 2 * j] - 1)
+                    out_hitch[o, j] = hitch_scale * (2 * u[run, at + 2 * j + 1] - 1)
+                at += 2 * k
+                out_tables[o] = tables[run, i]
+                n_out[0] = o + 1
+            pos[run] = at
+    return events
+
+
+_steady_state_events = compiled(_steady_state_events)
+
+
 class GA(Learner):
     """Per step (a generation): each individual's k trials, then the next generation; after the
     last generation, each run's best individual (ties broken at random)."""
@@ -264,6 +388,21 @@ class GA(Learner):
             child = ~keep & ~elite
             state["evaluated"][runs[child], robots[child]] = False
             state["fitness"][runs[child], robots[child]] = 0.0
+
+    def compiled_events(self, cfg):
+        ga = cfg.ga
+        matched = ga.steady_state == "matched"
+
+        def handle(cfg, state, c: EventClock) -> int:
+            return _steady_state_events(
+                c.key, c.pending, c.outcome, c.length, c.step, c.began, c.steps, c.k, c.u, c.pos, c.fill, c.starved,
+                c.out_run, c.out_robot, c.out_goal, c.out_hitch, c.out_tables, c.n_out,
+                state["tables"], state["fitness"], state["evaluated"], n_elites(ga), matched, float(ga.fitness_bonus),
+                float(ga.mutation_rate), float(np.radians(cfg.task.start_goal_angle_deg)),
+                float(np.radians(cfg.task.start_hitch_angle_deg)),
+            )  # fmt: skip
+
+        return (ga.population if matched else 0) + 4 + cfg.task.n_states + 2 * ga.fitness_trials, handle
 
     def finish(self, cfg, state, runs, rngs):
         fitness = state["fitness"][runs]

@@ -43,7 +43,7 @@ import numpy as np
 from memetic_mj.config import check, check_range
 from memetic_mj.engine.eligibility import apply_feedback
 from memetic_mj.jit import compiled
-from memetic_mj.learners.base import SCHEDULES, Ask, Learner, Told, random_tables
+from memetic_mj.learners.base import SCHEDULES, Ask, EventClock, Learner, Told, next_event, random_tables
 from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
 
@@ -330,6 +330,115 @@ def splice_robot(
     return new, replace, donors
 
 
+IMITATED_SCORES = ("keep", "donor", "reset")
+
+
+def _async_events(
+    key,
+    pending,
+    outcome,
+    step,
+    began,
+    steps,
+    u,
+    pos,
+    fill,
+    starved,
+    out_run,
+    out_robot,
+    out_goal,
+    out_hitch,
+    out_tables,
+    n_out,
+    tables,
+    scores,
+    traces,
+    before_flip,
+    mode,
+    bonus,
+    goal_scale,
+    hitch_scale,
+):  # pragma: no cover - compiled
+    """:meth:`Memetic.tell_robots` (the paper's splicing; ``mode`` indexes
+    :data:`IMITATED_SCORES`) then :meth:`Memetic.ask_robots` for every event that may go
+    (:class:`~memetic_mj.learners.base.EventClock`), run by run, with the draws of
+    :func:`splice_robot` and :func:`~memetic_mj.rig.task.sample_start` in their order;
+    ``traces`` (R x P, L): each robot's last trial's final traces."""
+    r, p, n_loci = tables.shape
+    never = np.iinfo(np.int64).max
+    draws = 2 * n_loci + 2
+    cum = np.empty(p)
+    replaced = np.zeros(n_loci, np.bool_)
+    donor = np.zeros(n_loci, np.int64)
+    new_score = np.empty(n_loci)
+    events = 0
+    for run in range(r):
+        while True:
+            i, first_key = next_event(key, pending, run)
+            if i < 0:
+                break
+            if fill[run] - pos[run] < draws:
+                starved[run] = True
+                break
+            end, s = first_key // p, step[run, i]
+            success = outcome[(run * steps + s) * p + i] == 1
+            f = 1.0 if success else -1.0
+            row = run * p + i
+            for locus in range(n_loci):  # the direct update (Eq. 3), or the signed scores
+                sv = scores[run, i, locus] + traces[row, locus] * f
+                if before_flip:
+                    scores[run, i, locus] = sv
+                else:
+                    if sv < 0:
+                        tables[run, i, locus] = 1 - tables[run, i, locus]
+                    scores[run, i, locus] = min(abs(sv), 1.0)
+            at = pos[run]
+            for locus in range(n_loci):  # splicing: L retention uniforms, then L donor uniforms
+                replaced[locus] = not success and not (u[run, at + locus] < max(scores[run, i, locus], 0.0))
+                if replaced[locus]:  # (donor[] is read at the replaced loci only)
+                    total = 0.0
+                    for d in range(p):
+                        total += max(scores[run, d, locus], 0.0) + bonus
+                        cum[d] = total
+                    x = u[run, at + n_loci + locus] * total
+                    c = 0
+                    for d in range(p):
+                        c += cum[d] <= x
+                    donor[locus] = min(c, p - 1)
+            at += 2 * n_loci
+            for locus in range(n_loci):
+                own = min(abs(scores[run, i, locus]), 1.0)
+                if replaced[locus] and mode == 1:
+                    own = min(max(scores[run, donor[locus], locus], 0.0), 1.0)
+                elif replaced[locus] and mode == 2:
+                    own = 0.0
+                new_score[locus] = own
+            for locus in range(n_loci):
+                if replaced[locus]:
+                    tables[run, i, locus] = tables[run, donor[locus], locus]
+                scores[run, i, locus] = new_score[locus]
+            step[run, i] = s + 1
+            began[run, i] = end
+            pending[run, i] = False
+            events += 1
+            if s == steps - 1:
+                key[run, i] = never
+            else:
+                key[run, i] = end * p + i  # its next trial starts now
+                o = n_out[0]
+                out_run[o], out_robot[o] = run, i
+                out_goal[o, 0] = goal_scale * (2 * u[run, at] - 1)
+                out_hitch[o, 0] = hitch_scale * (2 * u[run, at + 1] - 1)
+                at += 2
+                out_tables[o] = tables[run, i]
+                n_out[0] = o + 1
+            pos[run] = at
+    return events
+
+
+_async_events = compiled(_async_events)
+
+
 class Memetic(Learner):
     """Per step (a generation): one trial for each individual, the direct-experience update for
     all, then imitation by the failed. Best individual: the highest total score (ties to the
@@ -421,6 +530,22 @@ class Memetic(Learner):
             at_copy = np.zeros_like(own)
         scores[runs, robots] = np.where(replace, at_copy, own)
         tables[runs, robots] = new
+
+    def compiled_events(self, cfg):
+        mc = cfg.memetic
+        if mc.variant or not cfg.comms.default:
+            return None  # the fleet's communication and the splicing variants: tell_robots per pass
+
+        def handle(cfg, state, c: EventClock) -> int:
+            return _async_events(
+                c.key, c.pending, c.outcome, c.step, c.began, c.steps, c.u, c.pos, c.fill, c.starved,
+                c.out_run, c.out_robot, c.out_goal, c.out_hitch, c.out_tables, c.n_out,
+                state["tables"], state["scores"], c.traces, mc.imitate_before_flip, IMITATED_SCORES.index(mc.imitated_score),
+                float(mc.allele_bonus), float(np.radians(cfg.task.start_goal_angle_deg)),
+                float(np.radians(cfg.task.start_hitch_angle_deg)),
+            )  # fmt: skip
+
+        return 2 * cfg.task.n_states + 2, handle
 
     def policies(self, cfg, state):
         tables, scores = state["tables"], state["scores"]
