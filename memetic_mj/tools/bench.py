@@ -11,7 +11,8 @@
   on the lockstep schedule of a batch engine (every run waits for the slowest trial of all); also
   each asynchronous experiment of the paper's study beside its generational twin there (the
   same config but for the schedule: ``memetic_async`` and ``memetic``, ``ga_k1_async_matched``
-  and ``ga_k1``), and the first's trials/s over the second's;
+  and ``ga_k1``), and the first's trials/s over the second's, at those short budgets and at
+  the study's 100 runs (50 trials per robot);
 * the processes executor's speed-up over one process for a 100-run x 50-generation kinematic
   memetic experiment (2 workers);
 * peak memory of a 100-run x 50-robot MuJoCo batch.
@@ -291,6 +292,25 @@ def _async_pairs(cfg: Config) -> list[tuple[str, Config, str, Config]]:
     return pairs
 
 
+def async_pairs_trials_per_s(cfg: Config, runs: int, budget: int, repeats: int) -> dict:
+    """Trials/s of each asynchronous experiment of the paper's study and of its generational twin
+    (:func:`_async_pairs`) on the kinematic backend, ``runs`` runs x ``budget`` trials per robot,
+    each the best of ``repeats`` taken in turns (the pair's two sides alternate, so that a slow
+    stretch of the host hits both), and the first over the second."""
+    from memetic_mj.analysis.study import load_study
+
+    learner = {n: e.learner for n, e in load_study().experiments.items()}
+    out = {"runs": runs, "trials_per_robot": budget, "trials_per_s": {}, "async_over_generational": {}}
+    for name, c, twin, tc in _async_pairs(cfg):
+        best = {name: 0.0, twin: 0.0}
+        for _ in range(repeats):
+            for key, conf in ((name, c), (twin, tc)):
+                best[key] = max(best[key], learner_trials_per_s(conf, "kinematic", learner[name], runs, budget))
+        out["trials_per_s"].update(best)
+        out["async_over_generational"][name] = best[name] / best[twin]
+    return out
+
+
 def _learner_cases(cfg: Config) -> list[tuple[str, object, Config]]:
     """(key, learner, config) of the learners timed: every registered learner with its defaults,
     then each pair of :func:`_async_pairs` (the twin left out where a learner's defaults are it)."""
@@ -346,6 +366,11 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     r["async_over_generational"] = {
         f"{a}/{be}": tps[f"{a}/{be}"] / tps[f"{g}/{be}"] for a, _, g, _ in _async_pairs(cfg) for be in ("kinematic", "mujoco")
     }
+    # the same pairs at the study's run count: at the short budgets above, the end of each
+    # fleet clock (a few robots still running) weighs as much as the learning
+    runs, budget = (4, 4) if quick else (100, 50)
+    log(f"the asynchronous schedule beside the generational, {runs} runs x {budget} trials per robot (kinematic) ...")
+    r["async_100_runs_kinematic"] = async_pairs_trials_per_s(cfg, runs, budget, 2 if quick else 3)
     # 250 generations: a short experiment is dominated by the workers' start-up (about 1-2 s,
     # numba's cached kernels included), which 50 generations (5 s in one process) no longer hide
     log("processes executor vs one process (100 runs x 250 generations, kinematic) ...")
@@ -410,6 +435,15 @@ def format_table(r: dict) -> str:
         rows.append((f"{k}", f"{v:,.0f} trials/s (lockstep schedule: {r['trials_per_s_lockstep'][k]:,.0f})"))
     for k, v in r.get("async_over_generational", {}).items():
         rows.append((f"{k}: asynchronous over generational", f"{v:.2f} x the trials/s"))
+    a = r.get("async_100_runs_kinematic")
+    if a:
+        for k, v in a["async_over_generational"].items():
+            rows.append(
+                (
+                    f"{k}/kinematic, {a['runs']} runs x {a['trials_per_robot']} trials per robot",
+                    f"{a['trials_per_s'][k]:,.0f} trials/s: {v:.2f} x its generational twin's",
+                )
+            )
     e = r["executor_100_runs_kinematic"]
     rows.append(
         (
