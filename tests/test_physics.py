@@ -211,6 +211,31 @@ def test_thread_count_does_not_change_results(cfg):
     assert_array_equal(a.length, b.length)
 
 
+def test_a_reset_without_its_forward_pass_changes_nothing_the_physics_reads(cfg, monkeypatch):
+    """The backend resets slots without the Batch's forward pass (the state is written and
+    settled next): a stream of trials, many resets of used slots among them, ends in the same
+    states, bit for bit, as with the forward pass."""
+    from mujoco import batch
+
+    from memetic_mj.engine.random_client import RandomTableStream
+    from memetic_mj.engine.trials import Engine
+
+    def run():
+        mj = MujocoBackend(cfg.task, threads=2)
+        stats = Engine(mj, cfg.task, 12).run([RandomTableStream(cfg, 12, np.random.default_rng(3))], max_control_steps=300)
+        return mj.qpos(), mj.qvel(), np.asarray(mj.batch.warning).copy(), stats.trials
+
+    qpos, qvel, warn, trials = run()
+    assert trials > 24  # every slot was reset after a used trial, most more than once
+    full = batch.Batch.reset
+    monkeypatch.setattr(batch.Batch, "reset", lambda self, ids=None, keyframe=-1, stage=None: full(self, ids, keyframe))
+    q2, v2, w2, t2 = run()
+    assert t2 == trials
+    assert_array_equal(q2, qpos)
+    assert_array_equal(v2, qvel)
+    assert_array_equal(w2, warn)
+
+
 def test_control_period_must_fit_the_timestep(cfg):
     task = dataclasses.replace(cfg.task, control_period_s=0.0123)
     with pytest.raises(ConfigError, match="whole multiple"):

@@ -80,7 +80,7 @@ class MujocoBackend(Observable):
         if self._models_stale:  # a mixed fleet's slots changed builds: each runs on its build's model
             self.batch.set_models([self.build_models[b] for b in self._slot_build])
             self._models_stale = False
-        self.batch.reset(ids)
+        self._reset(ids)
         geom = self.geometry_of(ids)
         qpos, qvel = np.array(self._qpos[ids]), np.array(self._qvel[ids])
         write_start(qpos, qvel, pose, self.layout, geom, self.task)
@@ -92,9 +92,18 @@ class MujocoBackend(Observable):
     def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Put simulations ``ids`` into given full states, e.g. sampled ones."""
         ids = np.asarray(ids, dtype=np.int64)
-        self.batch.reset(ids)
+        self._reset(ids)
         self._qpos[ids], self._qvel[ids] = qpos, qvel
         self._settle(ids)
+
+    def _reset(self, ids: np.ndarray) -> None:
+        """The Batch's reset of simulations ``ids`` to the model's defaults, without its forward
+        pass: their state is written next and :meth:`_settle` brings it up to date. (A forward
+        pass at the defaults would cost about 60 us per rig and change nothing that the next
+        step reads; the solver's warm start is reset either way.)"""
+        import mujoco
+
+        self.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
 
     def _settle(self, ids: np.ndarray) -> None:
         """Bring positions and velocities up to date after a state write, and take the warning
