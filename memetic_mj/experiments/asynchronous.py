@@ -189,8 +189,9 @@ class AsyncClient:
             return []
         if self.progress is not None:
             self.progress(events * self.k)
-        self._finish_runs()
         n = int(c.n_out[0])
+        if events > n:  # a robot's last evaluation was among them (it is not asked again)
+            self._finish_runs()
         if not n:
             return []
         runs, robots = c.out_run[:n].copy(), c.out_robot[:n].copy()
