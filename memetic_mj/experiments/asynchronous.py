@@ -26,7 +26,7 @@ import numpy as np
 from memetic_mj.engine.trials import Job
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.jit import compiled
-from memetic_mj.learners.base import Ask, EventClock, Told
+from memetic_mj.learners.base import Ask, EventClock, Told, next_event
 from memetic_mj.rig.task import Outcome
 from memetic_mj.rng import RunRngs
 
@@ -296,15 +296,8 @@ def _select_kernel(key, pending, go, robots, end):  # pragma: no cover - compile
     r, p = key.shape
     n = 0
     for run in range(r):
-        first, first_key, others = -1, _NEVER, _NEVER
-        for robot in range(p):
-            kk = key[run, robot]
-            if pending[run, robot]:
-                if kk < first_key:
-                    first, first_key = robot, kk
-            elif kk < others:
-                others = kk
-        if first >= 0 and first_key < others:
+        first, first_key = next_event(key, pending, run)
+        if first >= 0:
             go[n], robots[n], end[n] = run, first, first_key // p
             n += 1
     return n

@@ -129,6 +129,54 @@ def next_event(key, pending, run):  # pragma: no cover - compiled
 next_event = compiled(next_event, inline=True)
 
 
+def end_event(
+    key,
+    pending,
+    step,
+    began,
+    run,
+    i,
+    end,
+    steps,
+    u,
+    at,
+    out_run,
+    out_robot,
+    out_goal,
+    out_hitch,
+    out_tables,
+    n_out,
+    table,
+    goal_scale,
+    hitch_scale,
+):  # pragma: no cover - compiled
+    """For a compiled event handler, once robot ``i`` of run ``run`` has been told of its
+    evaluation that ended at fleet step ``end``: advance its clock, and unless that was its last
+    evaluation, write its next one (the start angles of :func:`~memetic_mj.rig.task.sample_start`
+    from the run's uniforms at ``at``, and ``table``) to the clock's ``out_*``. Returns the
+    position after the uniforms used."""
+    p, k = key.shape[1], out_goal.shape[1]
+    s = step[run, i]
+    step[run, i] = s + 1
+    began[run, i] = end
+    pending[run, i] = False
+    if s == steps - 1:
+        key[run, i] = np.iinfo(np.int64).max
+        return at
+    key[run, i] = end * p + i  # its next evaluation starts now
+    o = n_out[0]
+    out_run[o], out_robot[o] = run, i
+    for j in range(k):
+        out_goal[o, j] = goal_scale * (2 * u[run, at + 2 * j] - 1)
+        out_hitch[o, j] = hitch_scale * (2 * u[run, at + 2 * j + 1] - 1)
+    out_tables[o] = table
+    n_out[0] = o + 1
+    return at + 2 * k
+
+
+end_event = compiled(end_event, inline=True)
+
+
 SCHEDULES = ("generational", "async")
 """How a population's trials are scheduled on the fleet clock (:mod:`memetic_mj.analysis.fleet`)."""
 

@@ -39,7 +39,7 @@ import numpy as np
 
 from memetic_mj.config import ConfigError, check, check_range
 from memetic_mj.jit import compiled
-from memetic_mj.learners.base import SCHEDULES, Ask, EventClock, Learner, Told, next_event, random_tables
+from memetic_mj.learners.base import SCHEDULES, Ask, EventClock, Learner, Told, end_event, next_event, random_tables
 from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
 
@@ -222,7 +222,6 @@ def _steady_state_events(
     (:class:`~memetic_mj.learners.base.EventClock`), run by run, with the draws of
     :func:`steady_state_replace` and :func:`~memetic_mj.rig.task.sample_start` in their order."""
     r, p, n_loci = tables.shape
-    never = np.iinfo(np.int64).max
     draws = (p if matched else 0) + 4 + n_loci + 2 * k
     cum = np.empty(p)
     child = np.empty(n_loci, tables.dtype)
@@ -289,23 +288,11 @@ def _steady_state_events(
                 if matched:  # an untested child has no fitness until its evaluation ends
                     evaluated[run, i] = False
                     fitness[run, i] = 0.0
-            step[run, i] = s + 1
-            began[run, i] = end
-            pending[run, i] = False
             events += 1
-            if last:
-                key[run, i] = never
-            else:
-                key[run, i] = end * p + i  # its next evaluation starts now
-                o = n_out[0]
-                out_run[o], out_robot[o] = run, i
-                for j in range(k):
-                    out_goal[o, j] = goal_scale * (2 * u[run, at + 2 * j] - 1)
-                    out_hitch[o, j] = hitch_scale * (2 * u[run, at + 2 * j + 1] - 1)
-                at += 2 * k
-                out_tables[o] = tables[run, i]
-                n_out[0] = o + 1
-            pos[run] = at
+            pos[run] = end_event(
+                key, pending, step, began, run, i, end, steps, u, at, out_run, out_robot, out_goal, out_hitch, out_tables,
+                n_out, tables[run, i], goal_scale, hitch_scale,
+            )  # fmt: skip
     return events
 
 

@@ -43,7 +43,7 @@ import numpy as np
 from memetic_mj.config import check, check_range
 from memetic_mj.engine.eligibility import apply_feedback
 from memetic_mj.jit import compiled
-from memetic_mj.learners.base import SCHEDULES, Ask, EventClock, Learner, Told, next_event, random_tables
+from memetic_mj.learners.base import SCHEDULES, Ask, EventClock, Learner, Told, end_event, next_event, random_tables
 from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
 
@@ -365,7 +365,6 @@ def _async_events(
     :func:`splice_robot` and :func:`~memetic_mj.rig.task.sample_start` in their order;
     ``traces`` (R x P, L): each robot's last trial's final traces."""
     r, p, n_loci = tables.shape
-    never = np.iinfo(np.int64).max
     draws = 2 * n_loci + 2
     cum = np.empty(p)
     replaced = np.zeros(n_loci, np.bool_)
@@ -417,22 +416,11 @@ def _async_events(
                 if replaced[locus]:
                     tables[run, i, locus] = tables[run, donor[locus], locus]
                 scores[run, i, locus] = new_score[locus]
-            step[run, i] = s + 1
-            began[run, i] = end
-            pending[run, i] = False
             events += 1
-            if s == steps - 1:
-                key[run, i] = never
-            else:
-                key[run, i] = end * p + i  # its next trial starts now
-                o = n_out[0]
-                out_run[o], out_robot[o] = run, i
-                out_goal[o, 0] = goal_scale * (2 * u[run, at] - 1)
-                out_hitch[o, 0] = hitch_scale * (2 * u[run, at + 1] - 1)
-                at += 2
-                out_tables[o] = tables[run, i]
-                n_out[0] = o + 1
-            pos[run] = at
+            pos[run] = end_event(
+                key, pending, step, began, run, i, end, steps, u, at, out_run, out_robot, out_goal, out_hitch, out_tables,
+                n_out, tables[run, i], goal_scale, hitch_scale,
+            )  # fmt: skip
     return events
 
 
