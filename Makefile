@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 MJ := $(BIN)/memetic-mj
 VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 
-.PHONY: reproduce ablate test lint docs bench validate mujoco videos calibrate mutants size transfer regimes fleets fleets-rig clean
+.PHONY: reproduce ablate test lint docs bench validate mujoco videos calibrate mutants mutants-resume size transfer regimes fleets fleets-rig clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -77,6 +77,15 @@ fleets-rig: $(STAMP)
 mutants: $(STAMP)
 	rm -rf mutants
 	$(BIN)/mutmut run --max-children 2 > /dev/null || true
+	$(BIN)/python benchmarks/mutation_state.py save
+	$(BIN)/python benchmarks/mutation_report.py --out results/mutation/mutation.json
+
+# the same run, resumed from the verdicts committed in results/mutation/state.json.gz: only mutants
+# without one, those of functions whose source changed and those that changed tests reach are run
+mutants-resume: $(STAMP)
+	test -d mutants || $(BIN)/python benchmarks/mutation_state.py restore
+	$(BIN)/mutmut run --max-children 2 > /dev/null || true
+	$(BIN)/python benchmarks/mutation_state.py save
 	$(BIN)/python benchmarks/mutation_report.py --out results/mutation/mutation.json
 
 clean:

@@ -1,7 +1,8 @@
 """Summarize a finished ``mutmut run`` into ``results/mutation/mutation.json`` (``make mutants``).
 
 Counts killed and surviving mutants (a mutant no selected test runs counts as surviving; a
-timeout counts as killed, the test noticed), the score killed / total, the modules mutated, and
+timeout counts as killed, the test noticed), the score killed / total, how many mutants have
+no verdict yet (a run that has not finished: ``complete`` is false), the modules mutated, and
 every survivor with its diff and the reason it survives, from ``tests/mutation_survivors.toml``
 (patterns on mutant names; a survivor no pattern explains is listed as "not yet analysed").
 
@@ -55,7 +56,10 @@ def main() -> int:
     killed = sum(counts.get(s, 0) for s in KILLED)
     survived = sum(counts.get(s, 0) for s in SURVIVED)
     total = killed + survived
+    unchecked = counts.get("not checked", 0)
     report = {
+        "complete": unchecked == 0,
+        "not_checked": unchecked,
         "killed": killed,
         "survived": survived,
         "total": total,
@@ -65,7 +69,8 @@ def main() -> int:
         "survivors": survivors,
     }
     write_json(Path(a.out), report)
-    print(f"{killed} of {total} mutants killed: score {report['score']} -> {a.out}")
+    left = f"; {unchecked} not checked yet (resume: make mutants-resume)" if unchecked else ""
+    print(f"{killed} of {total} mutants killed: score {report['score']}{left} -> {a.out}")
     return 0
 
 

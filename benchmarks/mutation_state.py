@@ -1,0 +1,99 @@
+"""Carry a mutation run's verdicts from one checkout to the next (``make mutants-resume``).
+
+A whole ``mutmut run`` of the selection takes longer here than one working session, and
+``mutants/`` is not committed. mutmut keeps its verdicts in ``mutants/**/*.py.meta`` (per
+mutant: exit code; per function: a hash of its source) and ``mutants/mutmut-stats.json``
+(which tests reach which function, their durations and the hashes of the test files). This
+script packs those files into one committed archive and unpacks them into a fresh ``mutants/``.
+mutmut then does what it does within one checkout: it regenerates the mutants from the
+sources, keeps the verdict of every mutant whose function's source hash is unchanged, and
+retests the rest (and, for edited test files, every function they covered).
+
+    python benchmarks/mutation_state.py save     # mutants/ -> results/mutation/state.json.gz
+    python benchmarks/mutation_state.py restore  # results/mutation/state.json.gz -> mutants/
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import json
+import os
+import sys
+from pathlib import Path
+
+STATE = Path("results/mutation/state.json.gz")
+MUTANTS = Path("mutants")
+
+
+def pack(mutants: Path) -> dict[str, object]:
+    files: dict[str, object] = {}
+    for meta in sorted(mutants.rglob("*.py.meta")):
+        files[meta.relative_to(mutants).as_posix()] = json.loads(meta.read_text())
+    stats = mutants / "mutmut-stats.json"
+    if stats.is_file():
+        files[stats.name] = json.loads(stats.read_text())
+    return files
+
+
+def save(mutants: Path, state: Path) -> int:
+    files = pack(mutants)
+    if not any(k.endswith(".meta") for k in files):
+        print(f"mutation_state: no mutmut results under {mutants}/ (run `mutmut run` first)", file=sys.stderr)
+        return 2
+    blob = json.dumps(files, sort_keys=True, separators=(",", ":")).encode()
+    state.parent.mkdir(parents=True, exist_ok=True)
+    tmp = state.with_name(state.name + ".tmp")
+    with gzip.GzipFile(tmp, "wb", mtime=0) as f:  # mtime=0: the same state gives the same bytes
+        f.write(blob)
+    os.replace(tmp, state)
+    checked = sum(v is not None for k, d in files.items() if k.endswith(".meta") for v in d["exit_code_by_key"].values())
+    total = sum(len(d["exit_code_by_key"]) for k, d in files.items() if k.endswith(".meta"))
+    print(f"{checked} of {total} mutants have a verdict -> {state}")
+    return 0
+
+
+def restore(mutants: Path, state: Path) -> int:
+    if not state.is_file():
+        print(f"mutation_state: {state} does not exist (nothing to resume; run `make mutants`)", file=sys.stderr)
+        return 2
+    try:
+        files = json.loads(gzip.decompress(state.read_bytes()))
+    except (OSError, ValueError) as e:
+        print(f"mutation_state: {state} is not a saved mutation state ({e})", file=sys.stderr)
+        return 2
+    if not isinstance(files, dict) or not all(isinstance(k, str) and isinstance(v, dict) for k, v in files.items()):
+        print(f"mutation_state: {state} is not a saved mutation state (expected an object of files)", file=sys.stderr)
+        return 2
+    for rel, data in files.items():
+        path = (mutants / rel).resolve()
+        if mutants.resolve() not in path.parents or not (rel.endswith(".py.meta") or rel == "mutmut-stats.json"):
+            print(f"mutation_state: {state} names a file outside {mutants}/: {rel!r}", file=sys.stderr)
+            return 2
+        if rel.endswith(".meta") and not isinstance(data.get("exit_code_by_key"), dict):
+            print(f"mutation_state: {state}: {rel} has no exit_code_by_key object", file=sys.stderr)
+            return 2
+    for rel, data in files.items():
+        path = mutants / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        mutant_source = path.with_suffix("") if rel.endswith(".meta") else None
+        if mutant_source is not None and mutant_source.exists():
+            mutant_source.unlink()  # regenerate it from today's source, so the hashes are compared
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(data, indent=4))
+        os.replace(tmp, path)
+    print(f"restored {len(files)} files of mutmut state from {state} into {mutants}/")
+    return 0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("action", choices=("save", "restore"))
+    ap.add_argument("--state", type=Path, default=STATE, help=f"the archive (default {STATE})")
+    ap.add_argument("--mutants", type=Path, default=MUTANTS, help=f"mutmut's folder (default {MUTANTS}/)")
+    a = ap.parse_args()
+    return save(a.mutants, a.state) if a.action == "save" else restore(a.mutants, a.state)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
