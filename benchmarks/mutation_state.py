@@ -20,19 +20,31 @@ import gzip
 import json
 import os
 import sys
+import time
 from pathlib import Path
 
 STATE = Path("results/mutation/state.json.gz")
 MUTANTS = Path("mutants")
 
 
+def _read(path: Path) -> object:
+    """A JSON file that a running ``mutmut run`` may be rewriting in place: read it again until
+    it parses (mutmut writes each file whole, so the next read is complete)."""
+    for _ in range(50):
+        try:
+            return json.loads(path.read_text())
+        except ValueError:
+            time.sleep(0.1)
+    raise SystemExit(f"mutation_state: {path} does not parse as JSON")
+
+
 def pack(mutants: Path) -> dict[str, object]:
     files: dict[str, object] = {}
     for meta in sorted(mutants.rglob("*.py.meta")):
-        files[meta.relative_to(mutants).as_posix()] = json.loads(meta.read_text())
+        files[meta.relative_to(mutants).as_posix()] = _read(meta)
     stats = mutants / "mutmut-stats.json"
     if stats.is_file():
-        files[stats.name] = json.loads(stats.read_text())
+        files[stats.name] = _read(stats)
     return files
 
 

@@ -34,6 +34,26 @@ def test_a_variant_changes_only_what_it_names():
     assert m.nbody == base.nbody and np.allclose(m.body_pos, base.body_pos)  # geometry as it was
 
 
+def test_a_variant_sets_one_wheel_group_and_the_steering_armature():
+    """A wheel group's own spin armature (front, rear, trailer) overrides the wheels' common one
+    for that group only; the steering joints' armature is the model's unless named."""
+    base = mujoco.MjModel.from_xml_path(str(MODELS_DIR / "truck_trailer.xml"))
+    over = dict(SWEEP[physics_sweep.CHOSEN]) | {"spin_armature": 0.45, "front_spin_armature": 0.1}
+    m = mujoco.MjModel.from_xml_string(variant_xml(MODELS_DIR / "truck_trailer.xml", over))
+
+    def armature(model, joint):
+        return model.dof_armature[model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)]]
+
+    assert sorted(SPIN_JOINTS) == sorted(f"{g}_{s}_spin" for g in ("front", "rear", "trailer") for s in ("left", "right"))
+    for j in SPIN_JOINTS:
+        assert armature(m, j) == (0.1 if j.startswith("front_") else 0.45), j
+    steer = ("front_left_steer", "front_right_steer")
+    assert [armature(m, j) for j in steer] == [armature(base, j) for j in steer]
+    m = mujoco.MjModel.from_xml_string(variant_xml(MODELS_DIR / "truck_trailer.xml", over | {"steer_armature": 0.03}))
+    assert [armature(m, j) for j in steer] == [0.03, 0.03]
+    assert armature(m, "trailer_left_spin") == 0.45 and armature(m, "rear_right_spin") == 0.45
+
+
 def test_a_variant_sets_the_constraint_solver_it_names():
     base = mujoco.MjModel.from_xml_path(str(MODELS_DIR / "truck_trailer.xml"))
     over = dict(SWEEP[physics_sweep.CHOSEN])

@@ -303,6 +303,8 @@ def async_pairs_trials_per_s(cfg: Config, runs: int, budget: int, repeats: int) 
     out = {"runs": runs, "trials_per_robot": budget, "trials_per_s": {}, "async_over_generational": {}}
     for name, c, twin, tc in _async_pairs(cfg):
         best = {name: 0.0, twin: 0.0}
+        for conf in (c, tc):  # warm-up: the first run of a schedule in a process loads its kernels
+            learner_trials_per_s(conf, "kinematic", learner[name], 2, 2)
         for _ in range(repeats):
             for key, conf in ((name, c), (twin, tc)):
                 best[key] = max(best[key], learner_trials_per_s(conf, "kinematic", learner[name], runs, budget))

@@ -76,8 +76,11 @@ def variant_xml(model_file: Path, over: dict) -> str:
     if "jacobian" in over:
         spec.option.jacobian = over["jacobian"]
     for j in spec.joints:
-        if j.name.endswith("_spin"):
-            j.armature = over["spin_armature"]
+        if j.name.endswith("_spin"):  # one wheel group's own armature ("front_spin_armature") over all wheels'
+            group = j.name.split("_")[0]
+            j.armature = over.get(f"{group}_spin_armature", over["spin_armature"])
+        if j.name.endswith("_steer") and "steer_armature" in over:
+            j.armature = over["steer_armature"]
     for a in spec.actuators:
         if a.name.startswith("steer"):
             a.gainprm[0], a.biasprm[1] = over.get("steer_kp", 400.0), -over.get("steer_kp", 400.0)
