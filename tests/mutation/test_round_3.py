@@ -1,0 +1,27 @@
+"""Round 3: tests against the survivors of the mutation run begun in the fifth wave's third
+session (see test_round_1.py's doc: a file here is added, then never edited)."""
+
+import numpy as np
+import pytest
+
+from memetic_mj.analysis.stats import welch_test
+
+
+def _welch_df(a, b=None) -> float:
+    """Welch-Satterthwaite degrees of freedom, written out: (sum of var/n)^2 / sum((var/n)^2 / (n - 1))."""
+    groups = [np.asarray(a, float)] + ([] if b is None else [np.asarray(b, float)])
+    v = [g.var(ddof=1) / len(g) for g in groups]
+    return sum(v) ** 2 / sum(x**2 / (len(g) - 1) for x, g in zip(v, groups, strict=True))
+
+
+@pytest.mark.parametrize(
+    ("a", "b"),
+    [([0.0, 1.0], None), ([0.0, 1.0], [0.0, 10.0]), ([3.0, 5.0, 4.0], [1.0, 9.0]), ([0.2, 0.4, 0.9, 0.1], [0.5, 0.3, 0.8])],
+)
+def test_welch_degrees_of_freedom_are_satterthwaites_down_to_one(a, b):
+    """Two runs of one group leave 1 degree of freedom, and two groups of very different spread
+    leave barely more than 1 (1.02 for [0, 1] against [0, 10]): the floor of df is 1, not more."""
+    r = welch_test(a, b)
+    assert r["df"] == pytest.approx(_welch_df(a, b), rel=1e-12)
+    if b is None:
+        assert r["df"] == 1.0
