@@ -110,7 +110,8 @@ class Client(Protocol):
     # optional: ``poll(progress) -> list[Job]``, called right after every control step's
     # outcomes are recorded (and whenever the pool runs dry), for a client that decides on the
     # state of trials still running, such as the asynchronous schedule's; ``progress()`` gives
-    # :meth:`Engine.progress` of this client
+    # :meth:`Engine.progress` of this client; with ``poll_every`` = n (an int attribute), only
+    # every n-th of those calls is made while trials run (the ones when the pool runs dry always)
 
 
 def _part(x, j0: int, k: int) -> np.ndarray:
@@ -150,6 +151,7 @@ class Engine:
         self._observe_states = getattr(be, "observe_states", None)
         self._observe = getattr(be, "observe_task", None) or (lambda ids: observe(*be.observe(ids)))
         self._step = getattr(be, "step_actions", None) or (lambda ids, a: be.step(ids, steer_command(a, task)))
+        self._start_at = getattr(be, "reset_at_start", None)  # put rigs at the start pose of given angles
         self.clients = clients
         self.queue: deque[Job] = deque()
         self.jobs: list[Job | None] = []
@@ -175,6 +177,8 @@ class Engine:
         self.one_group = len(configs) == 1 and (self.client_group == 0).all()
         self.counting = [c for c, client in enumerate(clients) if getattr(client, "visits", None) is not None]
         self.polling = [c for c, client in enumerate(clients) if hasattr(client, "poll")]
+        self._poll_every = [int(getattr(client, "poll_every", 1)) for client in clients]
+        self._poll_calls = [0] * len(clients)
         # finished jobs held back to tell a client of several at once (Client.tell_batch / tell_wait)
         self.held: list[list[int]] = [[] for _ in clients]
         self.held_since = [0] * len(clients)
@@ -376,11 +380,14 @@ class Engine:
         used = free[:at]
         if not at:
             return used
-        geom = self.backend.geom
+        goal, hitch = (goal[0], hitch[0]) if len(goal) == 1 else (np.concatenate(goal), np.concatenate(hitch))
         if self.mixed:
             self.backend.set_builds(used, np.concatenate(builds))
-            geom = self.backend.geometry_of(used)
-        self.backend.reset(used, start_pose(np.concatenate(goal), np.concatenate(hitch), geom, self.task))
+        if self._start_at is not None:  # the backend's compiled start: the same states as the reset below
+            self._start_at(used, goal, hitch)
+        else:
+            geom = self.backend.geometry_of(used) if self.mixed else self.backend.geom
+            self.backend.reset(used, start_pose(goal, hitch, geom, self.task))
         self.active[used] = True
         self.t[used] = 0
         if self.any_diverged:
@@ -397,6 +404,9 @@ class Engine:
         now (the progress callable's ``idle`` attribute says so)."""
         queued = False
         for c in self.polling:
+            self._poll_calls[c] += 1
+            if not idle and self._poll_calls[c] % self._poll_every[c]:
+                continue  # trials are running: this client decides at its next pass
             progress = functools.partial(self.progress, c)
             progress.idle = idle
             jobs = self.clients[c].poll(progress)

@@ -66,7 +66,10 @@ class AsyncClient:
         self.began = np.zeros((r, self.p), dtype=np.int64)  # fleet step its current evaluation began
         self.done_runs = np.zeros(r, dtype=bool)
         self._robot = np.arange(self.p)
-        self._polls = 0
+        # the engine polls every POLL_EVERY-th control step on the kinematic backend (poll())
+        self.poll_every = POLL_EVERY if spec.backend == "kinematic" else 1
+        self._lasts = 0  # robots told of their last evaluation, and runs finished (_poll_compiled)
+        self._runs_over = 0
         fast = self.algo.compiled_events(self.cfg)
         self._handle = None if fast is None else fast[1]
         if fast is not None:  # the learner's compiled event handler, on pre-drawn uniforms
@@ -92,23 +95,18 @@ class AsyncClient:
     def _jobs(self, runs: np.ndarray, robots: np.ndarray, ask) -> list[Job]:
         """One engine job holding the next evaluation of each (run, robot) pair."""
         n, k = len(runs), self.k
-        dest = self._dest(runs, robots, self.step[runs, robots]).ravel()
-        rows = ((runs * self.p + robots)[:, None] * k + np.arange(k)).ravel()
+        if k == 1:  # one trial per evaluation: the same indices without the trial axis
+            dest = ((runs * self.steps + self.step[runs, robots]) * self.p + robots).ravel()
+            rows, run = runs * self.p + robots, runs
+        else:
+            dest = self._dest(runs, robots, self.step[runs, robots]).ravel()
+            rows = ((runs * self.p + robots)[:, None] * k + np.arange(k)).ravel()
+            run = np.repeat(runs, k)
         tables = None if ask.tables is None else ask.tables.reshape(n * k, -1)
         build = 0
         if not self.cfg.task.fleet.identical:  # each trial on its robot's build
             build = np.repeat(self.spec.builds_of(self.first + runs, robots), k)
-        return [
-            Job(
-                ask.goal.reshape(-1),
-                ask.hitch.reshape(-1),
-                tables,
-                dest=dest,
-                trace_row=rows,
-                run=np.repeat(runs, k),
-                build=build,
-            )
-        ]
+        return [Job(ask.goal.reshape(-1), ask.hitch.reshape(-1), tables, dest=dest, trace_row=rows, run=run, build=build)]
 
     # -- engine protocol ------------------------------------------------------------------------
 
@@ -128,18 +126,15 @@ class AsyncClient:
 
     def poll(self, progress) -> list[Job]:
         """Handle every event that may go now (module doc); returns the next trials to run.
-        While trials of this client are running on the kinematic backend, events are handled
-        every :data:`POLL_EVERY` control steps only: more of them are then ready at once, so each pass of the learner
-        handles more runs' events together. A robot whose evaluation has ended waits those steps
-        before its next one enters the engine; that changes no result, since a trial's place on
-        the fleet clock comes from the event, not from when the engine runs it."""
+        While trials of this client are running on the kinematic backend, the engine calls this
+        every :data:`POLL_EVERY` control steps only (:attr:`poll_every`): more events are then
+        ready at once, so each pass of the learner handles more runs' events together. A robot
+        whose evaluation has ended waits those steps before its next one enters the engine; that
+        changes no result, since a trial's place on the fleet clock comes from the event, not
+        from when the engine runs it."""
         r, p = self.step.shape
         if self.done_runs.all():
             return []
-        self._polls += 1
-        every = POLL_EVERY if self.spec.backend == "kinematic" else 1
-        if self._polls % every and not getattr(progress, "idle", True):
-            return []  # trials are running: decide at the next pass
         dest, lower = progress()  # trials in slots have taken at least `lower` steps
         if self._handle is not None:
             key, pending = self.clock.key, self.clock.pending
@@ -178,9 +173,9 @@ class AsyncClient:
         while True:
             c.starved[:] = False
             events += self._handle(self.cfg, self.state, c)
-            starved = np.flatnonzero(c.starved)
-            if not starved.size:
+            if not c.starved.any():
                 break
+            starved = np.flatnonzero(c.starved)
             self._give_back(starved)
             for run in starved:
                 self.rngs.generators[run].random(out=c.u[run])
@@ -190,12 +185,13 @@ class AsyncClient:
         if self.progress is not None:
             self.progress(events * self.k)
         n = int(c.n_out[0])
-        if events > n:  # a robot's last evaluation was among them (it is not asked again)
+        self._lasts += events - n  # robots told of their last evaluation (they are not asked again)
+        if self._lasts >= self.p * (self._runs_over + 1):  # enough of them for one more run to be over
             self._finish_runs()
         if not n:
             return []
         runs, robots = c.out_run[:n].copy(), c.out_robot[:n].copy()
-        tables = np.repeat(c.out_tables[:n, None], self.k, axis=1)
+        tables = c.out_tables[:n].copy() if self.k == 1 else np.repeat(c.out_tables[:n, None], self.k, axis=1)
         return self._jobs(runs, robots, Ask(c.out_goal[:n].copy(), c.out_hitch[:n].copy(), tables))
 
     def _give_back(self, runs: np.ndarray) -> None:
@@ -239,6 +235,7 @@ class AsyncClient:
                 self._give_back(over)
             self.algo.finish(self.cfg, self.state, over, self.rngs.subset(over))
             self.done_runs[over] = True
+            self._runs_over += len(over)
 
     def arrays(self) -> dict[str, np.ndarray]:
         shape = (len(self.rngs), self.steps, self.p, self.k)

@@ -224,6 +224,29 @@ def _observe_states_kernel(st, ids, hitch_offset, back, build, limits, n_bins, o
 _observe_states_kernel = compiled(_observe_states_kernel)
 
 
+def _start_kernel(st, ids, goal, hitch, build, trailer, overhang, hitch_offset, d):  # pragma: no cover - compiled
+    """Rigs ``ids`` at their trials' start (:func:`memetic_mj.rig.task.start_pose`, then the slot
+    state of :meth:`KinematicBackend.reset`), from the goal and hitch angles, with the same
+    operations in the same order: each rig's build's constants."""
+    for j in range(ids.shape[0]):
+        i = ids[j]
+        b = build[i]
+        g = goal[j]
+        rear_x, rear_y = d * math.cos(g), d * math.sin(g)
+        th1 = 0.0
+        th0 = hitch[j] + th1
+        hx = rear_x + trailer[b] + overhang[b]
+        st[i, _X] = hx + hitch_offset[b] * math.cos(th0)
+        st[i, _Y] = rear_y + hitch_offset[b] * math.sin(th0)
+        st[i, _TH0], st[i, _TH1] = th0, th1
+        st[i, _C0], st[i, _S0] = math.cos(th0), math.sin(th0)
+        half_beta = 0.5 * (th0 - th1)
+        st[i, _P], st[i, _Q] = math.sin(half_beta), math.cos(half_beta)
+
+
+_start_kernel = compiled(_start_kernel)
+
+
 def action_constants(task: TaskConfig, geom: Geometry, n_actions: int = 2) -> np.ndarray:
     """(n_actions, 9) per-action constants of the compiled exact step (see the kernels)."""
     v, dt = -task.speed_mps, task.control_period_s
@@ -259,6 +282,7 @@ class KinematicBackend(Observable):
         self._back = np.array([g.trailer_length_m + g.rear_overhang_m for g in self.builds])
         *limits, self._nb = classify_args(task)
         self._limits = np.array(limits)
+        self._start_geometry = None  # per build: trailer length, rear overhang, hitch offset (reset_at_start)
 
     def set_builds(self, ids: np.ndarray, builds: np.ndarray) -> None:
         """Slots ``ids`` hold rigs of builds ``builds`` (indices into :attr:`builds`) from now on."""
@@ -284,6 +308,19 @@ class KinematicBackend(Observable):
     def reset(self, ids: np.ndarray, pose: Pose) -> None:
         """Put rigs ``ids`` at ``pose``; every other rig is untouched."""
         self._set(ids, pose_to_state(pose))
+        self._notify("on_reset", ids)
+
+    def reset_at_start(self, ids: np.ndarray, goal: np.ndarray, hitch: np.ndarray) -> None:
+        """:meth:`reset` of rigs ``ids`` to ``start_pose(goal, hitch, ...)`` (each rig's build's
+        geometry), in one compiled pass (the engine's start of trials): the same states, bit for
+        bit, without the Pose in between."""
+        if self._start_geometry is None:
+            self._start_geometry = tuple(
+                np.array([getattr(g, k) for g in self.builds]) for k in ("trailer_length_m", "rear_overhang_m", "hitch_offset_m")
+            )
+        ids = np.ascontiguousarray(ids, np.int64)
+        goal, hitch = np.ascontiguousarray(goal, float), np.ascontiguousarray(hitch, float)
+        _start_kernel(self._st, ids, goal, hitch, self._slot_build, *self._start_geometry, float(self.task.start_distance_m))
         self._notify("on_reset", ids)
 
     def _set(self, ids, s4: np.ndarray) -> None:
