@@ -16,15 +16,18 @@ retests the rest (and, for edited test files, every function they covered).
 from __future__ import annotations
 
 import argparse
+import ast
 import gzip
 import json
 import os
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 STATE = Path("results/mutation/state.json.gz")
 MUTANTS = Path("mutants")
+UNMUTATED = "unmutated"  # not a file: the functions mutmut had no mutant of when the state was saved
 
 
 def _read(path: Path) -> object:
@@ -38,6 +41,27 @@ def _read(path: Path) -> object:
     raise SystemExit(f"mutation_state: {path} does not parse as JSON")
 
 
+def new_functions(files: dict[str, object]) -> list[str]:
+    """Functions of the mutated sources (pyproject's ``[tool.mutmut] only_mutate``) that the
+    saved state has no hash of: added since it was saved (or never mutated, such as one whose
+    lines a pragma excludes; a false alarm only costs a stats pass). Names as mutmut gives them:
+    ``x_f`` for a module's function, ``xǁCǁm`` for a method; decorated ones are not mutated."""
+    project = Path("pyproject.toml")
+    cfg = tomllib.loads(project.read_text()).get("tool", {}).get("mutmut", {}) if project.is_file() else {}
+    new = []
+    for src in cfg.get("only_mutate", []):
+        meta = files.get(f"{src}.meta")
+        if not Path(src).is_file() or not isinstance(meta, dict):
+            continue
+        known = meta.get("hash_by_function_name", {})
+        for node in ast.parse(Path(src).read_text()).body:
+            defs = [(f"x_{node.name}", node)] if isinstance(node, ast.FunctionDef) else []
+            if isinstance(node, ast.ClassDef):
+                defs = [(f"x\u01c1{node.name}\u01c1{f.name}", f) for f in node.body if isinstance(f, ast.FunctionDef)]
+            new += [f"{src}:{name}" for name, f in defs if not f.decorator_list and name not in known]
+    return new
+
+
 def pack(mutants: Path) -> dict[str, object]:
     files: dict[str, object] = {}
     for meta in sorted(mutants.rglob("*.py.meta")):
@@ -45,6 +69,7 @@ def pack(mutants: Path) -> dict[str, object]:
     stats = mutants / "mutmut-stats.json"
     if stats.is_file():
         files[stats.name] = _read(stats)
+    files[UNMUTATED] = {"functions": new_functions(files)}  # none of their lines has a mutant
     return files
 
 
@@ -77,6 +102,8 @@ def restore(mutants: Path, state: Path) -> int:
     if not isinstance(files, dict) or not all(isinstance(k, str) and isinstance(v, dict) for k, v in files.items()):
         print(f"mutation_state: {state} is not a saved mutation state (expected an object of files)", file=sys.stderr)
         return 2
+    unmutated = files.pop(UNMUTATED, {}).get("functions", [])
+    unmutated = unmutated if isinstance(unmutated, list) else []
     for rel, data in files.items():
         path = (mutants / rel).resolve()
         if mutants.resolve() not in path.parents or not (rel.endswith(".py.meta") or rel == "mutmut-stats.json"):
@@ -85,6 +112,15 @@ def restore(mutants: Path, state: Path) -> int:
         if rel.endswith(".meta") and not isinstance(data.get("exit_code_by_key"), dict):
             print(f"mutation_state: {state}: {rel} has no exit_code_by_key object", file=sys.stderr)
             return 2
+    added = [f for f in new_functions(files) if f not in unmutated]
+    stats = files.get("mutmut-stats.json")
+    if added and isinstance(stats, dict):
+        # a function added since the save is not in mutmut's map of which tests reach which
+        # function (its mutants would read "no tests"): with no test known, mutmut maps every
+        # test again (a full stats pass) and retries the survivors; its kills stay
+        stats["duration_by_test"] = {}
+        shown = ", ".join(added[:3]) + (f" and {len(added) - 3} more" if len(added) > 3 else "")
+        print(f"{len(added)} function(s) new since the save ({shown}): mutmut maps every test again")
     for rel, data in files.items():
         path = mutants / rel
         path.parent.mkdir(parents=True, exist_ok=True)

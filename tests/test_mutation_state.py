@@ -91,3 +91,30 @@ def test_a_hostile_or_broken_archive_is_one_line_and_exit_2_writing_nothing(tmp_
     (e / "mutants").mkdir(parents=True)
     r = run("save", cwd=e)
     assert r.returncode == 2 and "no mutmut results" in r.stderr and not (e / "results").exists()
+
+
+def test_a_function_added_since_the_save_makes_mutmut_map_the_tests_again(tmp_path):
+    """mutmut knows which tests reach a function only from its stats pass: a function added
+    since the save would have no tests ("no tests" for all its mutants), so the restore then
+    forgets the test durations (mutmut maps every test again and retries the survivors); with
+    no new function the map is kept as saved. Functions without mutants at the save are no alarm."""
+    d = tmp_path / "p"
+    (d / "pkg").mkdir(parents=True)
+    (d / "pyproject.toml").write_text('[tool.mutmut]\nonly_mutate = ["pkg/mod.py"]\n')
+    src = "def f(x):\n    return x + 1\n\n\nclass C:\n    def m(self):\n        return 2\n\n    @property\n    def p(self):\n        return 3\n"
+    (d / "pkg/mod.py").write_text(src)
+    (d / "mutants/pkg").mkdir(parents=True)
+    known = meta({"pkg.mod.x_f__mutmut_1": 1})
+    known["hash_by_function_name"] = {"x_f": "a", "x\u01c1C\u01c1m": "b"}
+    (d / "mutants/pkg/mod.py.meta").write_text(json.dumps(known))
+    stats = {"duration_by_test": {"tests/t.py::test": 0.5}, "tests_by_mangled_function_name": {}}
+    (d / "mutants/mutmut-stats.json").write_text(json.dumps(stats))
+    assert run("save", cwd=d).returncode == 0
+    r = run("restore", cwd=d)
+    assert r.returncode == 0 and "new since the save" not in r.stdout
+    assert json.loads((d / "mutants/mutmut-stats.json").read_text())["duration_by_test"] == stats["duration_by_test"]
+    (d / "pkg/mod.py").write_text(src + "\n\ndef g(y):\n    return y * 2\n")  # added after the save
+    r = run("restore", cwd=d)
+    assert r.returncode == 0 and "1 function(s) new since the save (pkg/mod.py:x_g)" in r.stdout, r.stdout
+    assert json.loads((d / "mutants/mutmut-stats.json").read_text())["duration_by_test"] == {}
+    assert json.loads((d / "mutants/pkg/mod.py.meta").read_text())["exit_code_by_key"] == known["exit_code_by_key"]

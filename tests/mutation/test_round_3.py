@@ -1,10 +1,12 @@
 """Round 3: tests against the survivors of the mutation run begun in the fifth wave's third
 session (see test_round_1.py's doc: a file here is added, then never edited)."""
 
+import warnings
+
 import numpy as np
 import pytest
 
-from memetic_mj.analysis.stats import welch_test
+from memetic_mj.analysis.stats import t_sf, welch_test
 
 
 def _welch_df(a, b=None) -> float:
@@ -25,3 +27,23 @@ def test_welch_degrees_of_freedom_are_satterthwaites_down_to_one(a, b):
     assert r["df"] == pytest.approx(_welch_df(a, b), rel=1e-12)
     if b is None:
         assert r["df"] == 1.0
+
+
+@pytest.mark.parametrize("folder", ["kinematic", "mujoco", "regimes", "fleets_rig"])
+def test_the_committed_claims_regenerate_to_the_last_digit(folder):
+    """The claims reports in results/ are what today's statistics give on the committed runs,
+    every digit of every p-value and interval end (tests/test_committed_claims.py, here for the
+    mutation run: a change of the t quantile's Newton start or stopping rule that moves a result
+    in its last digit is a change of a committed result)."""
+    from test_committed_claims import test_a_committed_claims_report_is_what_its_runs_give_today as check
+
+    check(folder)
+
+
+def test_the_t_tail_of_a_huge_t_is_zero_without_a_warning():
+    """t * t overflows for |t| > 1.3e154; the tail is then 0 (or 1), with no RuntimeWarning on
+    stderr (a claim's t can be that large when its runs barely vary)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = t_sf(np.array([1e200, -1e200, np.inf, -np.inf]), np.array([5.0, 5.0, 5.0, 5.0]))
+    assert got.tolist() == [0.0, 1.0, 0.0, 1.0]
