@@ -101,7 +101,8 @@ def test_a_function_added_since_the_save_makes_mutmut_map_the_tests_again(tmp_pa
     d = tmp_path / "p"
     (d / "pkg").mkdir(parents=True)
     (d / "pyproject.toml").write_text('[tool.mutmut]\nonly_mutate = ["pkg/mod.py"]\n')
-    src = "def f(x):\n    return x + 1\n\n\nclass C:\n    def m(self):\n        return 2\n\n    @property\n    def p(self):\n        return 3\n"
+    src = "def f(x):\n    return x + 1\n\n\nclass C:\n    def m(self):\n        return 2\n\n"
+    src += "    @property\n    def p(self):\n        return 3\n"
     (d / "pkg/mod.py").write_text(src)
     (d / "mutants/pkg").mkdir(parents=True)
     known = meta({"pkg.mod.x_f__mutmut_1": 1})
