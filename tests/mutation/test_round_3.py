@@ -47,3 +47,23 @@ def test_the_t_tail_of_a_huge_t_is_zero_without_a_warning():
         warnings.simplefilter("error")
         got = t_sf(np.array([1e200, -1e200, np.inf, -np.inf]), np.array([5.0, 5.0, 5.0, 5.0]))
     assert got.tolist() == [0.0, 1.0, 0.0, 1.0]
+
+
+def test_a_compiled_ga_event_of_two_trial_fitness_waits_for_all_its_draws():
+    """With 2-trial fitness an event may draw 2 * 2 start angles: a run whose uniforms left are
+    one fewer than the event's most is starved and left alone, one with exactly that many goes."""
+    from numpy.testing import assert_array_equal
+    from test_async import _clock, _spec
+
+    rng = np.random.default_rng(8)
+    spec = _spec("ga", runs=4, trials=3, population=5, schedule="async", fitness_trials=2, elite_fraction=0.4)
+    algo, cfg, n_states = spec.algo, spec.config, spec.config.task.n_states
+    draws, handle = algo.compiled_events(cfg)
+    assert draws == 4 + n_states + 2 * 2 + 5  # matched elites: P tie uniforms too
+    clock, robot, _ = _clock(4, 5, 2, 3, n_states, [1, 2, 3, 4], draws, rng)
+    clock.fill[:] = [draws, draws - 1, draws, draws - 1]
+    state = {"tables": np.zeros((4, 5, n_states), np.int8), "fitness": np.ones((4, 5)), "evaluated": np.ones((4, 5), bool)}
+    before = clock.step.copy()
+    assert handle(cfg, state, clock) == 2
+    assert_array_equal(clock.starved, [False, True, False, True])
+    assert_array_equal(clock.step == before, [[j != robot[r] or r % 2 == 1 for j in range(5)] for r in range(4)])
