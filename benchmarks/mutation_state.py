@@ -38,7 +38,8 @@ def _read(path: Path) -> object:
             return json.loads(path.read_text())
         except ValueError:
             time.sleep(0.1)
-    raise SystemExit(f"mutation_state: {path} does not parse as JSON")
+    print(f"mutation_state: {path} does not parse as JSON (is a paused mutmut run writing it?)", file=sys.stderr)
+    raise SystemExit(2)
 
 
 def new_functions(files: dict[str, object]) -> list[str]:
