@@ -42,24 +42,27 @@ def _read(path: Path) -> object:
     raise SystemExit(2)
 
 
-def new_functions(files: dict[str, object]) -> list[str]:
-    """Functions of the mutated sources (pyproject's ``[tool.mutmut] only_mutate``) that the
-    saved state has no hash of: added since it was saved (or never mutated, such as one whose
-    lines a pragma excludes; a false alarm only costs a stats pass). Names as mutmut gives them:
-    ``x_f`` for a module's function, ``xǁCǁm`` for a method; decorated ones are not mutated."""
+def new_functions(files: dict[str, object], root: Path = Path(".")) -> list[str]:
+    """Functions of the mutated sources (pyproject's ``[tool.mutmut] only_mutate``, read under
+    ``root``) that the saved state has no hash of: added since mutmut generated its mutants, or
+    never mutated (one whose lines a pragma excludes; :data:`UNMUTATED` lists those). Names as
+    mutmut gives them: ``x_f`` for a module's function, ``xǁCǁm`` for a method; decorated ones
+    are not mutated, and mutmut's own copies in ``mutants/`` (``…__mutmut_…``) are skipped."""
     project = Path("pyproject.toml")
     cfg = tomllib.loads(project.read_text()).get("tool", {}).get("mutmut", {}) if project.is_file() else {}
     new = []
     for src in cfg.get("only_mutate", []):
-        meta = files.get(f"{src}.meta")
-        if not Path(src).is_file() or not isinstance(meta, dict):
+        meta, path = files.get(f"{src}.meta"), root / src
+        if not path.is_file() or not isinstance(meta, dict):
             continue
         known = meta.get("hash_by_function_name", {})
-        for node in ast.parse(Path(src).read_text()).body:
+        for node in ast.parse(path.read_text()).body:
             defs = [(f"x_{node.name}", node)] if isinstance(node, ast.FunctionDef) else []
             if isinstance(node, ast.ClassDef):
                 defs = [(f"x\u01c1{node.name}\u01c1{f.name}", f) for f in node.body if isinstance(f, ast.FunctionDef)]
-            new += [f"{src}:{name}" for name, f in defs if not f.decorator_list and name not in known]
+            new += [
+                f"{src}:{name}" for name, f in defs if not f.decorator_list and "__mutmut_" not in f.name and name not in known
+            ]
     return new
 
 
@@ -70,7 +73,9 @@ def pack(mutants: Path) -> dict[str, object]:
     stats = mutants / "mutmut-stats.json"
     if stats.is_file():
         files[stats.name] = _read(stats)
-    files[UNMUTATED] = {"functions": new_functions(files)}  # none of their lines has a mutant
+    # judged on mutmut's copies of the sources it mutated, not today's (which may have gained
+    # functions since the run began): none of these had a mutant
+    files[UNMUTATED] = {"functions": new_functions(files, mutants)}
     return files
 
 

@@ -95,26 +95,33 @@ def test_a_hostile_or_broken_archive_is_one_line_and_exit_2_writing_nothing(tmp_
 
 def test_a_function_added_since_the_save_makes_mutmut_map_the_tests_again(tmp_path):
     """mutmut knows which tests reach a function only from its stats pass: a function added
-    since the save would have no tests ("no tests" for all its mutants), so the restore then
-    forgets the test durations (mutmut maps every test again and retries the survivors); with
-    no new function the map is kept as saved. Functions without mutants at the save are no alarm."""
+    since mutmut generated its mutants would have no tests ("no tests" for all its mutants), so
+    the restore then forgets the test durations (mutmut maps every test again and retries the
+    survivors); with no new function the map is kept as saved. A function that had no mutant in
+    mutmut's copy of the source is no alarm; one the source gained while the run went on is."""
     d = tmp_path / "p"
     (d / "pkg").mkdir(parents=True)
     (d / "pyproject.toml").write_text('[tool.mutmut]\nonly_mutate = ["pkg/mod.py"]\n')
     src = "def f(x):\n    return x + 1\n\n\nclass C:\n    def m(self):\n        return 2\n\n"
-    src += "    @property\n    def p(self):\n        return 3\n"
-    (d / "pkg/mod.py").write_text(src)
+    src += "    @property\n    def p(self):\n        return 3\n\n    def h(self):\n        pass\n"
     (d / "mutants/pkg").mkdir(parents=True)
+    (d / "mutants/pkg/mod.py").write_text(src + "\n\ndef x_f__mutmut_orig(x):\n    return x + 1\n")  # mutmut's copy
     known = meta({"pkg.mod.x_f__mutmut_1": 1})
-    known["hash_by_function_name"] = {"x_f": "a", "x\u01c1C\u01c1m": "b"}
+    known["hash_by_function_name"] = {"x_f": "a", "x\u01c1C\u01c1m": "b"}  # h has no mutant
     (d / "mutants/pkg/mod.py.meta").write_text(json.dumps(known))
     stats = {"duration_by_test": {"tests/t.py::test": 0.5}, "tests_by_mangled_function_name": {}}
     (d / "mutants/mutmut-stats.json").write_text(json.dumps(stats))
+    (d / "pkg/mod.py").write_text(src)
     assert run("save", cwd=d).returncode == 0
     r = run("restore", cwd=d)
-    assert r.returncode == 0 and "new since the save" not in r.stdout
+    assert r.returncode == 0 and "new since the save" not in r.stdout, r.stdout
     assert json.loads((d / "mutants/mutmut-stats.json").read_text())["duration_by_test"] == stats["duration_by_test"]
-    (d / "pkg/mod.py").write_text(src + "\n\ndef g(y):\n    return y * 2\n")  # added after the save
+
+    (d / "mutants/pkg/mod.py").write_text(src)  # the run began before g was added to the source
+    (d / "mutants/pkg/mod.py.meta").write_text(json.dumps(known))
+    (d / "mutants/mutmut-stats.json").write_text(json.dumps(stats))
+    (d / "pkg/mod.py").write_text(src + "\n\ndef g(y):\n    return y * 2\n")
+    assert run("save", cwd=d).returncode == 0
     r = run("restore", cwd=d)
     assert r.returncode == 0 and "1 function(s) new since the save (pkg/mod.py:x_g)" in r.stdout, r.stdout
     assert json.loads((d / "mutants/mutmut-stats.json").read_text())["duration_by_test"] == {}
