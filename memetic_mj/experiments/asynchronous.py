@@ -68,8 +68,7 @@ class AsyncClient:
         self._robot = np.arange(self.p)
         # the engine polls every POLL_EVERY-th control step on the kinematic backend (poll())
         self.poll_every = POLL_EVERY if spec.backend == "kinematic" else 1
-        self._lasts = 0  # robots told of their last evaluation, and runs finished (_poll_compiled)
-        self._runs_over = 0
+        self._lasts = 0  # robots told of their last evaluation (_poll_compiled)
         fast = self.algo.compiled_events(self.cfg)
         self._handle = None if fast is None else fast[1]
         if fast is not None:  # the learner's compiled event handler, on pre-drawn uniforms
@@ -186,12 +185,12 @@ class AsyncClient:
             self.progress(events * self.k)
         n = int(c.n_out[0])
         self._lasts += events - n  # robots told of their last evaluation (they are not asked again)
-        if self._lasts >= self.p * (self._runs_over + 1):  # enough of them for one more run to be over
+        if self._lasts >= self.p * (int(self.done_runs.sum()) + 1):  # enough of them for one more run to be over
             self._finish_runs()
         if not n:
             return []
         runs, robots = c.out_run[:n].copy(), c.out_robot[:n].copy()
-        tables = c.out_tables[:n].copy() if self.k == 1 else np.repeat(c.out_tables[:n, None], self.k, axis=1)
+        tables = np.repeat(c.out_tables[:n, None], self.k, axis=1)
         return self._jobs(runs, robots, Ask(c.out_goal[:n].copy(), c.out_hitch[:n].copy(), tables))
 
     def _give_back(self, runs: np.ndarray) -> None:
@@ -235,7 +234,6 @@ class AsyncClient:
                 self._give_back(over)
             self.algo.finish(self.cfg, self.state, over, self.rngs.subset(over))
             self.done_runs[over] = True
-            self._runs_over += len(over)
 
     def arrays(self) -> dict[str, np.ndarray]:
         shape = (len(self.rngs), self.steps, self.p, self.k)

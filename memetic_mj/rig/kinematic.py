@@ -282,7 +282,9 @@ class KinematicBackend(Observable):
         self._back = np.array([g.trailer_length_m + g.rear_overhang_m for g in self.builds])
         *limits, self._nb = classify_args(task)
         self._limits = np.array(limits)
-        self._start_geometry = None  # per build: trailer length, rear overhang, hitch offset (reset_at_start)
+        # per build, for reset_at_start: start_pose adds these two one after the other
+        self._trailer = np.array([g.trailer_length_m for g in self.builds])
+        self._overhang = np.array([g.rear_overhang_m for g in self.builds])
 
     def set_builds(self, ids: np.ndarray, builds: np.ndarray) -> None:
         """Slots ``ids`` hold rigs of builds ``builds`` (indices into :attr:`builds`) from now on."""
@@ -314,13 +316,10 @@ class KinematicBackend(Observable):
         """:meth:`reset` of rigs ``ids`` to ``start_pose(goal, hitch, ...)`` (each rig's build's
         geometry), in one compiled pass (the engine's start of trials): the same states, bit for
         bit, without the Pose in between."""
-        if self._start_geometry is None:
-            self._start_geometry = tuple(
-                np.array([getattr(g, k) for g in self.builds]) for k in ("trailer_length_m", "rear_overhang_m", "hitch_offset_m")
-            )
         ids = np.ascontiguousarray(ids, np.int64)
         goal, hitch = np.ascontiguousarray(goal, float), np.ascontiguousarray(hitch, float)
-        _start_kernel(self._st, ids, goal, hitch, self._slot_build, *self._start_geometry, float(self.task.start_distance_m))
+        d = float(self.task.start_distance_m)
+        _start_kernel(self._st, ids, goal, hitch, self._slot_build, self._trailer, self._overhang, self._hitch, d)
         self._notify("on_reset", ids)
 
     def _set(self, ids, s4: np.ndarray) -> None:
