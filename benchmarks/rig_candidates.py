@@ -29,7 +29,7 @@ import numpy as np
 
 from memetic_mj.learners import Config
 from memetic_mj.results_io import write_csv
-from memetic_mj.tools.physics_sweep import CHOSEN, SWEEP, cost_us_per_step, passes, variant_xml
+from memetic_mj.tools.physics_sweep import CHOSEN, SWEEP, cost_us_per_step, fidelity_row, passes, variant_xml
 from memetic_mj.tools.validation import ValidationConfig, fidelity
 
 COMMITTED = SWEEP[CHOSEN]
@@ -99,12 +99,7 @@ def main() -> int:
                     "substeps": int(round(cfg.task.control_period_s / over["timestep"])),
                     "size": size,
                     "seed": seed,
-                    "hitch_rms_deg": round(f["horizon_hitch_rms_deg"], 3),
-                    "goal_rms_deg": round(f["horizon_goal_rms_deg"], 3),
-                    "rear_err_rel": round(f["horizon_rear_err_rel"], 4),
-                    "diff_pp_mean": round(f["success_rate_diff_pp_mean"], 2),
-                    "diff_pp_max": round(f["success_rate_diff_pp_max"], 2),
-                    "diverged": f["diverged_trials_mujoco"],
+                    **fidelity_row(f),
                     "closed_loop_us_per_step": round(closed, 1),
                     "open_loop_us_per_step": round(opened, 1),
                 }

@@ -113,6 +113,19 @@ def _cfg_with(task):
     return dataclasses.replace(Config(), task=task)
 
 
+def fidelity_row(f: dict) -> dict:
+    """The bounded numbers of :func:`memetic_mj.tools.validation.fidelity`'s result ``f``, as a
+    row of the sweep (rounded as the CSVs keep them; :data:`BOUNDS`' keys)."""
+    return {
+        "hitch_rms_deg": round(f["horizon_hitch_rms_deg"], 3),
+        "goal_rms_deg": round(f["horizon_goal_rms_deg"], 3),
+        "rear_err_rel": round(f["horizon_rear_err_rel"], 4),
+        "diff_pp_mean": round(f["success_rate_diff_pp_mean"], 2),
+        "diff_pp_max": round(f["success_rate_diff_pp_max"], 2),
+        "diverged": f["diverged_trials_mujoco"],
+    }
+
+
 def passes(row: dict) -> bool:
     return all(row[k] <= v for k, v in BOUNDS.items())
 
@@ -142,13 +155,7 @@ def run_sweep(cfg, fidelity, variants: dict | None = None, progress=print) -> li
                 "drive_forcerange": over["drive_forcerange"],
                 "noslip_iterations": over.get("noslip", 0),
                 "cost_us_per_step": round(cost_us_per_step(task), 1),
-                "hitch_rms_deg": round(f["horizon_hitch_rms_deg"], 3),
-                "goal_rms_deg": round(f["horizon_goal_rms_deg"], 3),
-                "rear_err_rel": round(f["horizon_rear_err_rel"], 4),
-                "diff_pp_mean": round(f["success_rate_diff_pp_mean"], 2),
-                "diff_pp_max": round(f["success_rate_diff_pp_max"], 2),
-                "diverged": f["diverged_trials_mujoco"],
-            }
+            } | fidelity_row(f)
             row["passes"] = passes(row)
             rows.append(row)
     base = rows[0]["cost_us_per_step"]
