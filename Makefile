@@ -76,6 +76,7 @@ fleets-rig: $(STAMP)
 
 mutants: $(STAMP)
 	rm -rf mutants
+	mkdir -p mutants && ln -sfn ../results mutants/results  # the tests that read committed results find them
 	$(BIN)/mutmut run --max-children 2 > /dev/null || true
 	$(BIN)/python benchmarks/mutation_state.py save
 	$(BIN)/python benchmarks/mutation_report.py --out results/mutation/mutation.json
@@ -84,6 +85,7 @@ mutants: $(STAMP)
 # without one, those of functions whose source changed and those that changed tests reach are run
 mutants-resume: $(STAMP)
 	test -d mutants || $(BIN)/python benchmarks/mutation_state.py restore
+	ln -sfn ../results mutants/results
 	$(BIN)/mutmut run --max-children 2 > /dev/null || true
 	$(BIN)/python benchmarks/mutation_state.py save
 	$(BIN)/python benchmarks/mutation_report.py --out results/mutation/mutation.json
