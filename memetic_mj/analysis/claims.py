@@ -13,7 +13,8 @@ the tests' measured size at 10 runs stays within alpha; "alpha" below is that te
 - equivalence within +-margin: holds if the (1 - 2 alpha) interval of A - B lies inside the
   margin; contradicted if it lies wholly outside; otherwise not resolved;
 - threshold "mean > t": holds if the one-sided lower bound is above t; contradicted if the upper
-  bound is below it; otherwise not resolved;
+  bound is at or below it (the whole interval where "mean > t" is false, as an equivalence
+  interval ending on the margin is wholly outside it); otherwise not resolved;
 - interaction "A - B > C - D" (a difference of differences, e.g. a learner's lead over another
   shrinking as a setting changes): the superiority test of the per-run differences A_i - B_i
   against C_i - D_i, runs paired by index within each pair (the runs of different experiments
@@ -138,7 +139,7 @@ def _threshold(e, v, check, where: str, label: str, power: float, points: str) -
         "bound_level": round(1 - alpha, 6),
         "threshold": check.threshold,
     }
-    c["verdict"] = HOLDS if lo > check.threshold else CONTRADICTED if hi < check.threshold else NOT_RESOLVED
+    c["verdict"] = HOLDS if lo > check.threshold else CONTRADICTED if hi <= check.threshold else NOT_RESOLVED
     if c["verdict"] == NOT_RESOLVED:
         c |= _needed(v.mean() - check.threshold, (_var(v),), alpha, power)
     # the curve behind it: the first window (of the check's width) whose mean over runs reaches
