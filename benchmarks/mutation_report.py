@@ -1,7 +1,9 @@
 """Summarize a finished ``mutmut run`` into ``results/mutation/mutation.json`` (``make mutants``).
 
 Counts killed and surviving mutants (a mutant no selected test runs counts as surviving; a
-timeout counts as killed, the test noticed), the score killed / total, how many mutants have
+timeout counts as killed, the test noticed, and so does a crash of the test process: a compiled
+kernel's mutant that writes out of bounds dies by a signal, which mutmut calls "segfault" or,
+for others such as SIGABRT, "suspicious"; those are listed under ``crashed``), the score killed / total, how many mutants have
 no verdict yet (a run that has not finished: ``complete`` is false), the modules mutated, and
 every survivor with its diff and the reason it survives, from ``tests/mutation_survivors.toml``
 (patterns on mutant names; a survivor no pattern explains is listed as "not yet analysed").
@@ -20,7 +22,8 @@ from pathlib import Path
 
 from memetic_mj.results_io import write_json
 
-KILLED = {"killed", "timeout"}
+KILLED = {"killed", "timeout", "segfault", "suspicious"}
+CRASHED = {"segfault", "suspicious"}  # the test process died under the mutant (listed by name)
 SURVIVED = {"survived", "no tests"}
 
 
@@ -45,11 +48,13 @@ def main() -> int:
         return 2
     reasons = tomllib.loads(Path(a.reasons).read_text()).get("reasons", {}) if Path(a.reasons).is_file() else {}
     counts: dict[str, int] = {}
-    survivors, modules = [], set()
+    survivors, crashed, modules = [], [], set()
     for name, status in rows:
         counts[status] = counts.get(status, 0) + 1
         module = name.split(".x_")[0].split(".x\u01c1")[0]
         modules.add(module)
+        if status in CRASHED:
+            crashed.append({"mutant": name, "status": status, "diff": diff_lines(name)})
         if status in SURVIVED:
             why = next((r for pat, r in reasons.items() if re.search(pat, name)), "not yet analysed: a test still to write")
             survivors.append({"mutant": name, "status": status, "diff": diff_lines(name), "why": why})
@@ -67,6 +72,7 @@ def main() -> int:
         "statuses": counts,
         "modules": sorted(modules),
         "survivors": survivors,
+        "crashed": crashed,
     }
     write_json(Path(a.out), report)
     left = f"; {unchecked} not checked yet (resume: make mutants-resume)" if unchecked else ""
