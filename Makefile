@@ -74,9 +74,14 @@ fleets: $(STAMP)
 fleets-rig: $(STAMP)
 	$(MJ) reproduce --study memetic_mj/studies/fleets_rig.toml --backend mujoco --runs 10 --executor processes --chunk-runs 1 --out results/fleets_rig
 
+# process ids must not wrap under mutmut's timeout checker (benchmarks/mutation_state.py's doc):
+# raise kernel.pid_max where that is allowed, else warn
+PID_MAX = test "$$(cat /proc/sys/kernel/pid_max 2>/dev/null || echo 4194304)" -ge 4194304 || (echo 4194304 > /proc/sys/kernel/pid_max) 2>/dev/null || echo "warning: kernel.pid_max is below 4194304: process ids may wrap and read as timeouts (benchmarks/mutation_state.py retry-timeouts)"
+
 mutants: $(STAMP)
 	rm -rf mutants
 	mkdir -p mutants && ln -sfn ../results mutants/results  # the tests that read committed results find them
+	@$(PID_MAX)
 	$(BIN)/mutmut run --max-children 2 > /dev/null || true
 	$(BIN)/python benchmarks/mutation_state.py save
 	$(BIN)/python benchmarks/mutation_report.py --out results/mutation/mutation.json
@@ -86,6 +91,7 @@ mutants: $(STAMP)
 mutants-resume: $(STAMP)
 	test -d mutants || $(BIN)/python benchmarks/mutation_state.py restore
 	ln -sfn ../results mutants/results
+	@$(PID_MAX)
 	$(BIN)/mutmut run --max-children 2 > /dev/null || true
 	$(BIN)/python benchmarks/mutation_state.py save
 	$(BIN)/python benchmarks/mutation_report.py --out results/mutation/mutation.json

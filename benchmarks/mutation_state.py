@@ -11,6 +11,16 @@ retests the rest (and, for edited test files, every function they covered).
 
     python benchmarks/mutation_state.py save     # mutants/ -> results/mutation/state.json.gz
     python benchmarks/mutation_state.py restore  # results/mutation/state.json.gz -> mutants/
+    python benchmarks/mutation_state.py retry-timeouts  # timeouts in mutants/ back to unchecked
+
+Why ``retry-timeouts``: mutmut's wall-clock timeout checker keeps the deadlines of workers that
+have already exited and, when one comes due, sends SIGXCPU to its process id. Once the system's
+process ids wrap (``kernel.pid_max`` 32,768 here; a run forks tens of thousands of workers), that
+id can belong to a later mutant's worker, which then reads as a timeout (killed) whatever its
+tests say; equivalent mutants were seen "timing out" that way. With ``pid_max`` raised
+(``make mutants`` and ``make mutants-resume`` raise it where they may) ids do not wrap within a
+deadline; this action sends every timeout verdict back to unchecked, so that the next ``mutmut
+run`` decides them again.
 """
 
 from __future__ import annotations
@@ -140,12 +150,41 @@ def restore(mutants: Path, state: Path) -> int:
     return 0
 
 
+TIMEOUT_CODES = (-24, 24, 36, 152, 255)  # mutmut's exit codes of the status "timeout"
+
+
+def retry_timeouts(mutants: Path) -> int:
+    metas = sorted(mutants.rglob("*.py.meta")) if mutants.is_dir() else []
+    if not metas:
+        print(f"mutation_state: no mutmut results under {mutants}/ (run `mutmut run` first)", file=sys.stderr)
+        return 2
+    count = 0
+    for meta in metas:
+        data = _read(meta)
+        codes = data.get("exit_code_by_key") if isinstance(data, dict) else None
+        if not isinstance(codes, dict):
+            print(f"mutation_state: {meta} has no exit_code_by_key object", file=sys.stderr)
+            return 2
+        hit = [k for k, v in codes.items() if v in TIMEOUT_CODES]
+        if hit:
+            for k in hit:
+                codes[k] = None
+            tmp = meta.with_name(meta.name + ".tmp")
+            tmp.write_text(json.dumps(data, indent=4))
+            os.replace(tmp, meta)
+            count += len(hit)
+    print(f"{count} timeout verdict(s) sent back to unchecked under {mutants}/ (the next mutmut run decides them)")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("action", choices=("save", "restore"))
+    ap.add_argument("action", choices=("save", "restore", "retry-timeouts"))
     ap.add_argument("--state", type=Path, default=STATE, help=f"the archive (default {STATE})")
     ap.add_argument("--mutants", type=Path, default=MUTANTS, help=f"mutmut's folder (default {MUTANTS}/)")
     a = ap.parse_args()
+    if a.action == "retry-timeouts":
+        return retry_timeouts(a.mutants)
     return save(a.mutants, a.state) if a.action == "save" else restore(a.mutants, a.state)
 
 

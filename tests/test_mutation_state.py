@@ -126,3 +126,18 @@ def test_a_function_added_since_the_save_makes_mutmut_map_the_tests_again(tmp_pa
     assert r.returncode == 0 and "1 function(s) new since the save (pkg/mod.py:x_g)" in r.stdout, r.stdout
     assert json.loads((d / "mutants/mutmut-stats.json").read_text())["duration_by_test"] == {}
     assert json.loads((d / "mutants/pkg/mod.py.meta").read_text())["exit_code_by_key"] == known["exit_code_by_key"]
+
+
+def test_retry_timeouts_sends_every_timeout_back_to_unchecked_and_nothing_else(tmp_path):
+    (tmp_path / "mutants/pkg").mkdir(parents=True)
+    codes = {"pkg.x.x_f__mutmut_1": -24, "pkg.x.x_f__mutmut_2": 1, "pkg.x.x_f__mutmut_3": 0, "pkg.x.x_f__mutmut_4": 36}
+    codes |= {"pkg.x.x_f__mutmut_5": None, "pkg.x.x_f__mutmut_6": -11, "pkg.x.x_f__mutmut_7": 255}
+    (tmp_path / "mutants/pkg/x.py.meta").write_text(json.dumps(meta(codes)))
+    r = run("retry-timeouts", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "3 timeout verdict(s)" in r.stdout
+    got = json.loads((tmp_path / "mutants/pkg/x.py.meta").read_text())["exit_code_by_key"]
+    assert got == codes | {"pkg.x.x_f__mutmut_1": None, "pkg.x.x_f__mutmut_4": None, "pkg.x.x_f__mutmut_7": None}
+    (tmp_path / "empty").mkdir()
+    r = run("retry-timeouts", cwd=tmp_path / "empty")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
