@@ -77,3 +77,97 @@ def test_sarsa_updates_only_the_runs_whose_trial_took_a_step(cfg):
     want = np.zeros_like(state["q"])
     want[1, 4, LEFT], want[2, 5, RIGHT] = 0.5 * (-1 - 0), 0.5 * (1 - 0)
     np.testing.assert_array_equal(state["q"], want)
+
+
+def test_a_compiled_memetic_event_waits_for_all_its_draws():
+    """An event of the paper's splicing draws 2 uniforms per locus and 2 start angles: a run with
+    one uniform fewer left is starved and left alone, one with exactly that many goes."""
+    from numpy.testing import assert_array_equal
+    from test_async import _clock, _spec
+
+    rng = np.random.default_rng(8)
+    spec = _spec("memetic", runs=4, trials=3, population=5, schedule="async")
+    algo, cfg, n_states = spec.algo, spec.config, spec.config.task.n_states
+    draws, handle = algo.compiled_events(cfg)
+    assert draws == 2 * n_states + 2
+    clock, robot, _ = _clock(4, 5, 1, 3, n_states, [1, 2, 3, 4], draws, rng)
+    clock.fill[:] = [draws, draws - 1, draws, draws - 1]
+    state = {"tables": np.zeros((4, 5, n_states), np.int8), "scores": np.zeros((4, 5, n_states))}
+    before = clock.step.copy()
+    assert handle(cfg, state, clock) == 2
+    assert_array_equal(clock.starved, [False, True, False, True])
+    assert_array_equal(clock.step == before, [[j != robot[r] or r % 2 == 1 for j in range(5)] for r in range(4)])
+
+
+def test_the_ga_refuses_the_channels_settings_and_an_asynchronous_neighbourhood(cfg):
+    """The GA reads comms.topology only: a bandwidth, loss or latency is refused, and so is the
+    neighbourhood GA on the asynchronous schedule; the neighbourhood GA on generations and the
+    asynchronous GA of the whole fleet are accepted."""
+    from memetic_mj.config import ConfigError
+    from memetic_mj.learners.comms import CommsConfig
+    from memetic_mj.learners.genetic import LEARNER as GA
+
+    channel = "comms.bandwidth, comms.loss and comms.latency apply to memetic learning; the GA reads comms.topology only"
+    hood = "the neighbourhood GA (comms.topology other than 'all') runs on the generational schedule only"
+    ga_async = dataclasses.replace(cfg.ga, schedule="async")
+    ring = CommsConfig(topology="ring", neighbours=2)
+    for comms, ga, message in [
+        (CommsConfig(bandwidth=2), cfg.ga, channel),
+        (CommsConfig(loss=0.25), ga_async, channel),
+        (CommsConfig(latency=3), cfg.ga, channel),
+        (ring, ga_async, hood),
+    ]:
+        with pytest.raises(ConfigError) as e:
+            GA.check_budget(dataclasses.replace(cfg, comms=comms.validate(), ga=ga), 100)
+        assert str(e.value) == message
+    GA.check_budget(dataclasses.replace(cfg, comms=ring.validate()), 100)
+    GA.check_budget(dataclasses.replace(cfg, ga=ga_async), 100)
+
+
+@pytest.mark.parametrize("exact", [True, False], ids=["compiled", "numpy"])
+def test_the_kinematic_backend_shows_each_step_to_its_observers(cfg, exact):
+    """Observers see every control step of the rigs stepped (their ids, and a bool flag per rig,
+    never set on this backend), on the compiled step and on its NumPy twin; both paths observe
+    the same outcomes and states."""
+    from numpy.testing import assert_array_equal
+
+    from memetic_mj.rig import make_backend
+    from memetic_mj.rig.observers import BackendObserver
+    from memetic_mj.rig.task import sample_start, start_pose
+
+    class Seen(BackendObserver):
+        def __init__(self):
+            self.steps = []
+
+        def on_step(self, backend, ids, diverged):
+            self.steps.append((backend, np.array(ids), np.array(diverged)))
+
+    task, rng = cfg.task, np.random.default_rng(5)
+    be, twin = make_backend("kinematic", task), make_backend("kinematic", task)
+    be.exact = exact
+    seen = be.add_observer(Seen())
+    for b in (be, twin):
+        b.allocate(40)
+    g, h = sample_start(rng, (40,), task)
+    h[10:15] = np.radians(task.max_hitch_angle_deg) * 1.25  # jackknifed
+    g[15:20] = -np.radians(task.max_goal_angle_deg) * 1.25  # the goal missed
+    near = dataclasses.replace(task, start_distance_m=task.goal_radius_m / 2)  # at the goal
+    for b in (be, twin):
+        b.reset(np.arange(40), start_pose(g, h, b.geometry_of(np.arange(40)), task))
+        b.reset(np.arange(10), start_pose(g[:10], h[:10], b.geometry_of(np.arange(10)), near))
+    codes, _ = twin.observe_states(np.arange(40))
+    assert len(set(codes.tolist())) == 4  # success, jackknife, missed goal, still running
+    for got, want in zip(be.observe_states(np.arange(40)), twin.observe_states(np.arange(40)), strict=True):
+        assert_array_equal(got, want)
+    steps = [np.sort(rng.choice(40, 25, replace=False)) for _ in range(3)]
+    for ids in steps:
+        actions = rng.integers(0, 2, len(ids)).astype(np.int8)
+        out = be.step_actions(ids, actions)
+        twin.step_actions(ids, actions)
+        assert out.dtype == np.bool_ and not out.any()
+    assert [s[0] for s in seen.steps] == [be] * 3
+    for (_, ids, diverged), want in zip(seen.steps, steps, strict=True):
+        assert_array_equal(ids, want)
+        assert diverged.dtype == np.bool_ and diverged.shape == want.shape and not diverged.any()
+    for got, want in zip(be.observe_states(np.arange(40)), twin.observe_states(np.arange(40)), strict=True):
+        assert_array_equal(got, want)
