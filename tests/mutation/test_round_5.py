@@ -171,3 +171,49 @@ def test_the_kinematic_backend_shows_each_step_to_its_observers(cfg, exact):
         assert diverged.dtype == np.bool_ and diverged.shape == want.shape and not diverged.any()
     for got, want in zip(be.observe_states(np.arange(40)), twin.observe_states(np.arange(40)), strict=True):
         assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("traces", [False, True], ids=["no traces", "RL traces"])
+def test_a_trial_whose_simulation_diverges_ends_there_as_diverged(cfg, traces):
+    """The engine's generic step (a backend whose step does not compile into the pass, as
+    MuJoCo's): a rig flagged diverged by its step ends its trial at that step as DIVERGED, with
+    that step's length; every other trial is what it is without the flag."""
+    from numpy.testing import assert_array_equal
+
+    from memetic_mj.engine.trials import run_trials
+    from memetic_mj.learners.base import random_tables
+    from memetic_mj.rig import make_backend
+    from memetic_mj.rig.kinematic import KinematicBackend
+    from memetic_mj.rig.task import Outcome, sample_start
+
+    class Generic(KinematicBackend):
+        def fused_state(self):
+            return None
+
+    class Diverging(Generic):
+        """Slots 0, 5, 10, ... diverge at their third step."""
+
+        def allocate(self, n):
+            super().allocate(n)
+            self.count = np.zeros(n, np.int64)
+
+        def step_actions(self, ids, actions):
+            diverged = super().step_actions(ids, actions)
+            self.count[ids] += 1
+            return diverged | ((self.count[ids] == 3) & (ids % 5 == 0))
+
+    task, rng = cfg.task, np.random.default_rng(6)
+    n = 60
+    tables = random_tables(rng, (n, task.n_states))
+    g, h = sample_start(rng, (n,), task)
+    trace = cfg.rl if traces else None
+    geom = make_backend("kinematic", task).geom
+    base = run_trials(Generic(task, geom), tables, g, h, task, trace)
+    got = run_trials(Diverging(task, geom), tables, g, h, task, trace)
+    hit = (np.arange(n) % 5 == 0) & (base.length >= 3)
+    assert hit.sum() >= 8
+    assert (got.outcome[hit] == Outcome.DIVERGED).all() and (got.length[hit] == 3).all()
+    assert_array_equal(got.outcome[~hit], base.outcome[~hit])
+    assert_array_equal(got.length[~hit], base.length[~hit])
+    if traces:
+        assert_array_equal(got.traces[~hit], base.traces[~hit])
