@@ -217,3 +217,106 @@ def test_a_trial_whose_simulation_diverges_ends_there_as_diverged(cfg, traces):
     assert_array_equal(got.length[~hit], base.length[~hit])
     if traces:
         assert_array_equal(got.traces[~hit], base.traces[~hit])
+
+
+# every range the learners' settings are checked against: (section, field, lo, hi, interval as
+# the message shows it, integer); an open end is the interval's round bracket
+RANGES = [
+    ("rl", "increment", 0, 1, "(0, 1]", False),
+    ("rl", "decay", 0, 1, "(0, 1]", False),
+    ("ga", "population", 2, 100_000, "[2, 100000]", True),
+    ("ga", "fitness_trials", 1, 100_000, "[1, 100000]", True),
+    ("ga", "fitness_bonus", 0, 1e6, "(0, 1e+06]", False),
+    ("ga", "elite_fraction", 0, 1, "[0, 1)", False),
+    ("ga", "mutation_rate", 0, 1, "[0, 1]", False),
+    ("memetic", "population", 2, 100_000, "[2, 100000]", True),
+    ("memetic", "allele_bonus", 0, 1e6, "(0, 1e+06]", False),
+    ("memetic", "donor_threshold", -1, 1, "[-1, 1]", False),
+    ("memetic", "build_scale", 0, 1e6, "[0, 1e+06]", False),
+    ("memetic", "generalization", 0, 1, "[0, 1]", False),
+    ("comms", "neighbours", 1, 100_000, "[1, 100000]", True),
+    ("comms", "range_m", 0, 1e6, "[0, 1e+06]", False),
+    ("comms", "yard_spacing_m", 0, 1e6, "(0, 1e+06]", False),
+    ("comms", "bandwidth", 0, 1_000_000, "[0, 1e+06]", True),
+    ("comms", "loss", 0, 1, "[0, 1)", False),
+    ("comms", "latency", 0, 1000, "[0, 1000]", True),
+    ("sarsa", "alpha", 0, 1, "(0, 1]", False),
+    ("sarsa", "lam", 0, 1, "[0, 1]", False),
+    ("sarsa", "epsilon", 0, 1, "[0, 1]", False),
+    ("sarsa", "gamma", 0, 1, "(0, 1]", False),
+]
+
+
+def _check(cfg, section, **values):
+    """The section's settings with ``values``, validated: None if accepted, else the message."""
+    from memetic_mj.config import ConfigError
+
+    try:
+        dataclasses.replace(getattr(cfg, section), **values).validate()
+    except ConfigError as e:
+        return str(e)
+    return None
+
+
+@pytest.mark.parametrize(("section", "field", "lo", "hi", "interval", "integer"), RANGES, ids=[f"{r[0]}.{r[1]}" for r in RANGES])
+def test_each_learner_setting_is_checked_at_its_exact_limits_with_its_message(cfg, section, field, lo, hi, interval, integer):
+    """Both ends of each range, on both sides: the end itself is accepted where the interval is
+    closed and refused where it is open, the nearest value outside is refused; the message names
+    the setting, the interval and the value. A wrong type and a non-finite number are refused."""
+    name = f"{section}.{field}"
+    outside = [lo - 1, hi + 1] if integer else [float(np.nextafter(lo, -np.inf)), float(np.nextafter(hi, np.inf))]
+    inside = [lo, hi] if integer else [float(np.nextafter(lo, np.inf)), float(np.nextafter(hi, -np.inf))]
+    if interval.startswith("("):
+        outside.append(lo)
+    else:
+        inside.append(lo)
+    if interval.endswith(")"):
+        outside.append(hi)
+    else:
+        inside.append(hi)
+    for v in inside:
+        assert _check(cfg, section, **{field: v}) is None, (name, v)
+    for v in outside:
+        assert _check(cfg, section, **{field: v}) == f"{name} must be in {interval}, got {v!r}"
+    kind = "an integer" if integer else "a number"
+    for v in [True, "1", None] + ([1.5] if integer else []):
+        assert _check(cfg, section, **{field: v}) == f"{name} must be {kind}, got {v!r}"
+    if not integer:
+        for v in (float("nan"), float("inf")):
+            assert _check(cfg, section, **{field: v}) == f"{name} must be a finite number, got {v!r}"
+
+
+CHOICES = [
+    ("rl", "mode", ["every_step", "on_entry"], "rl.mode must be 'every_step' or 'on_entry', got 'x'"),
+    ("ga", "schedule", ["generational", "async"], "ga.schedule must be one of generational, async, got 'x'"),
+    ("ga", "steady_state", ["matched", "keep_if_top"], "ga.steady_state must be one of matched, keep_if_top, got 'x'"),
+    ("memetic", "imitated_score", ["keep", "donor", "reset"], "memetic.imitated_score must be 'keep', 'donor' or 'reset', got 'x'"),
+    ("memetic", "schedule", ["generational", "async"], "memetic.schedule must be one of generational, async, got 'x'"),
+    ("memetic", "splicing", ["cell", "region"], "memetic.splicing must be one of cell, region, got 'x'"),
+    ("comms", "topology", ["all", "ring", "random", "range"], "comms.topology must be one of all, ring, random, range, got 'x'"),
+]
+
+
+@pytest.mark.parametrize(("section", "field", "ok", "message"), CHOICES, ids=[f"{c[0]}.{c[1]}" for c in CHOICES])
+def test_each_learner_choice_accepts_its_values_only(cfg, section, field, ok, message):
+    for v in ok:
+        assert _check(cfg, section, **{field: v}) is None, (field, v)
+    assert _check(cfg, section, **{field: "x"}) == message
+    assert _check(cfg, section, **{field: ok[0].upper()}) == message.replace("'x'", repr(ok[0].upper()))
+
+
+def test_the_combinations_the_settings_refuse(cfg):
+    """An odd neighbourhood on a ring (half on each side), a non-boolean imitate_before_flip, and
+    imitate_before_flip with any splicing variant; each alone is accepted."""
+    assert _check(cfg, "comms", topology="ring", neighbours=3) == "comms.neighbours must be even on a ring (half on each side), got 3"
+    assert _check(cfg, "comms", topology="ring", neighbours=2) is None
+    assert _check(cfg, "comms", topology="all", neighbours=3) is None
+    assert _check(cfg, "memetic", imitate_before_flip=1) == "memetic.imitate_before_flip must be true or false, got 1"
+    assert _check(cfg, "memetic", imitate_before_flip=True) is None
+    ablation = (
+        "memetic.imitate_before_flip is an ablation of the paper's splicing: it does not combine with "
+        "memetic.splicing, donor_threshold, build_scale or generalization"
+    )
+    for variant in ({"splicing": "region"}, {"donor_threshold": 0.0}, {"build_scale": 1.0}, {"generalization": 0.5}):
+        assert _check(cfg, "memetic", imitate_before_flip=True, **variant) == ablation
+        assert _check(cfg, "memetic", **variant) is None
