@@ -290,7 +290,12 @@ CHOICES = [
     ("rl", "mode", ["every_step", "on_entry"], "rl.mode must be 'every_step' or 'on_entry', got 'x'"),
     ("ga", "schedule", ["generational", "async"], "ga.schedule must be one of generational, async, got 'x'"),
     ("ga", "steady_state", ["matched", "keep_if_top"], "ga.steady_state must be one of matched, keep_if_top, got 'x'"),
-    ("memetic", "imitated_score", ["keep", "donor", "reset"], "memetic.imitated_score must be 'keep', 'donor' or 'reset', got 'x'"),
+    (
+        "memetic",
+        "imitated_score",
+        ["keep", "donor", "reset"],
+        "memetic.imitated_score must be 'keep', 'donor' or 'reset', got 'x'",
+    ),  # noqa: E501
     ("memetic", "schedule", ["generational", "async"], "memetic.schedule must be one of generational, async, got 'x'"),
     ("memetic", "splicing", ["cell", "region"], "memetic.splicing must be one of cell, region, got 'x'"),
     ("comms", "topology", ["all", "ring", "random", "range"], "comms.topology must be one of all, ring, random, range, got 'x'"),
@@ -308,7 +313,8 @@ def test_each_learner_choice_accepts_its_values_only(cfg, section, field, ok, me
 def test_the_combinations_the_settings_refuse(cfg):
     """An odd neighbourhood on a ring (half on each side), a non-boolean imitate_before_flip, and
     imitate_before_flip with any splicing variant; each alone is accepted."""
-    assert _check(cfg, "comms", topology="ring", neighbours=3) == "comms.neighbours must be even on a ring (half on each side), got 3"
+    odd = "comms.neighbours must be even on a ring (half on each side), got 3"
+    assert _check(cfg, "comms", topology="ring", neighbours=3) == odd
     assert _check(cfg, "comms", topology="ring", neighbours=2) is None
     assert _check(cfg, "comms", topology="all", neighbours=3) is None
     assert _check(cfg, "memetic", imitate_before_flip=1) == "memetic.imitate_before_flip must be true or false, got 1"
