@@ -52,6 +52,13 @@ def _read(path: Path) -> object:
     raise SystemExit(2)
 
 
+def _write(path: Path, data: object) -> None:
+    """A file of mutmut's state, as mutmut writes it, replaced whole (a temporary name, then renamed)."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=4))
+    os.replace(tmp, path)
+
+
 def new_functions(files: dict[str, object], root: Path = Path(".")) -> list[str]:
     """Functions of the mutated sources (pyproject's ``[tool.mutmut] only_mutate``, read under
     ``root``) that the saved state has no hash of: added since mutmut generated its mutants, or
@@ -143,17 +150,14 @@ def restore(mutants: Path, state: Path) -> int:
         mutant_source = path.with_suffix("") if rel.endswith(".meta") else None
         if mutant_source is not None and mutant_source.exists():
             mutant_source.unlink()  # regenerate it from today's source, so the hashes are compared
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(data, indent=4))
-        os.replace(tmp, path)
+        _write(path, data)
     print(f"restored {len(files)} files of mutmut state from {state} into {mutants}/")
     return 0
 
 
-TIMEOUT_CODES = (-24, 24, 36, 152, 255)  # mutmut's exit codes of the status "timeout"
-
-
 def retry_timeouts(mutants: Path) -> int:
+    from mutmut.stats import status_by_exit_code  # mutmut's own reading of each exit code
+
     metas = sorted(mutants.rglob("*.py.meta")) if mutants.is_dir() else []
     if not metas:
         print(f"mutation_state: no mutmut results under {mutants}/ (run `mutmut run` first)", file=sys.stderr)
@@ -165,13 +169,11 @@ def retry_timeouts(mutants: Path) -> int:
         if not isinstance(codes, dict):
             print(f"mutation_state: {meta} has no exit_code_by_key object", file=sys.stderr)
             return 2
-        hit = [k for k, v in codes.items() if v in TIMEOUT_CODES]
+        hit = [k for k, v in codes.items() if v is not None and status_by_exit_code[v] == "timeout"]
         if hit:
             for k in hit:
                 codes[k] = None
-            tmp = meta.with_name(meta.name + ".tmp")
-            tmp.write_text(json.dumps(data, indent=4))
-            os.replace(tmp, meta)
+            _write(meta, data)
             count += len(hit)
     print(f"{count} timeout verdict(s) sent back to unchecked under {mutants}/ (the next mutmut run decides them)")
     return 0
