@@ -557,7 +557,14 @@ def _cmd_compare(a) -> int:
 
 def _cmd_plan(a) -> int:
     from memetic_mj.analysis.study import PAPER, load_study
-    from memetic_mj.tools.plan import default_cores, extra_runs_from_claims, format_plan, plan, rate_from_bench
+    from memetic_mj.tools.plan import (
+        default_cores,
+        extra_runs_from_claims,
+        format_plan,
+        overheads_from_bench,
+        plan,
+        rate_from_bench,
+    )
 
     study = load_study(a.study or PAPER)
     only = parse_only(a.only, list(study.experiments))
@@ -581,7 +588,9 @@ def _cmd_plan(a) -> int:
     n_chunks = a.runs * len(only or study.experiments)
     check_fits(24 * n_chunks, f"planning {n_chunks:,} chunks (--runs {a.runs})", "plan fewer runs")
     cfg = with_regime(load_config(a.config), _regime(a))
-    p = plan(study, a.backend, a.runs, a.seed, cfg, budgets, only, lengths, rate, cores, extra)
+    # the executor's measured overheads, from the bench file whenever there is one (also beside --rate)
+    overheads = overheads_from_bench(Path(a.bench), a.backend) if a.rate is None or Path(a.bench).is_file() else None
+    p = plan(study, a.backend, a.runs, a.seed, cfg, budgets, only, lengths, rate, cores, extra, overheads)
     if extra is not None:
         p["claims"] = str(a.claims)
     print(format_plan(p))

@@ -277,9 +277,10 @@ def read_claims_json(path, what: str = "claims report") -> dict:
 
 
 def read_bench_json(path, what: str = "bench results") -> dict:
-    """``bench --json`` output: an object whose every number (at any depth) is finite, and whose
+    """``bench --json`` output: an object whose every number (at any depth) is finite, whose
     speeds ``plan`` reads (``kinematic_robot_steps_per_s_N5000``, ``mujoco_threads1.closed_loop``),
-    where present, are positive."""
+    where present, are positive, and whose executor overheads (``executor_overheads.<backend>``'s
+    ``worker_start_s``, ``chunk_s`` and ``backend_build_s``), where present, are seconds >= 0."""
     path = Path(path)
     data = read_object(path, what)
 
@@ -294,12 +295,23 @@ def read_bench_json(path, what: str = "bench results") -> dict:
             _fail(path, f"'{where}'", f"must be a finite number, got {v!r}")
 
     walk(data, "")
-    for where in ("kinematic_robot_steps_per_s_N5000", "mujoco_threads1.closed_loop"):
+
+    def at(where):
         node = data
         for part in where.split("."):
             node = node.get(part) if isinstance(node, dict) else None
+        return node
+
+    for where in ("kinematic_robot_steps_per_s_N5000", "mujoco_threads1.closed_loop"):
+        node = at(where)
         if node is not None and (isinstance(node, bool) or not isinstance(node, (int, float)) or node <= 0):
             _fail(path, f"'{where}'", f"must be a positive number of steps per second, got {node!r}")
+    for backend in ("kinematic", "mujoco"):
+        for key in ("worker_start_s", "chunk_s", "backend_build_s"):
+            where = f"executor_overheads.{backend}.{key}"
+            node = at(where)
+            if node is not None and (isinstance(node, bool) or not isinstance(node, (int, float)) or node < 0):
+                _fail(path, f"'{where}'", f"must be a number of seconds >= 0, got {node!r}")
     return data
 
 

@@ -17,3 +17,24 @@ def test_each_async_experiment_is_timed_beside_its_generational_twin():
     for a, g in pairs.items():
         assert got["trials_per_s"][a] > 0 and got["trials_per_s"][g] > 0
         assert got["async_over_generational"][a] == pytest.approx(got["trials_per_s"][a] / got["trials_per_s"][g])
+
+
+def test_the_executors_overheads_are_measured_as_plan_reads_them(tmp_path):
+    """executor_overheads gives the seconds plan reads (chunk_s, backend_build_s, worker_start_s),
+    none negative, beside the chunk's own time; a bench file holding them passes the reader."""
+    import json
+
+    from memetic_mj.readers import read_bench_json
+    from memetic_mj.tools.plan import overheads_from_bench
+
+    got = bench.executor_overheads(Config().validate(), "kinematic", repeats=1, warm_chunks=1)
+    assert set(got) == {"chunk_s", "backend_build_s", "worker_start_s", "chunk_work_s", "repeats"}
+    assert min(got["chunk_s"], got["backend_build_s"], got["worker_start_s"]) >= 0 and got["chunk_work_s"] > 0
+    f = tmp_path / "bench.json"
+    f.write_text(json.dumps({"executor_overheads": {"kinematic": got}}))
+    read_bench_json(f)
+    o = overheads_from_bench(f, "kinematic")
+    assert {k: o[k] for k in ("chunk_s", "backend_build_s", "worker_start_s")} == {
+        k: got[k] for k in ("chunk_s", "backend_build_s", "worker_start_s")
+    }
+    assert overheads_from_bench(f, "mujoco") is None

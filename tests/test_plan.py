@@ -26,6 +26,52 @@ def test_makespan_places_the_largest_chunks_first():
         makespan([1.0], 0)
 
 
+def test_makespan_charges_each_chunk_its_overhead_and_each_used_core_one_start():
+    # 2 cores, 1 s per chunk, 2 s per core's start: A = 2 + (4 + 1) = 7, B = 2 + (3 + 1) + (3 + 1) = 10
+    assert makespan([4, 3, 3], 2, per_chunk=1.0, start=2.0) == 10.0
+    assert makespan([4, 3, 3], 2) == 6.0
+    # a core that gets no chunk starts no worker: one chunk on 8 cores is one start and one chunk
+    assert makespan([5.0], 8, per_chunk=0.5, start=2.0) == 7.5
+    assert makespan([], 8, per_chunk=0.5, start=2.0) == 0.0
+
+
+def test_the_projection_counts_the_measured_overheads_and_reports_the_scaling(tmp_path):
+    """With overheads each run-chunk costs chunk_s + backend_build_s more and each used core one
+    worker start; the speed-up is one process's time for the work over the wall time, and the
+    efficiency is that over the cores; without overheads 2 cores of 8 equal runs are exactly 2x."""
+    budgets = {"trials_rl": 4}
+    bare = plan(STUDY, "kinematic", 8, 0, Config(), budgets, ["rl"], tmp_path / "none", rate=1.0, cores=[1, 2, 16])
+    assert bare["overheads"] is None and bare["speedup"]["2"] == 2.0 and bare["efficiency"]["2"] == 1.0
+    work = 4 * 150  # seconds per run at 1 step/s: 4 trials of the default 150 steps
+    assert bare["speedup"]["16"] == 8.0 and bare["efficiency"]["16"] == 0.5  # 8 runs cannot fill 16 cores
+    o = {"chunk_s": 10.0, "backend_build_s": 5.0, "worker_start_s": 30.0, "from": "b.json"}
+    p = plan(STUDY, "kinematic", 8, 0, Config(), budgets, ["rl"], tmp_path / "none", 1.0, [1, 2, 16], overheads=o)
+    assert p["overheads"] == o
+    assert p["wall_h"]["2"] == round((30 + 4 * (work + 15)) / 3600, 3)
+    assert p["wall_h"]["16"] == round((30 + work + 15) / 3600, 3)
+    assert p["speedup"]["2"] == round(8 * work / (30 + 4 * (work + 15)), 2) < 2.0
+    assert p["efficiency"]["16"] == round(8 * work / (30 + work + 15) / 16, 3)
+
+
+def test_plan_reads_the_overheads_from_the_bench_file_and_refuses_bad_ones(tmp_path, capsys):
+    bench = tmp_path / "bench.json"
+    o = {"chunk_s": 0.004, "backend_build_s": 0.001, "worker_start_s": 1.5, "chunk_work_s": 0.01, "repeats": 3}
+    bench.write_text(json.dumps({"kinematic_robot_steps_per_s_N5000": 1e6, "executor_overheads": {"kinematic": o}}))
+    args = ["plan", "--backend", "kinematic", "--runs", "2", "--only", "rl", "--bench", str(bench), "--cores", "4"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "0.005 s per chunk" in text and "1.50 s to start each core's worker" in text and "efficiency" in text
+    bench.write_text(json.dumps({"kinematic_robot_steps_per_s_N5000": 1e6}))  # an older bench: not counted
+    assert main(args) == 0 and "overheads: not counted" in capsys.readouterr().out
+    for bad in (-0.1, "fast", True):
+        o2 = o | {"worker_start_s": bad}
+        bench.write_text(json.dumps({"kinematic_robot_steps_per_s_N5000": 1e6, "executor_overheads": {"kinematic": o2}}))
+        cmd = [sys.executable, "-m", "memetic_mj.cli", *args]
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and "executor_overheads.kinematic.worker_start_s" in lines[0], r.stderr
+
+
 def _reference(folder, name, length):
     (folder / name).mkdir(parents=True)
     np.savez_compressed(folder / name / "runs.npz", length=length, outcome=np.ones(length.shape, dtype=np.int8))

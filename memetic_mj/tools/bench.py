@@ -229,6 +229,53 @@ def executor_speedup(cfg: Config, runs: int, generations: int, workers: int, rep
     return out
 
 
+def executor_overheads(cfg: Config, backend: str, repeats: int = 3, warm_chunks: int = 3) -> dict:
+    """What a chunk of the processes executor costs beyond its own work, for ``plan``'s
+    projection to many cores, on a chunk of one run and 2 generations (one thread):
+
+    * ``chunk_s``: a chunk on a warm worker (a long-lived one, as ``reproduce``'s shared pool
+      keeps) less the same chunk in this process: handing it over, pickling the spec and the
+      results, and building the chunk's backend (on MuJoCo: compiling the model) and engine;
+    * ``worker_start_s``: a fresh worker's first chunk less a warm worker's: spawning the
+      process, its imports, numba's cached kernels and the first model;
+    * ``backend_build_s``: what every chunk pays to build its backend (on MuJoCo: compiling the
+      model), whatever its work, measured in this process.
+
+    Each is the median over ``repeats`` fresh single-worker pools (``warm_chunks`` warm chunks
+    each); ``chunk_work_s`` is the chunk's median time in this process."""
+    from memetic_mj.experiments.context import ExecConfig
+    from memetic_mj.experiments.driver import run_chunk
+    from memetic_mj.experiments.execution import WorkerPool
+    from memetic_mj.experiments.spec import ExperimentSpec
+    from memetic_mj.learners import POPULATION_LEARNER
+    from memetic_mj.rig import make_backend
+
+    spec = ExperimentSpec(POPULATION_LEARNER, backend, 1, 2, 0, cfg).validate()
+    ex = ExecConfig(threads=1)
+
+    def timed(fn) -> float:
+        t0 = time.perf_counter()
+        fn()
+        return time.perf_counter() - t0
+
+    run_chunk(spec, 0, 1, ex)  # this process's own first chunk (imports, kernels) is not the work
+    local = float(np.median([timed(lambda: run_chunk(spec, 0, 1, ex)) for _ in range(max(repeats, 3))]))
+    first, warm = [], []
+    for _ in range(repeats):
+        with WorkerPool(1) as pool:
+            first.append(timed(lambda: pool.submit(run_chunk, spec, 0, 1, ex)[1].result()))
+            warm += [timed(lambda: pool.submit(run_chunk, spec, 0, 1, ex)[1].result()) for _ in range(warm_chunks)]
+    w = float(np.median(warm))
+    build = float(np.median([timed(lambda: make_backend(backend, cfg.task, threads=1)) for _ in range(max(repeats, 3))]))
+    return {
+        "chunk_work_s": local,
+        "backend_build_s": build,
+        "chunk_s": max(w - local, 0.0),
+        "worker_start_s": max(float(np.median(first)) - w, 0.0),
+        "repeats": repeats,
+    }
+
+
 def _rss_mb() -> float:
     with open("/proc/self/status") as f:
         for line in f:
@@ -377,6 +424,8 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     # numba's cached kernels included), which 50 generations (5 s in one process) no longer hide
     log("processes executor vs one process (100 runs x 250 generations, kinematic) ...")
     r["executor_100_runs_kinematic"] = executor_speedup(cfg, 100, 3 if quick else 250, 2, repeats=reps)
+    log("the processes executor's start-up and per-chunk costs (for plan's projection to many cores) ...")
+    r["executor_overheads"] = {be: executor_overheads(cfg, be, 2 if quick else 3) for be in ("kinematic", "mujoco")}
     log("memory of a 100 x 50 MuJoCo batch ...")
     r["mujoco_batch_5000"] = mujoco_batch_memory(cfg, 5000)
     return r
@@ -454,6 +503,14 @@ def format_table(r: dict) -> str:
             f"{e['speedup_cold']:.2f}x with the pool's start-up (identical results: {e['identical']})",
         )
     )
+    for be, o in r.get("executor_overheads", {}).items():
+        rows.append(
+            (
+                f"processes executor, a {be} chunk beyond its work",
+                f"{o['chunk_s']:.3f} s on a warm worker, {o['worker_start_s']:.2f} s more on a fresh one; "
+                f"{o['backend_build_s']:.3f} s to build its backend (the chunk in one process: {o['chunk_work_s']:.3f} s)",
+            )
+        )
     mem = r["mujoco_batch_5000"]
     rows.append(("MuJoCo batch of 5,000 rigs", f"+{mem['rss_increase_mb']:.0f} MB RSS (peak {mem['peak_rss_mb']:.0f} MB)"))
     w = max(len(a) for a, _ in rows)

@@ -14,8 +14,14 @@ The cost model, stated so it can be checked:
   ``--bench`` (default ``results/bench.json``), or ``--rate``.
 * **Wall time on C cores.** Each run is one chunk on one core (``--executor ray --chunk-runs 1
   --threads 1``); chunks are placed largest first on the least loaded core (LPT), so the time is
-  at least the longest run and at least the total work / C. Start-up and transfers are not
-  counted.
+  at least the longest run and at least the total work / C.
+* **Overheads.** Where the bench file measured them (``executor_overheads.<backend>``: the
+  processes executor's ``chunk_s`` on a warm worker, ``worker_start_s`` for a fresh one, and
+  ``backend_build_s``, a chunk's building of its backend), each chunk costs ``chunk_s`` +
+  ``backend_build_s`` more and each core that gets a chunk starts one worker first. The
+  speed-up on C cores is one process's time for the whole work (no overheads) over that wall
+  time, and the efficiency is the speed-up / C: the strong-scaling projection. A Ray cluster's
+  scheduling and transfers add their own costs, which this does not measure.
 """
 
 from __future__ import annotations
@@ -94,15 +100,29 @@ def run_work(spec: ExperimentSpec, lengths: np.ndarray) -> float:
     return float(lengths.sum() * spec.population * spec.trials_per_step * substeps(spec))
 
 
-def makespan(work: list[float], cores: int) -> float:
+def makespan(work: list[float], cores: int, per_chunk: float = 0.0, start: float = 0.0) -> float:
     """Time to finish chunks of ``work`` (in units of one core's time) on ``cores`` cores,
-    largest first onto the least loaded core."""
+    largest first onto the least loaded core; each chunk costs ``per_chunk`` more, and each core
+    that gets a chunk ``start`` once before its first."""
     if cores < 1:
         raise ValueError(f"cores must be positive, got {cores}")
-    load = np.zeros(min(cores, max(len(work), 1)))
+    if not work:
+        return 0.0
+    load = np.full(min(cores, len(work)), float(start))
     for w in sorted(work, reverse=True):
-        load[load.argmin()] += w
-    return float(load.max()) if len(work) else 0.0
+        load[load.argmin()] += w + per_chunk
+    return float(load.max())
+
+
+def overheads_from_bench(path: Path, backend: str) -> dict | None:
+    """The processes executor's measured ``chunk_s`` and ``worker_start_s`` on ``backend`` from
+    a bench file, or None where it has none (an older bench)."""
+    o = read_bench_json(path).get("executor_overheads", {})
+    o = o.get(backend) if isinstance(o, dict) else None
+    keys = ("chunk_s", "backend_build_s", "worker_start_s")
+    if not isinstance(o, dict) or not set(keys) <= set(o):
+        return None
+    return {k: float(o[k]) for k in keys} | {"from": str(path)}
 
 
 def rate_from_bench(path: Path, backend: str) -> float:
@@ -125,8 +145,10 @@ def plan(
     rate: float,
     cores: list[int],
     runs_per_experiment: dict[str, int] | None = None,
+    overheads: dict | None = None,
 ) -> dict:
-    """The study's work per experiment and its projected wall time on each of ``cores``.
+    """The study's work per experiment and its projected wall time, speed-up and efficiency on
+    each of ``cores`` (with ``overheads``' ``chunk_s`` and ``worker_start_s`` where given).
     ``runs_per_experiment`` (e.g. the extra runs a claims report's unresolved checks need)
     replaces ``runs`` for the experiments it names and leaves the others out."""
     specs = experiment_specs(study, backend, runs, seed, cfg, budgets)
@@ -158,6 +180,11 @@ def plan(
         )
     total = sum(chunks)
     unit = "physics steps" if backend == "mujoco" else "robot-control steps"
+    o = overheads or {}
+    per_chunk = float(o.get("chunk_s", 0.0)) + float(o.get("backend_build_s", 0.0))
+    start = float(o.get("worker_start_s", 0.0))
+    seconds = [w / rate for w in chunks]
+    wall_s = {c: makespan(seconds, c, per_chunk, start) for c in cores}
     return {
         "backend": backend,
         "runs": runs,
@@ -167,7 +194,10 @@ def plan(
         **({"left_out": pinned} if pinned else {}),
         "sim_steps": round(total),
         "core_hours": round(total / rate / 3600, 2),
-        "wall_h": {str(c): round(makespan(chunks, c) / rate / 3600, 3) for c in cores},
+        "overheads": overheads,
+        "wall_h": {str(c): round(wall_s[c] / 3600, 3) for c in cores},
+        "speedup": {str(c): round(total / rate / wall_s[c], 2) if wall_s[c] else None for c in cores},
+        "efficiency": {str(c): round(total / rate / wall_s[c] / c, 3) if wall_s[c] else None for c in cores},
     }
 
 
@@ -207,8 +237,18 @@ def format_plan(p: dict) -> str:  # pragma: no mutate block (report wording)
     if p.get("left_out"):
         pins = ", ".join(f"{k} ({v})" for k, v in p["left_out"].items())
         lines += [f"left out (the study pins them to another backend, not costed at this rate): {pins}", ""]
+    o = p.get("overheads")
+    if o:
+        lines.append(
+            f"overheads (processes executor, measured in {o['from']}): {o['chunk_s'] + o['backend_build_s']:.3f} s "
+            f"per chunk (its backend's build included), {o['worker_start_s']:.2f} s to start each core's worker"
+        )
+    else:
+        lines.append("overheads: not counted (the bench file measured none; start-up and transfers come on top)")
     for c, h in p["wall_h"].items():
-        lines.append(f"on {c:>4} cores: {_hms(h)}")
+        s, e = p.get("speedup", {}).get(c), p.get("efficiency", {}).get(c)
+        scaling = f"  ({s:,.1f}x one core, {e:.0%} efficiency)" if s is not None else ""
+        lines.append(f"on {c:>4} cores: {_hms(h)}{scaling}")
     return "\n".join(lines)
 
 
