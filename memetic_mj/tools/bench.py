@@ -234,8 +234,8 @@ def executor_overheads(cfg: Config, backend: str, repeats: int = 3, warm_chunks:
     projection to many cores, on a chunk of one run and 2 generations (one thread):
 
     * ``chunk_s``: a chunk on a warm worker (a long-lived one, as ``reproduce``'s shared pool
-      keeps) less the same chunk in this process: handing it over, pickling the spec and the
-      results, and building the chunk's backend (on MuJoCo: compiling the model) and engine;
+      keeps) less the same chunk in this process: handing it over and pickling the spec and the
+      results (both sides build the chunk's backend and engine);
     * ``worker_start_s``: a fresh worker's first chunk less a warm worker's: spawning the
       process, its imports, numba's cached kernels and the first model;
     * ``backend_build_s``: what every chunk pays to build its backend (on MuJoCo: compiling the
