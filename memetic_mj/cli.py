@@ -589,7 +589,7 @@ def _cmd_plan(a) -> int:
     check_fits(24 * n_chunks, f"planning {n_chunks:,} chunks (--runs {a.runs})", "plan fewer runs")
     cfg = with_regime(load_config(a.config), _regime(a))
     # the executor's measured overheads, from the bench file whenever there is one (also beside --rate)
-    overheads = overheads_from_bench(Path(a.bench), a.backend) if a.rate is None or Path(a.bench).is_file() else None
+    overheads = overheads_from_bench(Path(a.bench), a.backend) if Path(a.bench).is_file() else None
     p = plan(study, a.backend, a.runs, a.seed, cfg, budgets, only, lengths, rate, cores, extra, overheads)
     if extra is not None:
         p["claims"] = str(a.claims)

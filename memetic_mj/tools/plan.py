@@ -183,6 +183,7 @@ def plan(
     o = overheads or {}
     per_chunk = float(o.get("chunk_s", 0.0)) + float(o.get("backend_build_s", 0.0))
     start = float(o.get("worker_start_s", 0.0))
+    one = total / rate  # one process, no overheads: what the speed-up is measured against
     seconds = [w / rate for w in chunks]
     wall_s = {c: makespan(seconds, c, per_chunk, start) for c in cores}
     return {
@@ -193,11 +194,11 @@ def plan(
         "experiments": rows,
         **({"left_out": pinned} if pinned else {}),
         "sim_steps": round(total),
-        "core_hours": round(total / rate / 3600, 2),
+        "core_hours": round(one / 3600, 2),
         "overheads": overheads,
         "wall_h": {str(c): round(wall_s[c] / 3600, 3) for c in cores},
-        "speedup": {str(c): round(total / rate / wall_s[c], 2) if wall_s[c] else None for c in cores},
-        "efficiency": {str(c): round(total / rate / wall_s[c] / c, 3) if wall_s[c] else None for c in cores},
+        "speedup": {str(c): round(one / wall_s[c], 2) if wall_s[c] else None for c in cores},
+        "efficiency": {str(c): round(one / wall_s[c] / c, 3) if wall_s[c] else None for c in cores},
     }
 
 
