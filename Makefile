@@ -55,9 +55,12 @@ calibrate: $(STAMP)
 size: $(STAMP)
 	$(BIN)/python benchmarks/size.py --json results/stats/size.json --md results/stats/SIZE.md
 
+# the studies that ran on the 12.5 ms rig before the 25 ms one replaced it stay on it (models/rig_12p5ms/)
+RIG12 := --model rig_12p5ms/truck_trailer.xml
+
 # the learned tables of the kinematic study across physics regimes (resumes from results/transfer/jobs)
 transfer: $(STAMP)
-	$(MJ) transfer results/kinematic/rl results/kinematic/sarsa results/kinematic/ga_k1 results/kinematic/memetic --executor processes --out results/transfer
+	$(MJ) transfer results/kinematic/rl results/kinematic/sarsa results/kinematic/ga_k1 results/kinematic/memetic $(RIG12) --executor processes --out results/transfer
 
 # the regimes study: RL, GA k=1 and memetic learning at 2 m/s on the rig, from scratch and warm
 # from results/kinematic, with kinematic references (memetic_mj/studies/regimes.toml), and videos
@@ -65,8 +68,8 @@ transfer: $(STAMP)
 REGIME := --regime speed_mps=2
 regimes: $(STAMP)
 	$(MJ) reproduce --study memetic_mj/studies/regimes.toml --backend mujoco --runs 10 --executor processes --out results/regimes
-	$(MJ) render --policy results/kinematic/memetic $(REGIME) --pick failure $(VIDEO) --out results/regimes/kinematic_trained.mp4 --still results/regimes/kinematic_trained.png
-	$(MJ) render --policy results/regimes/memetic_warm $(REGIME) --pick success $(VIDEO) --out results/regimes/rig_trained.mp4 --still results/regimes/rig_trained.png
+	$(MJ) render --policy results/kinematic/memetic $(REGIME) $(RIG12) --pick failure $(VIDEO) --out results/regimes/kinematic_trained.mp4 --still results/regimes/kinematic_trained.png
+	$(MJ) render --policy results/regimes/memetic_warm $(REGIME) $(RIG12) --pick success $(VIDEO) --out results/regimes/rig_trained.mp4 --still results/regimes/rig_trained.png
 
 fleets: $(STAMP)
 	$(MJ) reproduce --study memetic_mj/studies/fleets.toml --backend kinematic --runs 100 --executor processes --out results/fleets

@@ -1,15 +1,16 @@
 """A cheaper rig, checked against every bound of ``validate`` (issue: physics per control step
 >= 1.5x cheaper than the 12.5 ms rig). Writes ``results/validation/rig_candidates.csv``.
 
-For the committed rig and each candidate of :data:`CANDIDATES` (settings over the committed
-rig's, as in :data:`memetic_mj.tools.physics_sweep.SWEEP`):
+For the 12.5 ms rig (committed when this was measured; ``models/rig_12p5ms/`` since the first
+candidate replaced it) and each candidate of :data:`CANDIDATES` (settings over the 12.5 ms rig's,
+as in :data:`memetic_mj.tools.physics_sweep.SWEEP`):
 
 * fidelity at the sweep's size (200 states; 10 tables x 500 starts) for seeds 0, 1 and 2, and at
   ``validate``'s own size (256 states; 12 tables x 600 starts), seed 0, the committed
   validation's;
 * cost: microseconds of one rig's control step on one thread, in the engine's closed loop
   (:func:`memetic_mj.tools.physics_sweep.cost_us_per_step`, best of 3) and open loop (``mj_step``
-  on one ``MjData``, best of 3), and the speed-up over the committed rig in the same run.
+  on one ``MjData``, best of 3), and the speed-up over the 12.5 ms rig in the same run.
 
 A row passes when every bound of :data:`memetic_mj.tools.physics_sweep.BOUNDS` holds.
 
@@ -29,10 +30,10 @@ import numpy as np
 
 from memetic_mj.learners import Config
 from memetic_mj.results_io import write_csv
-from memetic_mj.tools.physics_sweep import CHOSEN, SWEEP, cost_us_per_step, fidelity_row, passes, variant_xml
+from memetic_mj.tools.physics_sweep import RIG_12P5, SWEEP, cost_us_per_step, fidelity_row, passes, variant_xml
 from memetic_mj.tools.validation import ValidationConfig, fidelity
 
-COMMITTED = SWEEP[CHOSEN]
+COMMITTED = SWEEP[RIG_12P5]  # the baseline: the rig committed when the candidates were measured
 # 25 ms: 4 physics steps per 0.1 s control step instead of 8. The steering servo's damping, the
 # drive's gain and the wheels' spin armature retuned for the longer step (a screen of about 130
 # settings by their 1 s horizon errors; the front wheels, which are not driven, spin up faster
@@ -74,7 +75,7 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="one seed at the sweep's size and no full-size check (a smoke run)")
     a = ap.parse_args()
     cfg = Config().validate()
-    rigs = {f"{CHOSEN} (committed)": COMMITTED} | CANDIDATES
+    rigs = {f"{RIG_12P5} (committed)": COMMITTED} | CANDIDATES  # the label as the committed CSV has it
     sizes = [("sweep", s, SMALL) for s in ((0,) if a.quick else (0, 1, 2))]
     if not a.quick:
         sizes.append(("validate", 0, {}))

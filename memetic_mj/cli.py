@@ -117,6 +117,15 @@ def _regime(a):
     return None if getattr(a, "regime", None) is None else Regime.parse(a.regime)
 
 
+def _add_model_arg(p, default: str) -> None:
+    p.add_argument(
+        "--model",
+        metavar="FILE.xml",
+        help=f"the MJCF rig to run on: a path, or a name inside the bundled models/ (default: {default}); e.g. "
+        "rig_12p5ms/truck_trailer.xml, the 12.5 ms rig the regimes, fleets_rig and transfer studies ran on",
+    )
+
+
 def _add_exec_args(p) -> None:
     g = p.add_argument_group("execution (never changes the results)")
     g.add_argument(
@@ -358,6 +367,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--size", default="640x480", metavar="WxH", help="per-camera frame size, multiples of 16")
     d.add_argument("--fps", type=_positive_int, default=30)
     d.add_argument("--config", metavar="FILE.toml", help="task settings (default: those saved with the policy)")
+    _add_model_arg(d, "the policy's saved model, else models/truck_trailer.xml")
     _add_regime_arg(d, " (on top of the policy's own: a kinematic-trained table shown on icy ground)")
     d.add_argument("--out", type=_path, required=True, metavar="FILE.mp4")
     d.add_argument("--still", type=_path, metavar="FILE.png", help="also save one frame (60%% into the first trial) as a PNG")
@@ -465,6 +475,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--starts", type=_positive_int, default=100, help="start states per table, shared by every table and regime (default 100)"
     )
     tr.add_argument("--seed", type=_seed, default=0, help="seed of the start states")
+    _add_model_arg(tr, "the one each source's config.json names")
     tr.add_argument(
         "--out", type=_path, default="results/transfer", metavar="DIR", help="output folder (default results/transfer)"
     )
@@ -716,7 +727,7 @@ def _cmd_render(a) -> int:
         check_output_file(a.still, "--still", ".png")
     task = load_config(a.config).task if a.config else None
     rng = np.random.default_rng(a.seed)
-    table, task, label, build = load_policy(a.policy, a.run, task, rng, a.robot)
+    table, task, label, build = load_policy(a.policy, a.run, task, rng, a.robot, a.model)
     regime = _regime(a)
     if regime is not None and not regime.nominal:
         task = task.in_regime(regime)
@@ -781,14 +792,14 @@ def _cmd_transfer(a) -> int:
         from memetic_mj.tools.plan import default_cores
         from memetic_mj.tools.transfer import plan_transfer
 
-        p = plan_transfer(a.folders, grid, a.starts, a.chunk_runs or 10, Path(a.bench), [1, *default_cores()])
+        p = plan_transfer(a.folders, grid, a.starts, a.chunk_runs or 10, Path(a.bench), [1, *default_cores()], a.model)
         print(f"transfer grid: {p['jobs']} jobs, {p['trials']:,} trials; mean trial steps {p['mean_trial_steps']}")
         print(f"{p['core_hours']:.2f} core-hours; " + "; ".join(f"on {c} cores {h:.2f} h" for c, h in p["wall_h"].items()))
         return 0
     ctx = _context(a)
     ex = ctx.ex if ctx.ex.chunk_runs else dataclasses.replace(ctx.ex, chunk_runs=10)  # resumable in small pieces
     ctx.ex.preflight()
-    summary = transfer(a.folders, grid, a.starts, a.seed, out, ex, ctx.bar, progress_line("transfer"))
+    summary = transfer(a.folders, grid, a.starts, a.seed, out, ex, ctx.bar, progress_line("transfer"), a.model)
     for b in summary["boundaries"]:
         where = "none within the grid" if b["boundary"] is None else f"{b['boundary']:g} (drop {b['drop_pp']:+.1f} pp)"
         print(f"{b['source']:>14s} {b['parameter']:>16s}: {where}")

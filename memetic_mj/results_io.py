@@ -227,6 +227,23 @@ def identity(meta: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in meta.items() if k not in _INCIDENTAL}
 
 
+def located(meta: dict[str, Any]) -> dict[str, Any]:
+    """:func:`identity` without the model file's path: the model is identified by what it holds
+    (the geometry, and on MuJoCo the SHA-256 over the MJCF and its includes), wherever it lies. So
+    results that ran on a rig before it moved (``models/rig_12p5ms/``) are still the experiment
+    that names it there. Chunk keys keep the path (:class:`memetic_mj.experiments.execution.Checkpoints`)."""
+    out = identity(meta)
+    task = out.get("config", {}).get("task")
+    if isinstance(task, dict) and "model_path" in task:
+        out = out | {"config": out["config"] | {"task": {k: v for k, v in task.items() if k != "model_path"}}}
+    return out
+
+
+def same_experiment(old: dict[str, Any], meta: dict[str, Any]) -> bool:
+    """Whether a saved config.json (``old``) records the experiment ``meta`` describes."""
+    return located(old) == located(json.loads(json.dumps(meta)))
+
+
 def check_out_dir(out: Path, meta: dict[str, Any]) -> None:
     """Refuse an output folder that holds anything but this same experiment; a folder that
     passes is this process's own output (:func:`own_folder`)."""
@@ -242,8 +259,9 @@ def check_out_dir(out: Path, meta: dict[str, Any]) -> None:
         old = load_json(cfg)
     except ConfigError:
         raise ConfigError(f"output folder {out} has an unreadable config.json; choose another output folder") from None
-    if identity(old) != identity(json.loads(json.dumps(meta))):
-        diff = sorted(k for k in set(identity(old)) | set(identity(meta)) if old.get(k) != json.loads(json.dumps(meta)).get(k))
+    if not same_experiment(old, meta):
+        new = located(json.loads(json.dumps(meta)))
+        diff = sorted(k for k in set(located(old)) | set(new) if located(old).get(k) != new.get(k))
         raise ConfigError(
             f"output folder {out} holds another experiment (differs in: {', '.join(diff)}); choose another output folder"
         )

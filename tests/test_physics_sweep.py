@@ -118,16 +118,24 @@ def test_cost_is_measured_per_rig_and_control_step(name, tmp_path):
     assert 1 < c < 100000
 
 
-def test_the_rig_has_the_chosen_settings():
-    from memetic_mj.tools.physics_sweep import CHOSEN
-
-    over = SWEEP[CHOSEN]
-    for model in ("truck_trailer.xml", "truck_trailer_on_axle.xml"):
+@pytest.mark.parametrize(
+    "name, models",
+    [
+        (physics_sweep.CHOSEN, ("truck_trailer.xml", "truck_trailer_on_axle.xml")),
+        (physics_sweep.RIG_12P5, ("rig_12p5ms/truck_trailer.xml",)),
+    ],
+)
+def test_the_rig_has_the_chosen_settings(name, models):
+    """The committed rigs are the sweep's rows they are named by: the 25 ms rig (and its on-axle
+    twin), and the 12.5 ms rig the regimes, fleets_rig and transfer studies ran on."""
+    over = SWEEP[name]
+    for model in models:
         m = mujoco.MjModel.from_xml_path(str(MODELS_DIR / model))
         assert m.opt.timestep == over["timestep"] and m.opt.noslip_iterations == over.get("noslip", 0)
         for j in SPIN_JOINTS:
             jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)
-            assert m.dof_armature[m.jnt_dofadr[jid]] == over["spin_armature"], (model, j)
+            want = over.get(f"{j.split('_')[0]}_spin_armature", over["spin_armature"])
+            assert m.dof_armature[m.jnt_dofadr[jid]] == want, (model, j)
         for a in ACTUATORS:
             i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
             if a.startswith("steer"):

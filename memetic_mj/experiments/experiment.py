@@ -23,7 +23,6 @@ the saved lengths and the schedule, so nothing is trained again.
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -42,7 +41,7 @@ from memetic_mj.experiments.execution import Checkpoints, execute
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.readers import read_policies_npz, read_runs_npz
 from memetic_mj.resources import check_fits
-from memetic_mj.results_io import check_out_dir, check_output_dir, identity, load_json, write_csv, write_json, write_npz
+from memetic_mj.results_io import check_out_dir, check_output_dir, load_json, same_experiment, write_csv, write_json, write_npz
 from memetic_mj.tracking import TrackedBar, experiment_tags, open_run, params_of
 
 POLICY_LAYOUT = (
@@ -166,7 +165,7 @@ def is_complete(out: Path, meta: dict[str, Any]) -> bool:
         old = load_json(cfg)
     except ConfigError:
         return False
-    return old.get("status") == "complete" and identity(old) == identity(json.loads(json.dumps(meta)))
+    return old.get("status") == "complete" and same_experiment(old, meta)
 
 
 def upgrade(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray]) -> list[str]:

@@ -12,7 +12,9 @@ by side.
 
 from __future__ import annotations
 
+import dataclasses
 import os
+import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -136,11 +138,33 @@ def simulate_picked(
     return kept, drawn
 
 
-def load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.Generator, robot: int | None = None):
+def load_policy(
+    policy: str, run: int, task: TaskConfig | None, rng: np.random.Generator, robot: int | None = None, model: str | None = None
+):
     """(table, task, label, build) for ``policy``: a train output folder, 'random', 'left' or
     'right'. ``robot``: that individual's table of a population learner's run (default: the
     run's best), on its own build of a mixed fleet (robot i drives build i % the fleet's size;
-    a single-robot learner's run r drives build r % size)."""
+    a single-robot learner's run r drives build r % size). ``model``: the MJCF rig to show it on
+    (default: the task's); a MuJoCo-trained policy shown on a rig other than its own (by SHA-256)
+    is said on stderr."""
+    table, task, label, build, trained_on = _load_policy(policy, run, task, rng, robot)
+    if model is not None:
+        task = dataclasses.replace(task, model_path=model).validate()
+    if trained_on is not None:
+        from memetic_mj.rig.geometry import model_fingerprint
+
+        if model_fingerprint(task.model_file) != trained_on:
+            print(
+                f"render: note: {policy} was trained on a rig with SHA-256 {trained_on[:12]}…, not {task.model_path}'s "
+                f"(give --model the rig it ran on to see it there)",
+                file=sys.stderr,
+            )
+    return table, task, label, build
+
+
+def _load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.Generator, robot: int | None):
+    """:func:`load_policy`'s (table, task, label, build) and the SHA-256 of the rig a MuJoCo
+    result trained on (None for a baseline or a kinematic result)."""
     if policy in ("random", "left", "right"):
         if robot is not None:
             raise ConfigError(f"--robot applies to a saved population, not the {policy} policy")
@@ -149,7 +173,7 @@ def load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.G
             table = random_tables(rng, (task.n_states,))
         else:
             table = np.full(task.n_states, LEFT if policy == "left" else 1 - LEFT, dtype=np.int8)
-        return table, task, f"{policy} policy", 0
+        return table, task, f"{policy} policy", 0, None
     d = Path(policy)
     if not d.is_dir():
         what = "is a file, not" if d.exists() else "is neither random, left, right nor"
@@ -187,7 +211,7 @@ def load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.G
         g = build_geometries(task)[build]
         label += f", build {build}: trailer {g.trailer_length_m:.2f} m, hitch {g.hitch_offset_m:.2f} m"
         label += f", wheelbase {g.wheelbase_m:.2f} m"
-    return table.astype(np.int8), task, label, build
+    return table.astype(np.int8), task, label, build, meta.get("model_sha256")
 
 
 def parse_size(text: str) -> tuple[int, int]:

@@ -16,6 +16,7 @@ experiment: on the executors, checkpointed, resumable (:mod:`memetic_mj.experime
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -112,9 +113,10 @@ def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def sources(folders: list[str]) -> list[Source]:
+def sources(folders: list[str], model: str | None = None) -> list[Source]:
     """The experiments of ``folders``: an experiment folder itself, or each experiment in a
-    reproduce folder (its sub-folders with config.json and policies.npz, by name)."""
+    reproduce folder (its sub-folders with config.json and policies.npz, by name). ``model``: the
+    MJCF rig to drive them on instead of the one each config.json names."""
     from memetic_mj.readers import experiment_config, read_policies_npz
 
     found: list[Source] = []
@@ -144,7 +146,8 @@ def sources(folders: list[str]) -> list[Source]:
                 raise ConfigError(
                     f"{e}: trained in regime {cfg.task.regime.label()}; transfer starts from results of the nominal rig"
                 )
-            found.append(Source(name, str(e), meta["learner"], int(meta["runs"]), _sha(e / "policies.npz"), cfg.task))
+            task = cfg.task if model is None else dataclasses.replace(cfg.task, model_path=model).validate()
+            found.append(Source(name, str(e), meta["learner"], int(meta["runs"]), _sha(e / "policies.npz"), task))
     return found
 
 
@@ -480,13 +483,15 @@ def csv_rows(summary: dict) -> list[dict]:
     ]
 
 
-def transfer(folders: list[str], grid: dict, n_starts: int, seed: int, out: Path, ex, bar_factory, log) -> dict:
+def transfer(
+    folders: list[str], grid: dict, n_starts: int, seed: int, out: Path, ex, bar_factory, log, model: str | None = None
+) -> dict:
     """Evaluate every job (resuming), then write transfer.json, TRANSFER.md, transfer.csv and
-    transfer.png to ``out``."""
+    transfer.png to ``out``; on ``model`` where given (:func:`sources`)."""
     from memetic_mj.experiments.execution import WorkerPool
     from memetic_mj.results_io import write_csv, write_json
 
-    srcs = sources(folders)
+    srcs = sources(folders, model)
     todo = jobs(srcs, grid, n_starts, seed)
     total = sum(j.runs * j.n_starts for j in todo)
     results = {}
@@ -512,7 +517,9 @@ def _write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
-def plan_transfer(folders: list[str], grid: dict, n_starts: int, chunk_runs: int, bench: Path, cores: list[int]) -> dict:
+def plan_transfer(
+    folders: list[str], grid: dict, n_starts: int, chunk_runs: int, bench: Path, cores: list[int], model: str | None = None
+) -> dict:
     """What the grid costs before it runs (``transfer --plan``): each job's trials times the mean
     length of its source's last-step trials (control steps; a regime's own lengths differ) times
     the substeps per decision, at ``bench``'s closed-loop speed per core; the wall time on each of
@@ -522,7 +529,7 @@ def plan_transfer(folders: list[str], grid: dict, n_starts: int, chunk_runs: int
     from memetic_mj.tools.plan import makespan, rate_from_bench
 
     rates = {b: rate_from_bench(bench, b) for b in ("mujoco", "kinematic")}
-    srcs = sources(folders)
+    srcs = sources(folders, model)
     length = {}
     for src in srcs:
         ln = read_runs_npz(Path(src.folder) / "runs.npz", what="transfer")["length"]

@@ -1,0 +1,118 @@
+"""The committed rigs: the 25 ms rig is the default, the 12.5 ms rig it replaced is kept byte for
+byte where the studies that ran on it name it, and a model is identified by what it holds, not
+by where its file lies."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from memetic_mj.analysis.study import load_study
+from memetic_mj.config import MODELS_DIR, ConfigError, TaskConfig
+from memetic_mj.experiments.reproduce import experiment_specs
+from memetic_mj.learners import Config
+from memetic_mj.results_io import check_out_dir, same_experiment
+from memetic_mj.rig.geometry import load_geometry, model_fingerprint
+
+ROOT = Path(__file__).resolve().parents[1]
+RIG12 = "rig_12p5ms/truck_trailer.xml"
+
+
+def _recorded_sha(folder: str) -> str:
+    return json.loads((ROOT / folder / "config.json").read_text())["model_sha256"]
+
+
+def test_the_12p5ms_rig_is_the_one_the_rig_studies_ran_on():
+    sha = model_fingerprint(MODELS_DIR / RIG12)
+    assert sha == _recorded_sha("results/regimes/rl") == _recorded_sha("results/fleets_rig/ga_s30")
+    assert model_fingerprint(MODELS_DIR / "truck_trailer.xml") != sha  # the default rig is another one
+
+
+def test_transfer_on_the_12p5ms_rig_is_the_committed_grid():
+    """``transfer --model rig_12p5ms/truck_trailer.xml`` (make transfer) finds every committed
+    job's result under its own key; on the default rig every job is another one (a job's key holds
+    its model's SHA-256, the kinematic jobs' too)."""
+    from memetic_mj.experiments.execution import Checkpoints
+    from memetic_mj.tools import transfer as T
+
+    folders = [str(ROOT / "results/kinematic" / n) for n in ("rl", "sarsa", "ga_k1", "memetic")]
+    summary = json.loads((ROOT / "results/transfer/transfer.json").read_text())
+    grid = dict(summary["grid"])
+    for model, rig_jobs_found in ((RIG12, True), (None, False)):
+        todo = T.jobs(T.sources(folders, model), grid, summary["n_starts"], summary["seed"])
+        assert len(todo) == 72
+        for j in todo:
+            with np.load(T.job_dir(ROOT / "results/transfer", j) / "result.npz") as z:
+                found = str(z["_key"]) == Checkpoints(Path("/nonexistent"), j.meta()).key
+            assert found == rig_jobs_found, (model, j.source.name, j.backend, j.regime.label())
+
+
+@pytest.mark.parametrize("study", ["regimes", "fleets_rig"])
+def test_a_rig_study_runs_its_rig_experiments_on_the_12p5ms_rig(study):
+    """Every experiment of the study that runs on MuJoCo is on the rig its committed results
+    record; its kinematic references keep the default model (the same geometry)."""
+    s = load_study(ROOT / "memetic_mj/studies" / f"{study}.toml")
+    specs = experiment_specs(s, "mujoco", 10, 0, Config())  # as make regimes and make fleets-rig run them
+    for name, spec in specs.items():
+        committed = json.loads((ROOT / "results" / study / name / "config.json").read_text())
+        if spec.backend == "kinematic":
+            assert "model_sha256" not in committed
+            continue
+        assert model_fingerprint(spec.config.task.model_file) == committed["model_sha256"], name
+        assert same_experiment(committed, spec.pinned().meta()), name
+
+
+def test_the_rigs_share_the_geometry_the_kinematic_results_used():
+    """Only the physics changed: the kinematic backend reads the same geometry from either file,
+    so every kinematic result keeps its identity."""
+    new, old = load_geometry(str(MODELS_DIR / "truck_trailer.xml")), load_geometry(str(MODELS_DIR / RIG12))
+    assert new == old
+    committed = json.loads((ROOT / "results/kinematic/rl/config.json").read_text())["geometry"]
+    assert committed == pytest.approx(new.__dict__)
+
+
+def test_an_experiment_is_the_same_wherever_its_model_lies_not_whatever_it_holds(tmp_path):
+    meta = {
+        "learner": "rl",
+        "backend": "mujoco",
+        "config": {"task": {"model_path": "truck_trailer.xml", "n_bins": 16}},
+        "model_sha256": "a" * 64,
+        "status": "complete",
+    }
+    moved = meta | {"config": {"task": {"model_path": RIG12, "n_bins": 16}}}
+    assert same_experiment(meta, moved)
+    assert not same_experiment(meta, moved | {"model_sha256": "b" * 64})  # another model
+    assert not same_experiment(meta, moved | {"config": {"task": {"model_path": RIG12, "n_bins": 12}}})
+    out = tmp_path / "exp"
+    out.mkdir()
+    (out / "config.json").write_text(json.dumps(meta))
+    check_out_dir(out, moved)  # the same experiment: the folder is taken
+    with pytest.raises(ConfigError, match="differs in: model_sha256"):
+        check_out_dir(out, moved | {"model_sha256": "b" * 64})
+
+
+def test_a_missing_model_is_one_line():
+    import dataclasses
+
+    with pytest.raises(ConfigError, match="no such file: rig_9ms/truck_trailer.xml"):
+        dataclasses.replace(TaskConfig(), model_path="rig_9ms/truck_trailer.xml").validate()
+
+
+def test_render_says_when_a_rig_policy_is_shown_on_another_rig(tmp_path, capsys):
+    from memetic_mj.cli import main
+    from memetic_mj.tools.render import load_policy
+
+    exp = tmp_path / "exp"
+    argv = ["train", "rl", "--backend", "mujoco", "--runs", "1", "--trials", "1", "--out", str(exp), "--no-progress"]
+    assert main(argv) == 0  # trained on the default rig
+    rng = np.random.default_rng(0)
+    capsys.readouterr()
+    _, task, *_ = load_policy(str(exp), 0, None, rng)
+    assert task.model_path == "truck_trailer.xml" and "note:" not in capsys.readouterr().err
+    _, task, *_ = load_policy(str(exp), 0, None, rng, model=RIG12)
+    assert task.model_path == RIG12
+    err = capsys.readouterr().err
+    assert "was trained on a rig with SHA-256" in err and RIG12 in err
+    with pytest.raises(ConfigError, match="no such file"):
+        load_policy(str(exp), 0, None, rng, model="nowhere.xml")
