@@ -152,6 +152,31 @@ def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int, control_
     }
 
 
+RIGS = ("truck_trailer.xml", "rig_12p5ms/truck_trailer.xml")
+"""The committed rig and the 12.5 ms rig it replaced, timed side by side."""
+
+
+def rig_control_step_us(cfg: Config, repeats: int, rigs: int = 200, control_steps: int = 300) -> dict:
+    """Microseconds of one rig's control step in the engine's closed loop on one thread (best of
+    ``repeats``; :func:`memetic_mj.tools.physics_sweep.cost_us_per_step`) for each of
+    :data:`RIGS`, and how many times cheaper the committed rig is than the 12.5 ms one."""
+    import dataclasses
+
+    from memetic_mj.tools.physics_sweep import cost_us_per_step
+
+    us = {m: cost_us_per_step(dataclasses.replace(cfg.task, model_path=m), rigs, control_steps, repeats) for m in RIGS}
+    return {"us": us, "speedup": us[RIGS[1]] / us[RIGS[0]], "rigs": rigs, "control_steps": control_steps}
+
+
+def rig_row(rc: dict) -> tuple[str, str]:
+    """The bench table's row for :func:`rig_control_step_us`'s result."""
+    new, old = (rc["us"][m] for m in RIGS)
+    return (
+        "a rig's control step, closed loop, 1 thread",
+        f"{new:.1f} us on the committed rig, {old:.1f} us on the 12.5 ms rig ({rc['speedup']:.2f}x cheaper)",
+    )
+
+
 def dm_control_steps_per_s(cfg: Config, seconds: float = 3.0) -> float:
     from memetic_mj.rig import dmc
 
@@ -397,6 +422,8 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
         x = r[f"mujoco_threads{th}"]
         x["closed_over_open"] = x["closed_over_open_median"]  # the median of the repeats' ratios
         x["closed_over_open_straight"] = x["closed_loop"] / x["open_loop_straight"]
+    log("the committed rig's control step beside the 12.5 ms rig's (closed loop, 1 thread) ...")
+    r["mujoco_control_step_us"] = rig_control_step_us(cfg, 2 if quick else 5, *((50, 60) if quick else (200, 300)))
     log("dm-control env.step loop ...")
     r["dm_control_env_step_physics_steps_per_s"] = dm_control_steps_per_s(cfg, 1.0 if quick else 3.0)
     best_closed = max(r["mujoco_threads1"]["closed_loop"], r["mujoco_threads2"]["closed_loop"])
@@ -475,6 +502,8 @@ def format_table(r: dict) -> str:
                 f"({x['one_batch_closed_loop'] / x['open_loop_straight']:.2f} of rolling straight)",
             )
         )
+    if r.get("mujoco_control_step_us"):
+        rows.append(rig_row(r["mujoco_control_step_us"]))
     rows.append(
         (
             "dm-control env.step loop",
