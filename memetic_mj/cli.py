@@ -795,6 +795,8 @@ def _cmd_transfer(a) -> int:
         p = plan_transfer(a.folders, grid, a.starts, a.chunk_runs or 10, Path(a.bench), [1, *default_cores()], a.model)
         print(f"transfer grid: {p['jobs']} jobs, {p['trials']:,} trials; mean trial steps {p['mean_trial_steps']}")
         print(f"{p['core_hours']:.2f} core-hours; " + "; ".join(f"on {c} cores {h:.2f} h" for c, h in p["wall_h"].items()))
+        if p["overheads"] is None:
+            print(f"overheads: not counted ({a.bench} does not hold the executor's measured overheads)")
         return 0
     ctx = _context(a)
     ex = ctx.ex if ctx.ex.chunk_runs else dataclasses.replace(ctx.ex, chunk_runs=10)  # resumable in small pieces

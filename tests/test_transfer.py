@@ -223,7 +223,11 @@ def test_plan_projects_the_grids_cost_from_the_bench(src, tmp_path, capsys):
         rl_len = float(z["length"][:, -1].mean())
     assert p["mean_trial_steps"]["rl"] == pytest.approx(rl_len, abs=0.05)
     rl_mujoco = [r for r in p["rows"] if r["source"] == "rl" and r["backend"] == "mujoco"]
-    assert len(rl_mujoco) == 2 and rl_mujoco[0]["core_s"] == pytest.approx(3 * 10 * rl_len * 8 / 8.0, rel=1e-3, abs=0.05)
+    from memetic_mj.config import TaskConfig
+    from memetic_mj.rig.physics import model_layout_geometry
+
+    nsub = model_layout_geometry(TaskConfig().validate())[1].nsub  # the committed rig's substeps per decision
+    assert len(rl_mujoco) == 2 and rl_mujoco[0]["core_s"] == pytest.approx(3 * 10 * rl_len * nsub / 8.0, rel=1e-3, abs=0.05)
     assert p["jobs"] == 2 * (2 + 1) and p["trials"] == (3 + 2) * 10 * 3
     assert p["wall_h"]["2"] < p["wall_h"]["1"] and p["core_hours"] == pytest.approx(p["wall_h"]["1"], abs=0.01)
     assert T.plan_transfer(folders, grid, 20, 1, bench, [1])["core_hours"] >= 2 * p["core_hours"] - 0.01
@@ -231,4 +235,20 @@ def test_plan_projects_the_grids_cost_from_the_bench(src, tmp_path, capsys):
         main(["transfer", *folders, "--values", "friction=0.3", "--plan", "--bench", str(bench), "--out", str(tmp_path / "o")])
         == 0
     )
-    assert "core-hours" in capsys.readouterr().out and not (tmp_path / "o").exists()
+    out = capsys.readouterr().out
+    assert "core-hours" in out and "overheads: not counted" in out and not (tmp_path / "o").exists()
+    assert p["overheads"] is None
+    # with the executor's measured overheads: every run-chunk pays its backend's chunk_s +
+    # backend_build_s, and each core one worker start (the slower backend's)
+    over = {"mujoco": (100.0, 20.0, 7.0), "kinematic": (1.0, 0.5, 3.0)}
+    keys = ("chunk_s", "backend_build_s", "worker_start_s")
+    data = json.loads(bench.read_text()) | {"executor_overheads": {b: dict(zip(keys, v, strict=True)) for b, v in over.items()}}
+    bench.write_text(json.dumps(data))
+    q = T.plan_transfer(folders, grid, 10, 1, bench, [1, 2])
+    chunks = {b: sum(r["backend"] == b for r in p["rows"]) for b in over}  # 1 run per chunk
+    n_chunks = {b: sum(3 if r["source"] == "rl" else 2 for r in p["rows"] if r["backend"] == b) for b in over}
+    assert chunks["mujoco"] and chunks["kinematic"]
+    extra_1 = sum(n_chunks[b] * (over[b][0] + over[b][1]) for b in over) + max(v[2] for v in over.values())
+    assert q["wall_h"]["1"] == pytest.approx(p["wall_h"]["1"] + extra_1 / 3600, abs=2e-3)
+    assert q["core_hours"] == p["core_hours"] and q["overheads"]["mujoco"]["chunk_s"] == 100.0
+    assert q["wall_h"]["2"] > p["wall_h"]["2"]
