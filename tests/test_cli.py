@@ -99,10 +99,15 @@ def test_changed_physics_is_another_experiment(tmp_path, capsys):
     toml.write_text(f"[task]\nmodel_path = '{models / 'truck_trailer.xml'}'\n")
     args = ["train", "rl", "--backend", "mujoco", "--runs", "1", "--trials", "1", "--config", str(toml), "--no-progress"]
     assert main([*args, "--out", str(tmp_path / "mj")]) == 0
+    # the same files elsewhere are the same model: the bundled rig finds its results there
+    bundled = ["train", "rl", "--backend", "mujoco", "--runs", "1", "--trials", "1", "--no-progress"]
+    capsys.readouterr()
+    assert main([*bundled, "--out", str(tmp_path / "mj")]) == 0
+    assert "already holds this experiment's results" in capsys.readouterr().out
     physics = models / "common" / "physics.xml"
     text = physics.read_text()
-    changed = re.sub(r'timestep="[0-9.]+"', 'timestep="0.025"', text)  # geometry unchanged
-    assert changed != text and 'timestep="0.025"' not in text
+    changed = re.sub(r'timestep="[0-9.]+"', 'timestep="0.02"', text)  # geometry unchanged
+    assert changed != text and 'timestep="0.02"' not in text
     physics.write_text(changed)
     assert main([*args, "--out", str(tmp_path / "mj")]) == 2
     assert "holds another experiment" in capsys.readouterr().err
