@@ -50,16 +50,17 @@ def test_transfer_on_the_12p5ms_rig_is_the_committed_grid():
 
 @pytest.mark.parametrize("study", ["regimes", "fleets_rig"])
 def test_a_rig_study_runs_its_rig_experiments_on_the_12p5ms_rig(study):
-    """Every experiment of the study that runs on MuJoCo is on the rig its committed results
-    record; its kinematic references keep the default model (the same geometry)."""
+    """Every experiment of the study is on the rig its committed results record: the MuJoCo ones
+    by SHA-256, the kinematic references by geometry (they read nothing else of the model)."""
     s = load_study(ROOT / "memetic_mj/studies" / f"{study}.toml")
     specs = experiment_specs(s, "mujoco", 10, 0, Config())  # as make regimes and make fleets-rig run them
     for name, spec in specs.items():
         committed = json.loads((ROOT / "results" / study / name / "config.json").read_text())
+        assert spec.config.task.model_path == RIG12, name
         if spec.backend == "kinematic":
             assert "model_sha256" not in committed
-            continue
-        assert model_fingerprint(spec.config.task.model_file) == committed["model_sha256"], name
+        else:
+            assert model_fingerprint(spec.config.task.model_file) == committed["model_sha256"], name
         assert same_experiment(committed, spec.pinned().meta()), name
 
 
