@@ -126,6 +126,14 @@ def _add_model_arg(p, default: str) -> None:
     )
 
 
+def _with_model(cfg, a):
+    """``cfg`` with the command line's --model as its task's rig (unchanged without one; a missing
+    file is one line)."""
+    if getattr(a, "model", None) is None:
+        return cfg
+    return dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, model_path=a.model).validate())
+
+
 def _add_exec_args(p) -> None:
     g = p.add_argument_group("execution (never changes the results)")
     g.add_argument(
@@ -263,6 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_learner_options(t)
     t.add_argument("--seed", type=_seed, default=0, help="experiment seed; run i uses SeedSequence(seed).spawn(runs)[i]")
     t.add_argument("--config", metavar="FILE.toml", help="task and learner settings (every key: the docs' config reference)")
+    _add_model_arg(t, "--config's task.model_path, else models/truck_trailer.xml")
     _add_regime_arg(t)
     t.add_argument(
         "--init-from",
@@ -299,6 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="comma list of the study's experiments to run (default all); claims needing a missing one are 'not evaluated'",
     )
     r.add_argument("--config", metavar="FILE.toml", help="task and learner settings")
+    _add_model_arg(r, "--config's task.model_path, else models/truck_trailer.xml; a study's experiments may set their own")
     _add_regime_arg(r, " (every experiment; a study's experiments may set their own in config.regime)")
     r.add_argument("--out", type=_path, metavar="DIR", help="output folder (default results/<backend>)")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -425,6 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="a reproduce claims.json: plan only the extra runs its unresolved checks need (runs_needed)",
     )
     pn.add_argument("--config", metavar="FILE.toml", help="task and learner settings")
+    _add_model_arg(pn, "--config's task.model_path, else models/truck_trailer.xml; a study's experiments may set their own")
     _add_regime_arg(pn)
     pn.add_argument(
         "--lengths-from",
@@ -500,6 +511,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=_path, metavar="DIR", default="results/validation", help="output folder (default results/validation)"
     )
     v.add_argument("--config", metavar="FILE.toml", help="task settings")
+    _add_model_arg(v, "--config's task.model_path, else models/truck_trailer.xml")
     _add_regime_arg(v, " (the rig in it is held against the kinematic model; only the speed changes the latter)")
     v.add_argument("--seed", type=_seed, default=0)
     v.add_argument("--states", type=_at_least(200), default=256, help="closed-loop states for the horizon test (>= 200)")
@@ -536,7 +548,7 @@ def _cmd_train(a) -> int:
         cfg = with_options(load_config(a.config), learner, **{opt: getattr(a, opt) for opt in learner_options()})
     except ConfigError as exc:
         raise ConfigError(f"--{exc}" if "does not apply" in str(exc) else str(exc)) from None
-    cfg = with_regime(cfg, _regime(a))
+    cfg = _with_model(with_regime(cfg, _regime(a)), a)
     trials = a.trials if a.trials is not None else learner.default_trials
     spec = ExperimentSpec(a.learner, a.backend, a.runs, trials, a.seed, cfg, init_from=a.init_from)
     out = Path(a.out) if a.out else Path("runs") / f"{a.learner}-{a.backend}-seed{a.seed}"
@@ -598,7 +610,7 @@ def _cmd_plan(a) -> int:
         lengths = Path("results/kinematic") if Path("results/kinematic").is_dir() else None
     n_chunks = a.runs * len(only or study.experiments)
     check_fits(24 * n_chunks, f"planning {n_chunks:,} chunks (--runs {a.runs})", "plan fewer runs")
-    cfg = with_regime(load_config(a.config), _regime(a))
+    cfg = _with_model(with_regime(load_config(a.config), _regime(a)), a)
     # the executor's measured overheads, from the bench file whenever there is one (also beside --rate)
     overheads = overheads_from_bench(Path(a.bench), a.backend) if Path(a.bench).is_file() else None
     p = plan(study, a.backend, a.runs, a.seed, cfg, budgets, only, lengths, rate, cores, extra, overheads)
@@ -646,7 +658,7 @@ def _cmd_reproduce(a) -> int:
     from memetic_mj.experiments.reproduce import budget_floor, experiment_specs, reproduce
 
     study = load_study(a.study or PAPER)
-    cfg = with_regime(load_config(a.config), _regime(a))
+    cfg = _with_model(with_regime(load_config(a.config), _regime(a)), a)
     out = (
         Path(a.out) if a.out else (Path("results") / a.backend if a.study is None else Path("runs") / f"{study.name}-{a.backend}")
     )
@@ -813,7 +825,7 @@ def _cmd_validate(a) -> int:
     from memetic_mj.analysis.equivalence import check_studies
     from memetic_mj.tools.validation import VALIDATION_FILES, ValidationConfig, memory_bytes, validate
 
-    cfg = with_regime(load_config(a.config), _regime(a))
+    cfg = _with_model(with_regime(load_config(a.config), _regime(a)), a)
     vc = ValidationConfig(
         seed=a.seed,
         n_states=a.states,

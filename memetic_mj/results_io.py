@@ -231,7 +231,8 @@ def located(meta: dict[str, Any]) -> dict[str, Any]:
     """:func:`identity` without the model file's path: the model is identified by what it holds
     (the geometry, and on MuJoCo the SHA-256 over the MJCF and its includes), wherever it lies. So
     results that ran on a rig before it moved (``models/rig_12p5ms/``) are still the experiment
-    that names it there. Chunk keys keep the path (:class:`memetic_mj.experiments.execution.Checkpoints`)."""
+    that names it there, and a chunk saved before a rig moved resumes after it
+    (:class:`memetic_mj.experiments.execution.Checkpoints` keys chunks by it)."""
     out = identity(meta)
     task = out.get("config", {}).get("task")
     if isinstance(task, dict) and "model_path" in task:

@@ -41,19 +41,19 @@ def test_the_executors_overheads_are_measured_as_plan_reads_them(tmp_path):
 
 
 def test_the_two_rigs_are_timed_side_by_side(monkeypatch):
-    """Each of bench.RIGS is timed on its own model (the committed rig first) and the speed-up is
-    the 12.5 ms rig's time over the committed rig's."""
+    """Each of bench.RIGS is timed on its own model (the 25 ms rig first) and the speed-up is the
+    12.5 ms rig's time over the 25 ms rig's."""
     from memetic_mj.tools import physics_sweep
 
     seen = []
 
     def cost(task, rigs, control_steps, repeats):
         seen.append((task.model_path, rigs, control_steps, repeats))
-        return {"truck_trailer.xml": 60.0, "rig_12p5ms/truck_trailer.xml": 102.0}[task.model_path]
+        return {"rig_25ms/truck_trailer.xml": 60.0, "rig_12p5ms/truck_trailer.xml": 102.0}[task.model_path]
 
     monkeypatch.setattr(physics_sweep, "cost_us_per_step", cost)
     got = bench.rig_control_step_us(Config().validate(), 5, 200, 300)
-    assert seen == [(m, 200, 300, 5) for m in bench.RIGS] and bench.RIGS[0] == "truck_trailer.xml"
-    assert got["us"] == {"truck_trailer.xml": 60.0, "rig_12p5ms/truck_trailer.xml": 102.0}
+    assert seen == [(m, 200, 300, 5) for m in bench.RIGS] and bench.RIGS[0] == "rig_25ms/truck_trailer.xml"
+    assert got["us"] == {"rig_25ms/truck_trailer.xml": 60.0, "rig_12p5ms/truck_trailer.xml": 102.0}
     assert got["speedup"] == pytest.approx(1.7)
-    assert bench.rig_row(got)[1] == "60.0 us on the committed rig, 102.0 us on the 12.5 ms rig (1.70x cheaper)"
+    assert bench.rig_row(got)[1] == "60.0 us on the 25 ms rig, 102.0 us on the 12.5 ms rig (1.70x cheaper)"

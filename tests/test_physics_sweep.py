@@ -123,11 +123,12 @@ def test_cost_is_measured_per_rig_and_control_step(name, tmp_path):
     [
         (physics_sweep.CHOSEN, ("truck_trailer.xml", "truck_trailer_on_axle.xml")),
         (physics_sweep.RIG_12P5, ("rig_12p5ms/truck_trailer.xml",)),
+        (physics_sweep.RIG_25, ("rig_25ms/truck_trailer.xml", "rig_25ms/truck_trailer_on_axle.xml")),
     ],
 )
 def test_the_rig_has_the_chosen_settings(name, models):
-    """The committed rigs are the sweep's rows they are named by: the 25 ms rig (and its on-axle
-    twin), and the 12.5 ms rig the regimes, fleets_rig and transfer studies ran on."""
+    """The rigs are the sweep's rows they are named by: the committed rig (and its on-axle twin),
+    the 12.5 ms rig the regimes, fleets_rig and transfer studies ran on, and the 25 ms candidate."""
     over = SWEEP[name]
     for model in models:
         m = mujoco.MjModel.from_xml_path(str(MODELS_DIR / model))

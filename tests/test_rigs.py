@@ -17,6 +17,7 @@ from memetic_mj.rig.geometry import load_geometry, model_fingerprint
 
 ROOT = Path(__file__).resolve().parents[1]
 RIG12 = "rig_12p5ms/truck_trailer.xml"
+R25 = "rig_25ms/truck_trailer.xml"
 
 
 def _recorded_sha(folder: str) -> str:
@@ -26,20 +27,20 @@ def _recorded_sha(folder: str) -> str:
 def test_the_12p5ms_rig_is_the_one_the_rig_studies_ran_on():
     sha = model_fingerprint(MODELS_DIR / RIG12)
     assert sha == _recorded_sha("results/regimes/rl") == _recorded_sha("results/fleets_rig/ga_s30")
-    assert model_fingerprint(MODELS_DIR / "truck_trailer.xml") != sha  # the default rig is another one
+    assert model_fingerprint(MODELS_DIR / R25) != sha  # the candidate is another rig
 
 
 def test_transfer_on_the_12p5ms_rig_is_the_committed_grid():
     """``transfer --model rig_12p5ms/truck_trailer.xml`` (make transfer) finds every committed
-    job's result under its own key; on the default rig every job is another one (a job's key holds
-    its model's SHA-256, the kinematic jobs' too)."""
+    job's result under its own key; on another rig every job is another one (a job's key holds its
+    model's SHA-256, the kinematic jobs' too)."""
     from memetic_mj.experiments.execution import Checkpoints
     from memetic_mj.tools import transfer as T
 
     folders = [str(ROOT / "results/kinematic" / n) for n in ("rl", "sarsa", "ga_k1", "memetic")]
     summary = json.loads((ROOT / "results/transfer/transfer.json").read_text())
     grid = dict(summary["grid"])
-    for model, rig_jobs_found in ((RIG12, True), (None, False)):
+    for model, rig_jobs_found in ((RIG12, True), (R25, False)):
         todo = T.jobs(T.sources(folders, model), grid, summary["n_starts"], summary["seed"])
         assert len(todo) == 72
         for j in todo:
@@ -65,9 +66,10 @@ def test_a_rig_study_runs_its_rig_experiments_on_the_12p5ms_rig(study):
 
 
 def test_the_rigs_share_the_geometry_the_kinematic_results_used():
-    """Only the physics changed: the kinematic backend reads the same geometry from either file,
-    so every kinematic result keeps its identity."""
-    new, old = load_geometry(str(MODELS_DIR / "truck_trailer.xml")), load_geometry(str(MODELS_DIR / RIG12))
+    """Only the physics differs: the kinematic backend reads the same geometry from every rig file,
+    so every kinematic result keeps its identity whichever is the default."""
+    new, old = load_geometry(str(MODELS_DIR / R25)), load_geometry(str(MODELS_DIR / RIG12))
+    assert load_geometry(str(MODELS_DIR / "truck_trailer.xml")) == old
     assert new == old
     committed = json.loads((ROOT / "results/kinematic/rl/config.json").read_text())["geometry"]
     assert committed == pytest.approx(new.__dict__)
@@ -101,19 +103,27 @@ def test_a_missing_model_is_one_line():
 
 
 def test_render_says_when_a_rig_policy_is_shown_on_another_rig(tmp_path, capsys):
+    """train --model records the rig it ran on; render shows the policy there by default, and says
+    so when --model puts it on another rig (by SHA-256: the same files elsewhere are no other rig)."""
     from memetic_mj.cli import main
     from memetic_mj.tools.render import load_policy
 
     exp = tmp_path / "exp"
     argv = ["train", "rl", "--backend", "mujoco", "--runs", "1", "--trials", "1", "--out", str(exp), "--no-progress"]
-    assert main(argv) == 0  # trained on the default rig
+    assert main([*argv, "--model", R25]) == 0
+    meta = json.loads((exp / "config.json").read_text())
+    assert meta["config"]["task"]["model_path"] == R25 and meta["model_sha256"] == model_fingerprint(MODELS_DIR / R25)
     rng = np.random.default_rng(0)
     capsys.readouterr()
     _, task, *_ = load_policy(str(exp), 0, None, rng)
-    assert task.model_path == "truck_trailer.xml" and "note:" not in capsys.readouterr().err
+    assert task.model_path == R25 and "note:" not in capsys.readouterr().err
+    _, task, *_ = load_policy(str(exp), 0, None, rng, model=str(MODELS_DIR / R25))  # the same files by path
+    assert "note:" not in capsys.readouterr().err
     _, task, *_ = load_policy(str(exp), 0, None, rng, model=RIG12)
     assert task.model_path == RIG12
     err = capsys.readouterr().err
     assert "was trained on a rig with SHA-256" in err and RIG12 in err
     with pytest.raises(ConfigError, match="no such file"):
         load_policy(str(exp), 0, None, rng, model="nowhere.xml")
+    assert main([*argv, "--model", "nowhere.xml"]) == 2
+    assert "task.model_path: no such file: nowhere.xml" in capsys.readouterr().err

@@ -28,7 +28,7 @@ import numpy as np
 
 from memetic_mj.experiments.context import ExecConfig
 from memetic_mj.experiments.driver import run_chunk
-from memetic_mj.results_io import identity, write_npz
+from memetic_mj.results_io import located, write_npz
 
 MAX_RETRIES = 3
 
@@ -42,7 +42,7 @@ class Checkpoints:
 
     def __init__(self, out: Path, meta: dict):
         self.dir = out / "chunks"
-        self.key = hashlib.sha256(json.dumps(identity(json.loads(json.dumps(meta))), sort_keys=True).encode()).hexdigest()
+        self.key = hashlib.sha256(json.dumps(located(json.loads(json.dumps(meta))), sort_keys=True).encode()).hexdigest()
 
     def path(self, a: int, b: int) -> Path:
         return self.dir / f"runs_{a:06d}_{b:06d}.npz"

@@ -152,14 +152,14 @@ def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int, control_
     }
 
 
-RIGS = ("truck_trailer.xml", "rig_12p5ms/truck_trailer.xml")
-"""The committed rig and the 12.5 ms rig it replaced, timed side by side."""
+RIGS = ("rig_25ms/truck_trailer.xml", "rig_12p5ms/truck_trailer.xml")
+"""The 25 ms rig and the 12.5 ms rig, timed side by side."""
 
 
 def rig_control_step_us(cfg: Config, repeats: int, rigs: int = 200, control_steps: int = 300) -> dict:
     """Microseconds of one rig's control step in the engine's closed loop on one thread (best of
     ``repeats``; :func:`memetic_mj.tools.physics_sweep.cost_us_per_step`) for each of
-    :data:`RIGS`, and how many times cheaper the committed rig is than the 12.5 ms one."""
+    :data:`RIGS`, and how many times cheaper the 25 ms rig is than the 12.5 ms one."""
     import dataclasses
 
     from memetic_mj.tools.physics_sweep import cost_us_per_step
@@ -173,7 +173,7 @@ def rig_row(rc: dict) -> tuple[str, str]:
     new, old = (rc["us"][m] for m in RIGS)
     return (
         "a rig's control step, closed loop, 1 thread",
-        f"{new:.1f} us on the committed rig, {old:.1f} us on the 12.5 ms rig ({rc['speedup']:.2f}x cheaper)",
+        f"{new:.1f} us on the 25 ms rig, {old:.1f} us on the 12.5 ms rig ({rc['speedup']:.2f}x cheaper)",
     )
 
 
@@ -422,7 +422,7 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
         x = r[f"mujoco_threads{th}"]
         x["closed_over_open"] = x["closed_over_open_median"]  # the median of the repeats' ratios
         x["closed_over_open_straight"] = x["closed_loop"] / x["open_loop_straight"]
-    log("the committed rig's control step beside the 12.5 ms rig's (closed loop, 1 thread) ...")
+    log("the 25 ms rig's control step beside the 12.5 ms rig's (closed loop, 1 thread) ...")
     r["mujoco_control_step_us"] = rig_control_step_us(cfg, 2 if quick else 5, *((50, 60) if quick else (200, 300)))
     log("dm-control env.step loop ...")
     r["dm_control_env_step_physics_steps_per_s"] = dm_control_steps_per_s(cfg, 1.0 if quick else 3.0)

@@ -38,11 +38,11 @@ BOUNDS = {
 # name: settings (timestep s; spin_armature of every wheel's spin joint; steer_kp and steer_kv,
 # the steering servos' stiffness (400 unless named) and damping; drive_kv and drive_forcerange of the rear wheels' velocity
 # servos; optionally noslip iterations; a wheel group's own spin armature, e.g. front_spin_armature). The first is the
-# first wave's rig, RIG_12P5 the second's (kept in models/rig_12p5ms/), CHOSEN the committed rig (benchmarks/rig_candidates.py
-# found it).
+# first wave's rig, RIG_12P5 the second's (committed), RIG_25 the candidate benchmarks/rig_candidates.py found.
 _FIRST = {"timestep": 0.005, "spin_armature": 0.001, "steer_kv": 8.0, "drive_kv": 30.0, "drive_forcerange": True}
-RIG_12P5 = "12.5 ms, wheel armature 0.3, steering kp 100 kv 1.5"  # the rig of stops 20-37: models/rig_12p5ms/
-CHOSEN = "25 ms, steering kv 2.6, drive kv 60, wheel armature 0.45 (front 0.1)"  # models/truck_trailer.xml
+RIG_12P5 = "12.5 ms, wheel armature 0.3, steering kp 100 kv 1.5"  # models/truck_trailer.xml (and models/rig_12p5ms/)
+RIG_25 = "25 ms, steering kv 2.6, drive kv 60, wheel armature 0.45 (front 0.1)"  # models/rig_25ms/, the candidate
+CHOSEN = RIG_12P5  # the committed rig; RIG_25 replaces it once the MuJoCo study on it is complete
 _SOFT = {"spin_armature": 0.3, "steer_kp": 100.0, "steer_kv": 1.5}
 _25MS = {"timestep": 0.025, "drive_kv": 60.0, "spin_armature": 0.45, "front_spin_armature": 0.1}
 SWEEP: dict[str, dict] = {
@@ -61,7 +61,7 @@ SWEEP: dict[str, dict] = {
     "20 ms, wheel armature 0.3, steering kp 100 kv 1.5": _FIRST | _SOFT | {"timestep": 0.02},
     "25 ms, wheel armature 0.3, steering kp 100 kv 1.5": _FIRST | _SOFT | {"timestep": 0.025},
     "25 ms, steering kv 2.2, drive kv 60, wheel armature 0.45 (front 0.1)": _FIRST | _SOFT | _25MS | {"steer_kv": 2.2},
-    CHOSEN: _FIRST | _SOFT | _25MS | {"steer_kv": 2.6},
+    RIG_25: _FIRST | _SOFT | _25MS | {"steer_kv": 2.6},
     "5 ms, wheel armature 0.3, steering kv 3": _FIRST | {"spin_armature": 0.3, "steer_kv": 3.0},
 }
 
