@@ -87,6 +87,11 @@ def test_an_experiment_is_the_same_wherever_its_model_lies_not_whatever_it_holds
     assert same_experiment(meta, moved)
     assert not same_experiment(meta, moved | {"model_sha256": "b" * 64})  # another model
     assert not same_experiment(meta, moved | {"config": {"task": {"model_path": RIG12, "n_bins": 12}}})
+    from memetic_mj.experiments.execution import Checkpoints
+
+    key = Checkpoints(tmp_path, meta).key  # a chunk saved before the rig moved resumes after it
+    assert Checkpoints(tmp_path, moved).key == key
+    assert Checkpoints(tmp_path, moved | {"model_sha256": "b" * 64}).key != key
     out = tmp_path / "exp"
     out.mkdir()
     (out / "config.json").write_text(json.dumps(meta))
