@@ -131,7 +131,7 @@ def _with_model(cfg, a):
     file is one line)."""
     if getattr(a, "model", None) is None:
         return cfg
-    return dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, model_path=a.model).validate())
+    return dataclasses.replace(cfg, task=cfg.task.with_model(a.model))
 
 
 def _add_exec_args(p) -> None:

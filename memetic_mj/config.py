@@ -344,6 +344,13 @@ class TaskConfig:
         )
         return self
 
+    def with_model(self, path: str | Path) -> TaskConfig:
+        """This task on another MJCF rig (a path, or a name inside the bundled models/), checked:
+        a missing file is one line."""
+        import dataclasses
+
+        return dataclasses.replace(self, model_path=str(path)).validate()
+
     def in_regime(self, regime) -> TaskConfig:
         """This task with ``regime``'s settings (a Regime, a dict or ``K=V,...`` text) joined to
         its own regime, overriding the same settings; a regime speed becomes the task's."""

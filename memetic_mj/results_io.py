@@ -261,8 +261,8 @@ def check_out_dir(out: Path, meta: dict[str, Any]) -> None:
     except ConfigError:
         raise ConfigError(f"output folder {out} has an unreadable config.json; choose another output folder") from None
     if not same_experiment(old, meta):
-        new = located(json.loads(json.dumps(meta)))
-        diff = sorted(k for k in set(located(old)) | set(new) if located(old).get(k) != new.get(k))
+        was, new = located(old), located(json.loads(json.dumps(meta)))
+        diff = sorted(k for k in set(was) | set(new) if was.get(k) != new.get(k))
         raise ConfigError(
             f"output folder {out} holds another experiment (differs in: {', '.join(diff)}); choose another output folder"
         )

@@ -12,7 +12,6 @@ by side.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import sys
 import tempfile
@@ -149,7 +148,7 @@ def load_policy(
     is said on stderr."""
     table, task, label, build, trained_on = _load_policy(policy, run, task, rng, robot)
     if model is not None:
-        task = dataclasses.replace(task, model_path=model).validate()
+        task = task.with_model(model)
     if trained_on is not None:
         from memetic_mj.rig.geometry import model_fingerprint
 

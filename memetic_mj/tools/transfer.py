@@ -16,7 +16,6 @@ experiment: on the executors, checkpointed, resumable (:mod:`memetic_mj.experime
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -146,7 +145,7 @@ def sources(folders: list[str], model: str | None = None) -> list[Source]:
                 raise ConfigError(
                     f"{e}: trained in regime {cfg.task.regime.label()}; transfer starts from results of the nominal rig"
                 )
-            task = cfg.task if model is None else dataclasses.replace(cfg.task, model_path=model).validate()
+            task = cfg.task if model is None else cfg.task.with_model(model)
             found.append(Source(name, str(e), meta["learner"], int(meta["runs"]), _sha(e / "policies.npz"), task))
     return found
 
