@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 MJ := $(BIN)/memetic-mj
 VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 
-.PHONY: reproduce ablate test lint docs bench validate mujoco mujoco-25ms videos calibrate mutants mutants-resume size transfer regimes fleets fleets-rig clean
+.PHONY: reproduce ablate test lint docs bench validate mujoco videos calibrate mutants mutants-resume size transfer regimes fleets fleets-rig clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -37,10 +37,6 @@ mujoco: $(STAMP)
 	$(MJ) reproduce --backend mujoco --runs 10 --trials-pop 400 --executor processes --chunk-runs 2
 	$(MJ) compare results/kinematic results/mujoco --out results/mujoco/COMPARISON.md
 
-# the same study on the 25 ms candidate rig (models/rig_25ms/); it becomes results/mujoco when complete
-mujoco-25ms: $(STAMP)
-	$(MJ) reproduce --backend mujoco --runs 10 --trials-pop 400 --executor processes --chunk-runs 2 --model rig_25ms/truck_trailer.xml --out results/mujoco_25ms
-
 videos: $(STAMP)
 	mkdir -p results/videos
 	$(MJ) render --policy results/kinematic/rl $(VIDEO) --out results/videos/rl.mp4 --still results/videos/rl.png
@@ -59,7 +55,7 @@ calibrate: $(STAMP)
 size: $(STAMP)
 	$(BIN)/python benchmarks/size.py --json results/stats/size.json --md results/stats/SIZE.md
 
-# the studies that ran on the 12.5 ms rig stay on it when the 25 ms rig replaces it as the default (models/rig_12p5ms/)
+# the studies that ran on the 12.5 ms rig stay on it now that the 25 ms rig is the default (models/rig_12p5ms/)
 RIG12 := --model rig_12p5ms/truck_trailer.xml
 
 # the learned tables of the kinematic study across physics regimes (resumes from results/transfer/jobs)

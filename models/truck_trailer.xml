@@ -29,10 +29,12 @@
       <geom type="cylinder" size="0.1 0.03" zaxis="0 1 0" material="rubber" mass="0"/>
     </default>
     <default class="spin">
-      <!-- armature 0.3: the wheels' spin (with the drive's and the rotor's inertia) is slow
-           enough for a 12.5 ms step; with the bare wheel's 0.002 kg m^2 the rear drive and the
-           tire contacts fell into a slip cycle above 5 ms (validate --sweep). -->
-      <joint type="hinge" axis="0 1 0" damping="0.001" armature="0.3"/>
+      <!-- armature 0.45: the wheels' spin (with the drive's and the rotor's inertia) is slow
+           enough for a 25 ms step; with the bare wheel's 0.002 kg m^2 the rear drive and the
+           tire contacts fell into a slip cycle above 5 ms, and at 25 ms the first wave's 0.3
+           left the rear error at the bound (validate --sweep). The undriven front wheels take
+           0.1: they follow the ground and a heavy front spin lags in the turns. -->
+      <joint type="hinge" axis="0 1 0" damping="0.001" armature="0.45"/>
     </default>
     <default class="steer">
       <joint type="hinge" axis="0 0 1" range="-0.7854 0.7854" damping="0.5" armature="0.01"/>
@@ -73,7 +75,7 @@
         <joint name="front_left_steer" class="steer"/>
         <geom name="front_left_kingpin" type="capsule" fromto="0 0 0 0 0 0.12" size="0.015" mass="0.2" material="steel"/>
         <body name="front_left_wheel">
-          <joint name="front_left_spin" class="spin"/>
+          <joint name="front_left_spin" class="spin" armature="0.1"/>
           <geom name="front_left_tire" class="tire"/>
           <geom name="front_left_hub" class="wheel_visual"/>
         </body>
@@ -82,7 +84,7 @@
         <joint name="front_right_steer" class="steer"/>
         <geom name="front_right_kingpin" type="capsule" fromto="0 0 0 0 0 0.12" size="0.015" mass="0.2" material="steel"/>
         <body name="front_right_wheel">
-          <joint name="front_right_spin" class="spin"/>
+          <joint name="front_right_spin" class="spin" armature="0.1"/>
           <geom name="front_right_tire" class="tire"/>
           <geom name="front_right_hub" class="wheel_visual"/>
         </body>
@@ -127,13 +129,16 @@
   <actuator>
     <!-- Ackermann steering: each knuckle has its own servo; memetic_mj/physics computes the
          inner/outer angles from the bicycle-equivalent command. -->
-    <!-- kp 100, kv 1.5: of the steering servo settings tried at 10 and 12.5 ms steps (kp 80 to
-         800, kv 1 to 8), the one whose paths stayed closest to the kinematic model's, which
-         steers instantly; see validate --sweep and the README's "Physics: cost and fidelity". -->
-    <position name="steer_left" joint="front_left_steer" kp="100" kv="1.5" ctrlrange="-0.7854 0.7854"/>
-    <position name="steer_right" joint="front_right_steer" kp="100" kv="1.5" ctrlrange="-0.7854 0.7854"/>
-    <!-- Driven rear wheels, each with its own speed target (an electronic differential). -->
-    <velocity name="drive_left" joint="rear_left_spin" kv="30" forcerange="-40 40"/>
-    <velocity name="drive_right" joint="rear_right_spin" kv="30" forcerange="-40 40"/>
+    <!-- kp 100, kv 2.6 at the 25 ms step: of about 130 settings screened by their paths' errors
+         against the kinematic model (which steers instantly), then checked against every bound
+         of validate (benchmarks/rig_candidates.py), the closest that passes at every seed; see
+         the README's "Physics: cost and fidelity". The 12.5 ms rig (models/rig_12p5ms/) had
+         kp 100, kv 1.5, drive kv 30 and spin armature 0.3 on every wheel. -->
+    <position name="steer_left" joint="front_left_steer" kp="100" kv="2.6" ctrlrange="-0.7854 0.7854"/>
+    <position name="steer_right" joint="front_right_steer" kp="100" kv="2.6" ctrlrange="-0.7854 0.7854"/>
+    <!-- Driven rear wheels, each with its own speed target (an electronic differential); kv 60
+         holds the wheel speed within one 25 ms step's slip. -->
+    <velocity name="drive_left" joint="rear_left_spin" kv="60" forcerange="-40 40"/>
+    <velocity name="drive_right" joint="rear_right_spin" kv="60" forcerange="-40 40"/>
   </actuator>
 </mujoco>

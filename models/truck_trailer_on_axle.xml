@@ -29,7 +29,7 @@
       <geom type="cylinder" size="0.1 0.03" zaxis="0 1 0" material="rubber" mass="0"/>
     </default>
     <default class="spin">
-      <joint type="hinge" axis="0 1 0" damping="0.001" armature="0.3"/>  <!-- as truck_trailer.xml -->
+      <joint type="hinge" axis="0 1 0" damping="0.001" armature="0.45"/>  <!-- as truck_trailer.xml (front wheels 0.1) -->
     </default>
     <default class="steer">
       <joint type="hinge" axis="0 0 1" range="-0.7854 0.7854" damping="0.5" armature="0.01"/>
@@ -70,7 +70,7 @@
         <joint name="front_left_steer" class="steer"/>
         <geom name="front_left_kingpin" type="capsule" fromto="0 0 0 0 0 0.12" size="0.015" mass="0.2" material="steel"/>
         <body name="front_left_wheel">
-          <joint name="front_left_spin" class="spin"/>
+          <joint name="front_left_spin" class="spin" armature="0.1"/>
           <geom name="front_left_tire" class="tire"/>
           <geom name="front_left_hub" class="wheel_visual"/>
         </body>
@@ -79,7 +79,7 @@
         <joint name="front_right_steer" class="steer"/>
         <geom name="front_right_kingpin" type="capsule" fromto="0 0 0 0 0 0.12" size="0.015" mass="0.2" material="steel"/>
         <body name="front_right_wheel">
-          <joint name="front_right_spin" class="spin"/>
+          <joint name="front_right_spin" class="spin" armature="0.1"/>
           <geom name="front_right_tire" class="tire"/>
           <geom name="front_right_hub" class="wheel_visual"/>
         </body>
@@ -124,10 +124,10 @@
   <actuator>
     <!-- Ackermann steering: each knuckle has its own servo; memetic_mj/physics computes the
          inner/outer angles from the bicycle-equivalent command. -->
-    <position name="steer_left" joint="front_left_steer" kp="100" kv="1.5" ctrlrange="-0.7854 0.7854"/>
-    <position name="steer_right" joint="front_right_steer" kp="100" kv="1.5" ctrlrange="-0.7854 0.7854"/>
+    <position name="steer_left" joint="front_left_steer" kp="100" kv="2.6" ctrlrange="-0.7854 0.7854"/>
+    <position name="steer_right" joint="front_right_steer" kp="100" kv="2.6" ctrlrange="-0.7854 0.7854"/>
     <!-- Driven rear wheels, each with its own speed target (an electronic differential). -->
-    <velocity name="drive_left" joint="rear_left_spin" kv="30" forcerange="-40 40"/>
-    <velocity name="drive_right" joint="rear_right_spin" kv="30" forcerange="-40 40"/>
+    <velocity name="drive_left" joint="rear_left_spin" kv="60" forcerange="-40 40"/>
+    <velocity name="drive_right" joint="rear_right_spin" kv="60" forcerange="-40 40"/>
   </actuator>
 </mujoco>

@@ -1,9 +1,10 @@
 """The bench's side-by-side comparisons (their numbers are timings, so only their shape and
 consistency are checked here)."""
 
+import numpy as np
 import pytest
 
-from memetic_mj.learners import Config
+from memetic_mj.learners import POPULATION_LEARNER, Config
 from memetic_mj.tools import bench
 
 
@@ -41,7 +42,7 @@ def test_the_executors_overheads_are_measured_as_plan_reads_them(tmp_path):
 
 
 def test_the_two_rigs_are_timed_side_by_side(monkeypatch):
-    """Each of bench.RIGS is timed on its own model (the 25 ms rig first) and the speed-up is the
+    """Each of bench.RIGS is timed on its own model (the committed 25 ms rig first) and the speed-up is the
     12.5 ms rig's time over the 25 ms rig's."""
     from memetic_mj.tools import physics_sweep
 
@@ -49,11 +50,65 @@ def test_the_two_rigs_are_timed_side_by_side(monkeypatch):
 
     def cost(task, rigs, control_steps, repeats):
         seen.append((task.model_path, rigs, control_steps, repeats))
-        return {"rig_25ms/truck_trailer.xml": 60.0, "rig_12p5ms/truck_trailer.xml": 102.0}[task.model_path]
+        return {"truck_trailer.xml": 60.0, "rig_12p5ms/truck_trailer.xml": 102.0}[task.model_path]
 
     monkeypatch.setattr(physics_sweep, "cost_us_per_step", cost)
     got = bench.rig_control_step_us(Config().validate(), 5, 200, 300)
-    assert seen == [(m, 200, 300, 5) for m in bench.RIGS] and bench.RIGS[0] == "rig_25ms/truck_trailer.xml"
-    assert got["us"] == {"rig_25ms/truck_trailer.xml": 60.0, "rig_12p5ms/truck_trailer.xml": 102.0}
+    assert seen == [(m, 200, 300, 5) for m in bench.RIGS] and bench.RIGS[0] == "truck_trailer.xml"
+    assert got["us"] == {"truck_trailer.xml": 60.0, "rig_12p5ms/truck_trailer.xml": 102.0}
     assert got["speedup"] == pytest.approx(1.7)
     assert bench.rig_row(got)[1] == "60.0 us on the 25 ms rig, 102.0 us on the 12.5 ms rig (1.70x cheaper)"
+
+
+def test_the_study_chunk_is_timed_alone_and_two_side_by_side(monkeypatch):
+    """The study's chunk (GA k = 1, 2 runs of the population) is timed in this process and as two
+    chunks at once in two workers; the per-worker pace is both chunks' physics steps over the
+    wall time of the pair, per worker, and the efficiency its ratio to one process's."""
+    from concurrent.futures import Future
+
+    from memetic_mj.experiments import driver, execution
+
+    calls = []
+
+    class Pool:  # the workers, in this process: each task runs when submitted
+        def __init__(self, workers):
+            assert workers == 2
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def submit(self, fn, *args):
+            f = Future()
+            f.set_result(fn(*args))
+            return None, f
+
+    def fake_chunk(spec, a, b, ex=None, progress=None):
+        calls.append((spec.learner, spec.backend, spec.runs, spec.trials, a, b, ex.threads))
+        starts.append(spec.init_from)
+        return {"length": np.full((b - a, 1, spec.population, 1), 7, np.uint16)}
+
+    monkeypatch.setattr(driver, "run_chunk", fake_chunk)
+    monkeypatch.setattr(execution, "WorkerPool", Pool)
+    starts = []
+    got = bench.study_chunk_rate(Config().validate(), generations=3, repeats=1, warm_from=None)
+    assert got["warm_from"] is None and set(starts) == {None}  # from random tables
+    timed = [c for c in calls if c[3] == 3]
+    # a first chunk this process does not count, the chunk alone, then the pair
+    assert timed == [(POPULATION_LEARNER, "mujoco", 4, 3, a, b, 1) for a, b in ((0, 1), (0, 2), (0, 2), (2, 4))]
+    assert all(c[2:4] == (1, 1) for c in calls if c[3] != 3)  # the warm-ups: one run of one trial
+    assert got["rigs"] == 100 and got["substeps"] == 4
+    assert got["one_process"] > 0 and got["per_worker_of_2"] > 0
+    assert got["parallel_efficiency"] == pytest.approx(got["per_worker_of_2"] / got["one_process"])
+    # from the committed study's learned populations, where they are (every chunk, in every worker)
+    from pathlib import Path
+
+    study = Path(__file__).resolve().parents[1] / "results/mujoco"
+    calls.clear(), starts.clear()
+    got = bench.study_chunk_rate(Config().validate(), generations=3, repeats=1, warm_from=str(study))
+    src = study / POPULATION_LEARNER
+    assert got["warm_from"] == str(src) and set(starts) == {str(src)} and len(starts) == 6
+    got = bench.study_chunk_rate(Config().validate(), generations=3, repeats=1, warm_from=str(study / "nowhere"))
+    assert got["warm_from"] is None

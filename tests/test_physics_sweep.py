@@ -123,12 +123,11 @@ def test_cost_is_measured_per_rig_and_control_step(name, tmp_path):
     [
         (physics_sweep.CHOSEN, ("truck_trailer.xml", "truck_trailer_on_axle.xml")),
         (physics_sweep.RIG_12P5, ("rig_12p5ms/truck_trailer.xml",)),
-        (physics_sweep.RIG_25, ("rig_25ms/truck_trailer.xml", "rig_25ms/truck_trailer_on_axle.xml")),
     ],
 )
 def test_the_rig_has_the_chosen_settings(name, models):
     """The rigs are the sweep's rows they are named by: the committed rig (and its on-axle twin),
-    the 12.5 ms rig the regimes, fleets_rig and transfer studies ran on, and the 25 ms candidate."""
+    the 12.5 ms rig the regimes, fleets_rig and transfer studies ran on."""
     over = SWEEP[name]
     for model in models:
         m = mujoco.MjModel.from_xml_path(str(MODELS_DIR / model))
@@ -146,3 +145,20 @@ def test_the_rig_has_the_chosen_settings(name, models):
             else:
                 assert m.actuator_gainprm[i, 0] == over["drive_kv"]
                 assert bool(m.actuator_forcelimited[i]) == over["drive_forcerange"]
+
+
+@pytest.mark.parametrize("name", list(SWEEP))
+def test_a_variant_is_the_same_model_whichever_rig_it_starts_from(name):
+    """Every setting a sweep row names is set outright, so a row is one model whether it is built
+    from the committed rig or from the 12.5 ms rig it replaced: the sweep's rows measured before
+    the default changed stay comparable with those measured after."""
+    ms = [
+        mujoco.MjModel.from_xml_string(variant_xml(MODELS_DIR / f, SWEEP[name]))
+        for f in ("truck_trailer.xml", "rig_12p5ms/truck_trailer.xml")
+    ]
+    arrays = [k for k in dir(ms[0]) if not k.startswith("_") and isinstance(getattr(ms[0], k), np.ndarray)]
+    assert len(arrays) > 100
+    for k in arrays:
+        assert np.array_equal(getattr(ms[0], k), getattr(ms[1], k), equal_nan=True), k
+    for k in ("timestep", "noslip_iterations", "cone", "impratio", "iterations", "tolerance", "integrator"):
+        assert getattr(ms[0].opt, k) == getattr(ms[1].opt, k), k

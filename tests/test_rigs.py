@@ -17,7 +17,7 @@ from memetic_mj.rig.geometry import load_geometry, model_fingerprint
 
 ROOT = Path(__file__).resolve().parents[1]
 RIG12 = "rig_12p5ms/truck_trailer.xml"
-R25 = "rig_25ms/truck_trailer.xml"
+R25 = "truck_trailer.xml"  # the default
 
 
 def _recorded_sha(folder: str) -> str:
@@ -27,7 +27,7 @@ def _recorded_sha(folder: str) -> str:
 def test_the_12p5ms_rig_is_the_one_the_rig_studies_ran_on():
     sha = model_fingerprint(MODELS_DIR / RIG12)
     assert sha == _recorded_sha("results/regimes/rl") == _recorded_sha("results/fleets_rig/ga_s30")
-    assert model_fingerprint(MODELS_DIR / R25) != sha  # the candidate is another rig
+    assert model_fingerprint(MODELS_DIR / R25) != sha  # the default is another rig
 
 
 def test_transfer_on_the_12p5ms_rig_is_the_committed_grid():
@@ -63,6 +63,22 @@ def test_a_rig_study_runs_its_rig_experiments_on_the_12p5ms_rig(study):
         else:
             assert model_fingerprint(spec.config.task.model_file) == committed["model_sha256"], name
         assert same_experiment(committed, spec.pinned().meta()), name
+
+
+def test_the_committed_mujoco_study_and_validation_ran_on_the_default_rig():
+    """A change of the default rig regenerates the MuJoCo study and the validation with it: every
+    experiment of results/mujoco records the default's SHA-256 and names a file that holds it, and
+    so do the claims' provenance and the validation report."""
+    sha = model_fingerprint(MODELS_DIR / R25)
+    folders = sorted(p.parent for p in (ROOT / "results/mujoco").glob("*/config.json"))
+    assert len(folders) == 9
+    for f in folders:
+        meta = json.loads((f / "config.json").read_text())
+        assert meta["status"] == "complete" and meta["model_sha256"] == sha, f.name
+        assert model_fingerprint(TaskConfig(model_path=meta["config"]["task"]["model_path"]).model_file) == sha, f.name
+    rigs = json.loads((ROOT / "results/mujoco/claims.json").read_text())["provenance"]["rigs"]
+    assert [(r["model"], r["model_sha256"]) for r in rigs] == [(R25, sha)]
+    assert f"SHA-256 `{sha}`" in (ROOT / "results/validation/VALIDATION.md").read_text()
 
 
 def test_the_rigs_share_the_geometry_the_kinematic_results_used():
@@ -132,3 +148,56 @@ def test_render_says_when_a_rig_policy_is_shown_on_another_rig(tmp_path, capsys)
         load_policy(str(exp), 0, None, rng, model="nowhere.xml")
     assert main([*argv, "--model", "nowhere.xml"]) == 2
     assert "task.model_path: no such file: nowhere.xml" in capsys.readouterr().err
+
+
+def test_a_finished_experiment_follows_its_model_when_the_file_moves(tmp_path, capsys):
+    """A finished folder whose config.json names a model file that is gone, or that now holds
+    another rig, is found complete under the same model elsewhere, and its config.json is pointed
+    there (so render and resume find the rig); nothing else in the folder changes. A saved path
+    that still finds the model is left as it is."""
+    import shutil
+
+    from memetic_mj.cli import main
+    from memetic_mj.results_io import located
+    from memetic_mj.tools.render import load_policy
+
+    rig = tmp_path / "rig"
+    shutil.copytree(MODELS_DIR, rig, ignore=shutil.ignore_patterns("rig_*"))
+    out = tmp_path / "exp"
+    argv = ["train", "rl", "--backend", "mujoco", "--runs", "1", "--trials", "1", "--out", str(out), "--no-progress"]
+    assert main([*argv, "--model", str(rig / "truck_trailer.xml")]) == 0
+    files = {f.name: f.read_bytes() for f in out.iterdir() if f.is_file()}
+    capsys.readouterr()
+
+    assert main(argv) == 0  # the bundled rig is the same model, and the saved path still finds it
+    assert "already holds this experiment's results" in capsys.readouterr().out
+    assert {f.name: f.read_bytes() for f in out.iterdir() if f.is_file()} == files
+
+    physics = rig / "common" / "physics.xml"
+    physics.write_text(physics.read_text().replace('timestep="0.025"', 'timestep="0.02"'))  # another rig took its name
+    assert model_fingerprint(rig / "truck_trailer.xml") != model_fingerprint(MODELS_DIR / R25)
+    assert main(argv) == 0
+    said = capsys.readouterr().out
+    assert f"config.json (its model moved from {rig / 'truck_trailer.xml'} to {R25})" in said
+    meta = json.loads((out / "config.json").read_text())
+    saved = json.loads(files["config.json"])
+    assert meta["config"]["task"]["model_path"] == R25
+    assert located(meta) == located(saved)
+    assert meta["model_sha256"] == saved["model_sha256"] == model_fingerprint(MODELS_DIR / R25)
+    assert {n: b for n, b in ((f.name, f.read_bytes()) for f in out.iterdir() if f.is_file()) if n != "config.json"} == {
+        n: b for n, b in files.items() if n != "config.json"
+    }
+    _, task, *_ = load_policy(str(out), 0, None, np.random.default_rng(0))
+    assert task.model_file == MODELS_DIR / R25
+    assert "note:" not in capsys.readouterr().err
+
+    gone = tmp_path / "exp2"
+    shutil.rmtree(rig)
+    shutil.copytree(MODELS_DIR, rig, ignore=shutil.ignore_patterns("rig_*"))
+    argv2 = [*argv[:-3], "--out", str(gone), "--no-progress"]
+    assert main([*argv2, "--model", str(rig / "truck_trailer.xml")]) == 0
+    shutil.rmtree(rig)  # the file is gone
+    capsys.readouterr()
+    assert main(argv2) == 0
+    assert "its model moved" in capsys.readouterr().out
+    assert json.loads((gone / "config.json").read_text())["config"]["task"]["model_path"] == R25

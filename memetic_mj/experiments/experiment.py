@@ -23,6 +23,7 @@ the saved lengths and the schedule, so nothing is trained again.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -35,13 +36,14 @@ from memetic_mj.analysis.curves import curve
 from memetic_mj.analysis.fleet import TIME_FIELDS, fleet_steps, time_curve
 from memetic_mj.analysis.plotting import plot_curves, series_from_rows
 from memetic_mj.analysis.policy_plot import plot_policy
-from memetic_mj.config import ConfigError
+from memetic_mj.config import ConfigError, TaskConfig
 from memetic_mj.experiments.context import RunContext
 from memetic_mj.experiments.execution import Checkpoints, execute
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.readers import read_policies_npz, read_runs_npz
 from memetic_mj.resources import check_fits
 from memetic_mj.results_io import check_out_dir, check_output_dir, load_json, same_experiment, write_csv, write_json, write_npz
+from memetic_mj.rig.geometry import model_fingerprint
 from memetic_mj.tracking import TrackedBar, experiment_tags, open_run, params_of
 
 POLICY_LAYOUT = (
@@ -168,6 +170,30 @@ def is_complete(out: Path, meta: dict[str, Any]) -> bool:
     return old.get("status") == "complete" and same_experiment(old, meta)
 
 
+def _locates(saved: dict[str, Any]) -> bool:
+    """Whether a saved config.json's model path still finds the model it ran on: the file is
+    there and, for a MuJoCo experiment, holds the SHA-256 it recorded."""
+    try:
+        f = dataclasses.replace(TaskConfig(), model_path=saved["config"]["task"]["model_path"]).model_file
+        return f.is_file() and ("model_sha256" not in saved or saved["model_sha256"] == model_fingerprint(f))
+    except (KeyError, TypeError, OSError):
+        return False
+
+
+def relocate(out: Path, meta: dict[str, Any]) -> list[str]:
+    """Point a finished experiment's config.json at where its model lies now, when the path it
+    saved no longer finds that model (a rig file moved, or another rig took its name) and this
+    run's model is the same one (:func:`memetic_mj.results_io.same_experiment`). Nothing else in
+    the folder changes. Returns the names written."""
+    saved = load_json(out / "config.json")
+    was, now = saved["config"]["task"].get("model_path"), meta["config"]["task"]["model_path"]
+    if was == now or _locates(saved):
+        return []
+    task = saved["config"]["task"] | {"model_path": now}
+    write_json(out / "config.json", saved | {"config": saved["config"] | {"task": task}})
+    return [f"config.json (its model moved from {was} to {now})"]
+
+
 def upgrade(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray]) -> list[str]:
     """Bring a folder saved before the fleet clock up to date: runs.npz gains ``start_s`` and
     ``end_s`` (computed from its lengths) and curve.csv its ``fleet_time_s``; nothing is
@@ -233,7 +259,7 @@ def _train(spec: ExperimentSpec, out: Path, ctx: RunContext, meta: dict, run) ->
             ctx.log(f"{exc}; training again")
         else:
             Checkpoints(out, meta).clear()  # left over from an interrupted save
-            repaired = upgrade(out, spec, arrays) + write_derived(out, spec, arrays, only_missing=True)
+            repaired = relocate(out, meta) + upgrade(out, spec, arrays) + write_derived(out, spec, arrays, only_missing=True)
             ctx.log(f"{out}: repaired {', '.join(repaired)}" if repaired else f"{out} already holds this experiment's results")
             return curve_rows(spec, arrays), arrays
     write_json(out / "config.json", meta | {"command": recorded_command(), "status": "running"})

@@ -15,6 +15,8 @@
   the study's 100 runs (50 trials per robot);
 * the processes executor's speed-up over one process for a 100-run x 50-generation kinematic
   memetic experiment (2 workers);
+* a chunk of the MuJoCo study (memetic learning, 2 runs of 50 robots) alone and two side by side:
+  the rates ``plan`` projects MuJoCo studies with;
 * peak memory of a 100-run x 50-robot MuJoCo batch.
 
 Timings are wall-clock, best of ``repeats``; nothing here is asserted by a test.
@@ -30,7 +32,7 @@ import time
 
 import numpy as np
 
-from memetic_mj.learners import REGISTRY, Config
+from memetic_mj.learners import POPULATION_LEARNER, REGISTRY, Config
 
 
 def _best(fn, repeats: int) -> float:
@@ -152,8 +154,8 @@ def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int, control_
     }
 
 
-RIGS = ("rig_25ms/truck_trailer.xml", "rig_12p5ms/truck_trailer.xml")
-"""The 25 ms rig and the 12.5 ms rig, timed side by side."""
+RIGS = ("truck_trailer.xml", "rig_12p5ms/truck_trailer.xml")
+"""The committed 25 ms rig and the 12.5 ms rig it replaced, timed side by side."""
 
 
 def rig_control_step_us(cfg: Config, repeats: int, rigs: int = 200, control_steps: int = 300) -> dict:
@@ -298,6 +300,84 @@ def executor_overheads(cfg: Config, backend: str, repeats: int = 3, warm_chunks:
         "chunk_s": max(w - local, 0.0),
         "worker_start_s": max(float(np.median(first)) - w, 0.0),
         "repeats": repeats,
+    }
+
+
+def _timed_chunk(spec, a: int, b: int) -> tuple[float, int]:
+    """Seconds and control steps of runs [a, b) of ``spec`` on one thread (in any process)."""
+    from memetic_mj.experiments.context import ExecConfig
+    from memetic_mj.experiments.driver import run_chunk
+
+    t0 = time.perf_counter()
+    arrays = run_chunk(spec, a, b, ExecConfig(threads=1))
+    return time.perf_counter() - t0, int(arrays["length"].sum())
+
+
+def _warm_mujoco_worker(spec) -> int:
+    """A worker's first task: its imports, kernels and compiled model, as its first chunk's."""
+    _timed_chunk(dataclasses.replace(spec, runs=1, trials=1), 0, 1)
+    time.sleep(0.3)  # held a moment, so that each worker gets one
+    return 0
+
+
+STUDY_WARM_FROM = "results/mujoco"
+"""The committed MuJoCo study, whose learned populations (its memetic learning experiment's) the
+study chunk starts from."""
+
+
+def study_chunk_rate(
+    cfg: Config, generations: int = 10, repeats: int = 2, chunk_runs: int = 2, warm_from: str | None = STUDY_WARM_FROM
+) -> dict:
+    """Physics steps/s of a chunk of the MuJoCo study as ``make mujoco`` runs it (memetic
+    learning, ``chunk_runs`` runs of the population, one thread): in this process (``one_process``), and
+    per worker with two such chunks side by side in two warm workers (``per_worker_of_2``).
+    Best of ``repeats`` each. ``plan`` projects MuJoCo studies with these: the closed loop of
+    ``mujoco_threads1`` keeps 200 rigs driving, while a study's chunk drives fewer as the
+    robots of a generation finish their trials (the engine's per-control-step Python weighs
+    more), and two workers share the machine's caches.
+
+    The chunk starts from the learned populations of ``warm_from``'s memetic learning where that
+    folder holds it finished (``train --init-from``): most of a 400-trial study's trials come after
+    its first generations, with learned tables, longer trials and more of them reaching the goal;
+    elsewhere it starts from random tables (``warm_from`` in the result says which)."""
+    from pathlib import Path
+
+    from memetic_mj.experiments.execution import WorkerPool
+    from memetic_mj.experiments.spec import ExperimentSpec
+    from memetic_mj.tools.plan import substeps
+
+    spec = ExperimentSpec(POPULATION_LEARNER, "mujoco", 2 * chunk_runs, generations, 0, cfg)
+    source = Path(warm_from) / POPULATION_LEARNER if warm_from else None
+    warm = source.resolve() if source is not None and (source / "policies.npz").is_file() else None
+    if warm is not None:
+        spec = dataclasses.replace(spec, init_from=str(warm))
+    spec = spec.validate().pinned()
+    nsub = substeps(spec)
+    _timed_chunk(spec, 0, 1)  # this process's first chunk (imports, kernels, the model) is not the work
+    one = 0.0
+    for _ in range(repeats):
+        s, steps = _timed_chunk(spec, 0, chunk_runs)
+        one = max(one, steps * nsub / s)
+    two = 0.0
+    with WorkerPool(2) as pool:
+        for f in [pool.submit(_warm_mujoco_worker, spec)[1] for _ in range(2)]:
+            f.result()
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            futures = [pool.submit(_timed_chunk, spec, i * chunk_runs, (i + 1) * chunk_runs)[1] for i in range(2)]
+            got = [f.result() for f in futures]
+            wall = time.perf_counter() - t0
+            two = max(two, sum(steps for _, steps in got) * nsub / wall / 2)
+    return {
+        "one_process": one,
+        "per_worker_of_2": two,
+        "parallel_efficiency": two / one,
+        "rigs": chunk_runs * spec.population,
+        "generations": generations,
+        "substeps": nsub,
+        "repeats": repeats,
+        "learner": POPULATION_LEARNER,
+        "warm_from": str(source) if warm is not None else None,
     }
 
 
@@ -453,6 +533,8 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     r["executor_100_runs_kinematic"] = executor_speedup(cfg, 100, 3 if quick else 250, 2, repeats=reps)
     log("the processes executor's start-up and per-chunk costs (for plan's projection to many cores) ...")
     r["executor_overheads"] = {be: executor_overheads(cfg, be, 2 if quick else 3) for be in ("kinematic", "mujoco")}
+    log("a chunk of the MuJoCo study, alone and two side by side (for plan's MuJoCo projection) ...")
+    r["mujoco_study_chunk"] = study_chunk_rate(cfg, 2 if quick else 10, 1 if quick else 2)
     log("memory of a 100 x 50 MuJoCo batch ...")
     r["mujoco_batch_5000"] = mujoco_batch_memory(cfg, 5000)
     return r
@@ -532,6 +614,16 @@ def format_table(r: dict) -> str:
             f"{e['speedup_cold']:.2f}x with the pool's start-up (identical results: {e['identical']})",
         )
     )
+    s = r.get("mujoco_study_chunk")
+    if s:
+        rows.append(
+            (
+                f"MuJoCo study chunk ({s.get('learner', 'ga')}, {s['rigs']} rigs, {s['generations']} gen."
+                f"{' from ' + s['warm_from'] if s.get('warm_from') else ''}, 1 thread)",
+                f"{s['one_process']:,.0f} physics steps/s alone, {s['per_worker_of_2']:,.0f} per worker with two side by side "
+                f"({s['parallel_efficiency']:.2f})",
+            )
+        )
     for be, o in r.get("executor_overheads", {}).items():
         rows.append(
             (

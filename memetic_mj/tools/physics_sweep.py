@@ -38,11 +38,11 @@ BOUNDS = {
 # name: settings (timestep s; spin_armature of every wheel's spin joint; steer_kp and steer_kv,
 # the steering servos' stiffness (400 unless named) and damping; drive_kv and drive_forcerange of the rear wheels' velocity
 # servos; optionally noslip iterations; a wheel group's own spin armature, e.g. front_spin_armature). The first is the
-# first wave's rig, RIG_12P5 the second's (committed), RIG_25 the candidate benchmarks/rig_candidates.py found.
+# first wave's rig, RIG_12P5 the second's, RIG_25 the third's (committed; the candidate benchmarks/rig_candidates.py found).
 _FIRST = {"timestep": 0.005, "spin_armature": 0.001, "steer_kv": 8.0, "drive_kv": 30.0, "drive_forcerange": True}
-RIG_12P5 = "12.5 ms, wheel armature 0.3, steering kp 100 kv 1.5"  # models/truck_trailer.xml (and models/rig_12p5ms/)
-RIG_25 = "25 ms, steering kv 2.6, drive kv 60, wheel armature 0.45 (front 0.1)"  # models/rig_25ms/, the candidate
-CHOSEN = RIG_12P5  # the committed rig; RIG_25 replaces it once the MuJoCo study on it is complete
+RIG_12P5 = "12.5 ms, wheel armature 0.3, steering kp 100 kv 1.5"  # models/rig_12p5ms/
+RIG_25 = "25 ms, steering kv 2.6, drive kv 60, wheel armature 0.45 (front 0.1)"  # models/truck_trailer.xml
+CHOSEN = RIG_25  # the committed rig
 _SOFT = {"spin_armature": 0.3, "steer_kp": 100.0, "steer_kv": 1.5}
 _25MS = {"timestep": 0.025, "drive_kv": 60.0, "spin_armature": 0.45, "front_spin_armature": 0.1}
 SWEEP: dict[str, dict] = {
