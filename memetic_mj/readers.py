@@ -278,8 +278,9 @@ def read_claims_json(path, what: str = "claims report") -> dict:
 
 def read_bench_json(path, what: str = "bench results") -> dict:
     """``bench --json`` output: an object whose every number (at any depth) is finite, whose
-    speeds ``plan`` reads (``kinematic_robot_steps_per_s_N5000``, ``mujoco_threads1.closed_loop``),
-    where present, are positive, and whose executor overheads (``executor_overheads.<backend>``'s
+    speeds ``plan`` reads (``kinematic_robot_steps_per_s_N5000``, ``mujoco_threads1.closed_loop``,
+    ``mujoco_study_chunk.one_process``) and the study chunk's ``parallel_efficiency``, where
+    present, are positive, and whose executor overheads (``executor_overheads.<backend>``'s
     ``worker_start_s``, ``chunk_s`` and ``backend_build_s``), where present, are seconds >= 0."""
     path = Path(path)
     data = read_object(path, what)
@@ -302,7 +303,7 @@ def read_bench_json(path, what: str = "bench results") -> dict:
             node = node.get(part) if isinstance(node, dict) else None
         return node
 
-    for where in ("kinematic_robot_steps_per_s_N5000", "mujoco_threads1.closed_loop"):
+    for where in ("kinematic_robot_steps_per_s_N5000", "mujoco_threads1.closed_loop", "mujoco_study_chunk.one_process"):
         node = at(where)
         if node is not None and (isinstance(node, bool) or not isinstance(node, (int, float)) or node <= 0):
             _fail(path, f"'{where}'", f"must be a positive number of steps per second, got {node!r}")
@@ -312,6 +313,9 @@ def read_bench_json(path, what: str = "bench results") -> dict:
             node = at(where)
             if node is not None and (isinstance(node, bool) or not isinstance(node, (int, float)) or node < 0):
                 _fail(path, f"'{where}'", f"must be a number of seconds >= 0, got {node!r}")
+    node = at("mujoco_study_chunk.parallel_efficiency")
+    if node is not None and (isinstance(node, bool) or not isinstance(node, (int, float)) or node <= 0):
+        _fail(path, "'mujoco_study_chunk.parallel_efficiency'", f"must be a positive number, got {node!r}")
     return data
 
 

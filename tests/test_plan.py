@@ -72,6 +72,39 @@ def test_plan_reads_the_overheads_from_the_bench_file_and_refuses_bad_ones(tmp_p
         assert r.returncode == 2 and len(lines) == 1 and "executor_overheads.kinematic.worker_start_s" in lines[0], r.stderr
 
 
+def test_a_mujoco_plan_takes_the_study_chunks_measured_pace(tmp_path, capsys):
+    """On MuJoCo the bench's study chunk sets one core's speed (not the 200-rig closed loop),
+    and its two-worker pace slows every projection with more than one core by that factor; a
+    bench without it (an older one) falls back to the closed loop, and a broken one is ignored."""
+    from memetic_mj.tools.plan import overheads_from_bench, rate_from_bench
+
+    bench = tmp_path / "bench.json"
+    o = {"chunk_s": 0.0, "backend_build_s": 0.0, "worker_start_s": 0.0, "chunk_work_s": 1.0, "repeats": 3}
+    chunk = {"one_process": 50_000.0, "per_worker_of_2": 40_000.0, "parallel_efficiency": 0.8}
+    data = {"mujoco_threads1": {"closed_loop": 65_000.0}, "executor_overheads": {"mujoco": o, "kinematic": o}}
+    bench.write_text(json.dumps(data | {"mujoco_study_chunk": chunk}))
+    assert rate_from_bench(bench, "mujoco") == 50_000.0
+    got = overheads_from_bench(bench, "mujoco")
+    assert got["parallel_efficiency"] == 0.8 and "parallel_efficiency" not in overheads_from_bench(bench, "kinematic")
+    budgets = {"trials_rl": 4}
+    p = plan(STUDY, "kinematic", 8, 0, Config(), budgets, ["rl"], tmp_path / "none", 1.0, [1, 2, 4], overheads=got)
+    work = 4 * 150
+    assert p["wall_h"]["1"] == round(8 * work / 3600, 3)  # one core: one process's own pace
+    assert p["wall_h"]["2"] == round(4 * work / 0.8 / 3600, 3) and p["efficiency"]["4"] == 0.8
+    args = ["plan", "--backend", "mujoco", "--runs", "2", "--only", "rl", "--bench", str(bench), "--cores", "2"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "speed 50,000 physics steps/s per core" in text and "0.80 of one process's speed" in text
+    bench.write_text(json.dumps(data))  # an older bench: the closed loop, one process's pace on every core
+    assert rate_from_bench(bench, "mujoco") == 65_000.0
+    assert "parallel_efficiency" not in overheads_from_bench(bench, "mujoco")
+    for key, bad in (("one_process", -1.0), ("parallel_efficiency", "fast"), ("parallel_efficiency", True)):
+        bench.write_text(json.dumps(data | {"mujoco_study_chunk": chunk | {key: bad}}))
+        r = subprocess.run([sys.executable, "-m", "memetic_mj.cli", *args], capture_output=True, text=True)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and f"mujoco_study_chunk.{key}" in lines[0], r.stderr
+
+
 def _reference(folder, name, length):
     (folder / name).mkdir(parents=True)
     np.savez_compressed(folder / name / "runs.npz", length=length, outcome=np.ones(length.shape, dtype=np.int8))

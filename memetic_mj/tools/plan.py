@@ -117,16 +117,31 @@ def makespan(work: list[float], cores: int, per_chunk: float = 0.0, start: float
 def overheads_from_bench(path: Path, backend: str) -> dict | None:
     """The processes executor's measured ``chunk_s`` and ``worker_start_s`` on ``backend`` from
     a bench file, or None where it has none (an older bench)."""
-    o = read_bench_json(path).get("executor_overheads", {})
+    data = read_bench_json(path)
+    o = data.get("executor_overheads", {})
     o = o.get(backend) if isinstance(o, dict) else None
     keys = ("chunk_s", "backend_build_s", "worker_start_s")
     if not isinstance(o, dict) or not set(keys) <= set(o):
         return None
-    return {k: float(o[k]) for k in keys} | {"from": str(path)}
+    out = {k: float(o[k]) for k in keys} | {"from": str(path)}
+    eff = _study_chunk(data).get("parallel_efficiency") if backend == "mujoco" else None
+    return out | ({"parallel_efficiency": min(float(eff), 1.0)} if eff else {})
+
+
+def _study_chunk(data: dict) -> dict:
+    """The bench's ``mujoco_study_chunk`` (:func:`memetic_mj.tools.bench.study_chunk_rate`;
+    its numbers checked by :func:`memetic_mj.readers.read_bench_json`), or {} where a bench file
+    has none (an older bench)."""
+    s = data.get("mujoco_study_chunk")
+    return s if isinstance(s, dict) and {"one_process", "parallel_efficiency"} <= set(s) else {}
 
 
 def rate_from_bench(path: Path, backend: str) -> float:
+    """One core's speed on ``backend`` from a bench file: on MuJoCo a study chunk's physics
+    steps/s in one process where the bench measured one, else its closed loop's."""
     data = read_bench_json(path)
+    if backend == "mujoco" and _study_chunk(data):
+        return float(_study_chunk(data)["one_process"])
     try:
         return float(data["mujoco_threads1"]["closed_loop"] if backend == "mujoco" else data["kinematic_robot_steps_per_s_N5000"])
     except (KeyError, TypeError):
@@ -183,9 +198,10 @@ def plan(
     o = overheads or {}
     per_chunk = float(o.get("chunk_s", 0.0)) + float(o.get("backend_build_s", 0.0))
     start = float(o.get("worker_start_s", 0.0))
+    eff = float(o.get("parallel_efficiency", 1.0))  # each of several workers' pace over one process's
     one = total / rate  # one process, no overheads: what the speed-up is measured against
     seconds = [w / rate for w in chunks]
-    wall_s = {c: makespan(seconds, c, per_chunk, start) for c in cores}
+    wall_s = {c: makespan([s / (eff if c > 1 else 1.0) for s in seconds], c, per_chunk, start) for c in cores}
     return {
         "backend": backend,
         "runs": runs,
@@ -244,6 +260,9 @@ def format_plan(p: dict) -> str:  # pragma: no mutate block (report wording)
             f"overheads (processes executor, measured in {o['from']}): {o['chunk_s'] + o['backend_build_s']:.3f} s "
             f"per chunk (its backend's build included), {o['worker_start_s']:.2f} s to start each core's worker"
         )
+        if "parallel_efficiency" in o:
+            eff = o["parallel_efficiency"]
+            lines.append(f"each of several workers runs at {eff:.2f} of one process's speed (measured with 2)")
     else:
         lines.append("overheads: not counted (the bench file measured none; start-up and transfers come on top)")
     for c, h in p["wall_h"].items():
