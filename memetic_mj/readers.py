@@ -303,19 +303,23 @@ def read_bench_json(path, what: str = "bench results") -> dict:
             node = node.get(part) if isinstance(node, dict) else None
         return node
 
-    for where in ("kinematic_robot_steps_per_s_N5000", "mujoco_threads1.closed_loop", "mujoco_study_chunk.one_process"):
+    speed = "a positive number of steps per second"
+    positive = {
+        "kinematic_robot_steps_per_s_N5000": speed,
+        "mujoco_threads1.closed_loop": speed,
+        "mujoco_study_chunk.one_process": speed,
+        "mujoco_study_chunk.parallel_efficiency": "a positive number",
+    }
+    for where, what in positive.items():
         node = at(where)
         if node is not None and (isinstance(node, bool) or not isinstance(node, (int, float)) or node <= 0):
-            _fail(path, f"'{where}'", f"must be a positive number of steps per second, got {node!r}")
+            _fail(path, f"'{where}'", f"must be {what}, got {node!r}")
     for backend in ("kinematic", "mujoco"):
         for key in ("worker_start_s", "chunk_s", "backend_build_s"):
             where = f"executor_overheads.{backend}.{key}"
             node = at(where)
             if node is not None and (isinstance(node, bool) or not isinstance(node, (int, float)) or node < 0):
                 _fail(path, f"'{where}'", f"must be a number of seconds >= 0, got {node!r}")
-    node = at("mujoco_study_chunk.parallel_efficiency")
-    if node is not None and (isinstance(node, bool) or not isinstance(node, (int, float)) or node <= 0):
-        _fail(path, "'mujoco_study_chunk.parallel_efficiency'", f"must be a positive number, got {node!r}")
     return data
 
 

@@ -23,7 +23,6 @@ the saved lengths and the schedule, so nothing is trained again.
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -174,7 +173,7 @@ def _locates(saved: dict[str, Any]) -> bool:
     """Whether a saved config.json's model path still finds the model it ran on: the file is
     there and, for a MuJoCo experiment, holds the SHA-256 it recorded."""
     try:
-        f = dataclasses.replace(TaskConfig(), model_path=saved["config"]["task"]["model_path"]).model_file
+        f = TaskConfig(model_path=saved["config"]["task"]["model_path"]).model_file
         return f.is_file() and ("model_sha256" not in saved or saved["model_sha256"] == model_fingerprint(f))
     except (KeyError, TypeError, OSError):
         return False

@@ -207,14 +207,19 @@ def learner_trials_per_s(cfg: Config, backend: str, learner: str, runs: int, bud
     return runs * spec.trials_per_run / (time.perf_counter() - t0)
 
 
-def _warm_worker(i: int) -> int:
+def _warm_worker(i: int, spec=None) -> int:
     """A worker's first task: load the compiled kernels (numba's cache) and the model, as its
-    first chunk would, then hold the worker a moment so that each worker gets one."""
+    first chunk would (one run of ``spec``, one trial per robot; without one, a short kinematic
+    chunk), then hold the worker a moment so that each worker gets one."""
+    from memetic_mj.experiments.context import ExecConfig
     from memetic_mj.experiments.driver import run_chunk
     from memetic_mj.experiments.spec import ExperimentSpec
-    from memetic_mj.learners import POPULATION_LEARNER, Config
 
-    run_chunk(ExperimentSpec(POPULATION_LEARNER, "kinematic", 1, 2, 0, Config().validate()).validate(), 0, 1)
+    if spec is None:
+        spec = ExperimentSpec(POPULATION_LEARNER, "kinematic", 1, 2, 0, Config().validate()).validate()
+    else:
+        spec = dataclasses.replace(spec, runs=1, trials=1)
+    run_chunk(spec, 0, 1, ExecConfig(threads=1))  # MuJoCo threads: as the timed chunks run
     time.sleep(0.3)
     return i
 
@@ -313,13 +318,6 @@ def _timed_chunk(spec, a: int, b: int) -> tuple[float, int]:
     return time.perf_counter() - t0, int(arrays["length"].sum())
 
 
-def _warm_mujoco_worker(spec) -> int:
-    """A worker's first task: its imports, kernels and compiled model, as its first chunk's."""
-    _timed_chunk(dataclasses.replace(spec, runs=1, trials=1), 0, 1)
-    time.sleep(0.3)  # held a moment, so that each worker gets one
-    return 0
-
-
 STUDY_WARM_FROM = "results/mujoco"
 """The committed MuJoCo study, whose learned populations (its memetic learning experiment's) the
 study chunk starts from."""
@@ -360,7 +358,7 @@ def study_chunk_rate(
         one = max(one, steps * nsub / s)
     two = 0.0
     with WorkerPool(2) as pool:
-        for f in [pool.submit(_warm_mujoco_worker, spec)[1] for _ in range(2)]:
+        for f in [pool.submit(_warm_worker, i, spec)[1] for i in range(2)]:
             f.result()
         for _ in range(repeats):
             t0 = time.perf_counter()

@@ -140,8 +140,9 @@ def rate_from_bench(path: Path, backend: str) -> float:
     """One core's speed on ``backend`` from a bench file: on MuJoCo a study chunk's physics
     steps/s in one process where the bench measured one, else its closed loop's."""
     data = read_bench_json(path)
-    if backend == "mujoco" and _study_chunk(data):
-        return float(_study_chunk(data)["one_process"])
+    chunk = _study_chunk(data) if backend == "mujoco" else {}
+    if chunk:
+        return float(chunk["one_process"])
     try:
         return float(data["mujoco_threads1"]["closed_loop"] if backend == "mujoco" else data["kinematic_robot_steps_per_s_N5000"])
     except (KeyError, TypeError):
