@@ -133,13 +133,19 @@ class Engine:
     control step; with one job started at once it is each trial's own step). ``lockstep=True``
     is the reference schedule of a batch engine: queued trials start only when every slot is
     idle, so each batch waits for its slowest rig (same results, for comparisons).
+    ``beside=True`` lets a backend that can (``steps_beside``, MuJoCo) run the Python of each
+    control step's finished trials (telling their clients, starting the next trials) on a
+    helper thread while its physics runs; ``False`` runs them first (same results).
     """
 
-    def __init__(self, backend: Backend, task: TaskConfig, pool_size: int, on_step=None, lockstep: bool = False):
+    def __init__(
+        self, backend: Backend, task: TaskConfig, pool_size: int, on_step=None, lockstep: bool = False, beside: bool = True
+    ):
         if pool_size < 1:
             raise ValueError(f"pool size must be positive, got {pool_size}")
         self.backend, self.task, self.m = backend, task, pool_size
         self.on_step, self.lockstep = on_step, lockstep
+        self.beside = beside and getattr(backend, "steps_beside", False)
         self.stats = EngineStats()
 
     def run(self, clients: list[Client], max_control_steps: int | None = None) -> EngineStats:
@@ -310,6 +316,7 @@ class Engine:
         from memetic_mj.engine.fused import decide_kernel
 
         task = self.task
+        beside = self.beside  # the finished trials' Python beside the physics of the running ones
 
         def step_generic(ids):
             if self._observe_states is not None:
@@ -320,13 +327,19 @@ class Engine:
             n = len(ids)
             out[:n], states[:n] = o, st
             n_fin, n_done, n_run = decide_kernel(*tail(ids))
-            after(n_fin, n_done)
-            if n_run:
-                run = run_ids[:n_run].copy()
+            if not n_run:
+                after(n_fin, n_done)
+                return 0
+            run = run_ids[:n_run].copy()
+            if beside and (n_fin or n_done or self.polling):
+                # after() touches no running rig: the trials that ended are told, new ones start in freed slots
+                div = self.backend.step(run, steer_command(actions[:n_run], task), beside=functools.partial(after, n_fin, n_done))
+            else:
+                after(n_fin, n_done)
                 div = self._step(run, actions[:n_run].copy())
-                if div.any() or self.any_diverged:
-                    self.diverged[run] = div
-                    self.any_diverged = bool(self.diverged.any())
+            if div.any() or self.any_diverged:
+                self.diverged[run] = div
+                self.any_diverged = bool(self.diverged.any())
             return n_run
 
         step_generic.leave = leave

@@ -1,8 +1,14 @@
 """Batched MuJoCo backend: N rigs stepped together with ``mujoco.batch.Batch``.
 
-Closed loop, one control step at a time: the engine computes actions in NumPy from the angles
-read here, :meth:`MujocoBackend.step` writes the wheel commands of the active rigs and calls
+Closed loop, one control step at a time: the engine classifies the rigs from the angles read
+here (:meth:`MujocoBackend.observe_states`, one compiled pass over the bound sites and bodies),
+and :meth:`MujocoBackend.step` writes the wheel commands of the active rigs and calls
 ``Batch.step(ids=active, nstep=substeps)`` on C threads with the GIL released.
+
+:meth:`MujocoBackend.step` can run the engine's Python for the trials that ended (its learners,
+its queue, the next trials' start) on a helper thread while it is in that call; a reset asked for
+meanwhile is done after the physics (the Batch serializes its calls). The physics is the same:
+the rigs stepped and the rigs reset are different simulations.
 
 A simulation that MuJoCo flags (its warning counters rise: MuJoCo would silently reset it), that
 raises a simulation error, or whose state leaves the plausible range (non-finite, tipped over) is
@@ -11,16 +17,79 @@ reported as diverged: the engine ends its trial as a flagged failure.
 
 from __future__ import annotations
 
+import concurrent.futures
+import math
 import os
 import time
 
 import numpy as np
 
 from memetic_mj.config import TaskConfig
+from memetic_mj.jit import compiled
 from memetic_mj.rig.geometry import Geometry, geometry_from_model, stack_geometries
 from memetic_mj.rig.observers import Observable
 from memetic_mj.rig.physics import build_models, model_layout_geometry, wheel_commands, write_start, yaw_from_xmat
-from memetic_mj.rig.task import Pose
+from memetic_mj.rig.task import GOAL_XY, Pose, _bin, classify_args, classify_one
+
+
+def observe_site_one(site_xpos, xmat, i, rear_site, truck, trailer, gx, gy):  # pragma: no cover - compiled
+    """(hitch angle, goal angle, goal distance) of simulation ``i``: :func:`memetic_mj.rig.task.observe`
+    of :meth:`MujocoBackend.observe`, with the same operations in the same order (bit for bit)."""
+    two_pi = 2.0 * math.pi
+    yaw0 = math.atan2(xmat[i, truck, 3], xmat[i, truck, 0])  # physics.yaw_from_xmat
+    yaw1 = math.atan2(xmat[i, trailer, 3], xmat[i, trailer, 0])
+    dx = gx - site_xpos[i, rear_site, 0]
+    dy = gy - site_xpos[i, rear_site, 1]
+    hitch = (yaw0 - yaw1 + math.pi) % two_pi - math.pi  # task.wrap_angle
+    goal = (math.atan2(dy, dx) - yaw1 - math.pi + math.pi) % two_pi - math.pi
+    return hitch, goal, math.hypot(dx, dy)
+
+
+observe_site_one = compiled(observe_site_one, inline=True)
+
+
+def _observe_sites_kernel(site_xpos, xmat, ids, rear_site, truck, trailer, gx, gy, hitch, goal, dist):  # pragma: no cover
+    for j in range(ids.shape[0]):
+        hitch[j], goal[j], dist[j] = observe_site_one(site_xpos, xmat, ids[j], rear_site, truck, trailer, gx, gy)
+
+
+_observe_sites_kernel = compiled(_observe_sites_kernel)
+
+
+def _observe_site_states_kernel(  # pragma: no cover - compiled
+    site_xpos, xmat, ids, rear_site, truck, trailer, gx, gy, limits, n_bins, out, states
+):
+    for j in range(ids.shape[0]):
+        h, g, d = observe_site_one(site_xpos, xmat, ids[j], rear_site, truck, trailer, gx, gy)
+        out[j] = classify_one(h, g, d, limits[0], limits[1], limits[2])
+        states[j] = _bin(h, n_bins) * n_bins + _bin(g, n_bins)
+
+
+_observe_site_states_kernel = compiled(_observe_site_states_kernel)
+
+
+def _diverged_kernel(warning, warn0, qpos, ids, z_adr, settled_z, failed):  # pragma: no cover - compiled
+    """Flag in ``failed`` (per id, already set for raised errors) each simulation whose warning
+    counters rose above its baseline, whose qpos is not finite, or whose root left its height."""
+    for j in range(ids.shape[0]):
+        i = ids[j]
+        if failed[j]:
+            continue
+        risen = 0
+        for w in range(warning.shape[1]):
+            risen += warning[i, w, 1]
+        if risen > warn0[i]:
+            failed[j] = True
+            continue
+        for k in range(qpos.shape[1]):
+            if not math.isfinite(qpos[i, k]):
+                failed[j] = True
+                break
+        if not failed[j] and abs(qpos[i, z_adr] - settled_z) > 0.5:
+            failed[j] = True
+
+
+_diverged_kernel = compiled(_diverged_kernel)
 
 
 class MujocoBackend(Observable):
@@ -30,6 +99,7 @@ class MujocoBackend(Observable):
     (``Batch.set_models``, set before its reset, :meth:`set_builds`)."""
 
     name = "mujoco"
+    steps_beside = True  # step(beside=...): Python on a helper thread while Batch.step runs
 
     def __init__(self, task: TaskConfig, geom: Geometry | None = None, threads: int | None = None):
         self.task = task
@@ -45,6 +115,14 @@ class MujocoBackend(Observable):
             self.builds = [geometry_from_model(m, task.model_file) for m in self.build_models]
         self._slot_build = np.zeros(0, dtype=np.int64)
         self._models_stale = False
+        *limits, self._nb = classify_args(task)
+        self._limits = np.array(limits)
+        lay = self.layout  # what the compiled observation reads: the sites, the bodies, the goal
+        self._sites = (lay.trailer_rear_site, lay.truck_body, lay.trailer_body, float(GOAL_XY[0]), float(GOAL_XY[1]))
+        self._deferring = False  # a step's physics runs: resets wait in _pending until it is done
+        self._pending: list[tuple[np.ndarray, ...]] = []  # (ids, qpos, qvel, ctrl) of each reset
+        self._qpos0 = np.stack([m.qpos0 for m in self.build_models])  # each build's defaults, as reset writes them
+        self._pool, self._pool_pid = None, 0
 
     def set_builds(self, ids: np.ndarray, builds: np.ndarray) -> None:
         """Slots ``ids`` run rigs of builds ``builds`` (indices into :attr:`builds`) from their
@@ -75,17 +153,26 @@ class MujocoBackend(Observable):
 
     def reset(self, ids: np.ndarray, pose: Pose) -> None:
         """Put simulations ``ids`` at ``pose`` (the Batch's per-simulation reset, then the start
-        state); every other simulation is untouched."""
-        ids = np.asarray(ids, dtype=np.int64)
+        state); every other simulation is untouched. Asked for by a :meth:`step`'s ``beside``,
+        it is done when that step's physics is."""
+        ids = np.array(ids, dtype=np.int64)
+        geom = self.geometry_of(ids)
+        # the reset's defaults (qpos0 of each rig's model, zero velocities), then the start state
+        qpos, qvel = self._qpos0[self._slot_build[ids]], np.zeros((len(ids), self.model.nv))
+        write_start(qpos, qvel, pose, self.layout, geom, self.task)
+        ctrl = wheel_commands(np.zeros(len(ids)), geom, self.task)
+        if self._deferring:
+            self._pending.append((ids, qpos, qvel, ctrl))
+            return
+        self._write_start(ids, qpos, qvel, ctrl)
+
+    def _write_start(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray) -> None:
+        """Simulations ``ids`` reset, their states and controls written, and settled."""
         if self._models_stale:  # a mixed fleet's slots changed builds: each runs on its build's model
             self.batch.set_models([self.build_models[b] for b in self._slot_build])
             self._models_stale = False
         self._reset(ids)
-        geom = self.geometry_of(ids)
-        qpos, qvel = np.array(self._qpos[ids]), np.array(self._qvel[ids])
-        write_start(qpos, qvel, pose, self.layout, geom, self.task)
-        self._qpos[ids], self._qvel[ids] = qpos, qvel
-        self._ctrl[ids] = wheel_commands(np.zeros(len(ids)), geom, self.task)
+        self._qpos[ids], self._qvel[ids], self._ctrl[ids] = qpos, qvel, ctrl
         self._settle(ids)
         self._notify("on_reset", ids)
 
@@ -125,13 +212,59 @@ class MujocoBackend(Observable):
         rear = self._site_xpos[ids, lay.trailer_rear_site, :2]
         return rear, yaw_from_xmat(self._xmat[ids, lay.truck_body]), yaw_from_xmat(self._xmat[ids, lay.trailer_body])
 
-    def step(self, ids: np.ndarray, steer_rad: np.ndarray) -> np.ndarray:
-        """Advance rigs ``ids`` (ascending) one control period; returns a diverged flag per rig."""
+    def observe_task(self, ids: np.ndarray):
+        """(hitch angle, goal angle, goal distance) of rigs ``ids``: :func:`memetic_mj.rig.task.observe`
+        of :meth:`observe`, bit for bit, in one compiled pass."""
+        ids = np.ascontiguousarray(ids, dtype=np.int64)
+        n = len(ids)
+        hitch, goal, dist = np.empty(n), np.empty(n), np.empty(n)
+        _observe_sites_kernel(self._site_xpos, self._xmat, ids, *self._sites, hitch, goal, dist)
+        return hitch, goal, dist
+
+    def observe_states(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(outcome codes, discrete states) of rigs ``ids``: :func:`memetic_mj.rig.task.classify` and
+        :func:`memetic_mj.rig.task.state_index` of :meth:`observe_task`, in one compiled pass."""
+        ids = np.ascontiguousarray(ids, dtype=np.int64)
+        out, states = np.empty(len(ids), dtype=np.int8), np.empty(len(ids), dtype=np.int64)
+        _observe_site_states_kernel(self._site_xpos, self._xmat, ids, *self._sites, self._limits, self._nb, out, states)
+        return out, states
+
+    def step(self, ids: np.ndarray, steer_rad: np.ndarray, beside=None) -> np.ndarray:
+        """Advance rigs ``ids`` (ascending) one control period; returns a diverged flag per rig.
+
+        ``beside``, a callable, runs on a helper thread while this thread is in the physics
+        (``Batch.step`` lets go of the GIL), and the step returns once both are done. It must not
+        touch rigs ``ids``; a :meth:`reset` it asks for is done after the physics (the Batch
+        serializes its calls). With an observer watching the steps, it runs first instead."""
         ids = np.asarray(ids, dtype=np.int64)
         self._ctrl[ids] = wheel_commands(steer_rad, self.geometry_of(ids), self.task)
-        diverged = self._diverged(ids, self._advance(ids))
+        if beside is None or getattr(self, "observers", None):
+            if beside is not None:
+                beside()
+            failed = self._advance(ids)
+        else:
+            self._deferring = True
+            job = self._helper().submit(beside)
+            try:
+                failed = self._advance(ids)
+            finally:
+                try:
+                    job.result()  # its exception, if it raised one
+                finally:
+                    self._deferring = False
+                    pending, self._pending = self._pending, []
+                    for start in pending:
+                        self._write_start(*start)
+        diverged = self._diverged(ids, failed)
         self._notify("on_step", ids, diverged)
         return diverged
+
+    def _helper(self) -> concurrent.futures.ThreadPoolExecutor:
+        """The thread that runs :meth:`step`'s ``beside`` (a new one in a forked process)."""
+        if self._pool is None or self._pool_pid != os.getpid():
+            self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="memetic-mj-beside")
+            self._pool_pid = os.getpid()
+        return self._pool
 
     def _advance(self, ids: np.ndarray) -> np.ndarray:
         """Run the physics substeps of one control period (one ``Batch.step`` call, or one per
@@ -155,11 +288,9 @@ class MujocoBackend(Observable):
 
     def _diverged(self, ids: np.ndarray, failed: np.ndarray) -> np.ndarray:
         """Warning counters risen (MuJoCo would silently reset), non-finite, or tipped over / flying."""
-        warn = np.asarray(self.batch.warning)[ids, :, 1].sum(axis=1)
-        failed = failed | (warn > self._warn0[ids])
-        q = self._qpos[ids]
-        failed |= ~np.isfinite(q).all(axis=1)
-        failed |= np.abs(q[:, self.layout.root_qpos + 2] - self.layout.settled_z) > 0.5
+        failed = np.array(failed, dtype=bool)
+        lay = self.layout
+        _diverged_kernel(np.asarray(self.batch.warning), self._warn0, self._qpos, ids, lay.root_qpos + 2, lay.settled_z, failed)
         return failed
 
     def qpos(self, ids: np.ndarray | None = None) -> np.ndarray:

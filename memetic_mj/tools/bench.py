@@ -115,10 +115,12 @@ def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int, control_
     tables = random_tables(rng, (n, cfg.task.n_states))
     g, h = sample_start(rng, (n,), cfg.task)
 
-    def closed():
+    def closed(beside: bool = True):
         """Physics steps/s of the closed loop, of the Batch.step calls inside it (the same
-        physics, open loop: no Python between substeps), and the share of rig slots driving."""
-        eng = Engine(mj, cfg.task, n)
+        physics, open loop: no Python between substeps), and the share of rig slots driving.
+        ``beside``: the engine's Python for finished trials runs beside the physics (the
+        default), or before it."""
+        eng = Engine(mj, cfg.task, n, beside=beside)
         mj.physics_s = 0.0
         t0 = time.perf_counter()
         stats = eng.run([RandomTableStream(cfg, n, np.random.default_rng(1))], max_control_steps=control_steps)
@@ -138,15 +140,22 @@ def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int, control_
         mj.batch.step(nstep=k_steps * nsub, stage=mujoco.mjtStage.mjSTAGE_VEL)
         return n * k_steps * nsub / (time.perf_counter() - t0)
 
-    runs = [closed() for _ in range(repeats)]
+    runs, first = [], []
+    for _ in range(repeats):  # in turns, so that the host's load moves both alike
+        runs.append(closed())
+        first.append(closed(beside=False))
     best = max(runs)  # the repeat with the fastest closed loop, its physics timed inside it
     ratios = sorted(c / o for c, o, _ in runs)  # each repeat's closed loop over its own physics
+    ratios_first = sorted(c / o for c, o, _ in first)
     return {
         "closed_loop": best[0],
         "open_loop": best[1],
         "slot_utilization": best[2],
         "closed_over_open_median": float(np.median(ratios)),
         "closed_over_open_repeats": ratios,
+        "closed_loop_python_first": max(first)[0],
+        "closed_over_open_python_first_median": float(np.median(ratios_first)),
+        "closed_over_open_python_first_repeats": ratios_first,
         "open_loop_straight": _best(open_straight, repeats),
         "one_batch_closed_loop": _best(one_batch, repeats),
         "rigs": n,
@@ -568,6 +577,14 @@ def format_table(r: dict) -> str:
                 f"{x['slot_utilization']:.3f} of slot-steps driving)",
             )
         )
+        if "closed_loop_python_first" in x:  # bench.json files from before the Python beside the physics lack it
+            rows.append(
+                (
+                    f"the same, the engine's Python before the physics, {th} thread(s)",
+                    f"{x['closed_loop_python_first']:,.0f} physics steps/s "
+                    f"({x['closed_over_open_python_first_median']:.3f} of open loop, the median)",
+                )
+            )
         rows.append((f"MuJoCo Batch.step, same physics, {th} thread(s)", f"{x['open_loop']:,.0f} physics steps/s"))
         rows.append(
             (
