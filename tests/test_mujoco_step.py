@@ -75,9 +75,9 @@ def test_divergence_is_each_of_its_three_signs(cfg, rng):
 
 
 def test_a_reset_writes_what_the_batchs_reset_and_the_start_state_give(cfg, rng):
-    """The backend writes each rig's defaults itself (its model's qpos0, zero velocities) rather
-    than reading them back after the Batch's reset: slots that have driven, reset both ways,
-    hold the same state and step on the same, bit for bit."""
+    """The backend writes each rig's default state row and start state itself rather than call
+    the Batch's reset and read its defaults back: slots that have driven (their solver warm
+    starts set), reset both ways, hold the same state rows and step on the same, bit for bit."""
     n = 8
     g, h = sample_start(rng, (n,), cfg.task)
     backends = [MujocoBackend(cfg.task, threads=1) for _ in range(2)]
@@ -97,9 +97,8 @@ def test_a_reset_writes_what_the_batchs_reset_and_the_start_state_give(cfg, rng)
     old._ctrl[ids[1::2]] = wheel_commands(np.zeros(n // 2), old.geom, cfg.task)
     old._settle(ids[1::2])
     for _ in range(3):
+        assert_array_equal(backends[0].batch.state, old.batch.state)  # every component, the warm start too
         assert_array_equal(backends[0].qpos(), old.qpos())
-        assert_array_equal(backends[0].qvel(), old.qvel())
-        assert_array_equal(backends[0]._ctrl, old._ctrl)
         for mj in backends:
             mj.step(ids, np.linspace(-0.5, 0.5, n))
 

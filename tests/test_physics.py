@@ -212,11 +212,10 @@ def test_thread_count_does_not_change_results(cfg):
 
 
 def test_a_reset_without_its_forward_pass_changes_nothing_the_physics_reads(cfg, monkeypatch):
-    """The backend resets slots without the Batch's forward pass (the state is written and
-    settled next): a stream of trials, many resets of used slots among them, ends in the same
-    states, bit for bit, as with the forward pass."""
-    from mujoco import batch
-
+    """The backend resets slots by writing their default state rows, without the Batch's reset
+    and its forward pass (the state is written and settled next): a stream of trials, many
+    resets of used slots among them, ends in the same states, bit for bit, as with the Batch's
+    full reset."""
     from memetic_mj.engine.random_client import RandomTableStream
     from memetic_mj.engine.trials import Engine
 
@@ -227,8 +226,7 @@ def test_a_reset_without_its_forward_pass_changes_nothing_the_physics_reads(cfg,
 
     qpos, qvel, warn, trials = run()
     assert trials > 24  # every slot was reset after a used trial, most more than once
-    full = batch.Batch.reset
-    monkeypatch.setattr(batch.Batch, "reset", lambda self, ids=None, keyframe=-1, stage=None: full(self, ids, keyframe))
+    monkeypatch.setattr(MujocoBackend, "_reset", lambda self, ids: self.batch.reset(ids))  # defaults, then mj_forward
     q2, v2, w2, t2 = run()
     assert t2 == trials
     assert_array_equal(q2, qpos)

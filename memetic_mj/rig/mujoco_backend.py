@@ -92,6 +92,19 @@ def _diverged_kernel(warning, warn0, qpos, ids, z_adr, settled_z, failed):  # pr
 _diverged_kernel = compiled(_diverged_kernel)
 
 
+def default_state(model) -> np.ndarray:
+    """A simulation's state row (mjSTATE_INTEGRATION, as ``Batch.state`` holds it) at the model's
+    defaults: what ``mj_resetData`` leaves."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    mujoco.mj_resetData(model, data)
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    row = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, row, spec)
+    return row
+
+
 class MujocoBackend(Observable):
     """N rigs of the MuJoCo model. A fleet of robots of different build (``task.fleet``) has one
     compiled model per build (:func:`memetic_mj.rig.regime.compile_builds`, its geometry read
@@ -123,6 +136,7 @@ class MujocoBackend(Observable):
         self._pending: list[tuple[np.ndarray, ...]] = []  # (ids, qpos, qvel, ctrl) of each reset
         self._qpos0 = np.stack([m.qpos0 for m in self.build_models])  # each build's defaults, as reset writes them
         self._pool, self._pool_pid = None, 0
+        self._default_state = None  # each build's default state row (from allocate on)
 
     def set_builds(self, ids: np.ndarray, builds: np.ndarray) -> None:
         """Slots ``ids`` run rigs of builds ``builds`` (indices into :attr:`builds`) from their
@@ -147,6 +161,9 @@ class MujocoBackend(Observable):
         b = self.batch
         self._qpos, self._qvel, self._ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self._site_xpos, self._xmat = b.bind("site_xpos"), b.bind("xmat")
+        self._state = b.state  # the simulations' state rows (live)
+        if self._default_state is None:
+            self._default_state = np.stack([default_state(m) for m in self.build_models])
         self._warn0 = np.zeros(n)
         self._slot_build = np.zeros(n, dtype=np.int64)
         self._models_stale = len(self.builds) > 1
@@ -184,13 +201,12 @@ class MujocoBackend(Observable):
         self._settle(ids)
 
     def _reset(self, ids: np.ndarray) -> None:
-        """The Batch's reset of simulations ``ids`` to the model's defaults, without its forward
-        pass: their state is written next and :meth:`_settle` brings it up to date. (A forward
-        pass at the defaults would cost about 60 us per rig and change nothing that the next
-        step reads; the solver's warm start is reset either way.)"""
-        import mujoco
-
-        self.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        """Simulations ``ids`` at their models' defaults, as the Batch's reset without its forward
+        pass puts them: each one's state row (positions, velocities, the solver's warm start and
+        the rest of mjSTATE_INTEGRATION) becomes its build's default row, in one write and without
+        a call into the Batch. Their state is written next and :meth:`_settle` brings it up to
+        date. (A forward pass at the defaults would change nothing that the next step reads.)"""
+        self._state[ids] = self._default_state[self._slot_build[ids]]
 
     def _settle(self, ids: np.ndarray) -> None:
         """Bring positions and velocities up to date after a state write, and take the warning
