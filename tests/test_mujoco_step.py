@@ -113,15 +113,33 @@ def _plain_engine(monkeypatch):
 
 
 def _count_beside(monkeypatch) -> list:
+    """Whether each control step of every MuJoCo backend ran Python beside its physics."""
     calls = []
-    step = MujocoBackend.step
+    step = MujocoBackend._step
 
-    def counted(self, ids, steer, beside=None):
+    def counted(self, ids, ctrl, beside):
         calls.append(beside is not None)
-        return step(self, ids, steer, beside)
+        return step(self, ids, ctrl, beside)
 
-    monkeypatch.setattr(MujocoBackend, "step", counted)
+    monkeypatch.setattr(MujocoBackend, "_step", counted)
     return calls
+
+
+def test_an_actions_wheel_commands_are_its_steers_bit_for_bit(cfg, rng):
+    """step_actions looks each build's two commands up; they are wheel_commands of the steer
+    of each action, on each rig's geometry (a mixed fleet's included)."""
+    from memetic_mj.rig.task import steer_command
+
+    c = with_fleet(cfg, {"trailer_length_m": [1.5, 0.9], "wheelbase_m": [1.0, 1.3]})
+    mj = MujocoBackend(c.task, threads=1)
+    mj.allocate(40)
+    ids = np.sort(rng.choice(40, 25, replace=False))
+    mj.set_builds(np.arange(40), rng.integers(0, 2, 40))
+    actions = rng.integers(0, 2, 25).astype(np.int8)
+    mj.step_actions(ids, actions)
+    want = wheel_commands(steer_command(actions, c.task), mj.geometry_of(ids), c.task)
+    assert_array_equal(mj._ctrl[ids], want)
+    assert len({tuple(r) for r in want}) == 4  # two builds x two actions
 
 
 def test_python_beside_the_physics_changes_no_state(cfg, monkeypatch):

@@ -333,7 +333,7 @@ class Engine:
             run = run_ids[:n_run].copy()
             if beside and (n_fin or n_done or self.polling):
                 # after() touches no running rig: the trials that ended are told, new ones start in freed slots
-                div = self.backend.step(run, steer_command(actions[:n_run], task), beside=functools.partial(after, n_fin, n_done))
+                div = self.backend.step_actions(run, actions[:n_run].copy(), beside=functools.partial(after, n_fin, n_done))
             else:
                 after(n_fin, n_done)
                 div = self._step(run, actions[:n_run].copy())

@@ -29,7 +29,7 @@ from memetic_mj.jit import compiled
 from memetic_mj.rig.geometry import Geometry, geometry_from_model, stack_geometries
 from memetic_mj.rig.observers import Observable
 from memetic_mj.rig.physics import build_models, model_layout_geometry, wheel_commands, write_start, yaw_from_xmat
-from memetic_mj.rig.task import GOAL_XY, Pose, _bin, classify_args, classify_one
+from memetic_mj.rig.task import GOAL_XY, Pose, _bin, classify_args, classify_one, steer_command
 
 
 def observe_site_one(site_xpos, xmat, i, rear_site, truck, trailer, gx, gy):  # pragma: no cover - compiled
@@ -112,7 +112,7 @@ class MujocoBackend(Observable):
     (``Batch.set_models``, set before its reset, :meth:`set_builds`)."""
 
     name = "mujoco"
-    steps_beside = True  # step(beside=...): Python on a helper thread while Batch.step runs
+    steps_beside = True  # step(_actions)(beside=...): Python on a helper thread while Batch.step runs
 
     def __init__(self, task: TaskConfig, geom: Geometry | None = None, threads: int | None = None):
         self.task = task
@@ -137,6 +137,8 @@ class MujocoBackend(Observable):
         self._qpos0 = np.stack([m.qpos0 for m in self.build_models])  # each build's defaults, as reset writes them
         self._pool, self._pool_pid = None, 0
         self._default_state = None  # each build's default state row (from allocate on)
+        steer = steer_command(np.arange(2), task)  # each build's wheel commands of the two actions
+        self._action_ctrl = np.stack([wheel_commands(steer, g, task) for g in self.builds])
 
     def set_builds(self, ids: np.ndarray, builds: np.ndarray) -> None:
         """Slots ``ids`` run rigs of builds ``builds`` (indices into :attr:`builds`) from their
@@ -253,7 +255,16 @@ class MujocoBackend(Observable):
         touch rigs ``ids``; a :meth:`reset` it asks for is done after the physics (the Batch
         serializes its calls). With an observer watching the steps, it runs first instead."""
         ids = np.asarray(ids, dtype=np.int64)
-        self._ctrl[ids] = wheel_commands(steer_rad, self.geometry_of(ids), self.task)
+        return self._step(ids, wheel_commands(steer_rad, self.geometry_of(ids), self.task), beside)
+
+    def step_actions(self, ids: np.ndarray, actions: np.ndarray, beside=None) -> np.ndarray:
+        """:meth:`step` of rigs ``ids`` under discrete ``actions`` (0 left, 1 right): the same
+        wheel commands, looked up from each build's two (no trigonometry per step)."""
+        ids = np.asarray(ids, dtype=np.int64)
+        return self._step(ids, self._action_ctrl[self._slot_build[ids], actions], beside)
+
+    def _step(self, ids: np.ndarray, ctrl: np.ndarray, beside) -> np.ndarray:
+        self._ctrl[ids] = ctrl
         if beside is None or getattr(self, "observers", None):
             if beside is not None:
                 beside()
