@@ -195,9 +195,11 @@ class Engine:
             self._enqueue(c, client.start())
         self._fill()
         step = 0
+        running = None  # after a fast step that started no trial: the slots still running (ascending)
         while max_control_steps is None or step < max_control_steps:
             self.now = step
-            ids = np.flatnonzero(self.active)
+            ids = running if running is not None else np.flatnonzero(self.active)
+            running = None
             if not ids.size:
                 if self._release(force=True) or self._poll(idle=True):
                     continue  # the held jobs' clients had more work
@@ -206,6 +208,7 @@ class Engine:
                 fast.leave()
                 fast = None
             if fast is not None:
+                started = self.stats.trials
                 n_run = fast(ids)
                 if not n_run:
                     continue
@@ -215,6 +218,8 @@ class Engine:
                 self.stats.rig_steps += n_run
                 if self.holding:
                     self._release()
+                if self.stats.trials == started:  # no slot was filled: the active ones are those still running
+                    running = fast.run_ids[:n_run].copy()
                 continue
             t = self.t[ids]
             out, states = self._classify(ids, t)
@@ -310,7 +315,7 @@ class Engine:
                 after(n_fin, n_done)
                 return n_run
 
-            step_kinematic.leave = leave
+            step_kinematic.leave, step_kinematic.run_ids = leave, run_ids
             return step_kinematic
 
         from memetic_mj.engine.fused import decide_kernel
@@ -342,7 +347,7 @@ class Engine:
                 self.any_diverged = bool(self.diverged.any())
             return n_run
 
-        step_generic.leave = leave
+        step_generic.leave, step_generic.run_ids = leave, run_ids
         return step_generic
 
     # -- queue and slots ------------------------------------------------------------------
