@@ -3,6 +3,7 @@ NumPy definitions, its reset against the Batch's, and the engine's Python run be
 (``Engine(beside=True)``) against the same Python run first."""
 
 import functools
+import threading
 
 import mujoco
 import numpy as np
@@ -156,6 +157,8 @@ def test_python_beside_the_physics_changes_no_state(cfg, monkeypatch):
 
     a = run(True)
     assert sum(calls) > 20  # the Python ran beside the physics
+    run(True)  # another backend: the same helper thread
+    assert sum(t.name.startswith("memetic-mj-beside") for t in threading.enumerate()) == 1
     calls.clear()
     b = run(False)
     assert not any(calls)

@@ -92,6 +92,17 @@ def _diverged_kernel(warning, warn0, qpos, ids, z_adr, settled_z, failed):  # pr
 _diverged_kernel = compiled(_diverged_kernel)
 
 
+_HELPER: list = [None, 0]  # the process's helper thread (a ThreadPoolExecutor of one) and its pid
+
+
+def _helper() -> concurrent.futures.ThreadPoolExecutor:
+    """The thread that runs :meth:`MujocoBackend.step`'s ``beside``, one per process (a new one
+    in a forked process)."""
+    if _HELPER[0] is None or _HELPER[1] != os.getpid():
+        _HELPER[:] = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="memetic-mj-beside"), os.getpid()
+    return _HELPER[0]
+
+
 def default_state(model) -> np.ndarray:
     """A simulation's state row (mjSTATE_INTEGRATION, as ``Batch.state`` holds it) at the model's
     defaults: what ``mj_resetData`` leaves."""
@@ -135,7 +146,6 @@ class MujocoBackend(Observable):
         self._deferring = False  # a step's physics runs: resets wait in _pending until it is done
         self._pending: list[tuple[np.ndarray, ...]] = []  # (ids, qpos, qvel, ctrl) of each reset
         self._qpos0 = np.stack([m.qpos0 for m in self.build_models])  # each build's defaults, as reset writes them
-        self._pool, self._pool_pid = None, 0
         self._default_state = None  # each build's default state row (from allocate on)
         steer = steer_command(np.arange(2), task)  # each build's wheel commands of the two actions
         self._action_ctrl = np.stack([wheel_commands(steer, g, task) for g in self.builds])
@@ -271,7 +281,7 @@ class MujocoBackend(Observable):
             failed = self._advance(ids)
         else:
             self._deferring = True
-            job = self._helper().submit(beside)
+            job = _helper().submit(beside)
             try:
                 failed = self._advance(ids)
             finally:
@@ -285,13 +295,6 @@ class MujocoBackend(Observable):
         diverged = self._diverged(ids, failed)
         self._notify("on_step", ids, diverged)
         return diverged
-
-    def _helper(self) -> concurrent.futures.ThreadPoolExecutor:
-        """The thread that runs :meth:`step`'s ``beside`` (a new one in a forked process)."""
-        if self._pool is None or self._pool_pid != os.getpid():
-            self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="memetic-mj-beside")
-            self._pool_pid = os.getpid()
-        return self._pool
 
     def _advance(self, ids: np.ndarray) -> np.ndarray:
         """Run the physics substeps of one control period (one ``Batch.step`` call, or one per
