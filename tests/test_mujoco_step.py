@@ -75,19 +75,25 @@ def test_divergence_is_each_of_its_three_signs(cfg, rng):
     assert not mj._diverged(ids[1:2], np.zeros(1, bool))[0]
 
 
+def _twins(cfg, rng, n: int, steps: int = 0):
+    """Two backends of ``n`` rigs from the same random starts, each driven ``steps`` steps alike."""
+    g, h = sample_start(rng, (n,), cfg.task)
+    twins = [MujocoBackend(cfg.task, threads=1) for _ in range(2)]
+    ids = np.arange(n)
+    for mj in twins:
+        mj.allocate(n)
+        mj.reset(ids, start_pose(g, h, mj.geom, cfg.task))
+        for _ in range(steps):
+            mj.step(ids, np.full(n, 0.4))
+    return twins, ids, g, h
+
+
 def test_a_reset_writes_what_the_batchs_reset_and_the_start_state_give(cfg, rng):
     """The backend writes each rig's default state row and start state itself rather than call
     the Batch's reset and read its defaults back: slots that have driven (their solver warm
     starts set), reset both ways, hold the same state rows and step on the same, bit for bit."""
     n = 8
-    g, h = sample_start(rng, (n,), cfg.task)
-    backends = [MujocoBackend(cfg.task, threads=1) for _ in range(2)]
-    ids = np.arange(n)
-    for mj in backends:
-        mj.allocate(n)
-        mj.reset(ids, start_pose(g, h, mj.geom, cfg.task))
-        for _ in range(5):
-            mj.step(ids, np.full(n, 0.4))
+    backends, ids, g, h = _twins(cfg, rng, n, steps=5)
     pose = start_pose(g[::-1], h[::-1], backends[0].geom, cfg.task)
     backends[0].reset(ids[1::2], _rows(pose, slice(1, None, 2)))
     old = backends[1]  # the Batch's reset, its defaults read back, then the start state written
@@ -189,13 +195,7 @@ def test_python_beside_the_physics_changes_no_result(cfg, monkeypatch, learner, 
 def test_what_beside_raises_is_raised_after_the_physics_and_its_resets(cfg, rng):
     """An error in the Python beside the physics reaches the caller once the step is done; the
     resets it asked for before it raised are done, and the stepped rigs moved as in a plain step."""
-    n = 6
-    g, h = sample_start(rng, (n,), cfg.task)
-    twins = [MujocoBackend(cfg.task, threads=1) for _ in range(2)]
-    ids = np.arange(n)
-    for mj in twins:
-        mj.allocate(n)
-        mj.reset(ids, start_pose(g, h, mj.geom, cfg.task))
+    twins, ids, g, h = _twins(cfg, rng, 6)
     run, fresh = ids[:4], ids[4:]
     pose = start_pose(g[:2], h[:2], stack_geometries(twins[0].builds, np.zeros(2, int)), cfg.task)
 
