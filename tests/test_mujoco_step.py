@@ -17,7 +17,7 @@ from memetic_mj.learners import with_fleet
 from memetic_mj.rig.geometry import stack_geometries
 from memetic_mj.rig.mujoco_backend import MujocoBackend
 from memetic_mj.rig.physics import wheel_commands, write_start
-from memetic_mj.rig.task import Pose, classify, observe, sample_start, start_pose, state_index
+from memetic_mj.rig.task import classify, observe, sample_start, start_pose, state_index
 from tests.conftest import train
 
 
@@ -94,12 +94,12 @@ def test_a_reset_writes_what_the_batchs_reset_and_the_start_state_give(cfg, rng)
     starts set), reset both ways, hold the same state rows and step on the same, bit for bit."""
     n = 8
     backends, ids, g, h = _twins(cfg, rng, n, steps=5)
-    pose = start_pose(g[::-1], h[::-1], backends[0].geom, cfg.task)
-    backends[0].reset(ids[1::2], _rows(pose, slice(1, None, 2)))
+    pose = start_pose(g[::-1][1::2], h[::-1][1::2], backends[0].geom, cfg.task)  # other starts for the odd rigs
+    backends[0].reset(ids[1::2], pose)
     old = backends[1]  # the Batch's reset, its defaults read back, then the start state written
     old.batch.reset(ids[1::2], stage=mujoco.mjtStage.mjSTAGE_NONE)
     qpos, qvel = np.array(old._qpos[ids[1::2]]), np.array(old._qvel[ids[1::2]])
-    write_start(qpos, qvel, _rows(pose, slice(1, None, 2)), old.layout, old.geom, cfg.task)
+    write_start(qpos, qvel, pose, old.layout, old.geom, cfg.task)
     old._qpos[ids[1::2]], old._qvel[ids[1::2]] = qpos, qvel
     old._ctrl[ids[1::2]] = wheel_commands(np.zeros(n // 2), old.geom, cfg.task)
     old._settle(ids[1::2])
@@ -108,10 +108,6 @@ def test_a_reset_writes_what_the_batchs_reset_and_the_start_state_give(cfg, rng)
         assert_array_equal(backends[0].qpos(), old.qpos())
         for mj in backends:
             mj.step(ids, np.linspace(-0.5, 0.5, n))
-
-
-def _rows(pose: Pose, sl) -> Pose:
-    return Pose(pose.rear_axle_xy[sl], pose.truck_yaw[sl], pose.trailer_yaw[sl])
 
 
 def _plain_engine(monkeypatch):

@@ -18,6 +18,7 @@ reported as diverged: the engine ends its trial as a flagged failure.
 from __future__ import annotations
 
 import concurrent.futures
+import functools
 import math
 import os
 import time
@@ -92,15 +93,11 @@ def _diverged_kernel(warning, warn0, qpos, ids, z_adr, settled_z, failed):  # pr
 _diverged_kernel = compiled(_diverged_kernel)
 
 
-_HELPER: list = [None, 0]  # the process's helper thread (a ThreadPoolExecutor of one) and its pid
-
-
-def _helper() -> concurrent.futures.ThreadPoolExecutor:
-    """The thread that runs :meth:`MujocoBackend.step`'s ``beside``, one per process (a new one
-    in a forked process)."""
-    if _HELPER[0] is None or _HELPER[1] != os.getpid():
-        _HELPER[:] = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="memetic-mj-beside"), os.getpid()
-    return _HELPER[0]
+@functools.cache
+def _helper(pid: int) -> concurrent.futures.ThreadPoolExecutor:
+    """The thread that runs :meth:`MujocoBackend.step`'s ``beside`` in process ``pid``: one per
+    process (a forked process, whose pid differs, starts its own)."""
+    return concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="memetic-mj-beside")
 
 
 def default_state(model) -> np.ndarray:
@@ -146,7 +143,7 @@ class MujocoBackend(Observable):
         self._deferring = False  # a step's physics runs: resets wait in _pending until it is done
         self._pending: list[tuple[np.ndarray, ...]] = []  # (ids, qpos, qvel, ctrl) of each reset
         self._qpos0 = np.stack([m.qpos0 for m in self.build_models])  # each build's defaults, as reset writes them
-        self._default_state = None  # each build's default state row (from allocate on)
+        self._default_state = np.stack([default_state(m) for m in self.build_models])  # each build's state row
         steer = steer_command(np.arange(2), task)  # each build's wheel commands of the two actions
         self._action_ctrl = np.stack([wheel_commands(steer, g, task) for g in self.builds])
 
@@ -174,8 +171,6 @@ class MujocoBackend(Observable):
         self._qpos, self._qvel, self._ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self._site_xpos, self._xmat = b.bind("site_xpos"), b.bind("xmat")
         self._state = b.state  # the simulations' state rows (live)
-        if self._default_state is None:
-            self._default_state = np.stack([default_state(m) for m in self.build_models])
         self._warn0 = np.zeros(n)
         self._slot_build = np.zeros(n, dtype=np.int64)
         self._models_stale = len(self.builds) > 1
@@ -281,7 +276,7 @@ class MujocoBackend(Observable):
             failed = self._advance(ids)
         else:
             self._deferring = True
-            job = _helper().submit(beside)
+            job = _helper(os.getpid()).submit(beside)
             try:
                 failed = self._advance(ids)
             finally:
