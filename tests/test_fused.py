@@ -179,3 +179,57 @@ def _fast(eng, clients):
     with pytest.raises(StopIteration):
         eng.run(clients)
     return captured[0]
+
+
+def _learner_engine(spec, pool=None, max_control_steps=None):
+    """Run ``spec`` on the engine as run_learner does; (its arrays, the engine's stats)."""
+    from memetic_mj.experiments.asynchronous import AsyncClient
+    from memetic_mj.experiments.driver import LearnerClient
+
+    rngs = RunRngs.from_seed(11, spec.runs)
+    client = AsyncClient(spec, rngs) if spec.schedule == "async" else LearnerClient(spec, rngs)
+    m = pool or spec.runs * spec.population * spec.trials_per_step
+    stats = Engine(make_backend("kinematic", spec.config.task), spec.config.task, m).run([client], max_control_steps)
+    out = {"outcome": client.outcome, "length": client.length}
+    return (client.arrays() if max_control_steps is None else out), stats
+
+
+@pytest.mark.parametrize(
+    "learner,section,over,pool,cut",
+    [
+        ("ga", "ga", {"schedule": "async", "steady_state": "matched"}, None, None),  # polls every few steps
+        ("memetic", "memetic", {"schedule": "async"}, 40, None),  # polls, and a queue for the slots
+        ("memetic", "memetic", {}, None, None),  # generational: jobs held back to tell several at once
+        ("ga", "ga", {"fitness_trials": 2}, 25, None),
+        ("ga", "ga", {"schedule": "async"}, None, 150),  # stopped after a number of control steps
+        ("memetic", "memetic", {}, 33, 97),
+    ],
+)
+def test_several_fast_steps_per_call_equal_one_per_call(cfg, monkeypatch, learner, section, over, pool, cut):
+    """The kinematic fast path runs control steps in one compiled call as long as Python would do
+    nothing between them. Against one step per call: the same trials, learners and engine
+    counts, and the calls did take several steps."""
+    from memetic_mj.engine import fused
+
+    c = dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), **over)})
+    spec = ExperimentSpec(learner, "kinematic", 3, 6, 11, c).validate()
+    taken = []
+    real = fused.kinematic_steps_kernel
+
+    def spy(*args):
+        got = real(*args)
+        taken.append(got[0])
+        return got
+
+    monkeypatch.setattr(fused, "kinematic_steps_kernel", spy)
+    many, many_stats = _learner_engine(spec, pool, cut)
+    assert max(taken) > 1 and len(taken) < many_stats.control_steps
+    monkeypatch.setattr(engine_trials.Engine, "_budget", lambda self, step, limit: 1)
+    taken.clear()
+    one, one_stats = _learner_engine(spec, pool, cut)
+    assert max(taken) == 1
+    assert many_stats == one_stats
+    if cut is not None:
+        assert one_stats.control_steps == cut
+    for k in one:
+        assert np.array_equal(many[k], one[k]), k

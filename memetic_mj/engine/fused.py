@@ -160,3 +160,54 @@ def kinematic_step_kernel(  # pragma: no cover - compiled
 
 
 kinematic_step_kernel = compiled(kinematic_step_kernel)
+
+
+def progress_kernel(active, slot_dest, t, lag, dest, lower):  # pragma: no cover - compiled
+    """:meth:`~memetic_mj.engine.trials.Engine.progress` of a lone client: each running slot's
+    flat buffer index and ``t + lag``, in slot order, into ``dest``/``lower``; returns how many."""
+    n = 0
+    for i in range(active.shape[0]):
+        if active[i]:
+            dest[n] = slot_dest[i]
+            lower[n] = t[i] + lag
+            n += 1
+    return n
+
+
+progress_kernel = compiled(progress_kernel)
+
+
+def kinematic_steps_kernel(  # pragma: no cover - compiled
+    st, hitch_offset, back, slot_build, limits, n_bins, kconst,
+    ids, out, states, t, max_steps, diverged, active, slot_table, n_states,
+    scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
+    slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
+    fin_ids, done_jobs, run_ids, actions, ids_buf, budget, queued,
+):  # fmt: skip
+    """Up to ``budget`` control steps of :func:`kinematic_step_kernel`, each on the slots the one
+    before left running, for as long as the engine's Python would have nothing to do after a
+    step: it stops after the ``budget``-th step and after any step that completed a job, left
+    no slot running, or freed a slot while trials are ``queued``. The engine then does the
+    last step's Python. Returns (steps taken, slots stepped over all of them, and the last
+    step's trials ended, jobs completed and slots still running)."""
+    cur = ids
+    rigs = 0
+    k = 0
+    while True:
+        k += 1
+        n_fin, n_done, n_run = kinematic_step_kernel(
+            st, hitch_offset, back, slot_build, limits, n_bins, kconst,
+            cur, out, states, t, max_steps, diverged, active, slot_table, n_states,
+            scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
+            slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
+            fin_ids, done_jobs, run_ids, actions,
+        )  # fmt: skip
+        rigs += n_run
+        if k >= budget or n_done or not n_run or (n_fin and queued):
+            return k, rigs, n_fin, n_done, n_run
+        for j in range(n_run):  # the next step's slots: the ones still running, ascending
+            ids_buf[j] = run_ids[j]
+        cur = ids_buf[:n_run]
+
+
+kinematic_steps_kernel = compiled(kinematic_steps_kernel)

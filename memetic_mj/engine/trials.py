@@ -31,6 +31,7 @@ import numpy as np
 
 from memetic_mj.config import TaskConfig
 from memetic_mj.engine.eligibility import RENORM_STEPS, SlotTraces, TraceConfig
+from memetic_mj.engine.fused import progress_kernel
 from memetic_mj.engine.visits import count_visits
 from memetic_mj.rig.geometry import Geometry
 from memetic_mj.rig.task import (
@@ -45,6 +46,7 @@ from memetic_mj.rig.task import (
 )
 
 _RUNNING = int(Outcome.RUNNING)
+_NO_LIMIT = 1 << 62  # Engine._budget: no bound on the fast path's control steps
 
 
 class Backend(Protocol):
@@ -209,13 +211,18 @@ class Engine:
                 fast = None
             if fast is not None:
                 started = self.stats.trials
-                n_run = fast(ids)
+                # a kinematic fast step may go on for several control steps, up to the next on which
+                # Python has work (fast's doc); each before the last had slots running
+                n_run, k, rigs = fast(ids, self._budget(step, max_control_steps))
+                step += k - 1
+                self.stats.control_steps += k - 1
+                self.stats.rig_steps += rigs
+                self.max_t_seen = max(self.max_t_seen, step)
                 if not n_run:
                     continue
                 self.max_t_seen = max(self.max_t_seen, step + 1)
                 step += 1
                 self.stats.control_steps += 1
-                self.stats.rig_steps += n_run
                 if self.holding:
                     self._release()
                 if self.stats.trials == started:  # no slot was filled: the active ones are those still running
@@ -308,12 +315,23 @@ class Engine:
                 flush_kernel(np.flatnonzero(self.active), self.t, scaled, seq, t0, pow_, inv, inc)
 
         if kin is not None:
-            from memetic_mj.engine.fused import kinematic_step_kernel
+            from memetic_mj.engine.fused import kinematic_steps_kernel
 
-            def step_kinematic(ids):
-                n_fin, n_done, n_run = kinematic_step_kernel(*kin, *tail(ids))
+            ids_buf = np.empty(m, np.int64)
+
+            def step_kinematic(ids, budget):
+                """Up to ``budget`` control steps in one compiled call (kinematic_steps_kernel): the
+                steps before its last are ones after which Python would have done nothing (no job
+                completed, nothing to start in freed slots, no poll or release due), so only
+                their poll counts are kept here. Returns (slots running after the last step,
+                steps taken, slots stepped)."""
+                k, rigs, n_fin, n_done, n_run = kinematic_steps_kernel(*kin, *tail(ids), ids_buf, budget, bool(self.queue))
+                if k > 1:
+                    for c in self.polling:
+                        self._poll_calls[c] += k - 1
+                    self.now += k - 1
                 after(n_fin, n_done)
-                return n_run
+                return n_run, k, rigs
 
             step_kinematic.leave, step_kinematic.run_ids = leave, run_ids
             return step_kinematic
@@ -347,8 +365,25 @@ class Engine:
                 self.any_diverged = bool(self.diverged.any())
             return n_run
 
-        step_generic.leave, step_generic.run_ids = leave, run_ids
-        return step_generic
+        def step_one(ids, budget):
+            n_run = step_generic(ids)
+            return n_run, 1, n_run
+
+        step_one.leave, step_one.run_ids = leave, run_ids
+        return step_one
+
+    def _budget(self, step: int, max_control_steps: int | None) -> int:
+        """The control steps from ``step`` the fast path may take before Python must run: up to
+        and including the next on which a polling client is due to decide, a held job's wait
+        ends (:meth:`_release`), or ``max_control_steps`` is reached."""
+        budget = _NO_LIMIT if max_control_steps is None else max_control_steps - step
+        for c in self.polling:
+            every = self._poll_every[c]
+            budget = min(budget, every - self._poll_calls[c] % every)
+        for c, held in enumerate(self.held):
+            if held:
+                budget = min(budget, self.held_since[c] + getattr(self.clients[c], "tell_wait", 0) - step + 1)
+        return max(budget, 1)
 
     # -- queue and slots ------------------------------------------------------------------
 
@@ -441,9 +476,12 @@ class Engine:
         outcomes, every such trial has been seen running after ``t`` steps, so it takes at
         least ``t + 1`` (on the fast path its clock already reads ``t + 1`` then); a queued trial
         (not in a slot) is not listed and may take as few as 0."""
+        if len(self.clients) == 1:  # every running slot is this client's: one compiled pass
+            dest, lower = np.empty(self.m, np.int64), np.empty(self.m, np.int64)
+            n = progress_kernel(self.active, self.slot_dest, self.t, self._lag, dest, lower)
+            return dest[:n], lower[:n]
         ids = np.flatnonzero(self.active)
-        if len(self.clients) > 1:
-            ids = ids[self.slot_client[ids] == c]
+        ids = ids[self.slot_client[ids] == c]
         return self.slot_dest[ids], self.t[ids] + self._lag
 
     def _in_group(self, ids: np.ndarray, g: int) -> np.ndarray | slice:

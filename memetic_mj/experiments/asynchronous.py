@@ -65,6 +65,7 @@ class AsyncClient:
         self.step = np.zeros((r, self.p), dtype=np.int64)  # evaluations each robot has completed
         self.began = np.zeros((r, self.p), dtype=np.int64)  # fleet step its current evaluation began
         self.done_runs = np.zeros(r, dtype=bool)
+        self._over = np.empty(r, np.int64)  # _finish_runs: the runs whose robots all had their last evaluation
         self._robot = np.arange(self.p)
         # the engine polls every POLL_EVERY-th control step on the kinematic backend (poll())
         self.poll_every = POLL_EVERY if spec.backend == "kinematic" else 1
@@ -94,13 +95,8 @@ class AsyncClient:
     def _jobs(self, runs: np.ndarray, robots: np.ndarray, ask) -> list[Job]:
         """One engine job holding the next evaluation of each (run, robot) pair."""
         n, k = len(runs), self.k
-        if k == 1:  # one trial per evaluation: the same indices without the trial axis
-            dest = ((runs * self.steps + self.step[runs, robots]) * self.p + robots).ravel()
-            rows, run = runs * self.p + robots, runs
-        else:
-            dest = self._dest(runs, robots, self.step[runs, robots]).ravel()
-            rows = ((runs * self.p + robots)[:, None] * k + np.arange(k)).ravel()
-            run = np.repeat(runs, k)
+        dest, rows, run = np.empty(n * k, np.int64), np.empty(n * k, np.int64), np.empty(n * k, np.int64)
+        _job_index_kernel(runs, robots, self.step, self.steps, self.p, k, dest, rows, run)
         tables = None if ask.tables is None else ask.tables.reshape(n * k, -1)
         build = 0
         if not self.cfg.task.fleet.identical:  # each trial on its robot's build
@@ -190,7 +186,7 @@ class AsyncClient:
         if not n:
             return []
         runs, robots = c.out_run[:n].copy(), c.out_robot[:n].copy()
-        tables = np.repeat(c.out_tables[:n, None], self.k, axis=1)
+        tables = c.out_tables[:n].copy() if self.k == 1 else np.repeat(c.out_tables[:n, None], self.k, axis=1)
         return self._jobs(runs, robots, Ask(c.out_goal[:n].copy(), c.out_hitch[:n].copy(), tables))
 
     def _give_back(self, runs: np.ndarray) -> None:
@@ -228,8 +224,9 @@ class AsyncClient:
         return self._jobs(runs, robots, ask)
 
     def _finish_runs(self) -> None:
-        over = np.flatnonzero(~self.done_runs & (self.step >= self.steps).all(axis=1))
-        if over.size:
+        n = _over_kernel(self.step, self.steps, self.done_runs, self._over)
+        if n:
+            over = self._over[:n].copy()
             if self._handle is not None:
                 self._give_back(over)
             self.algo.finish(self.cfg, self.state, over, self.rngs.subset(over))
@@ -299,3 +296,41 @@ def _select_kernel(key, pending, go, robots, end):  # pragma: no cover - compile
 
 
 _select_kernel = compiled(_select_kernel)
+
+
+def _over_kernel(step, steps, done_runs, over):  # pragma: no cover - compiled
+    """The runs not yet done whose every robot has completed its ``steps`` evaluations, into
+    ``over`` (ascending); returns how many."""
+    r, p = step.shape
+    n = 0
+    for run in range(r):
+        if done_runs[run]:
+            continue
+        finished = True
+        for robot in range(p):
+            if step[run, robot] < steps:
+                finished = False
+                break
+        if finished:
+            over[n] = run
+            n += 1
+    return n
+
+
+_over_kernel = compiled(_over_kernel)
+
+
+def _job_index_kernel(runs, robots, step, steps, p, k, dest, rows, run):  # pragma: no cover - compiled
+    """For each (run, robot) pair's next evaluation, its k trials' flat buffer indices
+    (``dest``: of the robot's evaluation ``step[run, robot]``), trace rows and runs, pair by
+    pair (n * k entries each)."""
+    for i in range(runs.shape[0]):
+        r, b = runs[i], robots[i]
+        base = ((r * steps + step[r, b]) * p + b) * k
+        for j in range(k):
+            dest[i * k + j] = base + j
+            rows[i * k + j] = (r * p + b) * k + j
+            run[i * k + j] = r
+
+
+_job_index_kernel = compiled(_job_index_kernel)

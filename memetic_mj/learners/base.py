@@ -262,7 +262,8 @@ class Learner:
         """The asynchronous schedule's fast path, if this learner has one for ``cfg``: (the
         uniforms one event draws at most, ``handle(cfg, state, clock)``), where ``handle`` does
         what ``tell_robots`` then ``ask_robots`` do, event by event and with the same draws, on
-        an :class:`EventClock` (its doc). None (the default): the client calls ``tell_robots``
+        an :class:`EventClock` (its doc); ``handle`` is always called with the ``cfg`` given
+        here, so it may read its settings once. None (the default): the client calls ``tell_robots``
         and ``ask_robots`` on one event per run at a time."""
         return None
 

@@ -379,14 +379,17 @@ class GA(Learner):
     def compiled_events(self, cfg):
         ga = cfg.ga
         matched = ga.steady_state == "matched"
+        # the settings, once: handle is called on every pass of the schedule (with this cfg)
+        settings = (
+            n_elites(ga), matched, float(ga.fitness_bonus), float(ga.mutation_rate),
+            float(np.radians(cfg.task.start_goal_angle_deg)), float(np.radians(cfg.task.start_hitch_angle_deg)),
+        )  # fmt: skip
 
         def handle(cfg, state, c: EventClock) -> int:
             return _steady_state_events(
                 c.key, c.pending, c.outcome, c.length, c.step, c.began, c.steps, c.k, c.u, c.pos, c.fill, c.starved,
                 c.out_run, c.out_robot, c.out_goal, c.out_hitch, c.out_tables, c.n_out,
-                state["tables"], state["fitness"], state["evaluated"], n_elites(ga), matched, float(ga.fitness_bonus),
-                float(ga.mutation_rate), float(np.radians(cfg.task.start_goal_angle_deg)),
-                float(np.radians(cfg.task.start_hitch_angle_deg)),
+                state["tables"], state["fitness"], state["evaluated"], *settings,
             )  # fmt: skip
 
         return (ga.population if matched else 0) + 4 + cfg.task.n_states + 2 * ga.fitness_trials, handle

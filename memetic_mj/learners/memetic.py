@@ -524,13 +524,17 @@ class Memetic(Learner):
         if mc.variant or not cfg.comms.default:
             return None  # the fleet's communication and the splicing variants: tell_robots per pass
 
+        # the settings, once: handle is called on every pass of the schedule (with this cfg)
+        settings = (
+            mc.imitate_before_flip, IMITATED_SCORES.index(mc.imitated_score), float(mc.allele_bonus),
+            float(np.radians(cfg.task.start_goal_angle_deg)), float(np.radians(cfg.task.start_hitch_angle_deg)),
+        )  # fmt: skip
+
         def handle(cfg, state, c: EventClock) -> int:
             return _async_events(
                 c.key, c.pending, c.outcome, c.step, c.began, c.steps, c.u, c.pos, c.fill, c.starved,
                 c.out_run, c.out_robot, c.out_goal, c.out_hitch, c.out_tables, c.n_out,
-                state["tables"], state["scores"], c.traces, mc.imitate_before_flip, IMITATED_SCORES.index(mc.imitated_score),
-                float(mc.allele_bonus), float(np.radians(cfg.task.start_goal_angle_deg)),
-                float(np.radians(cfg.task.start_hitch_angle_deg)),
+                state["tables"], state["scores"], c.traces, *settings,
             )  # fmt: skip
 
         return 2 * cfg.task.n_states + 2, handle
