@@ -513,9 +513,8 @@ class Engine:
         free = np.flatnonzero(~self.active)
         if self.lockstep and len(free) < self.m:
             return
-        while free.size and self.queue:
-            self._start(free)
-            free = np.flatnonzero(~self.active)
+        if free.size:
+            self._start(free)  # fills free slots in order until they or the queue run out
 
     def _finish(self, ids: np.ndarray, out: np.ndarray, t: np.ndarray) -> None:
         """Record the trials of slots ``ids`` that ended after ``t`` steps with outcomes ``out``,

@@ -65,6 +65,8 @@ class AsyncClient:
         self.step = np.zeros((r, self.p), dtype=np.int64)  # evaluations each robot has completed
         self.began = np.zeros((r, self.p), dtype=np.int64)  # fleet step its current evaluation began
         self.done_runs = np.zeros(r, dtype=bool)
+        self._n_done = 0  # runs in done_runs
+        self._identical = self.cfg.task.fleet.identical  # every robot of one build (read on every pass)
         self._over = np.empty(r, np.int64)  # _finish_runs: the runs whose robots all had their last evaluation
         self._robot = np.arange(self.p)
         # the engine polls every POLL_EVERY-th control step on the kinematic backend (poll())
@@ -99,7 +101,7 @@ class AsyncClient:
         _job_index_kernel(runs, robots, self.step, self.steps, self.p, k, dest, rows, run)
         tables = None if ask.tables is None else ask.tables.reshape(n * k, -1)
         build = 0
-        if not self.cfg.task.fleet.identical:  # each trial on its robot's build
+        if not self._identical:  # each trial on its robot's build
             build = np.repeat(self.spec.builds_of(self.first + runs, robots), k)
         return [Job(ask.goal.reshape(-1), ask.hitch.reshape(-1), tables, dest=dest, trace_row=rows, run=run, build=build)]
 
@@ -128,7 +130,7 @@ class AsyncClient:
         changes no result, since a trial's place on the fleet clock comes from the event, not
         from when the engine runs it."""
         r, p = self.step.shape
-        if self.done_runs.all():
+        if self._n_done == r:
             return []
         dest, lower = progress()  # trials in slots have taken at least `lower` steps
         if self._handle is not None:
@@ -181,7 +183,7 @@ class AsyncClient:
             self.progress(events * self.k)
         n = int(c.n_out[0])
         self._lasts += events - n  # robots told of their last evaluation (they are not asked again)
-        if self._lasts >= self.p * (int(self.done_runs.sum()) + 1):  # enough of them for one more run to be over
+        if self._lasts >= self.p * (self._n_done + 1):  # enough of them for one more run to be over
             self._finish_runs()
         if not n:
             return []
@@ -231,6 +233,7 @@ class AsyncClient:
                 self._give_back(over)
             self.algo.finish(self.cfg, self.state, over, self.rngs.subset(over))
             self.done_runs[over] = True
+            self._n_done += len(over)
 
     def arrays(self) -> dict[str, np.ndarray]:
         shape = (len(self.rngs), self.steps, self.p, self.k)
