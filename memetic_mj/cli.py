@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+import threading
 from pathlib import Path
 
 from memetic_mj import __version__
@@ -211,9 +212,14 @@ def progress_line(prefix: str):
     command that fails (progress bars, on a terminal only, are erased when they close)."""
 
     def log(msg: str) -> None:
-        print(f"{prefix}: {msg}", flush=True)
+        with _LOG_LOCK:  # whole lines: experiments log from threads at once (reproduce)
+            sys.stdout.write(f"{prefix}: {msg}\n")
+            sys.stdout.flush()
 
     return log
+
+
+_LOG_LOCK = threading.Lock()
 
 
 def _context(a) -> RunContext:

@@ -66,3 +66,27 @@ def test_validate_shows_a_bar_over_its_stages(tmp_path, bars, monkeypatch, extra
     bars.clear()
     assert main(["validate", "--out", str(tmp_path / "v"), "--no-progress", *extra]) == 0
     assert bars[0].disable is True
+
+
+def test_progress_lines_from_threads_at_once_stay_whole(capsys):
+    """reproduce's experiments log from threads at once: every line comes out whole, none
+    spliced into another, even when threads switch as often as they can."""
+    import sys
+    import threading
+
+    from memetic_mj.cli import progress_line
+
+    log = progress_line("reproduce")
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        threads = [threading.Thread(target=lambda i=i: [log(f"e{i}: line {j}") for j in range(300)]) for i in range(6)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
+    lines = capsys.readouterr().out.split("\n")
+    assert lines[-1] == ""
+    assert sorted(lines[:-1]) == sorted(f"reproduce: e{i}: line {j}" for i in range(6) for j in range(300))
