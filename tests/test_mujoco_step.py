@@ -90,8 +90,10 @@ def _twins(cfg, rng, n: int, steps: int = 0):
 
 def test_a_reset_writes_what_the_batchs_reset_and_the_start_state_give(cfg, rng):
     """The backend writes each rig's default state row and start state itself rather than call
-    the Batch's reset and read its defaults back: slots that have driven (their solver warm
-    starts set), reset both ways, hold the same state rows and step on the same, bit for bit."""
+    the Batch's reset and read its defaults back, and the reset rigs' first frames come from its
+    second Batch, not from a forward pass of the one that steps them: slots that have driven
+    (their solver warm starts set), reset both ways, hold the same state rows, sites and body
+    frames, observe the same, and step on the same, bit for bit."""
     n = 8
     backends, ids, g, h = _twins(cfg, rng, n, steps=5)
     pose = start_pose(g[::-1][1::2], h[::-1][1::2], backends[0].geom, cfg.task)  # other starts for the odd rigs
@@ -103,9 +105,15 @@ def test_a_reset_writes_what_the_batchs_reset_and_the_start_state_give(cfg, rng)
     old._qpos[ids[1::2]], old._qvel[ids[1::2]] = qpos, qvel
     old._ctrl[ids[1::2]] = wheel_commands(np.zeros(n // 2), old.geom, cfg.task)
     old._settle(ids[1::2])
+    new = backends[0]
+    assert_array_equal(new._site_xpos, old._site_xpos)  # the reset rigs' first frames, and the others'
+    assert_array_equal(new._xmat, old._xmat)
+    for a, b in zip(new.observe_states(ids), old.observe_states(ids), strict=True):
+        assert_array_equal(a, b)
     for _ in range(3):
         assert_array_equal(backends[0].batch.state, old.batch.state)  # every component, the warm start too
         assert_array_equal(backends[0].qpos(), old.qpos())
+        assert_array_equal(new._site_xpos, old._site_xpos)
         for mj in backends:
             mj.step(ids, np.linspace(-0.5, 0.5, n))
 

@@ -135,7 +135,7 @@ class MujocoBackend(Observable):
             self.build_models = build_models(task, model_geom)
             self.builds = [geometry_from_model(m, task.model_file) for m in self.build_models]
         self._slot_build = np.zeros(0, dtype=np.int64)
-        self._models_stale = False
+        self._models_stale = self._starts_stale = False
         *limits, self._nb = classify_args(task)
         self._limits = np.array(limits)
         lay = self.layout  # what the compiled observation reads: the sites, the bodies, the goal
@@ -153,7 +153,7 @@ class MujocoBackend(Observable):
         ids = np.asarray(ids, dtype=np.int64)
         if not np.array_equal(self._slot_build[ids], builds):
             self._slot_build[ids] = builds
-            self._models_stale = True
+            self._models_stale = self._starts_stale = True
 
     def geometry_of(self, ids: np.ndarray) -> Geometry:
         """The geometry of rigs ``ids`` (the model's, or per-rig arrays for a mixed fleet)."""
@@ -171,33 +171,65 @@ class MujocoBackend(Observable):
         self._qpos, self._qvel, self._ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self._site_xpos, self._xmat = b.bind("site_xpos"), b.bind("xmat")
         self._state = b.state  # the simulations' state rows (live)
+        # a reset rig's first frames (sites, bodies) are written into these outputs of the Batch
+        # (its next call refreshes them): writable views of the two bound above
+        self._site_xpos_out, self._xmat_out = self._site_xpos.view(), self._xmat.view()
+        self._site_xpos_out.flags.writeable = self._xmat_out.flags.writeable = True
+        # a second Batch, on one thread, computes reset rigs' first frames (_start_frames): a
+        # step's resets are worked out beside its physics, so the Batch stepping the running rigs
+        # is not called again for them (the same numbers: a Batch is bit-identical to one MjData
+        # per simulation at any thread count)
+        self._starts = batch.Batch(self.model, nsim=n, nthread=1)
+        s = self._starts
+        self._s_state, self._s_qpos, self._s_qvel, self._s_ctrl = s.state, s.bind("qpos"), s.bind("qvel"), s.bind("ctrl")
+        self._s_site_xpos, self._s_xmat = s.bind("site_xpos"), s.bind("xmat")
         self._warn0 = np.zeros(n)
         self._slot_build = np.zeros(n, dtype=np.int64)
-        self._models_stale = len(self.builds) > 1
+        self._models_stale = self._starts_stale = len(self.builds) > 1
 
     def reset(self, ids: np.ndarray, pose: Pose) -> None:
-        """Put simulations ``ids`` at ``pose`` (the Batch's per-simulation reset, then the start
-        state); every other simulation is untouched. Asked for by a :meth:`step`'s ``beside``,
-        it is done when that step's physics is."""
+        """Put simulations ``ids`` at ``pose`` (their models' defaults, then the start state);
+        every other simulation is untouched. Asked for by a :meth:`step`'s ``beside``, it is
+        worked out there, beside the physics, and written when that step's physics is done."""
         ids = np.array(ids, dtype=np.int64)
         geom = self.geometry_of(ids)
         # the reset's defaults (qpos0 of each rig's model, zero velocities), then the start state
         qpos, qvel = self._qpos0[self._slot_build[ids]], np.zeros((len(ids), self.model.nv))
         write_start(qpos, qvel, pose, self.layout, geom, self.task)
         ctrl = wheel_commands(np.zeros(len(ids)), geom, self.task)
+        start = self._start_frames(ids, qpos, qvel, ctrl)
         if self._deferring:
-            self._pending.append((ids, qpos, qvel, ctrl))
+            self._pending.append((ids, *start))
             return
-        self._write_start(ids, qpos, qvel, ctrl)
+        self._write_start(ids, *start)
 
-    def _write_start(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray) -> None:
-        """Simulations ``ids`` reset, their states and controls written, and settled."""
+    def _start_frames(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray):
+        """(state rows, site positions, body frames) of simulations ``ids`` reset and put at the
+        start state, settled: each row its build's default row (what ``mj_resetData`` leaves:
+        positions, velocities, the solver's warm start, the rest of mjSTATE_INTEGRATION) with the
+        start state and controls written over it, and the frames the forward pass to the
+        velocity stage gives, all computed on the second Batch (any thread; one at a time)."""
+        import mujoco
+
+        if self._starts_stale:
+            self._starts.set_models([self.build_models[b] for b in self._slot_build])
+            self._starts_stale = False
+        self._s_state[ids] = self._default_state[self._slot_build[ids]]
+        self._s_qpos[ids], self._s_qvel[ids], self._s_ctrl[ids] = qpos, qvel, ctrl
+        self._starts.forward(ids, stage=mujoco.mjtStage.mjSTAGE_VEL)
+        return self._s_state[ids], self._s_site_xpos[ids], self._s_xmat[ids]
+
+    def _write_start(self, ids: np.ndarray, state: np.ndarray, site_xpos: np.ndarray, xmat: np.ndarray) -> None:
+        """Simulations ``ids`` at the start states and frames of :meth:`_start_frames`: what the
+        Batch's reset, the state writes and its forward pass leave, written without a call into
+        it. The warning counters' baseline is taken as it stands: a warning of that forward pass
+        would be raised again by the next step's, so the divergence check decides the same."""
         if self._models_stale:  # a mixed fleet's slots changed builds: each runs on its build's model
             self.batch.set_models([self.build_models[b] for b in self._slot_build])
             self._models_stale = False
-        self._reset(ids)
-        self._qpos[ids], self._qvel[ids], self._ctrl[ids] = qpos, qvel, ctrl
-        self._settle(ids)
+        self._state[ids] = state
+        self._site_xpos_out[ids], self._xmat_out[ids] = site_xpos, xmat
+        self._warn0[ids] = np.asarray(self.batch.warning)[ids, :, 1].sum(axis=1)
         self._notify("on_reset", ids)
 
     def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
