@@ -7,8 +7,9 @@ and :meth:`MujocoBackend.step` writes the wheel commands of the active rigs and 
 
 :meth:`MujocoBackend.step` can run the engine's Python for the trials that ended (its learners,
 its queue, the next trials' start) on a helper thread while it is in that call; a reset asked for
-meanwhile is done after the physics (the Batch serializes its calls). The physics is the same:
-the rigs stepped and the rigs reset are different simulations.
+meanwhile is worked out there on a second Batch (one thread: the new rigs' state rows and first
+frames) and copied in after the physics (the Batch serializes its calls). The physics is the
+same: the rigs stepped and the rigs reset are different simulations.
 
 A simulation that MuJoCo flags (its warning counters rise: MuJoCo would silently reset it), that
 raises a simulation error, or whose state leaves the plausible range (non-finite, tipped over) is
