@@ -7,9 +7,9 @@ clocks. :func:`decide_kernel` does all of that for the slots of one client, with
 arithmetic of the engine's general path (:class:`~memetic_mj.engine.eligibility.SlotTraces`,
 :func:`~memetic_mj.engine.visits.count_visits`, :func:`~memetic_mj.rig.task.apply_limits`), so
 results are bit-identical; Python is left with the finished jobs and the slots to refill.
-It serves any backend that has classified its rigs; :func:`kinematic_step_kernel` adds
+It serves any backend that has classified its rigs; :func:`kinematic_steps_kernel` adds
 the kinematic backend's observation before it and its exact step after it, so a kinematic
-control step is one call.
+control step (or several in a row, while the engine's Python has nothing to do) is one call.
 
 The fast path applies while the engine has one client whose trials all run tables (no
 per-step policy), at most one trace store, no ``on_step`` hook and no backend observers; the
@@ -133,35 +133,6 @@ def decide_kernel(  # pragma: no cover - compiled
 decide_kernel = compiled(decide_kernel)
 
 
-def kinematic_step_kernel(  # pragma: no cover - compiled
-    st, hitch_offset, back, slot_build, limits, n_bins, kconst,
-    ids, out, states, t, max_steps, diverged, active, slot_table, n_states,
-    scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
-    slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
-    fin_ids, done_jobs, run_ids, actions,
-):  # fmt: skip
-    """The kinematic backend's observation of slots ``ids`` (into ``out``/``states``),
-    :func:`decide_kernel`, and the backend's exact step of the slots still running, in one call;
-    returns what :func:`decide_kernel` returns."""
-    for j in range(ids.shape[0]):
-        i = ids[j]
-        b = slot_build[i]
-        out[j], states[j] = observe_state_one(st, i, hitch_offset[b], back[b], limits, n_bins)
-    n_fin, n_done, n_run = decide_kernel(
-        ids, out, states, t, max_steps, diverged, active, slot_table, n_states,
-        scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
-        slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
-        fin_ids, done_jobs, run_ids, actions,
-    )  # fmt: skip
-    for j in range(n_run):
-        i = run_ids[j]
-        step_one(st, i, kconst[slot_build[i], actions[j]])
-    return n_fin, n_done, n_run
-
-
-kinematic_step_kernel = compiled(kinematic_step_kernel)
-
-
 def progress_kernel(active, slot_dest, t, lag, dest, lower):  # pragma: no cover - compiled
     """:meth:`~memetic_mj.engine.trials.Engine.progress` of a lone client: each running slot's
     flat buffer index and ``t + lag``, in slot order, into ``dest``/``lower``; returns how many."""
@@ -184,24 +155,32 @@ def kinematic_steps_kernel(  # pragma: no cover - compiled
     slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
     fin_ids, done_jobs, run_ids, actions, ids_buf, budget, queued,
 ):  # fmt: skip
-    """Up to ``budget`` control steps of :func:`kinematic_step_kernel`, each on the slots the one
-    before left running, for as long as the engine's Python would have nothing to do after a
-    step: it stops after the ``budget``-th step and after any step that completed a job, left
-    no slot running, or freed a slot while trials are ``queued``. The engine then does the
-    last step's Python. Returns (steps taken, slots stepped over all of them, and the last
-    step's trials ended, jobs completed and slots still running)."""
+    """Up to ``budget`` kinematic control steps, each on the slots the one before left running:
+    the kinematic backend's observation of the slots (into ``out``/``states``),
+    :func:`decide_kernel`, and the backend's exact step of the slots still running. It goes on
+    for as long as the engine's Python would have nothing to do after a step: it stops after
+    the ``budget``-th step and after any step that completed a job, left no slot running, or
+    freed a slot while trials are ``queued``. The engine then does the last step's Python.
+    Returns (steps taken, slots stepped over all of them, and the last step's trials ended, jobs
+    completed and slots still running, as :func:`decide_kernel` returns them)."""
     cur = ids
     rigs = 0
     k = 0
     while True:
         k += 1
-        n_fin, n_done, n_run = kinematic_step_kernel(
-            st, hitch_offset, back, slot_build, limits, n_bins, kconst,
+        for j in range(cur.shape[0]):
+            i = cur[j]
+            b = slot_build[i]
+            out[j], states[j] = observe_state_one(st, i, hitch_offset[b], back[b], limits, n_bins)
+        n_fin, n_done, n_run = decide_kernel(
             cur, out, states, t, max_steps, diverged, active, slot_table, n_states,
             scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
             slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
             fin_ids, done_jobs, run_ids, actions,
         )  # fmt: skip
+        for j in range(n_run):
+            i = run_ids[j]
+            step_one(st, i, kconst[slot_build[i], actions[j]])
         rigs += n_run
         if k >= budget or n_done or not n_run or (n_fin and queued):
             return k, rigs, n_fin, n_done, n_run

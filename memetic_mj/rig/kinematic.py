@@ -355,7 +355,7 @@ class KinematicBackend(Observable):
         return out, states
 
     def fused_state(self) -> tuple | None:
-        """The arrays :func:`memetic_mj.engine.fused.kinematic_step_kernel` reads and advances (the
+        """The arrays :func:`memetic_mj.engine.fused.kinematic_steps_kernel` reads and advances (the
         slots' states, the builds' constants, the task's limits), or None where the step is not
         the compiled exact one. Valid until the next :meth:`allocate`."""
         if not self.exact:

@@ -142,7 +142,7 @@ class MujocoBackend(Observable):
         lay = self.layout  # what the compiled observation reads: the sites, the bodies, the goal
         self._sites = (lay.trailer_rear_site, lay.truck_body, lay.trailer_body, float(GOAL_XY[0]), float(GOAL_XY[1]))
         self._deferring = False  # a step's physics runs: resets wait in _pending until it is done
-        self._pending: list[tuple[np.ndarray, ...]] = []  # (ids, qpos, qvel, ctrl) of each reset
+        self._pending: list[tuple[np.ndarray, ...]] = []  # (ids, state rows, sites, body frames) of each reset
         self._qpos0 = np.stack([m.qpos0 for m in self.build_models])  # each build's defaults, as reset writes them
         self._default_state = np.stack([default_state(m) for m in self.build_models])  # each build's state row
         steer = steer_command(np.arange(2), task)  # each build's wheel commands of the two actions
