@@ -223,6 +223,15 @@ def write_npz(path: Path, **arrays: np.ndarray) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
+def write_npz_uncompressed(path: Path, **arrays: np.ndarray) -> None:
+    """:func:`write_npz` without zlib: for files that are read back soon and then deleted (a
+    finished chunk: about 0.2 s less in the main process per 50 runs of a population learner,
+    whose outcomes and lengths barely compress)."""
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
 def identity(meta: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in meta.items() if k not in _INCIDENTAL}
 

@@ -209,3 +209,74 @@ def test_count_at_most_is_the_roulette_count_including_ties_and_ends():
     got = count_at_most(cum, runs, loci, u)
     assert got.dtype == np.int64 and (got == want).all()
     assert got[0] == 0 and got[2] == 7
+
+
+@pytest.mark.parametrize("mode", ["keep", "donor", "reset"])
+@pytest.mark.parametrize("streams", ["per_run", "one"])
+def test_compiled_generational_update_is_apply_feedback_then_imitate_bit_for_bit(mode, streams):
+    """learn_and_imitate (Memetic.tell's default path) gives the same tables and score bits as
+    apply_feedback then imitate, on the rows it is given only, and leaves each stream where the
+    NumPy code does; flips, failures, successes and zero scores included."""
+    from memetic_mj.engine.eligibility import apply_feedback
+    from memetic_mj.learners.memetic import learn_and_imitate
+    from memetic_mj.rng import RunRngs
+
+    rng = np.random.default_rng(3)
+    r_all, p, s = 6, 7, 64
+    tables = (rng.random((r_all, p, s)) < 0.5).astype(np.int8)
+    scores = np.where(rng.random((r_all, p, s)) < 0.2, 0.0, rng.random((r_all, p, s)))
+    runs = np.array([4, 1, 2])
+    traces = np.where(rng.random((3, p, s)) < 0.5, 0.0, rng.random((3, p, s)) * 1.5)
+    feedback = np.where(rng.random((3, p)) < 0.4, 1.0, -1.0)
+    mc = MemeticConfig(population=p, imitated_score=mode, allele_bonus=0.05)
+
+    def streams_of():
+        return RunRngs.from_seed(11, 3) if streams == "per_run" else np.random.default_rng(11)
+
+    sc, tb = apply_feedback(scores[runs], tables[runs], traces, feedback)
+    want_rng = streams_of()
+    want_t, want_s = imitate(want_rng, tb, sc, feedback < 0, mc)
+    got_t, got_s, got_rng = tables.copy(), scores.copy(), streams_of()
+    learn_and_imitate(got_rng, got_t, got_s, runs, traces, feedback, feedback < 0, mc)
+    assert got_t.dtype == np.int8
+    assert_array_equal(got_t[runs], want_t)
+    assert_array_equal(got_s[runs].view(np.int64), want_s.view(np.int64))  # the same bits
+    rest = np.setdiff1d(np.arange(r_all), runs)
+    assert_array_equal(got_t[rest], tables[rest])
+    assert_array_equal(got_s[rest], scores[rest])
+    assert (got_t[runs] != tables[runs]).any() and (got_s[runs] != scores[runs]).any()
+    gens = got_rng.generators if streams == "per_run" else [got_rng]
+    wants = want_rng.generators if streams == "per_run" else [want_rng]
+    assert [g.bit_generator.state for g in gens] == [g.bit_generator.state for g in wants]
+
+
+def test_compiled_roulette_counts_donors_at_most_the_draw_including_ties():
+    """At the roulette's boundaries: scores 0.5 and bonus 0.5 make every weight 1, so the
+    cumulative sums are 1, 2, 3, 4 exactly and a draw u = k / 4 lands on one of them; the
+    donor is how many sums are <= u * 4 (capped at the last robot), and 'donor' copies its score."""
+    from memetic_mj.learners.memetic import _learn_and_imitate_kernel
+
+    p, n_loci = 4, 5
+    tables = np.tile(np.arange(p, dtype=np.int8)[None, :, None], (1, 1, n_loci)) % 2
+    scores = np.full((1, p, n_loci), 0.5)
+    scores[0, :, 4] = [0.5, 0.5, 0.5, 0.25]  # locus 4: the last robot's own score differs
+    u = np.zeros((1, 2, p, n_loci))
+    u[0, 0] = 0.75  # retention uniforms above every score: every failed locus is replaced
+    u[0, 0, 1] = 0.0  # robot 1 keeps its alleles (0 < 0.5)
+    u[0, 1, :, 0], u[0, 1, :, 1], u[0, 1, :, 2], u[0, 1, :, 3] = 0.0, 0.25, 0.5, 0.999
+    u[0, 1, :, 4] = 0.75
+    failed = np.array([[True, True, True, False]])
+    t, sc = tables.copy(), scores.copy()
+    _learn_and_imitate_kernel(
+        t, sc, np.array([0]), np.zeros((1, p, n_loci)), np.ones((1, p)), failed, u, 0.5, 1,
+        np.empty((p, n_loci), np.int8), np.empty((p, n_loci)), np.empty(p),
+    )  # fmt: skip
+    donors = {0: 0, 1: 1, 2: 2, 3: 3}  # u*4 = 0 -> none <= 0; 1 -> one sum; 2 -> two; 3.996 -> three
+    for q in (0, 2):
+        for loc, d in donors.items():
+            assert t[0, q, loc] == tables[0, d, loc]
+    # locus 4: weights 1, 1, 1, 0.75, sums 1, 2, 3, 3.75; u * 3.75 = 2.8125 -> donor 2, score 0.5
+    assert t[0, 0, 4] == tables[0, 2, 4] and sc[0, 0, 4] == 0.5
+    assert_array_equal(t[0, 1], tables[0, 1])  # kept
+    assert_array_equal(t[0, 3], tables[0, 3])  # succeeded: not imitating
+    assert sc[0, 3, 4] == 0.25

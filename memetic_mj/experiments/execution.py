@@ -28,7 +28,7 @@ import numpy as np
 
 from memetic_mj.experiments.context import ExecConfig
 from memetic_mj.experiments.driver import run_chunk
-from memetic_mj.results_io import located, write_npz
+from memetic_mj.results_io import located, write_npz_uncompressed
 
 MAX_RETRIES = 3
 
@@ -65,7 +65,7 @@ class Checkpoints:
             return None
 
     def save(self, a: int, b: int, arrays: dict[str, np.ndarray]) -> None:
-        write_npz(self.path(a, b), _key=np.array(self.key), **arrays)
+        write_npz_uncompressed(self.path(a, b), _key=np.array(self.key), **arrays)
 
     def clear(self) -> None:
         if self.dir.is_dir():

@@ -271,6 +271,67 @@ def splice(rng: Rng, tables: np.ndarray, scores: np.ndarray, failed: np.ndarray,
     return new_tables, replace, at_donor
 
 
+_IMITATED = {"keep": 0, "donor": 1, "reset": 2}
+
+
+def learn_and_imitate(rng: Rng, tables, scores, runs, traces, feedback, failed, cfg: MemeticConfig) -> None:
+    """The paper's generational update of runs ``runs`` in place, in one compiled pass: Eq. 3
+    with the flip (:func:`memetic_mj.engine.eligibility.apply_feedback`), then :func:`imitate`
+    for the ``failed`` (n, P), with the same draws and the same bits. ``tables``/``scores``: every
+    run's (R, P, L) state arrays; ``traces`` (n, P, L) and ``feedback`` (n, P) of runs ``runs``
+    (distinct rows)."""
+    n, p, n_loci = traces.shape
+    if isinstance(rng, np.random.Generator):  # one stream: all retention uniforms, then all donor ones
+        u = np.stack([uniform(rng, (n, p, n_loci)), uniform(rng, (n, p, n_loci))], axis=1)
+    else:  # a run's own stream: its retention uniforms, then its donor ones (the same numbers)
+        u = uniform(rng, (n, 2, p, n_loci))
+    _learn_and_imitate_kernel(
+        tables, scores, np.asarray(runs, np.int64), np.ascontiguousarray(traces, float),
+        np.ascontiguousarray(feedback, float), np.ascontiguousarray(failed, np.bool_), u, float(cfg.allele_bonus),
+        _IMITATED[cfg.imitated_score], np.empty((p, n_loci), tables.dtype), np.empty((p, n_loci)), np.empty(p),
+    )  # fmt: skip
+
+
+def _learn_and_imitate_kernel(  # pragma: no cover - compiled
+    tables, scores, runs, traces, feedback, failed, u, bonus, mode, own_t, own_s, cum
+):
+    p, n_loci = tables.shape[1], tables.shape[2]
+    for j in range(runs.shape[0]):
+        r = runs[j]
+        for q in range(p):  # Eq. 3 and the flip, for the whole run first: the donors' new alleles
+            f = feedback[j, q]
+            for loc in range(n_loci):
+                s = scores[r, q, loc] + traces[j, q, loc] * f
+                own_t[q, loc] = 1 - tables[r, q, loc] if s < 0 else tables[r, q, loc]
+                own_s[q, loc] = min(abs(s), 1.0)
+        for loc in range(n_loci):
+            c = 0.0
+            for d in range(p):  # the roulette over donors: the cumulative sum, in donor order
+                c += max(own_s[d, loc], 0.0) + bonus
+                cum[d] = c
+            for q in range(p):
+                tables[r, q, loc], scores[r, q, loc] = own_t[q, loc], own_s[q, loc]
+                if not failed[j, q] or u[j, 0, q, loc] < max(own_s[q, loc], 0.0):
+                    continue  # succeeded, or kept its allele
+                x = u[j, 1, q, loc] * c
+                lo, hi = 0, p  # how many cum[d] <= x: cum never decreases, so a bisection
+                while lo < hi:
+                    mid = (lo + hi) // 2
+                    if cum[mid] <= x:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                d = min(lo, p - 1)
+                tables[r, q, loc] = own_t[d, loc]
+                if mode == 1:
+                    scores[r, q, loc] = own_s[d, loc]
+                elif mode == 2:
+                    scores[r, q, loc] = 0.0
+
+
+_learn_and_imitate_kernel = compiled(_learn_and_imitate_kernel)
+
+
 def imitate(
     rng: Rng, tables: np.ndarray, scores: np.ndarray, failed: np.ndarray, cfg: MemeticConfig
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -461,9 +522,8 @@ class Memetic(Learner):
         if mc.variant or not cfg.comms.default:
             robots = np.broadcast_to(np.arange(mc.population), (len(runs), mc.population))
             return self._learn_in_fleet(cfg, state, runs, robots, rngs, told.traces, told.feedback, ~told.success)
-        if not mc.imitate_before_flip:
-            scores, tables = apply_feedback(state["scores"][runs], state["tables"][runs], told.traces, told.feedback)
-            state["tables"][runs], state["scores"][runs] = imitate(rngs, tables, scores, ~told.success, mc)
+        if not mc.imitate_before_flip:  # apply_feedback, then imitate: one compiled pass
+            learn_and_imitate(rngs, state["tables"], state["scores"], runs, told.traces, told.feedback, ~told.success, mc)
             return
         signed = state["scores"][runs] + told.traces * np.asarray(told.feedback, float)[..., None]
         state["tables"][runs], state["scores"][runs] = imitate_before_flip(rngs, state["tables"][runs], signed, ~told.success, mc)
