@@ -121,3 +121,61 @@ def test_bootstrap_and_rank_tests_on_hand_built_groups():
     fine = np.full(100, 0.99)
     assert bootstrap_diff(fine, coarse)["p"] < 0.05
     assert bootstrap_lower_bound(np.full(50, 0.95)) == pytest.approx(0.95)
+
+
+@pytest.mark.parametrize("streams", ["per_run", "one"])
+@pytest.mark.parametrize(
+    ("population", "elite_fraction", "mutation_rate"),
+    [(50, 0.1, 0.002), (7, 0.3, 0.05), (6, 0.0, 0.5), (5, 0.5, 0.0), (2, 0.5, 1.0)],
+)
+def test_compiled_generation_is_next_generation_bit_for_bit(streams, population, elite_fraction, mutation_rate):
+    """next_generation_in_place (GA.tell's paper path) writes exactly next_generation's tables
+    into the rows it is given, leaves the other rows alone, and each stream where the NumPy
+    code leaves it; fitness ties (many equal fitnesses), odd child counts and no elites included."""
+    from memetic_mj.learners.genetic import next_generation_in_place
+    from memetic_mj.rng import RunRngs
+
+    cfg = GAConfig(population=population, elite_fraction=elite_fraction, mutation_rate=mutation_rate).validate()
+    rng = np.random.default_rng(5)
+    r_all, n_loci = 5, 64
+    tables = (rng.random((r_all, population, n_loci)) < 0.5).astype(np.int8)
+    runs = np.array([3, 0, 4])
+    fitness = rng.integers(0, 3, (3, population)) + cfg.fitness_bonus  # mostly ties
+
+    def streams_of():
+        return RunRngs.from_seed(2, 3) if streams == "per_run" else np.random.default_rng(2)
+
+    want_rng, got_rng = streams_of(), streams_of()
+    want = next_generation(want_rng, tables[runs], fitness, cfg)
+    got = tables.copy()
+    next_generation_in_place(got_rng, got, runs, fitness, cfg)
+    assert got.dtype == np.int8
+    assert_array_equal(got[runs], want)
+    assert_array_equal(got[[1, 2]], tables[[1, 2]])
+    assert (got[runs] != tables[runs]).any()
+    gens = got_rng.generators if streams == "per_run" else [got_rng]
+    wants = want_rng.generators if streams == "per_run" else [want_rng]
+    assert [g.bit_generator.state for g in gens] == [g.bit_generator.state for g in wants]
+
+
+def test_compiled_roulette_counts_parents_at_most_the_draw_including_ties():
+    """At the roulette's boundaries: fitness 1 each makes the cumulative sums 1, 2, 3, 4 exactly,
+    and a draw u = k / 4 lands on one; the parent is how many sums are <= 4 u (capped at the
+    last). Each table holds its own index, so a child's loci name their parents."""
+    from memetic_mj.learners.genetic import _next_generation_kernel
+
+    p, n_loci = 4, 6
+    tables = np.broadcast_to(np.arange(p, dtype=np.int8)[None, :, None], (1, p, n_loci)).copy()
+    parents_u = [0.0, 0.25, 0.5, 0.999]  # -> parents 0, 1, 2, 3 (pairs (0, 1) and (2, 3))
+    cuts_u = [0.5, 0.5, 0.0, 0.99]  # pair 0: a = 3, b = 3 -> 4: [3, 4); pair 1: a = 1, b = 4 -> 5: [1, 5)
+    u = np.array([parents_u + cuts_u + [0.5] * (p * n_loci)])
+    _next_generation_kernel(
+        tables, np.array([0]), np.ones((1, p)), u, 0, 2, 0.0,
+        np.empty((p, n_loci), np.int8), np.empty(p), np.zeros(p, np.bool_), np.empty(0, np.int64), np.empty(2, np.int64),
+    )  # fmt: skip
+    assert tables[0].tolist() == [
+        [0, 0, 0, 1, 0, 0],
+        [1, 1, 1, 0, 1, 1],
+        [2, 3, 3, 3, 3, 2],
+        [3, 2, 2, 2, 2, 3],
+    ]

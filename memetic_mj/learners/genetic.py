@@ -33,6 +33,7 @@ Every operator takes an explicit generator (``numpy.random.Generator`` or per-ru
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -139,6 +140,83 @@ def next_generation(rng: Rng, tables: np.ndarray, fitness: np.ndarray, cfg: GACo
     children = np.stack([c1, c2], axis=2).reshape(r, 2 * n_pairs, n_loci)[:, :n_children]
     children = mutate(rng, children, cfg.mutation_rate)
     return np.concatenate([elite, children], axis=1)
+
+
+def next_generation_in_place(rng: Rng, tables: np.ndarray, runs: np.ndarray, fitness: np.ndarray, cfg: GAConfig) -> None:
+    """:func:`next_generation` for runs ``runs`` (distinct rows of every run's (R, P, L)
+    ``tables``, written in place), from their (n, P) ``fitness``, in one compiled pass: the same
+    draws and the same tables."""
+    n, (p, n_loci) = len(runs), tables.shape[1:]
+    ne = n_elites(cfg)
+    n_children = p - ne
+    n_pairs = (n_children + 1) // 2
+    sizes = (p if ne else 0, 2 * n_pairs, 2 * n_pairs, n_children * n_loci)  # ties, parents, cuts, mutation
+    if isinstance(rng, np.random.Generator):  # one stream: each kind of draw for all runs, in turn
+        u = np.concatenate([uniform(rng, (n, m)) for m in sizes], axis=1)
+    else:  # a run's own stream: its draws of each kind in turn (the same numbers)
+        u = uniform(rng, (n, sum(sizes)))
+    _next_generation_kernel(
+        tables, np.asarray(runs, np.int64), np.ascontiguousarray(fitness, float), u, ne, n_pairs, float(cfg.mutation_rate),
+        np.empty((p, n_loci), tables.dtype), np.empty(p), np.zeros(p, np.bool_), np.empty(ne, np.int64),
+        np.empty(2, np.int64),
+    )  # fmt: skip
+
+
+def _next_generation_kernel(tables, runs, fitness, u, ne, n_pairs, rate, old, cum, taken, elite, par):  # pragma: no cover
+    p, n_loci = tables.shape[1], tables.shape[2]
+    n_children = p - ne
+    for j in range(runs.shape[0]):
+        r = runs[j]
+        old[:, :] = tables[r]
+        tie = u[j, :p]
+        at = p if ne else 0
+        taken[:] = False
+        for e in range(ne):  # select_elites: by fitness, then the tie uniform, then the index (lexsort)
+            best = -1
+            for i in range(p):
+                if taken[i]:
+                    continue
+                if best < 0 or fitness[j, i] > fitness[j, best] or (fitness[j, i] == fitness[j, best] and tie[i] < tie[best]):
+                    best = i
+            taken[best] = True
+            elite[e] = best
+        for e in range(ne):
+            tables[r, e, :] = old[elite[e]]
+        c = 0.0
+        for i in range(p):  # proportional_select's cumulative fitness
+            c += fitness[j, i]
+            cum[i] = c
+        cuts = at + 2 * n_pairs
+        mut = cuts + 2 * n_pairs
+        for k in range(n_pairs):
+            for h in range(2):
+                x = u[j, at + 2 * k + h] * c
+                lo, hi = 0, p  # how many cum[i] <= x (cum never decreases)
+                while lo < hi:
+                    mid = (lo + hi) // 2
+                    if cum[mid] <= x:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                par[h] = min(lo, p - 1)
+            a = int(math.floor(u[j, cuts + 2 * k] * (n_loci - 1))) + 1  # crossover_points
+            b = int(math.floor(u[j, cuts + 2 * k + 1] * (n_loci - 2))) + 1
+            if b >= a:
+                b += 1
+            lo_cut, hi_cut = min(a, b), max(a, b)
+            for h in range(2):  # the pair's two children, the second left out past the population
+                child = 2 * k + h
+                if child >= n_children:
+                    break
+                for loc in range(n_loci):
+                    swapped = loc >= lo_cut and loc < hi_cut  # two_point_crossover: [a, b) from the other parent
+                    t = old[par[1 - h] if swapped else par[h], loc]
+                    if u[j, mut + child * n_loci + loc] < rate:  # mutate
+                        t = 1 - t
+                    tables[r, ne + child, loc] = t
+
+
+_next_generation_kernel = compiled(_next_generation_kernel)
 
 
 def neighbourhood_generation(rng: Rng, tables: np.ndarray, fitness: np.ndarray, hears: np.ndarray, cfg: GAConfig) -> np.ndarray:
@@ -354,8 +432,8 @@ class GA(Learner):
 
             hears = hearing(rngs, cfg.comms, len(runs), ga.population)
             state["tables"][runs] = neighbourhood_generation(rngs, tables, fitness, hears, ga)
-        elif not last:
-            state["tables"][runs] = next_generation(rngs, tables, fitness, ga)
+        elif not last:  # next_generation, in one compiled pass
+            next_generation_in_place(rngs, state["tables"], runs, fitness, ga)
         else:
             state["best"][runs] = tables[np.arange(len(runs)), select_elites(rngs, fitness, 1)[:, 0]]
 
