@@ -233,3 +233,48 @@ def test_several_fast_steps_per_call_equal_one_per_call(cfg, monkeypatch, learne
         assert one_stats.control_steps == cut
     for k in one:
         assert np.array_equal(many[k], one[k]), k
+
+
+@pytest.mark.parametrize(("learner", "section", "pool"), [("ga", "ga", None), ("memetic", "memetic", 40), ("ga", "ga", 7)])
+def test_a_client_that_queues_nothing_on_done_is_told_of_its_jobs_at_the_next_stop(cfg, monkeypatch, learner, section, pool):
+    """The asynchronous client decides in poll() (done_queues = False), so the fast path does not
+    stop on a step that completed one of its jobs: it gathers them and the engine tells the client
+    at the next stop. Against stopping on every completed job: the same trials, learners and
+    engine counts, every job told exactly once (and released), in fewer compiled calls."""
+    from memetic_mj.engine import fused
+    from memetic_mj.experiments.asynchronous import AsyncClient
+
+    c = dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), schedule="async")})
+    spec = ExperimentSpec(learner, "kinematic", 3, 6, 11, c).validate()
+    calls, told = [], []
+    real_kernel, real_done, real_run = fused.kinematic_steps_kernel, AsyncClient.done, engine_trials.Engine.run
+    engines = []
+
+    def spy(*args):
+        calls.append(1)
+        return real_kernel(*args)
+
+    def done(self, jobs):
+        told.extend(j.id for j in jobs)
+        return real_done(self, jobs)
+
+    def run(self, clients, max_control_steps=None):
+        engines.append(self)
+        return real_run(self, clients, max_control_steps)
+
+    monkeypatch.setattr(fused, "kinematic_steps_kernel", spy)
+    monkeypatch.setattr(AsyncClient, "done", done)
+    monkeypatch.setattr(engine_trials.Engine, "run", run)
+    got = {}
+    for queues in (False, True):
+        monkeypatch.setattr(AsyncClient, "done_queues", queues)
+        calls.clear(), told.clear()
+        arrays, stats = _learner_engine(spec, pool)
+        eng = engines[-1]
+        assert sorted(told) == list(range(len(eng.jobs))) and all(j is None for j in eng.jobs)
+        got[queues] = arrays, stats, len(calls)
+    (late, late_stats, late_calls), (now, now_stats, now_calls) = got[False], got[True]
+    assert late_stats == now_stats
+    for k in now:
+        assert np.array_equal(late[k], now[k]), k
+    assert late_calls < now_calls

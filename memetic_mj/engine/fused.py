@@ -153,19 +153,24 @@ def kinematic_steps_kernel(  # pragma: no cover - compiled
     ids, out, states, t, max_steps, diverged, active, slot_table, n_states,
     scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
     slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
-    fin_ids, done_jobs, run_ids, actions, ids_buf, budget, queued,
+    fin_ids, done_jobs, run_ids, actions, ids_buf, budget, queued, stop_on_done, done_buf,
 ):  # fmt: skip
     """Up to ``budget`` kinematic control steps, each on the slots the one before left running:
     the kinematic backend's observation of the slots (into ``out``/``states``),
     :func:`decide_kernel`, and the backend's exact step of the slots still running. It goes on
     for as long as the engine's Python would have nothing to do after a step: it stops after
     the ``budget``-th step and after any step that completed a job, left no slot running, or
-    freed a slot while trials are ``queued``. The engine then does the last step's Python.
-    Returns (steps taken, slots stepped over all of them, and the last step's trials ended, jobs
-    completed and slots still running, as :func:`decide_kernel` returns them)."""
+    freed a slot while trials are ``queued``. Without ``stop_on_done`` (a client whose
+    :meth:`~memetic_mj.engine.trials.Client.done` never queues work), a completed job does not
+    stop it: the jobs completed on all its steps are gathered (in ``done_buf``, then
+    ``done_jobs``), and the engine tells them at the stop. The engine then does the last step's
+    Python. Returns (steps taken, slots stepped over all of them, and the last step's trials
+    ended, jobs completed (on every step, without ``stop_on_done``) and slots still running, as
+    :func:`decide_kernel` returns them)."""
     cur = ids
     rigs = 0
     k = 0
+    n_gathered = 0
     while True:
         k += 1
         for j in range(cur.shape[0]):
@@ -182,7 +187,15 @@ def kinematic_steps_kernel(  # pragma: no cover - compiled
             i = run_ids[j]
             step_one(st, i, kconst[slot_build[i], actions[j]])
         rigs += n_run
-        if k >= budget or n_done or not n_run or (n_fin and queued):
+        if not stop_on_done:  # gather this step's completed jobs: each completes once, so at most one per slot
+            for j in range(n_done):
+                done_buf[n_gathered + j] = done_jobs[j]
+            n_gathered += n_done
+        if k >= budget or (n_done and stop_on_done) or not n_run or (n_fin and queued):
+            if not stop_on_done:
+                for j in range(n_gathered):
+                    done_jobs[j] = done_buf[j]
+                n_done = n_gathered
             return k, rigs, n_fin, n_done, n_run
         for j in range(n_run):  # the next step's slots: the ones still running, ascending
             ids_buf[j] = run_ids[j]

@@ -113,7 +113,10 @@ class Client(Protocol):
     # outcomes are recorded (and whenever the pool runs dry), for a client that decides on the
     # state of trials still running, such as the asynchronous schedule's; ``progress()`` gives
     # :meth:`Engine.progress` of this client; with ``poll_every`` = n (an int attribute), only
-    # every n-th of those calls is made while trials run (the ones when the pool runs dry always)
+    # every n-th of those calls is made while trials run (the ones when the pool runs dry always);
+    # ``done_queues = False`` (a bool attribute): ``done`` never returns jobs (such a client
+    # decides in ``poll``), so the kinematic fast path may tell it of completed jobs a few
+    # control steps late, at its next stop
 
 
 def _part(x, j0: int, k: int) -> np.ndarray:
@@ -317,15 +320,18 @@ class Engine:
         if kin is not None:
             from memetic_mj.engine.fused import kinematic_steps_kernel
 
-            ids_buf = np.empty(m, np.int64)
+            ids_buf, done_buf = np.empty(m, np.int64), np.empty(m, np.int64)
+            stop_on_done = bool(getattr(client, "done_queues", True))
 
             def step_kinematic(ids, budget):
                 """Up to ``budget`` control steps in one compiled call (kinematic_steps_kernel): the
                 steps before its last are ones after which Python would have done nothing (no job
-                completed, nothing to start in freed slots, no poll or release due), so only
-                their poll counts are kept here. Returns (slots running after the last step,
-                steps taken, slots stepped)."""
-                k, rigs, n_fin, n_done, n_run = kinematic_steps_kernel(*kin, *tail(ids), ids_buf, budget, bool(self.queue))
+                completed, or only jobs of a client that queues nothing on them; nothing to start
+                in freed slots; no poll or release due), so only their poll counts are kept here.
+                Returns (slots running after the last step, steps taken, slots stepped)."""
+                k, rigs, n_fin, n_done, n_run = kinematic_steps_kernel(
+                    *kin, *tail(ids), ids_buf, budget, bool(self.queue), stop_on_done, done_buf
+                )
                 if k > 1:
                     for c in self.polling:
                         self._poll_calls[c] += k - 1

@@ -115,6 +115,8 @@ class AsyncClient:
         tables = None if a.tables is None else a.tables.reshape(*shape, -1)
         return self._jobs(runs, robots, Ask(a.goal.reshape(shape), a.hitch.reshape(shape), tables))
 
+    done_queues = False  # done() never queues work: the engine may tell it of completed jobs late
+
     def done(self, jobs: list[Job]) -> list[Job]:
         return []  # events are decided in poll(), on the fleet clock
 
