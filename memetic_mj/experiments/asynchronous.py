@@ -31,10 +31,11 @@ from memetic_mj.rig.task import Outcome
 from memetic_mj.rng import RunRngs
 
 _NEVER = np.iinfo(np.int64).max
-POLL_EVERY = 8
+POLL_EVERY = 32
 """Control steps between the passes that handle events while trials run, on the kinematic
-backend (:meth:`AsyncClient.poll`). On MuJoCo, where the physics outweighs a pass, events are
-handled every control step, so that no rig idles."""
+backend (:meth:`AsyncClient.poll`): a freed slot there costs nothing while it waits, a pass
+about as much as tens of control steps of a short run (docs: Performance). On MuJoCo, where the
+physics outweighs a pass, events are handled every control step, so that no rig idles."""
 _RUNNING_CODE = int(Outcome.RUNNING)
 EVENTS_PER_DRAW = 32
 """Events' worth of uniforms drawn ahead per run for a compiled event handler (the draws left
