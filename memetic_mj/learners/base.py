@@ -129,6 +129,22 @@ def next_event(key, pending, run):  # pragma: no cover - compiled
 next_event = compiled(next_event, inline=True)
 
 
+def roulette_pick(cum, x):  # pragma: no cover - compiled
+    """The roulette's pick: how many of the cumulative weights ``cum`` (never decreasing) are
+    <= ``x``, capped at the last index, as ``min((cum <= x).sum(), len(cum) - 1)``; by bisection."""
+    lo, hi = 0, cum.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if cum[mid] <= x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return min(lo, cum.shape[0] - 1)
+
+
+roulette_pick = compiled(roulette_pick, inline=True)
+
+
 def end_event(
     key,
     pending,

@@ -40,7 +40,17 @@ import numpy as np
 
 from memetic_mj.config import ConfigError, check, check_range
 from memetic_mj.jit import compiled
-from memetic_mj.learners.base import SCHEDULES, Ask, EventClock, Learner, Told, end_event, next_event, random_tables
+from memetic_mj.learners.base import (
+    SCHEDULES,
+    Ask,
+    EventClock,
+    Learner,
+    Told,
+    end_event,
+    next_event,
+    random_tables,
+    roulette_pick,
+)
 from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
 
@@ -190,15 +200,7 @@ def _next_generation_kernel(tables, runs, fitness, u, ne, n_pairs, rate, old, cu
         mut = cuts + 2 * n_pairs
         for k in range(n_pairs):
             for h in range(2):
-                x = u[j, at + 2 * k + h] * c
-                lo, hi = 0, p  # how many cum[i] <= x (cum never decreases)
-                while lo < hi:
-                    mid = (lo + hi) // 2
-                    if cum[mid] <= x:
-                        lo = mid + 1
-                    else:
-                        hi = mid
-                par[h] = min(lo, p - 1)
+                par[h] = roulette_pick(cum, u[j, at + 2 * k + h] * c)
             a = int(math.floor(u[j, cuts + 2 * k] * (n_loci - 1))) + 1  # crossover_points
             b = int(math.floor(u[j, cuts + 2 * k + 1] * (n_loci - 2))) + 1
             if b >= a:

@@ -43,7 +43,17 @@ import numpy as np
 from memetic_mj.config import check, check_range
 from memetic_mj.engine.eligibility import apply_feedback
 from memetic_mj.jit import compiled
-from memetic_mj.learners.base import SCHEDULES, Ask, EventClock, Learner, Told, end_event, next_event, random_tables
+from memetic_mj.learners.base import (
+    SCHEDULES,
+    Ask,
+    EventClock,
+    Learner,
+    Told,
+    end_event,
+    next_event,
+    random_tables,
+    roulette_pick,
+)
 from memetic_mj.rig.task import sample_start
 from memetic_mj.rng import Rng, uniform
 
@@ -313,15 +323,7 @@ def _learn_and_imitate_kernel(  # pragma: no cover - compiled
                 tables[r, q, loc], scores[r, q, loc] = own_t[q, loc], own_s[q, loc]
                 if not failed[j, q] or u[j, 0, q, loc] < max(own_s[q, loc], 0.0):
                     continue  # succeeded, or kept its allele
-                x = u[j, 1, q, loc] * c
-                lo, hi = 0, p  # how many cum[d] <= x: cum never decreases, so a bisection
-                while lo < hi:
-                    mid = (lo + hi) // 2
-                    if cum[mid] <= x:
-                        lo = mid + 1
-                    else:
-                        hi = mid
-                d = min(lo, p - 1)
+                d = roulette_pick(cum, u[j, 1, q, loc] * c)  # the donor
                 tables[r, q, loc] = own_t[d, loc]
                 if mode == 1:
                     scores[r, q, loc] = own_s[d, loc]
