@@ -55,3 +55,13 @@ def uniform(rng: Rng, shape: tuple[int, ...]) -> np.ndarray:
             raise ValueError(f"shape {shape} must lead with the run count {len(rng)}")
         return np.stack([g.random(shape[1:]) for g in rng.generators])
     raise TypeError(f"expected numpy.random.Generator or RunRngs, got {type(rng).__name__}")
+
+
+def uniform_in_turn(rng: Rng, n: int, sizes: tuple[int, ...]) -> np.ndarray:
+    """(n, sum(sizes)) uniforms for ``n`` runs: each kind of draw, ``sizes[k]`` per run, as the
+    calls ``uniform(rng, (n, sizes[0]))``, ``uniform(rng, (n, sizes[1]))``, ... would draw them,
+    side by side. With :class:`RunRngs` a run's kinds follow each other in its own stream, so
+    one call draws them all."""
+    if isinstance(rng, RunRngs):
+        return uniform(rng, (n, sum(sizes)))
+    return np.concatenate([uniform(rng, (n, m)) for m in sizes], axis=1)

@@ -52,7 +52,7 @@ from memetic_mj.learners.base import (
     roulette_pick,
 )
 from memetic_mj.rig.task import sample_start
-from memetic_mj.rng import Rng, uniform
+from memetic_mj.rng import Rng, uniform, uniform_in_turn
 
 STEADY_STATE_RULES = ("matched", "keep_if_top")
 
@@ -161,10 +161,7 @@ def next_generation_in_place(rng: Rng, tables: np.ndarray, runs: np.ndarray, fit
     n_children = p - ne
     n_pairs = (n_children + 1) // 2
     sizes = (p if ne else 0, 2 * n_pairs, 2 * n_pairs, n_children * n_loci)  # ties, parents, cuts, mutation
-    if isinstance(rng, np.random.Generator):  # one stream: each kind of draw for all runs, in turn
-        u = np.concatenate([uniform(rng, (n, m)) for m in sizes], axis=1)
-    else:  # a run's own stream: its draws of each kind in turn (the same numbers)
-        u = uniform(rng, (n, sum(sizes)))
+    u = uniform_in_turn(rng, n, sizes)
     _next_generation_kernel(
         tables, np.asarray(runs, np.int64), np.ascontiguousarray(fitness, float), u, ne, n_pairs, float(cfg.mutation_rate),
         np.empty((p, n_loci), tables.dtype), np.empty(p), np.zeros(p, np.bool_), np.empty(ne, np.int64),

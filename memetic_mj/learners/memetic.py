@@ -55,7 +55,7 @@ from memetic_mj.learners.base import (
     roulette_pick,
 )
 from memetic_mj.rig.task import sample_start
-from memetic_mj.rng import Rng, uniform
+from memetic_mj.rng import Rng, uniform, uniform_in_turn
 
 SPLICINGS = ("cell", "region")
 
@@ -281,9 +281,6 @@ def splice(rng: Rng, tables: np.ndarray, scores: np.ndarray, failed: np.ndarray,
     return new_tables, replace, at_donor
 
 
-_IMITATED = {"keep": 0, "donor": 1, "reset": 2}
-
-
 def learn_and_imitate(rng: Rng, tables, scores, runs, traces, feedback, failed, cfg: MemeticConfig) -> None:
     """The paper's generational update of runs ``runs`` in place, in one compiled pass: Eq. 3
     with the flip (:func:`memetic_mj.engine.eligibility.apply_feedback`), then :func:`imitate`
@@ -291,14 +288,11 @@ def learn_and_imitate(rng: Rng, tables, scores, runs, traces, feedback, failed, 
     run's (R, P, L) state arrays; ``traces`` (n, P, L) and ``feedback`` (n, P) of runs ``runs``
     (distinct rows)."""
     n, p, n_loci = traces.shape
-    if isinstance(rng, np.random.Generator):  # one stream: all retention uniforms, then all donor ones
-        u = np.stack([uniform(rng, (n, p, n_loci)), uniform(rng, (n, p, n_loci))], axis=1)
-    else:  # a run's own stream: its retention uniforms, then its donor ones (the same numbers)
-        u = uniform(rng, (n, 2, p, n_loci))
+    u = uniform_in_turn(rng, n, (p * n_loci, p * n_loci)).reshape(n, 2, p, n_loci)  # retention, then donor uniforms
     _learn_and_imitate_kernel(
         tables, scores, np.asarray(runs, np.int64), np.ascontiguousarray(traces, float),
         np.ascontiguousarray(feedback, float), np.ascontiguousarray(failed, np.bool_), u, float(cfg.allele_bonus),
-        _IMITATED[cfg.imitated_score], np.empty((p, n_loci), tables.dtype), np.empty((p, n_loci)), np.empty(p),
+        IMITATED_SCORES.index(cfg.imitated_score), np.empty((p, n_loci), tables.dtype), np.empty((p, n_loci)), np.empty(p),
     )  # fmt: skip
 
 
