@@ -32,7 +32,15 @@ FILE`` runs any other file of the same format. The format (README, "Write your o
     superiority | equivalence | interaction, ``series`` or ``pairs`` ([A, B, C, D] quads for an
     interaction: A - B > C - D), ``axis``, ``at``, optional ``window``,
     ``threshold``, ``margin``, ``alpha``, ``comparison`` and ``at_label``), ``report`` (as-found
-    differences: ``key``, ``title``, ``pairs``, ``axis``, ``at``) and ``waiting``.
+    differences: ``key``, ``title``, ``pairs``, ``axis``, ``at``) and ``waiting``. A superiority or
+    interaction check may set ``sesoi``, its smallest effect of interest (default 0): the check
+    is contradicted when the difference is shown to lie below it.
+``[design]``
+    a group-sequential design (optional): ``spending`` (the error-spending rule over the looks,
+    ``pocock`` or ``obrien_fleming``, Lan-DeMets), and per backend a table
+    (``[design.mujoco]``) with ``looks`` (increasing run counts per experiment at which the
+    checks are decided; the last is the most runs any experiment gets) and ``cap_core_hours``
+    (the most compute the study may spend on that backend).
 
 Every name a figure or a claim uses must be one of the file's experiments; every error names the
 file and the field.
@@ -64,6 +72,8 @@ AT_LABEL = {
     "total_trials": "{} total trials",
     "fleet_time_s": "fleet time {} s",
 }
+SPENDING = ("pocock", "obrien_fleming")
+"""Lan-DeMets error-spending rules a sequential design may name."""
 STEP = "step"
 """``every`` / ``window`` value: one of the learner's steps (a trial, or a generation)."""
 
@@ -126,6 +136,9 @@ class Check:
     margin: float | None = None
     comparison: str | None = None
     at_label: str = "{}"
+    sesoi: float = 0.0
+    """The smallest effect of interest (superiority and interaction): a difference shown to lie
+    below it contradicts the check."""
 
     @property
     def experiments(self) -> tuple[str, ...]:
@@ -180,6 +193,22 @@ class Sweep:
 
 
 @dataclass(frozen=True)
+class Design:
+    """A group-sequential design (``[design]``): the looks (runs per experiment at which the
+    checks are decided) and the compute cap, per backend, and the error-spending rule."""
+
+    spending: str
+    looks: dict[str, tuple[int, ...]]
+    cap_core_hours: dict[str, float]
+
+    def on(self, backend: str) -> tuple[tuple[int, ...], float] | None:
+        """(looks, cap in core-hours) on ``backend``, or None where the design names none."""
+        if backend in self.looks:
+            return self.looks[backend], self.cap_core_hours[backend]
+        return None
+
+
+@dataclass(frozen=True)
 class Study:
     name: str
     title: str
@@ -194,6 +223,7 @@ class Study:
     sha256: str
     ablation_claims: tuple | None = None
     sweeps: tuple[Sweep, ...] = ()
+    design: Design | None = None
 
     def budget(self, name: str, backend: str, override: dict[str, int] | None = None) -> int:
         """Trials per robot of budget ``name`` on ``backend`` (an override wins)."""
@@ -331,7 +361,7 @@ def _check(path: str, where: str, t: dict, names: dict, alpha: float) -> Check:
         path,
         where,
         t,
-        ("kind", "series", "pairs", "axis", "at", "window", "alpha", "threshold", "margin", "comparison", "at_label"),
+        ("kind", "series", "pairs", "axis", "at", "window", "alpha", "threshold", "margin", "comparison", "at_label", "sesoi"),
     )
     kind = r.str("kind", choices=KINDS)
     axis = r.str("axis", choices=AXES)
@@ -364,6 +394,10 @@ def _check(path: str, where: str, t: dict, names: dict, alpha: float) -> Check:
             c["margin"] = r.open_num("margin", ..., 0, 1)
         elif r.has("margin"):
             r.fail(f"{where}: a {kind} check takes no margin")
+    if r.has("sesoi"):
+        if kind not in ("superiority", "interaction"):
+            r.fail(f"{where}: a {kind} check takes no sesoi (superiority and interaction checks do; equivalence has its margin)")
+        c["sesoi"] = r.num("sesoi", lo=0, hi=1)
     return Check(**c)
 
 
@@ -484,13 +518,35 @@ def _experiment(path: str, where: str, t: dict, budgets: dict) -> StudyExperimen
     )
 
 
+def _design(path: str, t: Any) -> Design:
+    r = _Reader(path, "[design]", t, ("spending",) + BACKENDS)
+    looks, caps = {}, {}
+    for backend in BACKENDS:
+        if not r.has(backend):
+            continue
+        b = _Reader(path, f"[design.{backend}]", r.table(backend), ("looks", "cap_core_hours"))
+        seq = b.list("looks")
+        prev = 1
+        for n in seq:
+            if isinstance(n, bool) or not isinstance(n, int) or n <= prev:
+                b.fail(f"[design.{backend}].looks must be increasing integers of at least 2 runs, got {seq!r}")
+            prev = n
+        looks[backend] = tuple(seq)
+        caps[backend] = float(b.num("cap_core_hours", lo=0))
+        if caps[backend] <= 0:
+            b.fail(f"[design.{backend}].cap_core_hours must be positive")
+    if not looks:
+        r.fail(f"[design] gives no backend's looks (add [design.{BACKENDS[0]}] with looks = [...])")
+    return Design(r.str("spending", choices=SPENDING), looks, caps)
+
+
 def load_study(path: str | Path = PAPER) -> Study:
     """Read and check a study file (module doc); any problem is a ConfigError naming the file
     and the field."""
     p = Path(path)
     data = read_toml(p)
     shown = str(path)
-    top = _Reader(shown, "the file", data, ("study", "budgets", "experiments", "figures", "sweeps", "claims"))
+    top = _Reader(shown, "the file", data, ("study", "budgets", "experiments", "figures", "sweeps", "claims", "design"))
     s = _Reader(shown, "[study]", top.table("study"), ("name", "title", "alpha", "power", "min_evaluated", "ablation_claims"))
     alpha = s.open_num("alpha", 0.05, 0, 0.5)
     budgets = {}
@@ -546,6 +602,7 @@ def load_study(path: str | Path = PAPER) -> Study:
         sha256=hashlib.sha256(p.read_bytes()).hexdigest(),
         ablation_claims=None if ablation is None else tuple(ablation),
         sweeps=sweeps,
+        design=_design(shown, top.table("design")) if top.has("design") else None,
     )
 
 
