@@ -37,134 +37,49 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
+from memetic_mj.analysis.checks import (
+    CONTRADICTED,
+    HOLDS,
+    KINDS,
+    NOT_EVALUATED,
+    NOT_RESOLVED,
+    equivalence_row,
+    interaction_row,
+    level,
+    needed,
+    number,
+    pct,
+    r4,
+    superiority_row,
+    threshold_row,
+    value,
+    var,
+)
 from memetic_mj.analysis.curves import mean_ci95
-from memetic_mj.analysis.stats import LEVEL_FACTOR, RUNS_LIMIT, runs_needed, welch_test
+from memetic_mj.analysis.stats import LEVEL_FACTOR, welch_test
 from memetic_mj.results_io import atomic_write_bytes, write_json
 
-HOLDS, CONTRADICTED, NOT_RESOLVED, NOT_EVALUATED = "holds", "contradicted", "not resolved", "not evaluated"
 VERDICTS = (HOLDS, CONTRADICTED, NOT_RESOLVED, NOT_EVALUATED)
 POINTS = ("window", "point")
 TEST = "skewness-corrected t test over runs (Welch's for two groups, Student's for one; Hall's correction)"
 
-
-def value(e, axis: str, x: float, window: float, points: str = "window"):
-    """Per-run values of experiment ``e`` at ``x`` on ``axis`` (None where not evaluable).
-    ``points`` "point": trials-per-robot and total-trials values are single curve points (the
-    step that ends at x), the ablation's variant (d)."""
-    if e is None:
-        return None
-    if axis == "trials_per_robot":
-        return e.window(e.tpr, x, e.spec.trials_per_step if points == "point" else window)
-    if axis == "total_trials":
-        return e.window(e.total, x, e.spec.trials_per_step * e.spec.population if points == "point" else window)
-    if axis == "generation":
-        return e.window(np.arange(1, len(e.tpr) + 1), x, window) if e.spec.algo.generational else None
-    return e.at_time(x, window)
+# the check kinds' row functions under their former names here (tests, mutation rounds)
+_r, _var, _pct, _num, _needed = r4, var, pct, number, needed
+_superiority, _equivalence, _threshold = superiority_row, equivalence_row, threshold_row
 
 
-def _r(v) -> float:
-    return round(float(v), 4)
-
-
-def _var(v: np.ndarray) -> float:
-    return float(np.var(v, ddof=1)) if len(v) > 1 else 0.0
-
-
-def _needed(gap: float, variances: tuple[float, ...], alpha: float, power: float) -> dict:
-    n = runs_needed(gap, variances, alpha, power)
-    if n is None:
-        return {
-            "runs_needed": None,
-            "runs_needed_why": f"no number of runs up to {RUNS_LIMIT:,} would: the difference is (within a hair of) "
-            "zero or the margin",
-        }
-    return {"runs_needed": n}
+def _interaction(names, loaded, check, x, where, short, power, points):
+    return interaction_row(names, loaded, check, x, where, short, power, points)
 
 
 def _where(x: float, label: str) -> str:
     return label.format(int(x) if float(x).is_integer() else x)
 
 
-def _superiority(a, b, la: str, lb: str, where: str, alpha: float, power: float) -> dict:
-    c = {"comparison": f"{la} > {lb}", "at": where, "evaluated": a is not None and b is not None}
-    if not c["evaluated"]:
-        return c
-    t = welch_test(a, b)
-    c |= {"mean_a": _r(a.mean()), "mean_b": _r(b.mean()), "p": t["p"], "p_reverse": t["p_reverse"]}
-    c["verdict"] = HOLDS if t["p"] < alpha else CONTRADICTED if t["p_reverse"] < alpha else NOT_RESOLVED
-    if c["verdict"] == NOT_RESOLVED:
-        c |= _needed(t["diff"], (_var(a), _var(b)), alpha, power)
-    return c
+def _last(e, axis) -> float:
+    from memetic_mj.analysis.axis import axis as named
 
-
-def _equivalence(a, b, text: str, where: str, margin: float, alpha: float, power: float) -> dict:
-    c = {"comparison": text, "at": where, "evaluated": a is not None and b is not None}
-    if not c["evaluated"]:
-        return c
-    t = welch_test(a, b, level=1 - 2 * alpha)
-    d, (lo, hi) = t["diff"], t["ci"]
-    c |= {"diff": _r(d), "ci": [_r(lo), _r(hi)], "ci_level": round(1 - 2 * alpha, 6), "margin": margin}
-    c["verdict"] = HOLDS if -margin < lo and hi < margin else CONTRADICTED if lo >= margin or hi <= -margin else NOT_RESOLVED
-    if c["verdict"] == NOT_RESOLVED:
-        c |= _needed(margin - abs(d), (_var(a), _var(b)), alpha, power)
-    return c
-
-
-def _interaction(names, loaded, check, x, where: str, short: dict, power: float, points: str) -> dict:
-    """A - B > C - D: the superiority test of the per-run differences (module doc)."""
-    v = [value(loaded.get(n), check.axis, x, check.window, points) for n in names]
-    a, b, c, d = (short[n] for n in names)
-    text = check.comparison or f"({a} - {b}) > ({c} - {d})"
-    if any(x_ is None for x_ in v):
-        return {"comparison": text, "at": where, "evaluated": False}
-    n1, n2 = min(len(v[0]), len(v[1])), min(len(v[2]), len(v[3]))
-    row = _superiority(v[0][:n1] - v[1][:n1], v[2][:n2] - v[3][:n2], "", "", where, LEVEL_FACTOR * check.alpha, power)
-    return row | {"comparison": text, "means": [_r(x_.mean()) for x_ in v]}
-
-
-def _threshold(e, v, check, where: str, label: str, power: float, points: str) -> dict:
-    text = check.comparison or f"{label} success > {check.threshold:g}"
-    c = {"comparison": text, "at": where, "evaluated": v is not None}
-    if v is None:
-        return c
-    alpha = LEVEL_FACTOR * check.alpha
-    t = welch_test(v, None, level=1 - 2 * alpha)
-    lo, hi = t["ci"]
-    c |= {
-        "mean": _r(v.mean()),
-        "lower_bound": _r(lo),
-        "upper_bound": _r(hi),
-        "bound_level": round(1 - alpha, 6),
-        "threshold": check.threshold,
-    }
-    c["verdict"] = HOLDS if lo > check.threshold else CONTRADICTED if hi <= check.threshold else NOT_RESOLVED
-    if c["verdict"] == NOT_RESOLVED:
-        c |= _needed(v.mean() - check.threshold, (_var(v),), alpha, power)
-    # the curve behind it: the first window (of the check's width) whose mean over runs reaches
-    # the threshold, and the last window's mean
-    w = check.window
-    ends = np.arange(w, _last(e, check.axis) + 1e-9, w)
-    curve = [value(e, check.axis, x, w, points) for x in ends]
-    means = np.array([v_.mean() for v_ in curve if v_ is not None])
-    if means.size:
-        reach = np.flatnonzero(means >= check.threshold)
-        c["first_window_reaching_threshold"] = _num(ends[reach[0]]) if reach.size else None
-        c["final_window_mean"] = _r(means[-1])
-    return c
-
-
-def _num(x: float):
-    return int(x) if float(x).is_integer() else float(x)
-
-
-def _last(e, axis: str) -> float:
-    if axis == "trials_per_robot":
-        return float(e.tpr[-1])
-    if axis == "total_trials":
-        return float(e.total[-1])
-    return float(len(e.tpr))
+    return named(axis).last(e)
 
 
 def _as_found(a, b, la: str, lb: str, where: str, alpha: float) -> dict:
@@ -188,15 +103,7 @@ def _pct(x: float) -> str:
 
 
 def _describe(check) -> str:
-    w = f"window {check.window:g} ({check.axis.replace('_', ' ')})"
-    a = LEVEL_FACTOR * check.alpha
-    if check.kind == "superiority":
-        return f"superiority, one-sided at {a:g} (alpha {check.alpha:g}), {w}"
-    if check.kind == "equivalence":
-        return f"equivalence: the {_pct(1 - 2 * a)} interval of the difference within +-{check.margin:g}, {w}"
-    if check.kind == "interaction":
-        return f"interaction (A - B > C - D, runs paired by index), one-sided at {a:g} (alpha {check.alpha:g}), {w}"
-    return f"threshold: the one-sided {_pct(1 - a)} bound of the mean against {check.threshold:g}, {w}"
+    return check.checker.describe(check)
 
 
 def claim_verdict(checks: list[dict], min_evaluated: float) -> str:
@@ -233,29 +140,7 @@ def evaluate_claims(study, loaded: dict, points: str = "window") -> list[dict]:
         checks = []
         for ch in claim.checks:
             for x in ch.at:
-                where = _where(x, ch.at_label)
-                if ch.kind == "threshold":
-                    e = loaded.get(ch.series)
-                    row = _threshold(e, value(e, ch.axis, x, ch.window, points), ch, where, short[ch.series], study.power, points)
-                    row["experiments"] = [ch.series]
-                    checks.append(row)
-                    continue
-                for names in ch.pairs:
-                    if ch.kind == "interaction":
-                        row = _interaction(names, loaded, ch, x, where, short, study.power, points)
-                        row["experiments"] = list(names)
-                        checks.append(row)
-                        continue
-                    a, b = names
-                    va = value(loaded.get(a), ch.axis, x, ch.window, points)
-                    vb = value(loaded.get(b), ch.axis, x, ch.window, points)
-                    if ch.kind == "superiority":
-                        row = _superiority(va, vb, short[a], short[b], where, LEVEL_FACTOR * ch.alpha, study.power)
-                    else:
-                        text = ch.comparison or f"|{short[a]} - {short[b]}| < {ch.margin:g}"
-                        row = _equivalence(va, vb, text, where, ch.margin, LEVEL_FACTOR * ch.alpha, study.power)
-                    row["experiments"] = [a, b]
-                    checks.append(row)
+                checks += ch.checker.rows(ch, loaded, x, _where(x, ch.at_label), short, study.power, points)
         out = {
             "id": claim.id,
             "figure": claim.figure,
@@ -278,7 +163,7 @@ def evaluate_claims(study, loaded: dict, points: str = "window") -> list[dict]:
                     short[a],
                     short[b],
                     _where(x, rp.at_label),
-                    LEVEL_FACTOR * study.alpha,
+                    level(study.alpha),
                 )
                 for x in rp.at
                 for a, b in rp.pairs
@@ -312,29 +197,16 @@ def runs_needed_total(claims: list[dict], runs: dict[str, int]) -> dict:
 WORD_MD = {HOLDS: "**holds**", CONTRADICTED: "**contradicted**", NOT_RESOLVED: "not resolved", NOT_EVALUATED: "not evaluated"}
 
 
-def _fmt(c: dict) -> str:
-    if not c["evaluated"]:
-        return f"{c['comparison']} at {c['at']}: not evaluated (outside the budget)"
-    if "p" in c and "mean_a" in c:
-        text = f"{c['comparison']} at {c['at']}: means {c['mean_a']:.3f} vs {c['mean_b']:.3f}, p = {c['p']:.2g}"
-        text += f" (reverse {c['p_reverse']:.2g})"
-    elif "ci" in c:
-        text = (
-            f"{c['comparison']} at {c['at']}: diff {c['diff']:+.3f}, {_pct(c['ci_level'])} CI [{c['ci'][0]:+.3f}, "
-            f"{c['ci'][1]:+.3f}] against +-{c['margin']:g}"
-        )
-    else:
-        first = c.get("first_window_reaching_threshold")
-        text = (
-            f"{c['comparison']} at {c['at']}: mean {c['mean']:.3f}, {_pct(c['bound_level'])} bounds [{c['lower_bound']:.3f}, "
-            f"{c['upper_bound']:.3f}]; the first window with mean >= {c['threshold']:g} ends at {first}; the last "
-            f"window's mean {c.get('final_window_mean', float('nan')):.3f}"
-        )
-    text += f" -> {c['verdict']}"
-    if c["verdict"] == NOT_RESOLVED:
-        n = c.get("runs_needed")
-        text += f" ({n} runs per experiment would resolve it)" if n else f" ({c.get('runs_needed_why')})"
-    return text
+def _fmt(c: dict, kind: str | None = None) -> str:
+    """A row's report line, by its check's kind (without one: the kind its numbers show)."""
+    if kind is None:
+        kind = "superiority" if "mean_a" in c else "equivalence" if "ci" in c else "threshold"
+    return KINDS[kind].line(c)
+
+
+def _kinds(claim) -> list[str]:
+    """The kind of each of a claim's rows, in the order :func:`evaluate_claims` writes them."""
+    return [ch.kind for ch in claim.checks for _ in ch.at for _ in (ch.pairs or (None,))]
 
 
 def write_claims(
@@ -400,7 +272,9 @@ def write_claims(
     lines += [f"| {c['id']} | {c['figure']} | {c['claim']} | {WORD_MD[c['verdict']]} |" for c in claims]
     for c in claims:
         lines += ["", f"## {c['id']}. {c['claim']} ({c['figure']}): {WORD_MD[c['verdict']]}", "", f"Test: {c['test']}.", ""]
-        lines += [f"- {_fmt(ch)}" for ch in c["checks"]]
+        spec = next((cl for cl in study.claims if cl.id == c["id"]), None) if study else None
+        kinds = _kinds(spec) if spec is not None else [None] * len(c["checks"])
+        lines += [f"- {_fmt(ch, kind)}" for ch, kind in zip(c["checks"], kinds, strict=True)]
         if c.get("dropped"):
             n = len(c["checks"])
             share = study.min_evaluated if study else 0.75

@@ -54,7 +54,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from memetic_mj.analysis.fleet import FLEET_WINDOW_S
+from memetic_mj.analysis.axis import AXES as _AXES
+from memetic_mj.analysis.checks import KINDS as CHECK_KINDS
 from memetic_mj.config import ConfigError, read_toml
 from memetic_mj.rig import BACKENDS
 
@@ -62,16 +63,13 @@ STUDIES_DIR = Path(__file__).resolve().parent.parent / "studies"
 PAPER = STUDIES_DIR / "paper.toml"
 """The paper's study file, shipped in the package."""
 
-AXES = ("trials_per_robot", "generation", "total_trials", "fleet_time_s")
-KINDS = ("threshold", "superiority", "equivalence", "interaction")
-CLAIM_WINDOW = {"trials_per_robot": 10, "generation": 1, "total_trials": 100, "fleet_time_s": FLEET_WINDOW_S}
+AXES = tuple(_AXES)
+"""The axes' names (:mod:`memetic_mj.analysis.axis`: each an object with its own behaviour)."""
+KINDS = tuple(CHECK_KINDS)
+"""The check kinds' names (:mod:`memetic_mj.analysis.checks`: one class each)."""
+CLAIM_WINDOW = {a: ax.window for a, ax in _AXES.items()}
 """A check's default window (the value at x is each run's mean success over (x - window, x])."""
-AT_LABEL = {
-    "trials_per_robot": "{} trials per robot",
-    "generation": "generation {}",
-    "total_trials": "{} total trials",
-    "fleet_time_s": "fleet time {} s",
-}
+AT_LABEL = {a: ax.at_label for a, ax in _AXES.items()}
 SPENDING = ("pocock", "obrien_fleming")
 """Lan-DeMets error-spending rules a sequential design may name."""
 STEP = "step"
@@ -143,6 +141,12 @@ class Check:
     @property
     def experiments(self) -> tuple[str, ...]:
         return (self.series,) if self.series else tuple(dict.fromkeys(n for p in self.pairs for n in p))
+
+    @property
+    def checker(self):
+        """The check's kind (:class:`memetic_mj.analysis.checks.CheckKind`): how it is decided,
+        described and reported."""
+        return CHECK_KINDS[self.kind]
 
 
 @dataclass(frozen=True)
@@ -361,10 +365,10 @@ def _check(path: str, where: str, t: dict, names: dict, alpha: float) -> Check:
         path,
         where,
         t,
-        ("kind", "series", "pairs", "axis", "at", "window", "alpha", "threshold", "margin", "comparison", "at_label", "sesoi"),
+        _CHECK_KEYS,
     )
     kind = r.str("kind", choices=KINDS)
-    axis = r.str("axis", choices=AXES)
+    axis = _AXES[r.str("axis", choices=AXES)]
     c = {
         "kind": kind,
         "axis": axis,
@@ -378,32 +382,23 @@ def _check(path: str, where: str, t: dict, names: dict, alpha: float) -> Check:
         r.fail(f"{where}.window must be positive")
     if "{}" not in c["at_label"]:
         r.fail(f"{where}.at_label must hold {{}} where the position goes, got {c['at_label']!r}")
-    if kind == "threshold":
-        if r.has("pairs") or r.has("margin"):
-            r.fail(f"{where}: a threshold check takes 'series' and 'threshold', not pairs or a margin")
-        s = r.str("series")
-        if s not in names:
-            r.fail(f"{where}.series names '{s}', which is not an experiment of the study (known: {', '.join(names)})")
-        c["series"] = s
-        c["threshold"] = r.num("threshold", lo=0, hi=1)
-    else:
-        if r.has("series") or r.has("threshold"):
-            r.fail(f"{where}: a {kind} check takes 'pairs', not a series or a threshold")
-        c["pairs"] = _pairs(r, names, 4 if kind == "interaction" else 2)
-        if kind == "equivalence":
-            c["margin"] = r.open_num("margin", ..., 0, 1)
-        elif r.has("margin"):
-            r.fail(f"{where}: a {kind} check takes no margin")
+    c |= CHECK_KINDS[kind].parse(r, where, names)
     if r.has("sesoi"):
-        if kind not in ("superiority", "interaction"):
-            r.fail(f"{where}: a {kind} check takes no sesoi (superiority and interaction checks do; equivalence has its margin)")
+        if not CHECK_KINDS[kind].takes_sesoi:
+            takes = " and ".join(k for k, v in CHECK_KINDS.items() if v.takes_sesoi)
+            r.fail(f"{where}: a {kind} check takes no sesoi ({takes} checks do; equivalence has its margin)")
         c["sesoi"] = r.num("sesoi", lo=0, hi=1)
     return Check(**c)
 
 
+_COMMON_KEYS = ("kind", "series", "pairs", "axis", "at", "window", "alpha", "threshold", "margin", "comparison", "at_label")
+_CHECK_KEYS = tuple(dict.fromkeys(_COMMON_KEYS + tuple(k for kind in CHECK_KINDS.values() for k in kind.keys) + ("sesoi",)))
+"""A check table's keys: the common ones, then every kind's own."""
+
+
 def _report(path: str, where: str, t: dict, names: dict) -> Report:
     r = _Reader(path, where, t, ("key", "title", "pairs", "axis", "at", "window", "at_label"))
-    axis = r.str("axis", choices=AXES)
+    axis = _AXES[r.str("axis", choices=AXES)]
     return Report(
         key=r.str("key"),
         title=r.str("title", "As found (no verdict)"),
@@ -445,7 +440,7 @@ def _figure(path: str, where: str, t: dict, names: dict) -> Figure:
     for i, p in enumerate(raw_panels):
         pw = f"{where}.panels[{i}]" if r.has("panels") else where
         pr = _Reader(path, pw, {k: v for k, v in p.items() if v is not None}, ("axis", "xlabel", "title"))
-        axis = pr.str("axis", choices=AXES)
+        axis = _AXES[pr.str("axis", choices=AXES)]
         series = tuple(_series(path, f"{where}.series[{j}]", s, names, every, window, until) for j, s in enumerate(items))
         panels.append(Panel(axis, pr.str("xlabel", axis.replace("_", " ")), pr.str("title", ""), series))
     return Figure(file, r.str("title"), tuple(panels), _names(r, "only_with", names, default=[]))
@@ -456,7 +451,7 @@ def _sweep(path: str, where: str, t: dict, names: dict) -> Sweep:
     file = r.str("file")
     if not file.replace("_", "").replace("-", "").isalnum():
         r.fail(f"{where}.file must be a plain file name (letters, digits, - and _), got {file!r}")
-    axis = r.str("axis", choices=AXES)
+    axis = _AXES[r.str("axis", choices=AXES)]
     at = r.num("at", lo=0)
     window = r.num("window", CLAIM_WINDOW[axis], lo=0)
     if at <= 0 or window <= 0:

@@ -25,7 +25,7 @@ from memetic_mj.analysis.curves import mean_ci95, per_step_success
 from memetic_mj.analysis.fleet import time_curve
 from memetic_mj.analysis.loaded import Loaded
 from memetic_mj.analysis.plotting import plot_curves, plot_panels, plot_sweep
-from memetic_mj.analysis.study import AT_LABEL, STEP, Study, load_study
+from memetic_mj.analysis.study import STEP, Study, load_study
 from memetic_mj.config import ConfigError, Fleet, Regime
 from memetic_mj.experiments.context import RunContext
 from memetic_mj.experiments.execution import WorkerPool, ray_session
@@ -183,26 +183,18 @@ def _train_one(name: str, spec: ExperimentSpec, folder: Path, ctx: RunContext, o
     sctx.log(f"done in {time.perf_counter() - t0:.0f} s")
 
 
-def _ends(e: Loaded, axis: str, every, limit: float) -> np.ndarray:
-    x = _axis_x(e, axis)
+def _ends(e: Loaded, axis, every, limit: float) -> np.ndarray:
+    x = axis.xs(e)
     if every == STEP:
         return x[x <= limit]
     return np.arange(every, limit + 1, every)
 
 
-def _axis_x(e: Loaded, axis: str) -> np.ndarray:
-    if axis == "trials_per_robot":
-        return e.tpr
-    if axis == "total_trials":
-        return e.total
-    return np.arange(1, len(e.tpr) + 1)
-
-
 def _series(study: Study, s, e: Loaded, axis: str, loaded: dict[str, Loaded]) -> dict:
     meta = study.experiments[s.experiment]
-    x = _axis_x(e, axis)
-    width = e.spec.trials_per_step * (e.spec.population if axis == "total_trials" else 1) if s.window == STEP else s.window
-    caps = [_axis_x(loaded[n], axis)[-1] for n in s.until if n in loaded]
+    x = axis.xs(e)
+    width = axis.step_width(e.spec) if s.window == STEP else s.window
+    caps = [axis.xs(loaded[n])[-1] for n in s.until if n in loaded]
     ends = _ends(e, axis, s.every, max(caps) if caps else x[-1])
     vals = [e.window(x, end, width) for end in ends]
     ok = [i for i, v in enumerate(vals) if v is not None]
@@ -247,7 +239,7 @@ def figures(study: Study, loaded: dict[str, Loaded], out: Path, backend: str) ->
             continue
         panels = []
         for panel in fig.panels:
-            if panel.axis == "fleet_time_s":
+            if panel.axis.clock:
                 series = [
                     _time_series(study, s.experiment, loaded[s.experiment])
                     for s in panel.series
@@ -257,7 +249,7 @@ def figures(study: Study, loaded: dict[str, Loaded], out: Path, backend: str) ->
                 series = [
                     _series(study, s, loaded[s.experiment], panel.axis, loaded)
                     for s in panel.series
-                    if s.experiment in loaded and (panel.axis != "generation" or loaded[s.experiment].spec.algo.generational)
+                    if s.experiment in loaded and panel.axis.applies(loaded[s.experiment].spec)
                 ]
             panels.append((panel, series))
         if not any(series for _, series in panels):
@@ -295,7 +287,7 @@ def figures(study: Study, loaded: dict[str, Loaded], out: Path, backend: str) ->
 def sweep_figures(study: Study, loaded: dict[str, Loaded], out: Path, backend: str) -> list[str]:
     """Draw every sweep of the study (success at one position against a setting) with a point
     for each of its experiments that is loaded (PNG + the CSV behind it)."""
-    from memetic_mj.analysis.claims import value
+    from memetic_mj.analysis.checks import value
 
     written = []
     for sw in study.sweeps:
@@ -327,7 +319,7 @@ def sweep_figures(study: Study, loaded: dict[str, Loaded], out: Path, backend: s
         runs = sorted({r["runs"] for r in rows})
         on = sorted({loaded[r["experiment"]].spec.backend for r in rows})
         on_words = f"{backend} backend" if on == [backend] else f"{' and '.join(on)} backends"
-        where = AT_LABEL[sw.axis].format(int(sw.at) if float(sw.at).is_integer() else sw.at)
+        where = sw.axis.at_label.format(int(sw.at) if float(sw.at).is_integer() else sw.at)
         w = int(sw.window) if float(sw.window).is_integer() else sw.window
         tail = f"at {where} (window {w}), {on_words}, mean of {'/'.join(map(str, runs))} runs, 95% CI"
         plot_sweep(out / f"{sw.file}.png", lines, xlabel=sw.xlabel, title=f"{sw.title}\n{tail}")

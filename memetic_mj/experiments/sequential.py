@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import sys
 import threading
 import time
@@ -44,21 +43,6 @@ def look_dir(out: Path, name: str, look: int) -> Path:
     return out / name / f"look{look}"
 
 
-def trials_for(spec: ExperimentSpec, axis: str, x: float) -> int:
-    """Trials per robot a run of ``spec`` needs to reach position ``x`` on ``axis`` (whole
-    steps; the fleet clock, which a run's trials cannot give in advance: its whole budget)."""
-    k = spec.trials_per_step
-    if axis == "trials_per_robot":
-        need = math.ceil(x - 1e-9)
-    elif axis == "generation":
-        need = math.ceil(x - 1e-9) * k
-    elif axis == "total_trials":
-        need = math.ceil(x / spec.population - 1e-9)
-    else:
-        return spec.trials
-    return min(spec.trials, max(k, -(-need // k) * k))
-
-
 def needed_trials(study: Study, specs: dict[str, ExperimentSpec], undecided: set[tuple] | None = None) -> dict[str, int]:
     """Per experiment, the trials per robot its undecided checks need (``undecided``: the
     (claim id, check index) pairs still open; None: every check), 0 where it has none. An
@@ -72,7 +56,7 @@ def needed_trials(study: Study, specs: dict[str, ExperimentSpec], undecided: set
                 if name not in specs:
                     continue
                 spec = specs[name]
-                far = spec.trials if not spec.algo.generational else max(trials_for(spec, ch.axis, x) for x in ch.at)
+                far = spec.trials if not spec.algo.generational else max(ch.axis.trials_for(spec, x) for x in ch.at)
                 need[name] = max(need[name], far)
     return need
 
