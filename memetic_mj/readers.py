@@ -209,6 +209,19 @@ _CHECK_KEYS = ("comparison", "at", "evaluated")
 _NUMBERS = (("mean_a", "mean_b", "p"), ("diff", "ci"), ("mean", "lower_bound", "upper_bound"))
 
 
+def _numbers_of(path: Path, where: str, row: dict) -> tuple[str, ...] | None:
+    """The numbers an evaluated row must carry: its kind's (a row that names one), else those of
+    the first set of :data:`_NUMBERS` it has (a report from before rows named their kind)."""
+    from memetic_mj.analysis.checks import KINDS
+
+    if "kind" in row:
+        if row["kind"] not in KINDS:
+            _fail(path, f"{where}.kind", f"must be one of {', '.join(KINDS)}, got {row['kind']!r}")
+        keys = KINDS[row["kind"]].numbers
+        return keys if set(keys) <= set(row) else None
+    return next((ks for ks in _NUMBERS if set(ks) <= set(row)), None)
+
+
 def read_claims_json(path, what: str = "claims report") -> dict:
     """A ``reproduce`` folder's ``claims.json``: a ``claims`` list whose every claim has its
     keys and one of the four verdicts, and whose every evaluated comparison carries finite
@@ -243,7 +256,7 @@ def read_claims_json(path, what: str = "claims report") -> dict:
                 _fail(path, f"{cw}.evaluated", f"must be true or false, got {ch['evaluated']!r}")
             if not ch["evaluated"]:
                 continue
-            keys = next((ks for ks in _NUMBERS if set(ks) <= set(ch)), None)
+            keys = _numbers_of(path, cw, ch)
             if keys is None or "verdict" not in ch:
                 _fail(path, cw, "is evaluated but has no numbers (means and p, a difference and its CI, or bounds)")
             for k in keys:

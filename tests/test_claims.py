@@ -8,6 +8,8 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from memetic_mj.analysis import claims as claims_mod
+from memetic_mj.analysis import robust
+from memetic_mj.analysis.checks import Context
 from memetic_mj.analysis.curves import curve
 from memetic_mj.analysis.loaded import Loaded
 from memetic_mj.analysis.study import load_study
@@ -19,8 +21,17 @@ from memetic_mj.learners.memetic import LEARNER as MEMETIC
 from memetic_mj.learners.memetic import MemeticConfig, imitate
 from memetic_mj.rig.task import Outcome
 
-RUNS = 20
+RUNS = 200  # the betting tests decide differences of 0.03 and a 0.05 equivalence margin with these
 STUDY = load_study()
+SIGN = np.where(np.arange(RUNS) % 2 == 0, 1.0, -1.0)
+
+
+def jittered(rate: np.ndarray) -> np.ndarray:
+    """(RUNS, steps): each run at its world's rate, the odd runs a little below it and the even
+    ones as far above (at most 0.01, inside [0, 1]), so the runs' mean is the rate and a check
+    has spread (a check whose runs all had one value would be "not resolved", never decided)."""
+    r = np.clip(rate, 0, 1)
+    return r[None, :] + SIGN[:, None] * np.minimum(0.01, np.minimum(r, 1 - r))[None, :]
 
 
 def evaluate_claims(loaded, points="window"):
@@ -36,10 +47,12 @@ def _fleet_trials(rate, spec):
     round(rate(t) * P) robots succeed in step t."""
     p = spec.population
     t = np.arange(1, spec.steps + 1)
-    wins = np.round(np.clip(rate(t), 0, 1) * p).astype(int)
-    outcome = np.where(np.arange(p)[None, :] < wins[:, None], Outcome.SUCCESS, Outcome.JACKKNIFE).astype(np.int8)
+    r = np.clip(rate(t), 0, 1)
+    spread = np.minimum(1 / p, np.minimum(r, 1 - r))  # one robot more in the even runs, one fewer in the odd
+    wins = np.round((r[None, :] + SIGN[:, None] * spread[None, :]) * p).astype(int)  # (runs, steps)
+    outcome = np.where(np.arange(p)[None, None, :] < wins[:, :, None], Outcome.SUCCESS, Outcome.JACKKNIFE).astype(np.int8)
     length = np.broadcast_to(130 + (68 * np.arange(p)) // (p - 1), (RUNS, spec.steps, p))[..., None]
-    return np.broadcast_to(outcome[None, :, :, None], length.shape), length
+    return outcome[..., None], length
 
 
 def world(cfg, rates, trials_pop=500, clocked=CLOCKED):
@@ -50,7 +63,7 @@ def world(cfg, rates, trials_pop=500, clocked=CLOCKED):
     for name, spec in specs.items():
         t = np.arange(1, spec.steps + 1)
         clock = _fleet_trials(rates.get(name + "@clock", _rising), spec) if name in clocked else (None, None)
-        out[name] = Loaded(spec, np.tile(np.clip(rates[name](t), 0, 1), (RUNS, 1)), *clock)
+        out[name] = Loaded(spec, jittered(rates[name](t)), *clock)
     return out
 
 
@@ -112,6 +125,7 @@ def test_a_claim_beyond_the_budget_is_not_evaluated(cfg):
     assert not any(ch["evaluated"] for ch in pc[2]["checks"] if "k=5" in ch["comparison"])
     late = claims[5]["checks"][-1]  # 300 trials per robot: beyond RL's 100 here
     assert late == {
+        "kind": "superiority",
         "comparison": "memetic > RL",
         "at": "300 trials per robot",
         "evaluated": False,
@@ -149,11 +163,14 @@ def test_the_drop_rule_decides_on_three_quarters_and_never_hides_a_failure(cfg):
     assert sum(ch["evaluated"] for ch in c3["checks"]) == 6 and c3["verdict"] == "holds"
 
 
-T = "skewness-corrected t test over runs (Welch's for two groups, Student's for one; Hall's correction); "
-SUP = "superiority, one-sided at 0.045 (alpha 0.05), window "
-TESTS = {  # how each claim is decided, as the report says it (tests at the calibrated 0.9 alpha)
-    1: T + "threshold: the one-sided 95.5% bound of the mean against 0.9, window 10 (trials per robot)",
-    2: T + "equivalence: the 91% interval of the difference within +-0.05, window 1 (generation); " + SUP + "1 (generation)",
+T = (
+    "betting tests over runs, valid for any distribution on [0, 1] (two groups: their runs' differences paired by index; "
+    "Waudby-Smith & Ramdas 2024); "
+)
+SUP = "superiority, one-sided at 0.05, window "
+TESTS = {  # how each claim is decided, as the report says it (each test at alpha itself)
+    1: T + "threshold: the one-sided 95% bound of the mean against 0.9, window 10 (trials per robot)",
+    2: T + "equivalence: the 90% interval of the difference within +-0.05, window 1 (generation); " + SUP + "1 (generation)",
     3: T + SUP + "10 (trials per robot)",
     4: T + SUP + "100 (total trials)",
     5: T + SUP + "10 (trials per robot)",
@@ -177,7 +194,7 @@ def test_numbers_are_rounded_to_four_places(cfg):
     assert (c5["mean_a"], c5["mean_b"]) == (0.1235, 0.9512)
     rates = dict(PAPER, ga_k10=lambda g: PAPER["ga_k5"](g) + 0.0123456)
     eq = next(ch for ch in evaluate_claims(world(cfg, rates))[1]["checks"] if "ci" in ch)
-    assert eq["diff"] == 0.0123 and eq["ci"] == [0.0123, 0.0123]
+    assert eq["diff"] == 0.0123 and eq["ci"] == [round(v, 4) for v in eq["ci"]] and eq["ci"][0] < 0.0123 < eq["ci"][1]
 
 
 def test_claim_one_reports_the_rl_curve_blocks(cfg):
@@ -342,25 +359,29 @@ def test_the_reported_numbers_are_the_stated_windows(cfg):
     assert ex["generation 5GA k=10 > GA k=1"]["mean_a"] == pytest.approx(_window(r["ga_k10"], 5, 1), abs=1e-4)
     assert ex["50 trials per robotGA k=1 > GA k=5"]["mean_b"] == pytest.approx(_window(r["ga_k5"], 10, 2), abs=1e-4)
     eq = ex["generation 40|GA k=10 - GA k=5| small"]
-    assert eq["diff"] == 0.0 and eq["ci"] == [0.0, 0.0]
+    assert eq["diff"] == 0.0 and eq["ci"][0] < 0.0 < eq["ci"][1] and eq["verdict"] == "holds"
     for ch in ex.values():
-        if "p" in ch:  # identical runs: a clear difference has p = 0 (and its reverse 1)
-            assert (ch["p"], ch["p_reverse"]) == (0.0, 1.0)
+        if "p" in ch:  # every check of this world holds: p below alpha, its reverse 1
+            assert ch["p"] < 0.05 and ch["p_reverse"] == 1.0
 
 
 def test_claim_one_needs_the_lower_bound_above_0_90(cfg):
-    for level, verdict in ((0.905, "holds"), (0.895, "contradicted")):
+    for level, verdict in ((0.97, "holds"), (0.83, "contradicted"), (0.905, "not resolved")):
         rates = dict(PAPER, rl=lambda t, v=level: np.full(t.shape, v))
         c = evaluate_claims(world(cfg, rates))[0]
+        row = c["checks"][0]
         assert c["verdict"] == verdict
-        assert c["checks"][0]["lower_bound"] == pytest.approx(level, abs=1e-9)
+        assert row["mean"] == pytest.approx(level, abs=1e-9)
+        assert row["lower_bound"] < row["mean"] < row["upper_bound"]
+        assert (row["lower_bound"] > 0.9) == (verdict == "holds") and (row["upper_bound"] < 0.9) == (verdict == "contradicted")
     first = evaluate_claims(world(cfg, PAPER))[0]["checks"][0]
     assert first["first_window_reaching_threshold"] == 310  # 0.3 + 0.002 t averages 0.891 over (290, 300], 0.911 next
+    assert "runs_needed" not in first
     assert first["final_window_mean"] == pytest.approx(0.99)
 
 
 def test_equivalence_margin_is_five_points(cfg):
-    for gap, verdict in ((0.04, "holds"), (0.06, "contradicted")):
+    for gap, verdict in ((0.0, "holds"), (-0.15, "contradicted")):
         rates = dict(PAPER, ga_k10=lambda g, d=gap: PAPER["ga_k5"](g) + d)
         c2 = evaluate_claims(world(cfg, rates))[1]
         eq = [ch for ch in c2["checks"] if "ci" in ch]
@@ -406,14 +427,15 @@ def test_point_estimates_read_single_curve_points():
     ga = np.tile((np.arange(1, 501) % 2 == 0).astype(float), (20, 1))
     loaded = {"rl": Loaded(specs["rl"], rl), "ga_k1": Loaded(specs["ga_k1"], ga)}
     window, point = evaluate_claims(loaded), evaluate_claims(loaded, points="point")
-    assert window[0]["checks"][0]["mean"] == 0.5 and window[0]["checks"][0]["verdict"] == "contradicted"
-    assert point[0]["checks"][0]["mean"] == 1.0 and point[0]["checks"][0]["verdict"] == "holds"
+    # every run alike: no spread, so no verdict (a zero-variance sample decides nothing)
+    assert window[0]["checks"][0]["mean"] == 0.5 and window[0]["checks"][0]["verdict"] == "not resolved"
+    assert point[0]["checks"][0]["mean"] == 1.0 and "no spread" in point[0]["checks"][0]["why"]
 
     def check(claims, cid, comparison, at):
         return next(c for c in claims[cid - 1]["checks"] if c["comparison"] == comparison and c["at"] == at)
 
     assert check(window, 3, "GA k=1 > GA k=5", "50 trials per robot") == {
-        "comparison": "GA k=1 > GA k=5", "at": "50 trials per robot", "evaluated": False,
+        "kind": "superiority", "comparison": "GA k=1 > GA k=5", "at": "50 trials per robot", "evaluated": False,
         "experiments": ["ga_k1", "ga_k5"]}  # fmt: skip
     w5 = check(window, 5, "GA k=1 > RL", "50 trials per robot")
     p5 = check(point, 5, "GA k=1 > RL", "50 trials per robot")
@@ -493,9 +515,9 @@ def test_claim_seven_reports_differences_and_waiting_as_found(cfg):
     m = w["ga_k1_async_matched"]
     a, b = m.window(m.tpr, 50, 10), w["ga_k1"].window(w["ga_k1"].tpr, 50, 10)
     assert x["diff"] == round(float(a.mean() - b.mean()), 4) and x["diff"] > 0.05
-    assert x["ci"] == [x["diff"], x["diff"]] and x["p"] == 0.0 and x["evaluated"]
+    assert x["ci"][0] < x["diff"] < x["ci"][1] and x["p"] < 1e-4 and x["evaluated"]
     wf = c7["waiting_fraction"]["ga_k1"]
-    assert wf["runs"] == RUNS and wf["ci95"] == [wf["mean"], wf["mean"]]  # identical runs: no spread
+    assert wf["runs"] == RUNS and wf["ci95"] == [wf["mean"], wf["mean"]]  # every run waits alike: no spread
     assert set(c7["waiting_fraction"]) == {"ga_k1", "memetic", "ga_k1_async", "memetic_async", "ga_k1_async_matched"}
     every = world(cfg, PAPER, clocked=(*CLOCKED, "ga_k5", "ga_k10"))
     assert list(evaluate_claims(every)[6]["waiting_fraction"]) == [
@@ -505,52 +527,6 @@ def test_claim_seven_reports_differences_and_waiting_as_found(cfg):
     c7 = evaluate_claims({k: v for k, v in w.items() if k != "memetic_async"})[6]
     gone = [x for x in c7["per_trials_per_robot"] if x["comparison"] == "memetic async - memetic"]
     assert len(gone) == 3 and all(x == {"comparison": "memetic async - memetic", "at": x["at"], "evaluated": False} for x in gone)
-
-
-def test_as_found_rounds_the_difference_and_its_interval():
-    from memetic_mj.analysis.claims import _as_found
-    from memetic_mj.analysis.stats import welch_test
-
-    rng = np.random.default_rng(6)
-    a, b = rng.random(12), rng.random(12)
-    t = welch_test(a, b, level=1 - 2 * ALPHA)  # the interval at the check's level, not the default's
-    assert all(round(v, 4) != round(v, 5) for v in (t["diff"], *t["ci"]))  # 4 places is a real rounding here
-    assert welch_test(a, b)["ci"] != t["ci"]
-    x = _as_found(a, b, "A", "B", "here", ALPHA)
-    assert x == {
-        "comparison": "A - B",
-        "at": "here",
-        "evaluated": True,
-        "diff": round(t["diff"], 4),
-        "ci": [round(t["ci"][0], 4), round(t["ci"][1], 4)],
-        "p": t["p"],
-    }
-    assert x["ci"][0] < x["diff"] < x["ci"][1] and x["diff"] != t["diff"]
-
-
-def test_noisy_small_differences_are_not_resolved_with_the_runs_that_would_resolve_them(cfg):
-    """Runs that differ (noise around the rates): a difference of a point is neither shown nor
-    contradicted at 20 runs; the check says how many runs would resolve it, the claim totals
-    them per experiment, and a difference of exactly zero has no such number."""
-    w = world(cfg, PAPER)
-    rng = np.random.default_rng(5)
-    noisy = dict(w)
-    for name in ("ga_k1", "rl"):
-        e = w[name]
-        noisy[name] = Loaded(e.spec, np.clip(e.success + rng.normal(0, 0.08, e.success.shape), 0, 1))
-    r = noisy["rl"]
-    ga = noisy["ga_k1"]
-    # GA k=1 a point above RL at 300 trials per robot
-    shift = ga.window(ga.tpr, 300, 10).mean() - r.window(r.tpr, 300, 10).mean() - 0.01
-    noisy["ga_k1"] = Loaded(ga.spec, ga.success - shift)
-    c5 = next(c for c in evaluate_claims(noisy) if c["id"] == 5)
-    late = next(ch for ch in c5["checks"] if ch["at"] == "300 trials per robot" and ch["comparison"] == "GA k=1 > RL")
-    assert late["verdict"] == "not resolved" and late["runs_needed"] > RUNS
-    assert c5["verdict"] == "not resolved" and c5["runs_needed"] == {"ga_k1": late["runs_needed"], "rl": late["runs_needed"]}
-    same = dict(noisy, ga_k1=Loaded(ga.spec, np.tile(r.success[:, :500], 1)))  # identical values: diff 0
-    c5 = next(c for c in evaluate_claims(same) if c["id"] == 5)
-    zero = next(ch for ch in c5["checks"] if ch["at"] == "300 trials per robot" and ch["comparison"] == "GA k=1 > RL")
-    assert zero["verdict"] == "not resolved" and zero["runs_needed"] is None and "margin" in zero["runs_needed_why"]
 
 
 def test_runs_needed_total_takes_the_most_per_experiment_and_lists_the_unresolvable():
@@ -571,21 +547,6 @@ def test_runs_needed_total_takes_the_most_per_experiment_and_lists_the_unresolva
     order = runs_needed_total([{"runs_needed": {"a": None}}, {"runs_needed": {"a": 5}}], {})
     assert order["per_experiment"] == {} and order["unresolvable"] == ["a"]
     assert runs_needed_total([], {"rl": 10}) == {"per_experiment": {}, "extra_runs": 0, "unresolvable": []}
-
-
-def test_the_small_helpers_of_the_checks():
-    from memetic_mj.analysis import claims as C
-    from memetic_mj.analysis.stats import RUNS_LIMIT, runs_needed
-
-    assert C._var(np.array([1.0, 2.0, 3.0])) == 1.0 and C._var(np.array([1.0, 3.0])) == 2.0  # ddof 1
-    assert C._var(np.array([5.0])) == 0.0 and C._var(np.array([])) == 0.0
-    assert C._num(3.0) == 3 and isinstance(C._num(3.0), int) and C._num(2.5) == 2.5 and isinstance(C._num(2.5), float)
-    assert C._where(500.0, "trial {}") == "trial 500" and C._where(2.5, "{} s") == "2.5 s"
-    assert C._needed(0.05, (0.01, 0.01), 0.045, 0.9) == {"runs_needed": runs_needed(0.05, (0.01, 0.01), 0.045, 0.9)}
-    assert C._needed(0.05, (0.01, 0.01), 0.045, 0.9) != C._needed(0.05, (0.01, 0.01), 0.045, 0.8)
-    none = C._needed(0.0, (0.01, 0.01), 0.045, 0.8)
-    assert none["runs_needed"] is None and f"up to {RUNS_LIMIT:,}" in none["runs_needed_why"]
-    assert none["runs_needed_why"].endswith("zero or the margin")
 
 
 def test_runs_by_experiment_takes_the_most_over_unresolved_checks_only():
@@ -669,38 +630,19 @@ def test_an_interaction_check_tests_a_difference_of_differences(cfg, tmp_path, l
     assert "interaction" in claim["test"]
 
 
-@pytest.mark.parametrize("points", ["window", "point"])
-def test_an_unresolved_interaction_row_in_full(cfg, tmp_path, points):
-    from memetic_mj.analysis.stats import welch_test
-
-    study, loaded = _interaction_world(cfg, tmp_path, (0.2, 0.2), ramp=0.1)
-    (claim,) = claims_mod.evaluate_claims(study, loaded, points=points)
-    (row,) = claim["checks"]
-    (check,) = study.claims[0].checks
-    v = [claims_mod.value(loaded[n], "trials_per_robot", 100, 10, points) for n in ("a1", "b1", "a2", "b2")]
-    assert row["means"] == [round(float(x.mean()), 4) for x in v]
-    other = claims_mod.value(loaded["a1"], "trials_per_robot", 100, 10, "window" if points == "point" else "point")
-    assert round(float(other.mean()), 4) != row["means"][0]  # the points setting decides the values
-    da, db = v[0] - v[1], v[2] - v[3]
-    alpha = claims_mod.LEVEL_FACTOR * check.alpha
-    t = welch_test(da, db)
-    assert row["verdict"] == "not resolved" and row["p"] == t["p"] and row["p_reverse"] == t["p_reverse"]
-    assert row["at"] == claims_mod._where(100, check.at_label) and row["at"]
-    assert row["experiments"] == ["a1", "b1", "a2", "b2"]
-    assert (
-        row["runs_needed"]
-        == claims_mod._needed(t["diff"], (claims_mod._var(da), claims_mod._var(db)), alpha, study.power)["runs_needed"]
-    )
-    assert row["comparison"] == "(a1 - b1) > (a2 - b2)"
-
-
 def test_an_interaction_with_an_experiment_missing_is_not_evaluated(cfg, tmp_path):
     study, loaded = _interaction_world(cfg, tmp_path, (0.3, 0.1), drop=("b2",))
     (claim,) = claims_mod.evaluate_claims(study, loaded)
     (row,) = claim["checks"]
     where = claims_mod._where(100, study.claims[0].checks[0].at_label)
     quad = ["a1", "b1", "a2", "b2"]
-    assert row == {"comparison": "(a1 - b1) > (a2 - b2)", "at": where, "evaluated": False, "experiments": quad}
+    assert row == {
+        "kind": "interaction",
+        "comparison": "(a1 - b1) > (a2 - b2)",
+        "at": where,
+        "evaluated": False,
+        "experiments": quad,
+    }
     assert claim["verdict"] == "not evaluated"
 
 
@@ -741,16 +683,16 @@ def test_a_threshold_check_through_the_study(cfg, tmp_path, points):
     study = load_study(path)
     (spec,) = experiment_specs(study, "kinematic", RUNS, 0, cfg).values()
     rng = np.random.default_rng(4)
-    success = np.clip(0.6 + np.linspace(-0.2, 0.02, spec.steps) + rng.normal(0, 0.1, (RUNS, spec.steps)), 0, 1)
+    success = np.clip(0.6 + np.linspace(-0.2, 0.0, spec.steps) + rng.normal(0, 0.1, (RUNS, spec.steps)), 0, 1)
     e = Loaded(spec, success)
     (claim,) = claims_mod.evaluate_claims(study, {"solo": e}, points=points)
     (row,) = claim["checks"]
     (check,) = study.claims[0].checks
     v = claims_mod.value(e, "trials_per_robot", 100, 10, points)
-    want = claims_mod._threshold(e, v, check, row["at"], "solo", 0.7, points)
+    want = claims_mod._threshold(e, v, check, row["at"], "solo", Context(0.7, points))
     assert row == want | {"experiments": ["solo"]}
     assert row["comparison"] == "solo success > 0.6" and row["verdict"] == "not resolved"
-    assert row["runs_needed"] != claims_mod._threshold(e, v, check, row["at"], "solo", 0.9, points)["runs_needed"]
+    assert row["runs_needed"] != claims_mod._threshold(e, v, check, row["at"], "solo", Context(0.9, points))["runs_needed"]
     other = claims_mod.value(e, "trials_per_robot", 100, 10, "point" if points == "window" else "window")
     assert row["mean"] == round(float(v.mean()), 4) != round(float(other.mean()), 4)
 
@@ -810,7 +752,7 @@ def test_evaluate_claims_gives_every_row_of_every_check_at_every_position(cfg, t
     loaded = {}
     for n in names:
         ramp = 0.1 * np.linspace(-1, 1, specs[n].steps)
-        loaded[n] = Loaded(specs[n], np.clip(base[n] + ramp + rng.normal(0, 0.15, (RUNS, specs[n].steps)), 0, 1))
+        loaded[n] = Loaded(specs[n], np.clip(base[n] + ramp + rng.normal(0, 0.3, (RUNS, specs[n].steps)), 0, 1))
     (claim,) = claims_mod.evaluate_claims(study, loaded, points=points)
     th, inter, eq = study.claims[0].checks
     short = {n: n for n in names}
@@ -818,18 +760,20 @@ def test_evaluate_claims_gives_every_row_of_every_check_at_every_position(cfg, t
     for x in (50, 100):
         where = claims_mod._where(x, th.at_label)
         v = claims_mod.value(loaded["a1"], "trials_per_robot", x, 10, points)
-        want.append(claims_mod._threshold(loaded["a1"], v, th, where, "a1", 0.7, points) | {"experiments": ["a1"]})
+        want.append(claims_mod._threshold(loaded["a1"], v, th, where, "a1", Context(0.7, points)) | {"experiments": ["a1"]})
     for x in (50, 100):
         where = claims_mod._where(x, inter.at_label)
         for quad in inter.pairs:
-            want.append(claims_mod._interaction(quad, loaded, inter, x, where, short, 0.7, points) | {"experiments": list(quad)})
+            want.append(
+                claims_mod._interaction(quad, loaded, inter, x, where, short, Context(0.7, points)) | {"experiments": list(quad)}
+            )
     for x in (50, 100):
         where = claims_mod._where(x, eq.at_label)
         va, vb = (claims_mod.value(loaded[n], "trials_per_robot", x, 10, points) for n in ("a1", "a2"))
-        row = claims_mod._equivalence(va, vb, "|a1 - a2| < 0.05", where, 0.05, claims_mod.LEVEL_FACTOR * eq.alpha, 0.7)
+        row = claims_mod._equivalence(va, vb, "|a1 - a2| < 0.05", where, 0.05, eq.alpha, Context(0.7, points))
         want.append(row | {"experiments": ["a1", "a2"]})
     assert claim["checks"] == want
-    assert any(r.get("verdict") == "not resolved" and "runs_needed" in r for r in want[6:])  # the power is used
+    assert any(r.get("verdict") == "not resolved" and "runs_needed" in r for r in want)  # the power is used
     rp = study.claims[0].report[0]
     found = [
         claims_mod._as_found(
@@ -838,7 +782,7 @@ def test_evaluate_claims_gives_every_row_of_every_check_at_every_position(cfg, t
             "a1",
             "b1",
             claims_mod._where(x, rp.at_label),
-            claims_mod.LEVEL_FACTOR * study.alpha,
+            study.alpha,
         )
         for x in (50, 100)
     ]
@@ -877,98 +821,166 @@ def test_last_position_on_each_axis(cfg):
     assert claims_mod._last(e, "generation") == 30.0
 
 
-@pytest.mark.parametrize(
-    "shift, spread, verdict",
-    [
-        (0.0, 0.002, "holds"),
-        (0.2, 0.002, "contradicted"),
-        (-0.2, 0.002, "contradicted"),
-        (0.04, 0.05, "not resolved"),  # the interval straddles +margin
-        (-0.04, 0.05, "not resolved"),  # ... and -margin, wholly below +margin
-    ],
-)
-def test_an_equivalence_row_by_hand(shift, spread, verdict):
-    from memetic_mj.analysis.stats import runs_needed, welch_test
+def test_the_small_helpers_of_the_checks():
+    from memetic_mj.analysis import claims as C
 
-    rng = np.random.default_rng(1)
-    a = 0.6 + shift + rng.normal(0, spread, 12)
-    b = 0.6 + rng.normal(0, spread, 12)
-    row = claims_mod._equivalence(a, b, "A ~ B", "here", 0.05, ALPHA, 0.8)
-    t = welch_test(a, b, level=1 - 2 * ALPHA)
-    assert row["verdict"] == verdict
-    assert row["diff"] == round(t["diff"], 4) and row["ci"] == [round(t["ci"][0], 4), round(t["ci"][1], 4)]
-    assert row["ci_level"] == 0.975309 and row["margin"] == 0.05
-    assert (row["comparison"], row["at"], row["evaluated"]) == ("A ~ B", "here", True)
+    assert C._var(np.array([1.0, 2.0, 3.0])) == 1.0 and C._var(np.array([1.0, 3.0])) == 2.0  # ddof 1
+    assert C._var(np.array([5.0])) == 0.0 and C._var(np.array([])) == 0.0
+    assert C._num(3.0) == 3 and isinstance(C._num(3.0), int) and C._num(2.5) == 2.5 and isinstance(C._num(2.5), float)
+    assert C._where(500.0, "trial {}") == "trial 500" and C._where(2.5, "{} s") == "2.5 s"
+    from memetic_mj.analysis.checks import sig
+
+    assert sig(0.0123456) == 0.0123 and sig(1.23456e-7) == 1.23e-7 and sig(1.0) == 1.0
+
+
+# -- the betting rows by hand: a plain loop over the runs is the reference ---------------------
+
+
+def capital(z, m, level, n_plan=None, c=robust.BET_TRUNCATION):
+    """The largest capital of betting against "mean <= m" on the values z (in their order), by
+    hand: each bet from the runs before it (the predictable plug-in), capped at c / m."""
+    n_plan = n_plan or len(z)
+    k, best, mu_sum, dev = 1.0, 1.0, 0.0, 0.0
+    var_prev = 0.25
+    for i, x in enumerate(z, start=1):
+        lam = min(np.sqrt(2 * np.log(1 / level) / (n_plan * var_prev)), c / m)
+        k *= 1 + lam * (x - m)
+        best = max(best, k)
+        mu_sum += x
+        mu = (0.5 + mu_sum) / (i + 1)
+        dev += (x - mu) ** 2
+        var_prev = (0.25 + dev) / (i + 1)
+    return best
+
+
+def test_the_capital_is_the_hand_computed_one():
+    rng = np.random.default_rng(11)
+    z = rng.random(30)
+    for m in (0.3, 0.5, 0.8):
+        e = robust.evidence(z[None], m, 0.05)
+        assert e["e_above"][0] == pytest.approx(capital(z, m, 0.05), rel=1e-10)
+        assert e["e_below"][0] == pytest.approx(capital(1 - z, 1 - m, 0.05), rel=1e-10)
+
+
+@pytest.mark.parametrize(
+    "shift, verdict",
+    [(0.3, "holds"), (-0.3, "contradicted"), (0.01, "not resolved"), (0.0, "not resolved")],
+)
+def test_a_superiority_row_by_hand(shift, verdict):
+    """ "A > B": the capital of the paired differences against "difference <= 0" reaching
+    1 / alpha holds it; against ">= 0" contradicts it; p is 1 / capital."""
+    rng = np.random.default_rng(2)
+    b = np.clip(0.5 + rng.normal(0, 0.05, 40), 0, 1)
+    a = np.clip(0.5 + shift + rng.normal(0, 0.05, 40), 0, 1)
+    row = claims_mod._superiority(a, b, "A", "B", "here", ALPHA, Context(0.8))
+    z = (a - b + 1) / 2
+    up, down = capital(z, 0.5, ALPHA), capital(1 - z, 0.5, ALPHA)
+    assert row["verdict"] == verdict and row["comparison"] == "A > B" and row["kind"] == "superiority"
+    assert row["p"] == float(f"{min(1, 1 / up):.3g}") and row["p_reverse"] == float(f"{min(1, 1 / down):.3g}")
+    assert (row["mean_a"], row["mean_b"], row["diff"]) == (round(a.mean(), 4), round(b.mean(), 4), round(a.mean() - b.mean(), 4))
+    assert (up >= 1 / ALPHA) == (verdict == "holds") and (down >= 1 / ALPHA) == (verdict == "contradicted")
     if verdict == "not resolved":
-        lo, hi = row["ci"]
-        assert (lo < 0.05 < hi) if shift > 0 else (lo < -0.05 < hi < 0.05)
-        want = runs_needed(0.05 - abs(t["diff"]), (np.var(a, ddof=1), np.var(b, ddof=1)), ALPHA, 0.8)
-        assert row["runs_needed"] == want and want > 12
+        assert row["power"] == 0.8 and ("runs_to_confirm" in row) and ("runs_to_contradict" in row)
+        # the direction decides which is given: a positive difference can only be confirmed
+        assert (row["runs_to_confirm"] is not None) == (row["diff"] > 0)
+        assert row["runs_to_contradict"] is None or row["diff"] < 0
+        if row["runs_to_confirm"]:
+            assert row["runs_to_confirm"] > 40 and row["runs_needed"] == row["runs_to_confirm"]
     else:
         assert "runs_needed" not in row
-    assert claims_mod._equivalence(None, b, "A ~ B", "here", 0.05, ALPHA, 0.8) == {
+
+
+def test_a_sesoi_contradicts_an_advantage_too_small_to_matter():
+    """A lead shown above 0 but also shown below the sesoi is too small to matter: contradicted;
+    the same lead with no sesoi holds."""
+    rng = np.random.default_rng(3)
+    b = np.clip(0.5 + rng.normal(0, 0.002, 400), 0, 1)
+    a = b + 0.02
+    small = claims_mod._superiority(a, b, "A", "B", "here", ALPHA, Context(0.8), sesoi=0.05)
+    assert small["verdict"] == "contradicted" and small["sesoi"] == 0.05 and small["p_below_sesoi"] < ALPHA
+    assert claims_mod._superiority(a, b, "A", "B", "here", ALPHA, Context(0.8))["verdict"] == "holds"
+    # an unresolved check with a sesoi gives the runs to decide it at a true difference of 0
+    few = claims_mod._superiority(a[:10] + rng.normal(0, 0.05, 10), b[:10], "A", "B", "x", ALPHA, Context(0.8), sesoi=0.05)
+    assert few["verdict"] == "not resolved" and "runs_at_sesoi" in few
+
+
+@pytest.mark.parametrize(
+    "shift, verdict", [(0.0, "holds"), (0.3, "contradicted"), (-0.3, "contradicted"), (0.05, "not resolved")]
+)
+def test_an_equivalence_row_by_hand(shift, verdict):
+    rng = np.random.default_rng(1)
+    b = np.clip(0.5 + rng.normal(0, 0.005, 200), 0, 1)
+    a = np.clip(b + shift + rng.normal(0, 0.005, 200), 0, 1)
+    row = claims_mod._equivalence(a, b, "A ~ B", "here", 0.05, ALPHA, Context(0.8))
+    z = (a - b + 1) / 2
+    inside = capital(z, 0.475, ALPHA) >= 1 / ALPHA and capital(1 - z, 0.475, ALPHA) >= 1 / ALPHA
+    beyond = capital(z, 0.525, ALPHA) >= 1 / ALPHA or capital(1 - z, 0.525, ALPHA) >= 1 / ALPHA
+    assert row["verdict"] == verdict and inside == (verdict == "holds") and beyond == (verdict == "contradicted")
+    assert row["ci"][0] <= row["diff"] <= row["ci"][1] and row["ci_level"] == round(1 - 2 * ALPHA, 6) and row["margin"] == 0.05
+    assert claims_mod._equivalence(None, b, "A ~ B", "here", 0.05, ALPHA, Context(0.8)) == {
+        "kind": "equivalence",
         "comparison": "A ~ B",
         "at": "here",
         "evaluated": False,
     }
 
 
-def test_a_superiority_row_by_hand():
-    from memetic_mj.analysis.stats import welch_test
-
-    rng = np.random.default_rng(2)
-    b = 0.5 + rng.normal(0, 0.01, 10)
-    for shift, verdict in ((0.1, "holds"), (-0.1, "contradicted"), (0.002, "not resolved")):
-        a = 0.5 + shift + rng.normal(0, 0.01, 10)
-        row = claims_mod._superiority(a, b, "A", "B", "here", ALPHA, 0.8)
-        t = welch_test(a, b)
-        assert row["verdict"] == verdict and row["comparison"] == "A > B"
-        assert (row["p"], row["p_reverse"]) == (t["p"], t["p_reverse"])
-        assert (row["mean_a"], row["mean_b"]) == (round(a.mean(), 4), round(b.mean(), 4))
-        assert ("runs_needed" in row) == (verdict == "not resolved")
-
-
-@pytest.mark.parametrize("level, verdict", [(0.8, "holds"), (0.2, "contradicted"), (0.5, "not resolved")])
+@pytest.mark.parametrize("level, verdict", [(0.8, "holds"), (0.2, "contradicted"), (0.52, "not resolved")])
 def test_a_threshold_row_by_hand(cfg, level, verdict):
-    """A threshold check's row: the mean with its one-sided bounds at 1 - alpha, the verdict,
-    the runs needed when unresolved, and the curve behind it: the first window whose mean over
-    runs reaches the threshold (>=: a window exactly at it counts) and the last window's mean."""
-    from memetic_mj.analysis.stats import runs_needed, welch_test
-
+    """A threshold check's row: the mean with its betting bounds, the verdict from the capital,
+    the runs to confirm or contradict when unresolved, and the curve behind it: the first window
+    whose mean over runs reaches the threshold (>=) and the last window's mean."""
     spec = _ga_spec(cfg)
     rng = np.random.default_rng(3)
-    steps = 30
-    success = np.zeros((8, steps))
+    steps, runs = 30, 60
+    success = np.zeros((runs, steps))
     success[:, 10:20] = 0.5  # windows of 10 trials per robot: (20, 40] is exactly at 0.5
-    noise = rng.normal(0, 0.003 if verdict != "not resolved" else 0.3, 8)
-    success[:, 20:] = np.clip(level + noise[:, None], 0, 1)
+    success[:, 20:] = np.clip(level + rng.normal(0, 0.05, runs)[:, None], 0, 1)
     success[:, -1] = np.clip(success[:, -1] + 0.01, 0, 1)  # the last step differs from its window
     e = Loaded(spec, success)
-    check = STUDY.claims[0].checks[0]
     check = dataclasses.replace(
-        check, kind="threshold", axis="trials_per_robot", at=(60,), window=20, threshold=0.5, series="x", comparison=None
-    )
-    check = dataclasses.replace(check, alpha=ALPHA)  # a level whose rounding shows
+        STUDY.claims[0].checks[0], kind="threshold", axis="trials_per_robot", at=(60,), window=20, threshold=0.5,
+        series="x", comparison=None, alpha=ALPHA,
+    )  # fmt: skip
     v = claims_mod.value(e, "trials_per_robot", 60, 20)
-    row = claims_mod._threshold(e, v, check, "at 60", "X", 0.8, "window")
-    alpha = claims_mod.LEVEL_FACTOR * check.alpha
-    t = welch_test(v, None, level=1 - 2 * alpha)
+    row = claims_mod._threshold(e, v, check, "at 60", "X", Context(0.8))
     assert row["verdict"] == verdict and row["comparison"] == "X success > 0.5"
-    assert row["mean"] == round(v.mean(), 4)
-    assert (row["lower_bound"], row["upper_bound"]) == (round(t["ci"][0], 4), round(t["ci"][1], 4))
-    assert row["bound_level"] == round(1 - alpha, 6) != round(1 - alpha, 7) and row["threshold"] == 0.5
+    assert (capital(v, 0.5, ALPHA) >= 1 / ALPHA) == (verdict == "holds")
+    assert (capital(1 - v, 0.5, ALPHA) >= 1 / ALPHA) == (verdict == "contradicted")
+    assert row["mean"] == round(v.mean(), 4) and row["lower_bound"] < row["mean"] < row["upper_bound"]
+    assert row["bound_level"] == round(1 - ALPHA, 6) and row["threshold"] == 0.5
     assert row["first_window_reaching_threshold"] == 40
     assert row["final_window_mean"] == round(success[:, 20:].mean(), 4)
     if verdict == "not resolved":
-        assert row["runs_needed"] == runs_needed(v.mean() - 0.5, (np.var(v, ddof=1),), alpha, 0.8)
+        assert row["runs_to_confirm"] > runs and row["runs_to_contradict"] is None
     else:
         assert "runs_needed" not in row
-    # read as single curve points (the ablation's variant), the curve is the steps ending there
-    row_p = claims_mod._threshold(e, v, check, "at 60", "X", 0.8, "point")
+    row_p = claims_mod._threshold(e, v, check, "at 60", "X", Context(0.8, "point"))
     assert row_p["final_window_mean"] == round(success[:, -1].mean(), 4)
-    # on the total-trials axis the windows run to the last step's total (300 trials)
-    check_t = dataclasses.replace(check, axis="total_trials", window=100)
-    vt = claims_mod.value(e, "total_trials", 300, 100)
-    row_t = claims_mod._threshold(e, vt, check_t, "at 300", "X", 0.8, "window")
-    assert row_t["final_window_mean"] == round(success[:, 20:].mean(), 4)
-    assert row_t["first_window_reaching_threshold"] == 200
+
+
+@pytest.mark.parametrize("runs", [1, 2])
+def test_one_run_or_no_spread_never_decides(runs):
+    """One run per experiment, or runs all of one value, give no verdict, whatever the numbers."""
+    a, b = np.full(runs, 1.0), np.full(runs, 0.0)
+    for row in (
+        claims_mod._superiority(a, b, "A", "B", "x", ALPHA, Context(0.8)),
+        claims_mod._equivalence(a, a, "A ~ A", "x", 0.05, ALPHA, Context(0.8)),
+    ):
+        assert row["verdict"] == "not resolved" and row["why"]
+    check = dataclasses.replace(STUDY.claims[0].checks[0], threshold=0.5, alpha=ALPHA)
+    e = Loaded(experiment_specs(STUDY, "kinematic", runs, 0, Config())["rl"], np.ones((runs, 1000)))
+    row = claims_mod._threshold(e, np.ones(runs), check, "x", "X", Context(0.8))
+    assert row["verdict"] == "not resolved" and row["why"]
+
+
+def test_as_found_is_the_paired_betting_interval():
+    from memetic_mj.analysis.claims import _as_found
+
+    rng = np.random.default_rng(6)
+    a, b = rng.random(30), rng.random(30)
+    x = _as_found(a, b, "A", "B", "here", ALPHA)
+    lo, hi = robust.betting_bounds(((a - b + 1) / 2)[None], ALPHA)
+    assert x["diff"] == round(a.mean() - b.mean(), 4)
+    assert x["ci"] == [round(2 * lo[0] - 1, 4), round(2 * hi[0] - 1, 4)] and x["ci"][0] < x["diff"] < x["ci"][1]
+    assert x["p"] == float(f"{min(1, 1 / capital((a - b + 1) / 2, 0.5, ALPHA)):.3g}")

@@ -144,11 +144,13 @@ def test_reproduce_tiny(tmp_path):
         for ch in c["checks"]:
             assert f"{ch['comparison']} at {ch['at']}" in md or ch["comparison"] in md
             if "p" in ch:
-                line = f"{ch['comparison']} at {ch['at']}: means {ch['mean_a']:.3f} vs {ch['mean_b']:.3f}, p = {ch['p']:.2g}"
-                assert line in md
-                assert f"{line} (reverse {ch['p_reverse']:.2g}) -> {ch['verdict']}" in md
-            if ch.get("verdict") == "not resolved":
-                assert ch.get("runs_needed") or ch.get("runs_needed_why")
+                line = (
+                    f"{ch['comparison']} at {ch['at']}: means {ch['mean_a']:.3f} vs {ch['mean_b']:.3f} (diff {ch['diff']:+.3f})"
+                )
+                line += f", p = {ch['p']:.2g} (reverse {ch['p_reverse']:.2g}"
+                assert line in md and f"-> {ch['verdict']}" in md
+            if ch.get("verdict") == "not resolved":  # with the runs to confirm and to contradict, or why none can be given
+                assert ("runs_to_confirm" in ch and "runs_to_contradict" in ch) or ch.get("why")
     report = json.loads((out / "claims.json").read_text())
     assert report["study"]["file"] == "memetic_mj/studies/paper.toml" and len(report["study"]["sha256"]) == 64
     assert report["provenance"]["memetic_mj_version"]

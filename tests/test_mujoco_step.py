@@ -42,13 +42,16 @@ def _scattered(cfg, n, rng):
     return mj, ids
 
 
-def test_the_compiled_observation_is_numpys_bit_for_bit(cfg, rng):
+def test_the_compiled_observation_is_numpys_to_the_last_bits(cfg, rng):
+    """The compiled angles are NumPy's to 1e-12 rad: bit for bit where NumPy's arctan2 is the C
+    library's, a few last bits apart where NumPy dispatches its own SIMD math (AVX-512 hosts);
+    the outcomes and bins, which every result reads, are identical."""
     mj, ids = _scattered(cfg, 400, rng)
     for _ in range(3):
         want = observe(*mj.observe(ids))
         got = mj.observe_task(ids)
         for w, x in zip(want, got, strict=True):
-            assert_array_equal(x, w)
+            np.testing.assert_allclose(x, w, rtol=0, atol=1e-12)
         out, states = mj.observe_states(ids[::-1])
         assert_array_equal(out, classify(*want, cfg.task)[::-1])
         assert_array_equal(states, state_index(want[0], want[1], cfg.task.n_bins)[::-1])

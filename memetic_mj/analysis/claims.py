@@ -2,34 +2,36 @@
 
 A per-run value "at x" is that run's mean success over the window (x - window, x] of the check's
 axis (trials per robot, generations or total trials), or, on the fleet clock, the success of the
-trials that end in that window of simulated seconds. Each check is a skewness-corrected t test
-over independent runs (:func:`~memetic_mj.analysis.stats.welch_arrays`: Welch's for two groups,
-Student's for one, with Hall's correction), one-sided at the study's alpha, run at the calibrated
-level ``LEVEL_FACTOR`` x alpha (:data:`~memetic_mj.analysis.stats.LEVEL_FACTOR`: the level at which
-the tests' measured size at 10 runs stays within alpha; "alpha" below is that test level):
+trials that end in that window of simulated seconds. Each check is a *betting* test over
+independent runs (:mod:`memetic_mj.analysis.robust`), valid for any distribution of the
+per-run values on [0, 1] (skewed, tied, with outlier runs), one-sided at the study's alpha (at a
+sequential design's look, at that look's share of it). Two groups are compared through their
+runs' differences paired by index (the runs of different experiments are independent):
 
-- superiority "A > B": **holds** if the test of A > B rejects; **contradicted** if the reverse
-  test (B > A) rejects; otherwise **not resolved**;
-- equivalence within +-margin: holds if the (1 - 2 alpha) interval of A - B lies inside the
-  margin; contradicted if it lies wholly outside; otherwise not resolved;
-- threshold "mean > t": holds if the one-sided lower bound is above t; contradicted if the upper
-  bound is at or below it (the whole interval where "mean > t" is false, as an equivalence
-  interval ending on the margin is wholly outside it); otherwise not resolved;
-- interaction "A - B > C - D" (a difference of differences, e.g. a learner's lead over another
-  shrinking as a setting changes): the superiority test of the per-run differences A_i - B_i
-  against C_i - D_i, runs paired by index within each pair (the runs of different experiments
-  are independent, so each difference is an independent draw with variance var A + var B).
+- superiority "A > B": **holds** if the difference is shown above 0; **contradicted** if it is
+  shown below the check's smallest effect of interest ``sesoi`` (below 0 without one: the
+  advantage, if any, is too small to matter); otherwise **not resolved**;
+- equivalence within +-margin: holds if the difference is shown inside both sides of the margin
+  (two one-sided tests: the (1 - 2 alpha) interval inside it); contradicted if it is shown
+  beyond one side; otherwise not resolved;
+- threshold "mean > t": holds if the mean is shown above t, contradicted if shown below it;
+- interaction "A - B > C - D" (a difference of differences): the superiority test of the per-run
+  differences A_i - B_i against C_i - D_i.
 
-A claim holds if every check holds, is contradicted if any check is contradicted, and is
-otherwise not resolved. Positions outside an experiment's budget (or an experiment not in the
-run) are not evaluated. The drop rule: a claim is decided on its evaluated checks when they are
-at least the study's ``min_evaluated`` share of its checks; the others are then *dropped* and
-listed in the claim's ``dropped``; with fewer evaluated it is **not evaluated**.
+A check with fewer than 2 runs in a group, or whose runs all have the same value (no spread: a
+point interval), is not resolved, never decided. A claim holds if every check holds, is
+contradicted if any check is contradicted, and is otherwise not resolved. Positions outside an
+experiment's budget (or an experiment not in the run) are not evaluated. The drop rule: a claim
+is decided on its evaluated checks when they are at least the study's ``min_evaluated`` share
+of its checks; the others are then *dropped* and listed in the claim's ``dropped``; with fewer
+evaluated it is **not evaluated**.
 
-Every unresolved check reports the runs per experiment with which its test would resolve it
-with the study's power (80 %), given the observed variances and difference
-(:func:`~memetic_mj.analysis.stats.runs_needed`), or that no number would (a difference on the
-margin, or none at all); each claim and the report total them per experiment.
+Every unresolved check reports, with the study's ``power``, the runs per experiment with which a
+study drawing runs like the observed ones (resampled: the data's own shape) would confirm it
+(``runs_to_confirm``, where the observed difference is in the claim's direction), contradict it
+(``runs_to_contradict``, where it lies below the sesoi or beyond the margin), and with a sesoi
+the runs that would decide it at a true difference of 0 (``runs_at_sesoi``); ``runs_needed`` is
+the fewer of the first two, and each claim and the report total them per experiment.
 """
 
 from __future__ import annotations
@@ -37,39 +39,39 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from memetic_mj.analysis import robust
 from memetic_mj.analysis.checks import (
     CONTRADICTED,
     HOLDS,
     KINDS,
     NOT_EVALUATED,
     NOT_RESOLVED,
+    Context,
     equivalence_row,
     interaction_row,
     level,
-    needed,
     number,
     pct,
     r4,
+    sig,
     superiority_row,
     threshold_row,
     value,
     var,
 )
 from memetic_mj.analysis.curves import mean_ci95
-from memetic_mj.analysis.stats import LEVEL_FACTOR, welch_test
 from memetic_mj.results_io import atomic_write_bytes, write_json
 
 VERDICTS = (HOLDS, CONTRADICTED, NOT_RESOLVED, NOT_EVALUATED)
 POINTS = ("window", "point")
-TEST = "skewness-corrected t test over runs (Welch's for two groups, Student's for one; Hall's correction)"
+TEST = (
+    "betting tests over runs, valid for any distribution on [0, 1] (two groups: their runs' differences paired by "
+    "index; Waudby-Smith & Ramdas 2024)"
+)
 
-# the check kinds' row functions under their former names here (tests, mutation rounds)
-_r, _var, _pct, _num, _needed = r4, var, pct, number, needed
-_superiority, _equivalence, _threshold = superiority_row, equivalence_row, threshold_row
-
-
-def _interaction(names, loaded, check, x, where, short, power, points):
-    return interaction_row(names, loaded, check, x, where, short, power, points)
+# the check kinds' helpers and rows under their former names here (tests, mutation rounds)
+_r, _var, _pct, _num = r4, var, pct, number
+_superiority, _equivalence, _threshold, _interaction = superiority_row, equivalence_row, threshold_row, interaction_row
 
 
 def _where(x: float, label: str) -> str:
@@ -83,12 +85,15 @@ def _last(e, axis) -> float:
 
 
 def _as_found(a, b, la: str, lb: str, where: str, alpha: float) -> dict:
-    """The difference of means with its (1 - 2 alpha) interval and the one-sided p of a > b,
-    reported without a verdict."""
+    """The difference of means (runs paired by index) with its (1 - 2 alpha) betting interval
+    and the one-sided p of a > b, reported without a verdict."""
     c = {"comparison": f"{la} - {lb}", "at": where, "evaluated": a is not None and b is not None}
     if c["evaluated"]:
-        t = welch_test(a, b, level=1 - 2 * alpha)
-        c |= {"diff": _r(t["diff"]), "ci": [_r(t["ci"][0]), _r(t["ci"][1])], "p": t["p"]}
+        n = min(len(a), len(b))
+        z = robust.paired(a[:n], b[:n])
+        lo, hi = robust.betting_bounds(z, alpha) if n > 1 else (z[:, 0], z[:, 0])
+        p = robust.evidence(z, 0.5, alpha)["e_above"][0] if n > 1 else 1.0
+        c |= {"diff": _r(a[:n].mean() - b[:n].mean()), "ci": [_r(2 * lo[0] - 1), _r(2 * hi[0] - 1)], "p": sig(min(1.0, 1 / p))}
     return c
 
 
@@ -122,6 +127,8 @@ def _runs_by_experiment(checks: list[dict]) -> dict:
     for c in checks:
         if c.get("verdict") != NOT_RESOLVED:
             continue
+        if c.get("why"):  # too few runs or no spread: no estimate either way
+            continue
         for name in c["experiments"]:
             n = c.get("runs_needed")
             prev = out.get(name, 0)
@@ -129,18 +136,20 @@ def _runs_by_experiment(checks: list[dict]) -> dict:
     return out
 
 
-def evaluate_claims(study, loaded: dict, points: str = "window") -> list[dict]:
+def evaluate_claims(study, loaded: dict, points: str = "window", n_plan: int | None = None, share=None) -> list[dict]:
     """Every claim of ``study`` decided from ``loaded`` (experiment name -> :class:`Loaded`;
-    experiments not in it are not evaluated)."""
+    experiments not in it are not evaluated). ``n_plan`` and ``share`` (a check -> its level): a
+    sequential look's (:class:`~memetic_mj.analysis.checks.Context`)."""
     if points not in POINTS:
         raise ValueError(f"points must be one of {POINTS}, got {points!r}")
+    ctx = Context(study.power, points, n_plan, share)
     short = {n: e.short for n, e in study.experiments.items()}
     claims = []
     for claim in study.claims:
         checks = []
         for ch in claim.checks:
             for x in ch.at:
-                checks += ch.checker.rows(ch, loaded, x, _where(x, ch.at_label), short, study.power, points)
+                checks += ch.checker.rows(ch, loaded, x, _where(x, ch.at_label), short, ctx)
         out = {
             "id": claim.id,
             "figure": claim.figure,
@@ -199,9 +208,40 @@ WORD_MD = {HOLDS: "**holds**", CONTRADICTED: "**contradicted**", NOT_RESOLVED: "
 
 def _fmt(c: dict, kind: str | None = None) -> str:
     """A row's report line, by its check's kind (without one: the kind its numbers show)."""
-    if kind is None:
+    kind = c.get("kind") or kind
+    if kind is None:  # a row written before rows named their kind
         kind = "superiority" if "mean_a" in c else "equivalence" if "ci" in c else "threshold"
     return KINDS[kind].line(c)
+
+
+def _sequential_lines(seq: dict) -> list[str]:
+    """The report's summary of a sequential design's run: its looks and each one's level, where
+    it stopped and why, and the compute per experiment and look against the cap."""
+    why = {
+        "decided": "every check was decided",
+        "last look": "it reached its last look",
+        "cap": "the next look's projected compute would have passed the cap",
+        "paused": "it was paused (the same command goes on from here)",
+        "running": "it is still running",
+    }
+    levels = ", ".join(f"{n} runs at {lv:.3g}" for n, lv in zip(seq["looks"], seq["levels"], strict=True))
+    lines = [
+        f"Looks (runs per experiment) and each look's share of alpha ({seq['spending']} spending): {levels}. "
+        f"It stopped after look {seq['look']}: {why.get(seq['status'], seq['status'])}. A check decided at a look "
+        "stays decided; each row above gives the look that decided it (or the last it was tested at) and its path.",
+        "",
+        f"Compute: {seq['core_s']:.0f} core-seconds ({seq['core_s'] / 3600:.2f} core-hours) of the cap's "
+        f"{seq['cap_core_hours']:g}; per experiment and look: {json.dumps(seq['core_s_by_experiment'])}.",
+    ]
+    return lines
+
+
+def _shown(out: Path) -> str:
+    """``out`` as a report names it: relative to the working folder where it lies inside it."""
+    try:
+        return str(Path(out).resolve().relative_to(Path.cwd()))
+    except ValueError:
+        return str(out)
 
 
 def _kinds(claim) -> list[str]:
@@ -220,7 +260,11 @@ def write_claims(
     study=None,
     provenance: dict | None = None,
     command: str | None = None,
+    sequential: dict | None = None,
 ) -> None:
+    """``claims.json`` and ``CLAIMS.md`` of a study's claims (two renderings of the same rows);
+    ``sequential``: a sequential design's record (its looks, levels, status and compute), kept
+    in claims.json and summarised in the report."""
     meta = {
         n: {
             "learner": s.learner,
@@ -237,11 +281,12 @@ def write_claims(
         for n, s in specs.items()
     }
     total = runs_needed_total(claims, {n: s.runs for n, s in specs.items()})
+    power = study.power if study else 0.8
     report = {
         "backend": backend,
         "runs": runs,
         "alpha": study.alpha if study else 0.05,
-        "test_level": LEVEL_FACTOR * (study.alpha if study else 0.05),
+        "test_level": level(study.alpha if study else 0.05),
         "study": study.provenance() if study else None,
         "provenance": provenance or {},
         "experiments": meta,
@@ -249,23 +294,25 @@ def write_claims(
         "training_elapsed_s": trained_s or {},
         "claims": claims,
         "runs_needed": total,
-    }
+    } | ({"sequential": sequential} if sequential else {})
     write_json(out / "claims.json", report)
     cmd = command or f"memetic-mj reproduce --backend {backend} --runs {runs}"
     lines = [
         f"# Claims of the study '{study.name if study else 'paper'}', tested on the {backend} backend",
         "",
         f"Generated by `{cmd}`; every number below is computed from the runs in this folder. Tests over "
-        f"independent runs, alpha = {report['alpha']} (each test one-sided at the calibrated level {report['test_level']:g}): "
-        f"{TEST}. Verdicts: holds, contradicted (a test "
-        "in the other direction rejects, or an interval lies wholly outside), not resolved, not evaluated.",
+        f"independent runs, each one-sided at alpha = {report['alpha']}: {TEST}. Verdicts: holds, contradicted (the "
+        "difference shown below the check's smallest effect of interest, or beyond its margin, or the mean below its "
+        "threshold), not resolved (with the runs to confirm and to contradict), not evaluated.",
         "",
     ]
     if study:
-        lines += [
-            f"Study file `{study.path}`, SHA-256 `{study.sha256}` (its git history shows the claims predate the results).",
-            "",
-        ]
+        from memetic_mj.analysis.preregistration import history, sentence
+        from memetic_mj.analysis.study import PAPER
+
+        file = PAPER if study.path == "memetic_mj/studies/paper.toml" else Path(study.path)
+        git = sentence(history(file, out), study.path, _shown(out))
+        lines += [f"Study file `{study.path}`, SHA-256 `{study.sha256}`. Pre-registration, as {git}", ""]
     if provenance:
         lines += ["Provenance: " + ", ".join(f"{k} {json.dumps(v)}" for k, v in provenance.items()) + ".", ""]
     lines += ["| # | figure | claim | verdict |", "|---|---|---|---|"]
@@ -287,7 +334,8 @@ def write_claims(
         if c.get("runs_needed"):
             lines += [
                 "",
-                "Runs per experiment that would resolve every unresolved check (80% power): " + json.dumps(c["runs_needed"]),
+                f"Runs per experiment that would resolve every unresolved check ({_pct(power)} power): "
+                + json.dumps(c["runs_needed"]),
             ]
         for rp in study.claims[[cl.id for cl in study.claims].index(c["id"])].report if study else ():
             lines += ["", f"{rp.title}:", ""]
@@ -312,13 +360,15 @@ def write_claims(
             "",
             "## Runs that would resolve the unresolved checks",
             "",
-            f"Per experiment (80% power, from the observed variances and differences): {json.dumps(total['per_experiment'])}; "
+            f"Per experiment ({_pct(power)} power, resampling the observed runs): {json.dumps(total['per_experiment'])}; "
             f"{total['extra_runs']} runs beyond those done. `memetic-mj plan --claims` turns this into core-hours.",
         ]
         if total["unresolvable"]:
             lines.append(f"No number of runs would resolve some check of: {', '.join(total['unresolvable'])}.")
+    if sequential:
+        lines += ["", "## The sequential design", "", *_sequential_lines(sequential)]
     lines += ["", "Experiments: " + json.dumps(meta)]
-    if trained_s:
+    if trained_s and not sequential:
         tot = sum(v for v in trained_s.values() if v)
         longest = max((v for v in trained_s.values() if v), default=0)
         lines += [

@@ -101,3 +101,180 @@ def simulate(
                 }
             )
     return rows
+
+
+# -- the fourth wave: a family of null shapes, the robust tests, and sequential designs ---------
+#
+# Each shape draws per-run values with a given overall mean. The family holds the smooth shapes
+# above and the ones the studies' data really have: outlier mixtures (a share of runs far below
+# the rest: a run that did not learn), RL-like 10-trial windows with some non-learning runs, and
+# samples with many ties and zero variance (10-trial windows near 1).
+
+OUTLIER_AT = 0.6
+"""Where an outlier mixture's low runs sit (a population window's mean success)."""
+NON_LEARNING_AT = 0.3
+"""An RL-like window's non-learning runs' success rate."""
+
+SHAPES = {
+    "window10": "one robot's 10-trial window: Binomial(10, p) / 10 (near p = 1: many ties, often zero variance)",
+    "pop500": "a population's window: Binomial(500, q) / 500, q ~ Beta(mean p, 50)",
+    "gen50": "one generation of 50 robots: Binomial(50, q) / 50, q ~ Beta(mean p, 50)",
+    "outlier10": f"pop500, 10 % of runs at q ~ Beta(mean {OUTLIER_AT}, 50), the rest higher (overall mean p)",
+    "outlier20": f"pop500, 20 % of runs at q ~ Beta(mean {OUTLIER_AT}, 50), the rest higher (overall mean p)",
+    "rl15": f"10-trial windows, 15 % of runs not learning (success {NON_LEARNING_AT}), the rest higher (overall mean p)",
+}
+
+
+def draw_shape(rng: np.random.Generator, shape: str, p: float, size: tuple[int, ...]) -> np.ndarray:
+    """Per-run values of one of :data:`SHAPES` with overall mean ``p``."""
+    if shape in GROUPS:
+        return draw(rng, shape, p, size)
+    if shape in ("outlier10", "outlier20"):
+        w = 0.1 if shape == "outlier10" else 0.2
+        hi = (p - w * OUTLIER_AT) / (1 - w)
+        if not 0 < hi < 1:
+            raise ValueError(f"{shape} cannot have mean {p}")
+        low = rng.random(size) < w
+        return np.where(low, draw(rng, "pop500", OUTLIER_AT, size), draw(rng, "pop500", hi, size))
+    if shape == "rl15":
+        hi = (p - 0.15 * NON_LEARNING_AT) / 0.85
+        if not 0 < hi < 1:
+            raise ValueError(f"{shape} cannot have mean {p}")
+        q = np.where(rng.random(size) < 0.15, NON_LEARNING_AT, hi)
+        return rng.binomial(10, q) / 10
+    raise ValueError(f"unknown shape {shape!r}")
+
+
+# (kind, shapes, mean, effect): superiority draws a at mean + effect and b at mean (effect 0:
+# the null of no difference; effect = sesoi: the null of the sesoi contradiction); equivalence
+# draws a at mean + margin (the null on the margin; effect 0 in a power row: no difference);
+# threshold draws one group at mean against the threshold mean - effect (effect 0: the null on
+# the threshold). Power rows draw the alternative the check is for.
+FAMILY = (
+    *(("superiority", (s, s), p, 0.0) for s, p in (("window10", 0.5), ("window10", 0.9), ("window10", 0.97))),
+    *(("superiority", (s, s), 0.9, 0.0) for s in ("pop500", "gen50", "outlier10", "outlier20")),
+    ("superiority", ("pop500", "pop500"), 0.5, 0.0),
+    ("superiority", ("rl15", "rl15"), 0.85, 0.0),
+    ("superiority", ("outlier10", "pop500"), 0.9, 0.0),
+    ("superiority", ("pop500", "window10"), 0.9, 0.0),
+    ("superiority", ("rl15", "pop500"), 0.85, 0.0),
+    *(("sesoi", (s, s), 0.88, 0.02) for s in ("pop500", "outlier10", "window10")),
+    *(("equivalence", (s, s), 0.85, 0.05) for s in ("gen50", "pop500", "outlier10", "outlier20")),
+    ("equivalence", ("pop500", "window10"), 0.85, 0.05),
+    *(("threshold", (s,), 0.9, 0.0) for s in ("window10", "pop500", "outlier10", "outlier20")),
+    ("threshold", ("rl15",), 0.85, 0.0),
+    ("threshold", ("window10",), 0.5, 0.0),
+)
+POWER = (
+    ("superiority", ("pop500", "pop500"), 0.5, 0.4),
+    ("superiority", ("pop500", "pop500"), 0.85, 0.05),
+    ("superiority", ("outlier10", "outlier10"), 0.85, 0.05),
+    ("superiority", ("window10", "window10"), 0.7, 0.2),
+    ("sesoi", ("pop500", "pop500"), 0.9, 0.0),
+    ("equivalence", ("pop500", "pop500"), 0.85, 0.0),
+    ("threshold", ("pop500",), 0.97, 0.07),
+    ("threshold", ("outlier10",), 0.95, 0.05),
+)
+SESOI, MARGIN = 0.02, 0.05
+
+
+METHODS = {
+    "betting": "the claims' tests: betting on the paired differences for two groups, on the values for one "
+    "(valid for any distribution on [0, 1], at every look)",
+    "permutation": "the studentized permutation test of the Welch statistic for two groups (shifted for a sesoi "
+    "or a margin); betting for one",
+    "hall": "the third wave's skewness-corrected t tests (Welch's, Student's; Hall's correction) at 0.9 alpha",
+}
+
+
+def decide(method: str, kind: str, a, b, level: float, rng: np.random.Generator, n_plan=None, n_perm=999) -> tuple:
+    """(holds, contradicted) per data set for one check kind under ``method`` (:data:`METHODS`)."""
+    from memetic_mj.analysis import robust
+
+    sesoi = SESOI if kind == "sesoi" else 0.0
+    if method in ("betting", "permutation"):
+        if kind == "threshold":
+            r = robust.threshold_decisions(a, b, level, n_plan)
+        elif method == "betting":
+            r = (
+                robust.equivalence_decisions(a, b, level, MARGIN, n_plan)
+                if kind == "equivalence"
+                else robust.superiority_decisions(a, b, level, sesoi, n_plan)
+            )
+        elif kind == "equivalence":
+            r = robust.permutation_equivalence(a, b, rng, level, MARGIN, n_perm)
+        else:
+            r = robust.permutation_superiority(a, b, rng, level, sesoi, n_perm)
+        return r["holds"], r["contradicted"]
+    alpha = LEVEL_FACTOR * level
+    if kind == "threshold":
+        lo, hi = t_bound_arrays(a, 1 - alpha)
+        return lo > b, hi <= b
+    t = welch_arrays(a, b, 1 - 2 * alpha)
+    if kind == "equivalence":
+        return (t["lo"] > -MARGIN) & (t["hi"] < MARGIN), (t["lo"] >= MARGIN) | (t["hi"] <= -MARGIN)
+    if kind == "sesoi":  # the interval wholly below +sesoi
+        return t["lo"] > 0, t["hi"] < SESOI
+    return t["p"] < alpha, t["p_reverse"] < alpha
+
+
+def _draw_pair(rng, kind, shapes, p, effect, size):
+    if kind == "threshold":  # runs at mean p against the threshold p - effect
+        return draw_shape(rng, shapes[0], p, size), p - effect
+    pa = p + (MARGIN if kind == "equivalence" and effect else effect)
+    return draw_shape(rng, shapes[0], pa, size), draw_shape(rng, shapes[1], p, size)
+
+
+def simulate_family(
+    rng: np.random.Generator,
+    datasets: int,
+    looks: tuple[int, ...] = (10,),
+    rule: str | None = None,
+    alpha: float = 0.05,
+    methods=tuple(METHODS),
+    scenarios=FAMILY,
+    chunk: int = 500,
+) -> list[dict]:
+    """One row per scenario x method: the share of data sets on which the check holds and on
+    which it is contradicted, over every look of ``looks`` (one look: a fixed-size study; several:
+    a sequential design under the error-spending ``rule``, each look at its share of alpha,
+    a decided check staying decided; the threshold's betting test is valid at every look at
+    alpha itself). Under a null row each rate estimates an error that should be <= alpha."""
+    from memetic_mj.analysis.robust import look_levels
+
+    levels = look_levels(looks, alpha, rule) if len(looks) > 1 else (alpha,)
+    rows = []
+    for kind, shapes, p, effect in scenarios:
+        for method in methods:
+            holds = contra = 0
+            for start in range(0, datasets, chunk):
+                m = min(chunk, datasets - start)
+                a, b = _draw_pair(rng, kind, shapes, p, effect, (m, looks[-1]))
+                done_h, done_c = np.zeros(m, bool), np.zeros(m, bool)
+                for n, lv in zip(looks, levels, strict=True):
+                    open_ = ~(done_h | done_c)
+                    if not open_.any():
+                        break
+                    bb = b if kind == "threshold" else b[open_, :n]
+                    level = lv
+                    h, c = decide(method, kind, a[open_, :n], bb, level, rng, n_plan=looks[-1])
+                    idx = np.flatnonzero(open_)
+                    done_h[idx[h]] = True
+                    done_c[idx[c & ~h]] = True
+                holds += int(done_h.sum())
+                contra += int(done_c.sum())
+            rows.append(
+                {
+                    "kind": kind,
+                    "shapes": " vs ".join(shapes),
+                    "mean": p,
+                    "effect": effect,
+                    "method": method,
+                    "looks": list(looks),
+                    "rule": rule,
+                    "datasets": datasets,
+                    "holds": holds / datasets,
+                    "contradicted": contra / datasets,
+                }
+            )
+    return rows

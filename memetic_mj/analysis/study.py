@@ -337,19 +337,9 @@ def _names(r: _Reader, key: str, names: dict, default: Any = ...) -> tuple[str, 
 
 def _pairs(r: _Reader, names: dict, size: int = 2) -> tuple[tuple[str, ...], ...]:
     """The ``pairs`` list: [A, B] pairs of experiment names (``size`` 4: [A, B, C, D] quads)."""
-    pairs = []
-    form = "[A, B] pairs" if size == 2 else "[A, B, C, D] quads (A - B against C - D)"
-    for p in r.list("pairs"):
-        if not (isinstance(p, list) and len(p) == size and all(isinstance(n, str) for n in p)):
-            r.fail(f"{r.where}.pairs must be a list of {form} of experiment names, got {p!r}")
-        for n in p:
-            if n not in names:
-                r.fail(f"{r.where}.pairs names '{n}', which is not an experiment of the study (known: {', '.join(names)})")
-        for a, b in zip(p[::2], p[1::2], strict=True):
-            if a == b:
-                r.fail(f"{r.where}.pairs compares '{a}' with itself")
-        pairs.append(tuple(p))
-    return tuple(pairs)
+    from memetic_mj.analysis.checks import parse_pairs
+
+    return parse_pairs(r, names, size)
 
 
 def _positions(r: _Reader) -> tuple[float, ...]:
@@ -386,7 +376,8 @@ def _check(path: str, where: str, t: dict, names: dict, alpha: float) -> Check:
     if r.has("sesoi"):
         if not CHECK_KINDS[kind].takes_sesoi:
             takes = " and ".join(k for k, v in CHECK_KINDS.items() if v.takes_sesoi)
-            r.fail(f"{where}: a {kind} check takes no sesoi ({takes} checks do; equivalence has its margin)")
+            an = "an" if kind[0] in "aeiou" else "a"
+            r.fail(f"{where}: {an} {kind} check takes no sesoi ({takes} checks do; equivalence has its margin)")
         c["sesoi"] = r.num("sesoi", lo=0, hi=1)
     return Check(**c)
 

@@ -40,6 +40,10 @@ def _cell(check: dict | None, dropped: bool) -> str:
     if not check.get("evaluated"):
         return "dropped (outside the budget)" if dropped else "not evaluated (outside the budget)"
     word = check["verdict"]
+    if "kind" in check:
+        from memetic_mj.analysis.checks import KINDS
+
+        return KINDS[check["kind"]].cell(check)
     if {"mean_a", "mean_b", "p"} <= set(check):
         return f"{check['mean_a']:.3f} vs {check['mean_b']:.3f}, p = {check['p']:.2g}: {word}"
     if {"diff", "ci"} <= set(check):

@@ -14,30 +14,39 @@ import pytest
 from memetic_mj.analysis import claims as claims_mod
 from memetic_mj.learners import Config
 
+# Rewritten in the fourth wave (the one edit of this file): these two pinned the third wave's
+# rule that runs all exactly on a threshold or a margin, with no variance, are *contradicted* by
+# their point interval. A zero-variance sample now decides nothing (issue "Decide the paper on
+# the rig"); the boundary itself is pinned in tests/test_claims.py on runs that vary.
+
 
 @pytest.mark.parametrize("t", [0.5, 0.75])
-def test_runs_exactly_at_a_threshold_contradict_mean_above_it(t):
+def test_runs_exactly_at_a_threshold_decide_nothing_without_spread(t):
     from test_claims import PAPER, STUDY, world
+
+    from memetic_mj.analysis.checks import Context
 
     e = world(Config().validate(), dict(PAPER, rl=lambda x: np.full(x.shape, t)))["rl"]
     check = dataclasses.replace(STUDY.claims[0].checks[0], threshold=t)
-    v = claims_mod.value(e, check.axis, 500, check.window)
-    assert v.min() == v.max() == t
-    c = claims_mod._threshold(e, v, check, "trial 500", "RL", STUDY.power, "window")
-    assert (c["lower_bound"], c["upper_bound"]) == (t, t)
-    assert c["verdict"] == claims_mod.CONTRADICTED
+    v = np.full(len(claims_mod.value(e, check.axis, 500, check.window)), t)
+    c = claims_mod._threshold(e, v, check, "trial 500", "RL", Context(STUDY.power))
+    assert c["verdict"] == claims_mod.NOT_RESOLVED and "no spread" in c["why"]
+    assert (c["lower_bound"], c["upper_bound"]) == (t, t) and "runs_needed" not in c
     assert c["first_window_reaching_threshold"] == check.window  # reaching is >=: every window reaches it
-    above = claims_mod._threshold(e, v, dataclasses.replace(check, threshold=t - 0.125), "trial 500", "RL", STUDY.power, "window")
-    assert above["verdict"] == claims_mod.HOLDS
 
 
 @pytest.mark.parametrize(("a", "b"), [(0.75, 0.5), (0.25, 0.5)], ids=["at +margin", "at -margin"])
-def test_a_difference_exactly_on_the_equivalence_margin_contradicts_equivalence(a, b):
-    c = claims_mod._equivalence(np.full(10, a), np.full(10, b), "A - B", "here", 0.25, 0.05, 0.8)
-    assert c["ci"] == [a - b, a - b]
-    assert c["verdict"] == claims_mod.CONTRADICTED
-    inside = claims_mod._equivalence(np.full(10, a), np.full(10, b), "A - B", "here", 0.375, 0.05, 0.8)
-    assert inside["verdict"] == claims_mod.HOLDS
+def test_a_difference_exactly_on_the_equivalence_margin_without_spread_decides_nothing(a, b):
+    from memetic_mj.analysis.checks import Context
+
+    c = claims_mod._equivalence(np.full(10, a), np.full(10, b), "A - B", "here", 0.25, 0.05, Context(0.8))
+    assert c["ci"] == [a - b, a - b] and c["verdict"] == claims_mod.NOT_RESOLVED and c["why"]
+    # with spread, a difference well beyond the margin is contradicted and one well inside holds
+    rng = np.random.default_rng(0)
+    noise = rng.normal(0, 0.01, 300)
+    far = claims_mod._equivalence(a + noise, np.full(300, b), "A - B", "here", 0.125, 0.05, Context(0.8))
+    near = claims_mod._equivalence(a + noise, np.full(300, b), "A - B", "here", 0.375, 0.05, Context(0.8))
+    assert far["verdict"] == claims_mod.CONTRADICTED and near["verdict"] == claims_mod.HOLDS
 
 
 def test_sarsa_starts_each_asked_run_afresh_and_leaves_the_others(cfg):
