@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 MJ := $(BIN)/memetic-mj
 VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 
-.PHONY: reproduce ablate test lint docs bench validate mujoco videos calibrate mutants mutants-resume size transfer regimes fleets fleets-rig clean
+.PHONY: confirm reproduce ablate test lint docs bench validate mujoco videos calibrate mutants mutants-resume size transfer regimes fleets fleets-rig clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -101,3 +101,9 @@ mutants-resume: $(STAMP)
 
 clean:
 	rm -rf $(VENV)
+
+# the confirmatory study of the paper on the rig (memetic_mj/studies/paper_confirm.toml, committed
+# before its runs): its sequential design look by look on one core, resuming exactly from the
+# chunks under results/mujoco_confirm, up to its cap; its compute is in results/mujoco_confirm/compute.json
+confirm: $(STAMP)
+	$(MJ) reproduce --study memetic_mj/studies/paper_confirm.toml --backend mujoco --out results/mujoco_confirm --executor local --chunk-runs 2 --threads 1 --no-progress

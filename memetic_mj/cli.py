@@ -317,6 +317,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_model_arg(r, "--config's task.model_path, else models/truck_trailer.xml; a study's experiments may set their own")
     _add_regime_arg(r, " (every experiment; a study's experiments may set their own in config.regime)")
     r.add_argument("--out", type=_path, metavar="DIR", help="output folder (default results/<backend>)")
+    r.add_argument(
+        "--looks",
+        type=_positive_int,
+        metavar="N",
+        help="a study with a sequential design ([design]): run at most N of its looks in this call (default: all, "
+        "up to its cap); the same command goes on from there. Such a study takes its runs from the design, not --runs",
+    )
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     _add_exec_args(r)
     _add_track_arg(r)
@@ -669,6 +676,10 @@ def _cmd_reproduce(a) -> int:
         Path(a.out) if a.out else (Path("results") / a.backend if a.study is None else Path("runs") / f"{study.name}-{a.backend}")
     )
     budgets = parse_budgets(a.budget, a.trials_rl, a.trials_pop)
+    if study.design is not None and study.design.on(a.backend) is not None:
+        return _reproduce_design(a, study, cfg, out, budgets)
+    if a.looks is not None:
+        raise ConfigError(f"--looks needs a study with a sequential design for the {a.backend} backend ({study.path} has none)")
     only = parse_only(a.only, list(study.experiments))
     specs = experiment_specs(study, a.backend, a.runs, a.seed, cfg, budgets)
     for budget, floor in budget_floor(study, {k: v for k, v in specs.items() if not only or k in only}).items():
@@ -692,6 +703,23 @@ def _cmd_reproduce(a) -> int:
         extra = f" (runs needed: {c['runs_needed']})" if c.get("runs_needed") else ""
         print(f"claim {c['id']} ({c['figure']}): {c['verdict']}{extra} - {c['claim']}")
     print(f"-> {out}/CLAIMS.md")
+    return 0
+
+
+def _reproduce_design(a, study, cfg, out: Path, budgets: dict) -> int:
+    """``reproduce`` of a study with a sequential design: look by look (memetic_mj.experiments.sequential)."""
+    from memetic_mj.experiments.sequential import run_design, write_design_report
+
+    if budgets or a.only:
+        raise ConfigError("a sequential design's budgets and experiments are its study file's: drop --budget / --only")
+    check_output_dir(out, "--out")
+    guard_folder(out, "--out")
+    ctx = dataclasses.replace(_context(a), log=progress_line("reproduce"))
+    state = run_design(study, a.backend, out, ctx, a.seed, cfg, a.looks)
+    claims = write_design_report(study, a.backend, out, state)
+    for c in claims:
+        print(f"claim {c['id']} ({c['figure']}): {c['verdict']} - {c['claim']}")
+    print(f"{state['status']} after look {state['look']} -> {out}/CLAIMS.md")
     return 0
 
 

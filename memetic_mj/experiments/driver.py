@@ -134,8 +134,9 @@ def run_chunk(spec: ExperimentSpec, a: int, b: int, ex: ExecConfig | None = None
     if not isinstance(spec, ExperimentSpec):  # another chunked job (e.g. a transfer job): runs, trials_per_run, run_chunk
         return spec.run_chunk(a, b, ex, progress)
     backend = make_backend(spec.backend, spec.config.task, threads=ex.threads)
-    rngs = RunRngs.from_seed(spec.seed, spec.runs, subset=range(a, b))
-    return run_learner(spec, backend, rngs, progress, ex.pool_size, first=a)
+    f = spec.first_run  # a sequential look's part: runs [f, f + runs) of the experiment
+    rngs = RunRngs.from_seed(spec.seed, f + spec.runs, subset=range(f + a, f + b))
+    return run_learner(spec, backend, rngs, progress, ex.pool_size, first=f + a)
 
 
 def _fault_injection(a: int) -> None:

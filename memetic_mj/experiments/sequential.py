@@ -21,10 +21,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 import threading
 import time
 from pathlib import Path
+
+import numpy as np
 
 from memetic_mj.analysis.study import Study, load_study
 from memetic_mj.config import ConfigError
@@ -33,7 +36,7 @@ from memetic_mj.experiments.experiment import is_complete, train
 from memetic_mj.experiments.reproduce import experiment_specs
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.learners import load_config
-from memetic_mj.results_io import load_json, write_json
+from memetic_mj.results_io import write_json
 
 LEDGER_EVERY_S = 60.0
 
@@ -43,21 +46,35 @@ def look_dir(out: Path, name: str, look: int) -> Path:
     return out / name / f"look{look}"
 
 
+def row_keys(study: Study) -> list[tuple]:
+    """Every row of every claim, in the order :func:`~memetic_mj.analysis.claims.evaluate_claims`
+    writes them: (claim id, check index, position index, pair index)."""
+    return [
+        (claim.id, j, xi, pi)
+        for claim in study.claims
+        for j, ch in enumerate(claim.checks)
+        for xi in range(len(ch.at))
+        for pi in range(len(ch.pairs) or 1)
+    ]
+
+
 def needed_trials(study: Study, specs: dict[str, ExperimentSpec], undecided: set[tuple] | None = None) -> dict[str, int]:
-    """Per experiment, the trials per robot its undecided checks need (``undecided``: the
-    (claim id, check index) pairs still open; None: every check), 0 where it has none. An
-    asynchronous experiment needs its whole budget whenever it has one."""
+    """Per experiment, the trials per robot its undecided rows need (``undecided``: the row keys
+    of :func:`row_keys` still open, or (claim id, check index) for a whole check; None: every
+    row), 0 where it has none. An asynchronous experiment needs its whole budget whenever it has
+    one (a shorter asynchronous run is not a prefix of a longer one)."""
     need = dict.fromkeys(specs, 0)
     for claim in study.claims:
         for j, ch in enumerate(claim.checks):
-            if undecided is not None and (claim.id, j) not in undecided:
-                continue
-            for name in ch.experiments:
-                if name not in specs:
-                    continue
-                spec = specs[name]
-                far = spec.trials if not spec.algo.generational else max(ch.axis.trials_for(spec, x) for x in ch.at)
-                need[name] = max(need[name], far)
+            for xi, x in enumerate(ch.at):
+                for pi, pair in enumerate(ch.pairs or ((ch.series,),)):
+                    if undecided is not None and not {(claim.id, j), (claim.id, j, xi, pi)} & undecided:
+                        continue
+                    for name in pair:
+                        if name in specs:
+                            spec = specs[name]
+                            far = ch.axis.trials_for(spec, x) if spec.schedule == "generational" else spec.trials
+                            need[name] = max(need[name], far)
     return need
 
 
@@ -66,7 +83,12 @@ class Ledger:
 
     def __init__(self, out: Path):
         self.path = out / "compute.json"
-        self.data = load_json(self.path) if self.path.exists() else {"entries": []}
+        self.data = {"entries": []}
+        if self.path.exists():  # read directly: the ledger is this command's own record, which it goes on writing
+            try:
+                self.data = json.loads(self.path.read_text())
+            except (ValueError, UnicodeDecodeError):
+                raise ConfigError(f"{self.path}: not a compute ledger (not JSON)") from None
         if not isinstance(self.data, dict) or not isinstance(self.data.get("entries"), list):
             raise ConfigError(f"{self.path}: not a compute ledger (an object with a list 'entries')")
         self.lock = threading.Lock()
@@ -117,6 +139,30 @@ class _Meter:
         return False
 
 
+def _design(study: Study, backend: str) -> tuple[tuple[int, ...], float]:
+    design = study.design.on(backend) if study.design else None
+    if design is None:
+        raise ConfigError(f"{study.path}: the study has no sequential design for the {backend} backend ([design.{backend}])")
+    return design
+
+
+def look_specs(study: Study, backend: str, look: int, seed: int, cfg, undecided: set | None) -> dict[str, ExperimentSpec]:
+    """The parts look ``look`` trains: per experiment with an undecided row, its runs from the
+    previous look's count up to this one's (``first_run``), each trained only as far as its
+    undecided rows need."""
+    looks, _ = _design(study, backend)
+    if not 1 <= look <= len(looks):
+        raise ConfigError(f"look must be in 1..{len(looks)} (the design's looks: {list(looks)}), got {look}")
+    first, n = (looks[look - 2] if look > 1 else 0), looks[look - 1]
+    specs = experiment_specs(study, backend, n, seed, cfg)
+    need = needed_trials(study, specs, undecided)
+    return {
+        name: dataclasses.replace(spec, runs=n - first, first_run=first, trials=need[name])
+        for name, spec in specs.items()
+        if need[name]
+    }
+
+
 def train_look(
     study: Study,
     backend: str,
@@ -127,44 +173,196 @@ def train_look(
     cfg=None,
     undecided: set[tuple] | None = None,
 ) -> dict[str, Path]:
-    """Train look ``look``'s new runs of every experiment with an undecided check (``undecided``:
-    None at the first look, every check) into ``OUT/EXPERIMENT/lookK``, cheapest first; returns
+    """Train look ``look``'s new runs of every experiment with an undecided row (``undecided``:
+    None at the first look, every row) into ``OUT/EXPERIMENT/lookK``, cheapest first; returns
     the folders trained or loaded. Resumes exactly from the checkpointed chunks."""
-    design = study.design.on(backend) if study.design else None
-    if design is None:
-        raise ConfigError(f"{study.path}: the study has no sequential design for the {backend} backend ([design.{backend}])")
-    looks, _cap = design
-    if not 1 <= look <= len(looks):
-        raise ConfigError(f"look must be in 1..{len(looks)} (the design's looks: {list(looks)}), got {look}")
-    if look > 1:
-        raise ConfigError("adding runs at a later look needs the decisions of the earlier ones (not built yet)")
-    n = looks[look - 1]
     cfg = cfg if cfg is not None else load_config(None)
-    specs = experiment_specs(study, backend, n, seed, cfg)
-    need = needed_trials(study, specs, undecided)
+    parts = look_specs(study, backend, look, seed, cfg, undecided)
     ledger = Ledger(out)
     folders = {}
-    order = sorted((name for name in specs if need[name]), key=lambda m: specs[m].trials_per_run)  # cheapest first
-    for name in order:
-        spec = dataclasses.replace(specs[name], trials=need[name])
+    for name in sorted(parts, key=lambda m: parts[m].trials_per_run):  # cheapest first
+        spec = parts[name]
         folder = look_dir(out, name, look)
         folders[name] = folder
         if is_complete(folder, spec.validate().pinned().meta()):
             continue
-        entry = ledger.open(look, name, (0, n), spec.trials)
-        ctx.log(f"{name}: look {look}, runs 0-{n - 1}, {spec.trials} trials per robot")
+        a, b = spec.first_run, spec.first_run + spec.runs
+        entry = ledger.open(look, name, (a, b), spec.trials)
+        ctx.log(f"{name}: look {look}, runs {a}-{b - 1}, {spec.trials} trials per robot")
         with _Meter(ledger, entry):
             train(spec, folder, ctx.prefixed(name))
     return folders
 
 
+# -- deciding the looks -------------------------------------------------------------------------
+
+
+def load_parts(study: Study, out: Path, look: int) -> dict:
+    """Every experiment's runs of looks 1..``look`` as one :class:`~memetic_mj.analysis.loaded.Loaded`
+    (runs in order; a part trained shorter is padded with NaN success beyond its budget, where
+    only rows decided earlier lie)."""
+    from memetic_mj.analysis.loaded import Loaded, load_experiment
+
+    loaded = {}
+    for name in study.experiments:
+        parts = [load_experiment(d)[1] for j in range(1, look + 1) if (d := look_dir(out, name, j)).is_dir()]
+        if not parts:
+            continue
+        steps = max(p.success.shape[1] for p in parts)
+        longest = max(parts, key=lambda p: p.success.shape[1])
+
+        def pad(a, fill, steps=steps):
+            w = [(0, 0)] * a.ndim
+            w[1] = (0, steps - a.shape[1])
+            return np.pad(a, w, constant_values=fill)
+
+        success = np.concatenate([pad(p.success.astype(float), np.nan) for p in parts])
+        outcome = np.concatenate([pad(p.outcome, 0) for p in parts])
+        length = np.concatenate([pad(p.length, 0) for p in parts])
+        spec = dataclasses.replace(longest.spec, runs=len(success), first_run=0)
+        loaded[name] = Loaded(spec, success, outcome, length) if not np.isnan(success).any() else Loaded(spec, success)
+    return loaded
+
+
+def decide_look(study: Study, backend: str, loaded: dict, look: int, previous: dict | None) -> dict:
+    """The rows after look ``look``: each row decided at an earlier look kept as it was, every
+    other row tested on the runs so far at this look's share of its alpha. Returns ``rows`` (key
+    -> row, with ``look`` and its ``path`` over the looks) and ``open`` (the undecided keys)."""
+    from memetic_mj.analysis.claims import evaluate_claims
+    from memetic_mj.analysis.robust import look_levels
+
+    looks, _ = _design(study, backend)
+    prev = (previous or {}).get("rows", {})
+    share = lambda check: look_levels(looks, check.alpha, study.design.spending)[look - 1]  # noqa: E731
+    claims = evaluate_claims(study, loaded, n_plan=looks[-1], share=share)
+    fresh = dict(zip(row_keys(study), (ch for c in claims for ch in c["checks"]), strict=True))
+    rows = {}
+    for key, row in fresh.items():
+        old = prev.get(key)
+        if old is not None and old.get("verdict") in ("holds", "contradicted"):
+            rows[key] = old
+            continue
+        step = {"look": look, "runs": row.get("runs"), "verdict": row.get("verdict", "not evaluated")}
+        rows[key] = row | {"look": look, "path": [*(old or {}).get("path", []), step]}
+    still = {k for k, r in rows.items() if r.get("evaluated") and r.get("verdict") not in ("holds", "contradicted")}
+    return {"rows": rows, "open": still}
+
+
+def projected_core_s(ledger: Ledger, parts: dict[str, ExperimentSpec]) -> float:
+    """The core-seconds ``parts`` would take at the rates the ledger measured: per experiment,
+    CPU seconds per run per trial per robot of its finished entries (a part of one never measured
+    counts at the dearest measured rate)."""
+    rate = {}
+    for e in ledger.data["entries"]:
+        if e.get("status") == "complete" and e["cpu_s"] > 0:
+            runs = e["runs"][1] - e["runs"][0]
+            rate[e["experiment"]] = max(rate.get(e["experiment"], 0.0), e["cpu_s"] / (runs * e["trials"]))
+    top = max(rate.values(), default=0.0)
+    return sum(spec.runs * spec.trials * rate.get(name, top) for name, spec in parts.items())
+
+
+def run_design(
+    study: Study, backend: str, out: Path, ctx: RunContext, seed: int = 0, cfg=None, max_looks: int | None = None
+) -> dict:
+    """Run a study's sequential design on ``backend`` into ``out``: look by look, train the runs
+    the undecided rows need (resuming from checkpoints), decide, and stop when every row is
+    decided, at the last look, when the next look's projected compute would pass the cap, or
+    after ``max_looks`` looks in this call (the next call resumes). Writes ``looks.json`` (each
+    look's rows) and returns the state."""
+    from memetic_mj.results_io import write_json as save
+
+    looks, cap_h = _design(study, backend)
+    cfg = cfg if cfg is not None else load_config(None)
+    ledger = Ledger(out)
+    state, undecided, status = None, None, "running"
+    for look in range(1, len(looks) + 1):
+        parts = look_specs(study, backend, look, seed, cfg, undecided)
+        pending = {n: s for n, s in parts.items() if not is_complete(look_dir(out, n, look), s.validate().pinned().meta())}
+        if pending and look > 1 and ledger.spent_core_s() + projected_core_s(ledger, pending) > cap_h * 3600:
+            status = "cap"
+            break
+        if pending and max_looks is not None and look > max_looks:
+            status = "paused"
+            break
+        train_look(study, backend, out, look, ctx, seed, cfg, undecided)
+        ledger = Ledger(out)
+        state = decide_look(study, backend, load_parts(study, out, look), look, state)
+        state["look"] = look
+        undecided = state["open"]
+        if not undecided:
+            status = "decided"
+            break
+    else:
+        status = "last look"
+    state = state or {"rows": {}, "open": set(), "look": 0}
+    state["status"] = status
+    save(out / "looks.json", {"status": status, "look": state["look"], "rows": [[list(k), r] for k, r in state["rows"].items()]})
+    return state
+
+
+def design_claims(study: Study, state: dict) -> list[dict]:
+    """The study's claims from a design's rows (:func:`decide_look`), as
+    :func:`~memetic_mj.analysis.claims.evaluate_claims` gives them."""
+    from memetic_mj.analysis.claims import NOT_EVALUATED, NOT_RESOLVED, TEST, _runs_by_experiment, claim_verdict
+
+    claims = []
+    for claim in study.claims:
+        checks = [state["rows"][k] for k in row_keys(study) if k[0] == claim.id and k in state["rows"]]
+        out = {
+            "id": claim.id,
+            "figure": claim.figure,
+            "claim": claim.claim,
+            "test": f"{TEST}; " + "; ".join(dict.fromkeys(ch.checker.describe(ch) for ch in claim.checks)),
+            "checks": checks,
+        }
+        out["verdict"] = claim_verdict(checks, study.min_evaluated) if checks else NOT_EVALUATED
+        if out["verdict"] == NOT_RESOLVED:
+            out["runs_needed"] = _runs_by_experiment(checks)
+        claims.append(out)
+    return claims
+
+
+def write_design_report(study: Study, backend: str, out: Path, state: dict, command: str | None = None) -> list[dict]:
+    """``claims.json`` / ``CLAIMS.md`` of a sequential design's state, with its looks, levels,
+    status and the compute per experiment and look (from the ledger)."""
+    from memetic_mj.analysis.claims import write_claims
+    from memetic_mj.analysis.robust import look_levels
+    from memetic_mj.experiments.reproduce import provenance
+
+    looks, cap_h = _design(study, backend)
+    loaded = load_parts(study, out, max(state["look"], 1))
+    claims = design_claims(study, state)
+    by: dict[str, dict[str, float]] = {}
+    for e in Ledger(out).data["entries"]:
+        by.setdefault(e["experiment"], {}).setdefault(f"look{e['look']}", 0.0)
+        by[e["experiment"]][f"look{e['look']}"] = round(by[e["experiment"]][f"look{e['look']}"] + e["cpu_s"], 1)
+    seq = {
+        "looks": list(looks),
+        "spending": study.design.spending,
+        "levels": [round(v, 6) for v in look_levels(looks, study.alpha, study.design.spending)],
+        "look": state["look"],
+        "status": state["status"],
+        "cap_core_hours": cap_h,
+        "core_s": round(sum(sum(v.values()) for v in by.values()), 1),
+        "core_s_by_experiment": by,
+    }
+    specs = {n: e.spec for n, e in loaded.items()}
+    trained = {n: v for n, v in ((n, round(sum(by.get(n, {}).values()), 1)) for n in specs)}
+    runs = max((s.runs for s in specs.values()), default=0)
+    cmd = command or f"memetic-mj reproduce --study {study.path} --backend {backend} --out {out}"
+    write_claims(out, claims, backend, runs, specs, seq["core_s"], trained, study, provenance(specs, backend), cmd, seq)
+    return claims
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m memetic_mj.experiments.sequential``: train one look of a sequential study."""
+    """``python -m memetic_mj.experiments.sequential``: train one look of a sequential study
+    (``--look``), or run its design look by look (``--design``)."""
     p = argparse.ArgumentParser(prog="python -m memetic_mj.experiments.sequential", description=main.__doc__)
     p.add_argument("--study", required=True)
     p.add_argument("--backend", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--look", type=int, default=1)
+    p.add_argument("--design", action="store_true", help="run the design look by look (deciding after each)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--chunk-runs", type=int, default=2)
     p.add_argument("--threads", type=int, default=1)
@@ -172,7 +370,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         study = load_study(a.study)
         ctx = RunContext(ex=ExecConfig(executor="local", chunk_runs=a.chunk_runs, threads=a.threads), progress=False)
-        train_look(study, a.backend, Path(a.out), a.look, ctx, a.seed)
+        if a.design:
+            state = run_design(study, a.backend, Path(a.out), ctx, a.seed)
+            write_design_report(study, a.backend, Path(a.out), state)
+            print(f"{state['status']} after look {state['look']}: {len(state['open'])} rows open -> {a.out}/CLAIMS.md")
+        else:
+            if a.look > 1:
+                raise ConfigError("a later look needs the earlier looks' decisions: use --design")
+            train_look(study, a.backend, Path(a.out), a.look, ctx, a.seed)
     except ConfigError as exc:
         print(f"memetic-mj: error: {exc}", file=sys.stderr)
         return 2

@@ -33,6 +33,10 @@ class ExperimentSpec:
     init_sha256: str | None = None
     """The fingerprint of ``init_from``'s policies.npz this experiment started from (set by
     :meth:`pinned`; workers check it)."""
+    first_run: int = 0
+    """The experiment-wide index of this spec's first run: its runs are runs [first_run,
+    first_run + runs) of ``SeedSequence(seed).spawn(...)`` (a sequential study's later looks add
+    runs this way; 0 everywhere else, and then absent from config.json)."""
 
     def pinned(self) -> ExperimentSpec:
         """This spec with its warm start's source fingerprint fixed (no warm start: itself)."""
@@ -48,6 +52,8 @@ class ExperimentSpec:
             raise ConfigError(f"unknown backend '{self.backend}' (choose from: {', '.join(BACKENDS)})")
         if self.runs < 1:
             raise ConfigError(f"runs must be a positive integer, got {self.runs}")
+        if self.first_run < 0:
+            raise ConfigError(f"the first run's index must be a non-negative integer, got {self.first_run}")
         if self.trials < 1:
             raise ConfigError(f"trials per robot must be a positive integer, got {self.trials}")
         if self.seed < 0:
@@ -159,6 +165,7 @@ class ExperimentSpec:
             "learner": self.learner,
             "backend": self.backend,
             "runs": self.runs,
+            **({"first_run": self.first_run} if self.first_run else {}),
             "trials": self.trials,
             "seed": self.seed,
             "population": self.population,

@@ -1,0 +1,263 @@
+"""The fourth wave's study format (a sequential design, a smallest effect of interest), the
+trials a look trains, the error spending, and the pre-registration line read from git."""
+
+import subprocess
+
+import numpy as np
+import pytest
+
+from memetic_mj.analysis import robust
+from memetic_mj.analysis.axis import AXES
+from memetic_mj.analysis.preregistration import history, sentence
+from memetic_mj.analysis.study import PAPER, load_study
+from memetic_mj.config import ConfigError
+from memetic_mj.experiments.reproduce import experiment_specs
+from memetic_mj.experiments.sequential import needed_trials, row_keys
+from memetic_mj.learners import Config
+
+CONFIRM = PAPER.parent / "paper_confirm.toml"
+
+
+def test_the_confirmatory_study_reads_its_design_and_sesoi():
+    s = load_study(CONFIRM)
+    assert s.design.spending == "pocock"
+    assert s.design.on("mujoco") == ((10, 20, 40, 80), 16.0) and s.design.on("kinematic")[0][-1] == 2000
+    sesoi = {(c.id, j): ch.sesoi for c in s.claims for j, ch in enumerate(c.checks)}
+    assert sesoi[(4, 0)] == sesoi[(5, 0)] == 0.05 and sesoi[(6, 0)] == 0.02 and sesoi[(1, 0)] == 0.0
+    assert load_study(PAPER).design is None
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (("looks = [10, 20, 40, 80]", "looks = [10, 10, 40]"), "looks must be increasing integers"),
+        (("looks = [10, 20, 40, 80]", "looks = [1, 20]"), "looks must be increasing integers"),
+        (("cap_core_hours = 16", "cap_core_hours = 0"), "cap_core_hours must be positive"),
+        (('spending = "pocock"', 'spending = "bonferroni"'), "[design].spending must be one of"),
+        (("[design.mujoco]", "[design.rig]"), "unknown key '[design].rig'"),
+        (("threshold = 0.90", "threshold = 0.90\nsesoi = 0.02"), "a threshold check takes no sesoi"),
+        (("margin = 0.05 ", "sesoi = 0.01\nmargin = 0.05 "), "an equivalence check takes no sesoi"),
+        (("sesoi = 0.05", "sesoi = 1.5"), "sesoi must be in [0, 1]"),
+    ],
+)
+def test_a_bad_design_or_sesoi_is_one_error_naming_the_field(tmp_path, edit, message):
+    text = CONFIRM.read_text()
+    assert edit[0] in text
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace(edit[0], edit[1], 1))
+    with pytest.raises(ConfigError, match="study file .*bad.toml") as err:
+        load_study(path)
+    assert message in str(err.value)
+
+
+def test_a_look_trains_each_experiment_only_as_far_as_its_open_checks_need():
+    s = load_study(CONFIRM)
+    specs = experiment_specs(s, "mujoco", 10, 0, Config())
+    full = needed_trials(s, specs)
+    assert full == {n: sp.trials for n, sp in specs.items()}  # every check open: every budget
+    # only claim 6's early checks open: GA k=1 and memetic to 20 trials per robot, nothing else
+    assert needed_trials(s, specs, {(6, 0)}) == dict.fromkeys(specs, 0) | {"ga_k1": 20, "memetic": 20}
+    # claim 2 on the generation axis: generation 40 of 10 trials each is 400, of 5 each 200
+    assert needed_trials(s, specs, {(2, 0)})["ga_k5"] == 200 and needed_trials(s, specs, {(2, 0)})["ga_k10"] == 400
+    # claim 4 on total trials: 1000 total is RL's 1000 trials, a population's 20 per robot
+    assert needed_trials(s, specs, {(4, 0)}) == dict.fromkeys(specs, 0) | {"rl": 1000, "ga_k1": 20, "memetic": 20}
+    # an asynchronous experiment always trains to its fixed budget
+    assert needed_trials(s, specs, {(7, 0)})["memetic_async"] == specs["memetic_async"].trials == 300
+
+
+def test_each_axis_gives_whole_steps_within_the_budget():
+    s = load_study(CONFIRM)
+    specs = experiment_specs(s, "mujoco", 10, 0, Config())
+    k5 = specs["ga_k5"]  # 5 trials per generation
+    assert AXES["trials_per_robot"].trials_for(k5, 12) == 15 and AXES["generation"].trials_for(k5, 3) == 15
+    assert AXES["total_trials"].trials_for(k5, 251) == 10 and AXES["trials_per_robot"].trials_for(k5, 9999) == 400
+    assert AXES["fleet_time_s"].trials_for(k5, 10) == 400
+
+
+def test_the_spending_shares_add_up_to_alpha_and_pocock_spends_early():
+    p = robust.look_levels((10, 20, 40, 80), 0.05, "pocock")
+    o = robust.look_levels((10, 20, 40, 80), 0.05, "obrien_fleming")
+    assert sum(p) == pytest.approx(0.05) and sum(o) == pytest.approx(0.05)
+    assert p[0] > 0.009 and o[0] < 1e-6 and all(x > 0 for x in p)
+    assert robust.spent("pocock", 0.5, 0.05) == pytest.approx(0.05 * np.log(1 + (np.e - 1) * 0.5))
+
+
+def _git(d, *a):
+    subprocess.run(["git", "-C", str(d), *a], check=True, capture_output=True)
+
+
+def test_the_preregistration_line_says_what_git_shows(tmp_path):
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    study = repo / "s.toml"
+    out = repo / "results" / "s"
+    assert "not in a git repository" in sentence(history(study, out), "s.toml", "results/s")
+    _git(repo, "init", "-q")
+    for k, v in (("user.email", "t@t"), ("user.name", "t")):
+        _git(repo, "config", k, v)
+    study.write_text("claims\n")
+    assert "is not committed" in sentence(history(study, out), "s.toml", "results/s")
+    _git(repo, "add", "s.toml")
+    _git(repo, "commit", "-qm", "study")
+    first = sentence(history(study, out), "s.toml", "results/s")
+    assert "first committed in" in first and "no commit holds anything under `results/s` yet" in first
+    out.mkdir(parents=True)
+    (out / "claims.json").write_text("{}")
+    _git(repo, "add", ".")
+    _git(repo, "commit", "-qm", "results")
+    assert "after the study file" in sentence(history(study, out), "s.toml", "results/s")
+    study.write_text("claims, edited\n")
+    assert "uncommitted edits" in sentence(history(study, out), "s.toml", "results/s")
+    # results committed before the study file: said so, never "pre-registered"
+    other = repo / "late.toml"
+    other.write_text("x\n")
+    _git(repo, "add", "late.toml")
+    _git(repo, "commit", "-qm", "late study")
+    late = sentence(history(other, out), "late.toml", "results/s")
+    assert "the results predate this file" in late
+
+
+# -- the looks: parts of the same runs, prefixes, decisions that stay, exact resume -------------
+
+TOY = """
+[study]
+name = "seq_toy"
+[design]
+spending = "pocock"
+[design.kinematic]
+looks = [3, 6]
+cap_core_hours = 1
+[budgets.pop]
+default = 10
+[budgets.rl]
+default = 20
+[[experiments]]
+name = "rl"
+learner = "rl"
+budget = "rl"
+[[experiments]]
+name = "ga"
+learner = "ga"
+budget = "pop"
+seed = 1
+[[experiments]]
+name = "mem"
+learner = "memetic"
+budget = "pop"
+seed = 2
+[[claims]]
+id = 1
+claim = "pop learners beat RL"
+[[claims.checks]]
+kind = "superiority"
+pairs = [["ga", "rl"], ["mem", "rl"]]
+axis = "trials_per_robot"
+at = [10]
+[[claims]]
+id = 2
+claim = "memetic beats the GA early"
+[[claims.checks]]
+kind = "superiority"
+pairs = [["mem", "ga"]]
+axis = "trials_per_robot"
+at = [4]
+sesoi = 0.02
+"""
+
+
+@pytest.fixture
+def toy(tmp_path):
+    path = tmp_path / "toy.toml"
+    path.write_text(TOY)
+    return load_study(path)
+
+
+@pytest.mark.parametrize("name", ["ga", "mem", "rl"])
+def test_a_later_looks_part_is_the_same_runs_and_a_shorter_run_a_prefix(toy, name):
+    """Runs [3, 6) trained as a look's part equal runs 3-5 of one 6-run experiment, bit for bit;
+    and a generational run trained to 4 trials per robot is the first 4 of one trained to 10."""
+    import dataclasses
+
+    from memetic_mj.experiments.driver import run_chunk
+
+    spec = experiment_specs(toy, "kinematic", 6, 0, Config())[name]
+    whole = run_chunk(spec, 0, 6)
+    part = run_chunk(dataclasses.replace(spec, runs=3, first_run=3), 0, 3)
+    assert all(np.array_equal(whole[k][3:], part[k]) for k in part)
+    short = run_chunk(dataclasses.replace(spec, trials=4), 0, 6)
+    assert np.array_equal(short["outcome"], whole["outcome"][:, : short["outcome"].shape[1]])
+    assert dataclasses.replace(spec, first_run=3).meta()["first_run"] == 3 and "first_run" not in spec.meta()
+
+
+def test_an_asynchronous_run_is_not_a_prefix_so_it_keeps_its_budget(toy):
+    import dataclasses
+
+    from memetic_mj.experiments.driver import run_chunk
+
+    spec = dataclasses.replace(experiment_specs(toy, "kinematic", 3, 0, Config())["mem"], config=Config())
+    from memetic_mj.learners import with_options
+
+    spec = dataclasses.replace(spec, config=with_options(spec.config, spec.algo, schedule="async"), trials=40)
+    short = run_chunk(dataclasses.replace(spec, trials=20), 0, 3)
+    long = run_chunk(spec, 0, 3)
+    assert not np.array_equal(short["outcome"], long["outcome"][:, :20])
+    assert needed_trials(toy, {"mem": spec}, {(2, 0)})["mem"] == 40  # its whole budget, never 4
+
+
+def test_a_look_trains_only_the_experiments_with_open_rows(toy):
+    from memetic_mj.experiments.sequential import look_specs
+
+    parts = look_specs(toy, "kinematic", 2, 0, Config(), {(2, 0, 0, 0)})
+    assert sorted(parts) == ["ga", "mem"]
+    assert all((p.first_run, p.runs, p.trials) == (3, 3, 4) for p in parts.values())
+    with pytest.raises(ConfigError, match="look must be in 1..2"):
+        look_specs(toy, "kinematic", 3, 0, Config(), None)
+    with pytest.raises(ConfigError, match="no sequential design for the mujoco backend"):
+        look_specs(toy, "mujoco", 1, 0, Config(), None)
+
+
+def _world(toy, runs, rates):
+    from memetic_mj.analysis.loaded import Loaded
+
+    specs = experiment_specs(toy, "kinematic", runs, 0, Config())
+    rng = np.random.default_rng(runs)
+    return {n: Loaded(s, np.clip(rates[n] + rng.normal(0, 0.02, (runs, s.steps)), 0, 1)) for n, s in specs.items()}
+
+
+def test_a_decided_row_stays_decided_and_open_rows_carry_their_path(toy):
+    from memetic_mj.experiments.sequential import decide_look
+
+    toy = __import__("dataclasses").replace(toy, design=type(toy.design)("pocock", {"kinematic": (40, 80)}, {"kinematic": 1.0}))
+    first = decide_look(toy, "kinematic", _world(toy, 40, {"rl": 0.2, "ga": 0.9, "mem": 0.9}), 1, None)
+    keys = row_keys(toy)
+    assert [first["rows"][k]["verdict"] for k in keys] == ["holds", "holds", "not resolved"]
+    assert first["open"] == {(2, 0, 0, 0)}
+    # at look 2 the data say the opposite of claim 1: its rows stay as decided at look 1
+    second = decide_look(toy, "kinematic", _world(toy, 80, {"rl": 0.95, "ga": 0.1, "mem": 0.1}), 2, first)
+    assert [second["rows"][k]["look"] for k in keys] == [1, 1, 2]
+    assert second["rows"][keys[0]] == first["rows"][keys[0]]
+    assert [s["runs"] for s in second["rows"][keys[2]]["path"]] == [40, 80]
+
+
+def test_a_design_runs_resumes_and_reports(toy, tmp_path):
+    """The whole design on a toy: both looks train the runs they need, the ledger records each
+    part, a second call trains nothing more, and the report names its looks and compute."""
+    import json
+
+    from memetic_mj.experiments.context import ExecConfig, RunContext
+    from memetic_mj.experiments.sequential import run_design, write_design_report
+
+    out = tmp_path / "out"
+    ctx = RunContext(ex=ExecConfig(), progress=False)
+    state = run_design(toy, "kinematic", out, ctx)
+    assert state["status"] in ("last look", "decided") and (out / "ga" / "look1" / "runs.npz").is_file()
+    entries = json.loads((out / "compute.json").read_text())["entries"]
+    assert {(e["experiment"], e["look"]) for e in entries} >= {("rl", 1), ("ga", 1), ("mem", 1)}
+    assert all(e["status"] == "complete" and e["cpu_s"] > 0 for e in entries)
+    again = run_design(toy, "kinematic", out, ctx)
+    assert json.loads((out / "compute.json").read_text())["entries"] == entries and again["rows"] == state["rows"]
+    write_design_report(toy, "kinematic", out, again)
+    report = json.loads((out / "claims.json").read_text())
+    assert report["sequential"]["looks"] == [3, 6] and report["sequential"]["status"] == again["status"]
+    assert abs(sum(report["sequential"]["levels"]) - 0.05) < 1e-9
+    assert "## The sequential design" in (out / "CLAIMS.md").read_text()
