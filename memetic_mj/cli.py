@@ -630,6 +630,23 @@ def _cmd_plan(a) -> int:
     if extra is not None:
         p["claims"] = str(a.claims)
     print(format_plan(p))
+    design = study.design.on(a.backend) if study.design is not None else None
+    if design is not None:  # a sequential design: its first look, and its most (every run to its budget), against the cap
+        looks, cap = design
+        first = plan(study, a.backend, looks[0], a.seed, cfg, budgets, only, lengths, rate, cores, None, overheads)
+        most = plan(study, a.backend, looks[-1], a.seed, cfg, budgets, only, lengths, rate, cores, None, overheads)
+        p["design"] = {
+            "looks": list(looks),
+            "cap_core_hours": cap,
+            "first_look_core_hours": first["core_hours"],
+            "max_core_hours": most["core_hours"],
+            "max_within_cap_core_hours": min(most["core_hours"], cap),
+        }
+        print(
+            f"sequential design (looks {list(looks)}): the first look costs {first['core_hours']:.2f} core-hours; every "
+            f"experiment to the last look at its full budget {most['core_hours']:.2f}; the cap stops it at {cap:g}. What it "
+            "spends between depends on how soon its checks are decided (each later look trains only the open ones)."
+        )
     if a.json:
         write_json(Path(a.json), p)
     return 0

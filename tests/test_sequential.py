@@ -261,3 +261,17 @@ def test_a_design_runs_resumes_and_reports(toy, tmp_path):
     assert report["sequential"]["looks"] == [3, 6] and report["sequential"]["status"] == again["status"]
     assert abs(sum(report["sequential"]["levels"]) - 0.05) < 1e-9
     assert "## The sequential design" in (out / "CLAIMS.md").read_text()
+
+
+def test_plan_projects_a_designs_first_look_and_its_most_against_the_cap(capsys, monkeypatch):
+    from pathlib import Path
+
+    from memetic_mj.cli import main
+
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])
+    assert main(["plan", "--study", str(CONFIRM), "--backend", "mujoco", "--runs", "10", "--cores", "2"]) == 0
+    text = capsys.readouterr().out
+    line = next(x for x in text.splitlines() if x.startswith("sequential design (looks [10, 20, 40, 80])"))
+    first = float(line.split("first look costs ")[1].split()[0])
+    most = float(line.split("full budget ")[1].split(";")[0])
+    assert 0 < first < most and most == pytest.approx(8 * first, rel=0.01) and "the cap stops it at 16" in line
