@@ -275,3 +275,42 @@ def test_plan_projects_a_designs_first_look_and_its_most_against_the_cap(capsys,
     first = float(line.split("first look costs ")[1].split()[0])
     most = float(line.split("full budget ")[1].split(";")[0])
     assert 0 < first < most and most == pytest.approx(8 * first, rel=0.01) and "the cap stops it at 16" in line
+
+
+def test_the_add_a_check_kind_example_of_the_development_page_works(tmp_path):
+    """The page's worked example, run as written: a new kind in one class, which the loader, the
+    claims loop, the report and the reader then take."""
+    import json
+    from pathlib import Path
+
+    from memetic_mj.analysis import checks
+    from memetic_mj.analysis.claims import evaluate_claims, write_claims
+    from memetic_mj.analysis.loaded import Loaded
+    from memetic_mj.readers import read_claims_json
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "development.md").read_text()
+    code = page.split("<!-- check-kind-example -->")[1].split("```python")[1].split("```")[0]
+    try:
+        exec(compile(code, "development.md", "exec"), {})
+        study_file = tmp_path / "ni.toml"
+        study_file.write_text(
+            TOY.split("[[claims]]")[0].replace("[design]", "[x]").split("[x]")[0]
+            + "[budgets.pop]\ndefault = 10\n[budgets.rl]\ndefault = 20\n"
+            + TOY.split("[budgets.rl]\ndefault = 20\n")[1].split("[[claims]]")[0]
+            + '[[claims]]\nid = 1\nclaim = "memetic is no worse than the GA"\n[[claims.checks]]\n'
+            'kind = "noninferiority"\npairs = [["mem", "ga"]]\naxis = "trials_per_robot"\nat = [10]\nmargin = 0.1\n'
+        )
+        study = load_study(study_file)
+        assert study.claims[0].checks[0].margin == 0.1
+        specs = experiment_specs(study, "kinematic", 200, 0, Config())
+        rng = np.random.default_rng(0)
+        loaded = {n: Loaded(s, np.clip(0.8 + rng.normal(0, 0.02, (200, s.steps)), 0, 1)) for n, s in specs.items()}
+        (claim,) = evaluate_claims(study, loaded)
+        (row,) = claim["checks"]
+        assert row["kind"] == "noninferiority" and row["verdict"] == "holds" and abs(row["diff"]) < 0.01
+        write_claims(tmp_path, [claim], "kinematic", 200, specs, 0.0, study=study)
+        assert read_claims_json(tmp_path / "claims.json")["claims"][0]["checks"][0]["kind"] == "noninferiority"
+        assert "mem >= ga - 0.1 at 10 trials per robot" in (tmp_path / "CLAIMS.md").read_text()
+        json.loads((tmp_path / "claims.json").read_text())
+    finally:
+        checks.KINDS.pop("noninferiority", None)

@@ -355,9 +355,9 @@ def _check(path: str, where: str, t: dict, names: dict, alpha: float) -> Check:
         path,
         where,
         t,
-        _CHECK_KEYS,
+        _check_keys(),
     )
-    kind = r.str("kind", choices=KINDS)
+    kind = r.str("kind", choices=tuple(CHECK_KINDS))  # read now: a kind registered after import counts
     axis = _AXES[r.str("axis", choices=AXES)]
     c = {
         "kind": kind,
@@ -383,8 +383,11 @@ def _check(path: str, where: str, t: dict, names: dict, alpha: float) -> Check:
 
 
 _COMMON_KEYS = ("kind", "series", "pairs", "axis", "at", "window", "alpha", "threshold", "margin", "comparison", "at_label")
-_CHECK_KEYS = tuple(dict.fromkeys(_COMMON_KEYS + tuple(k for kind in CHECK_KINDS.values() for k in kind.keys) + ("sesoi",)))
-"""A check table's keys: the common ones, then every kind's own."""
+
+
+def _check_keys() -> tuple[str, ...]:
+    """A check table's keys: the common ones, then every registered kind's own."""
+    return tuple(dict.fromkeys(_COMMON_KEYS + tuple(k for kind in CHECK_KINDS.values() for k in kind.keys) + ("sesoi",)))
 
 
 def _report(path: str, where: str, t: dict, names: dict) -> Report:
