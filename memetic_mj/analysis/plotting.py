@@ -132,3 +132,41 @@ def series_from_rows(rows: list[dict], x_key: str, label: str, marker: str | Non
         "label": label,
         "marker": marker,
     }
+
+
+@one_at_a_time
+def plot_paths(path: Path, claims: list[dict], levels: list[float], looks: list[int], title: str) -> None:
+    """A sequential design's checks across its looks, one panel per claim: each row's p value of
+    its claimed direction (solid) and of its contradiction (dotted) at each look it was tested
+    at, against each look's level (the grey steps); a row is decided where a line crosses them."""
+    import math
+
+    plt = pyplot()
+    cols = min(4, len(claims)) or 1
+    rows_n = math.ceil(len(claims) / cols) or 1
+    fig, axes = plt.subplots(rows_n, cols, figsize=(3.6 * cols, 3.0 * rows_n), dpi=100, squeeze=False, sharey=True)
+    for ax in axes.ravel()[len(claims) :]:
+        ax.axis("off")
+    for ax, c in zip(axes.ravel(), claims, strict=False):
+        ax.step(looks, levels, where="mid", color="gray", linewidth=1.0)
+        for row in c["checks"]:
+            steps = row.get("path", [])
+            runs = [st["runs"] for st in steps]
+            pos = [max(st.get("p", 1.0), 1e-12) for st in steps]
+            neg = [max(st.get("p_below_sesoi", st.get("p_reverse", 1.0)), 1e-12) for st in steps]
+            if not runs:
+                continue
+            (line,) = ax.plot(runs, pos, marker="o", markersize=3, linewidth=1)
+            ax.plot(runs, neg, marker="x", markersize=3, linewidth=0.8, linestyle=":", color=line.get_color())
+        ax.set_yscale("log")
+        ax.set_ylim(1e-6, 1.5)
+        ax.set_xscale("log")
+        ax.set_xticks(looks, [str(n) for n in looks])
+        ax.xaxis.set_minor_locator(plt.NullLocator())
+        ax.set_title(f"claim {c['id']}: {c['verdict']}", fontsize=9)
+        ax.set_xlabel("runs per experiment", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("p (solid: holds; dotted: contradicted)", fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, path)

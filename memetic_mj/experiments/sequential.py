@@ -243,6 +243,7 @@ def decide_look(study: Study, backend: str, loaded: dict, look: int, previous: d
             rows[key] = old
             continue
         step = {"look": look, "runs": row.get("runs"), "verdict": row.get("verdict", "not evaluated")}
+        step |= {k: row[k] for k in ("p", "p_reverse", "p_below_sesoi", "p_above_lower", "p_below_upper") if k in row}
         rows[key] = row | {"look": look, "path": [*(old or {}).get("path", []), step]}
     still = {k for k, r in rows.items() if r.get("evaluated") and r.get("verdict") not in ("holds", "contradicted")}
     return {"rows": rows, "open": still}
@@ -348,6 +349,11 @@ def write_design_report(study: Study, backend: str, out: Path, state: dict, comm
     }
     specs = {n: e.spec for n, e in loaded.items()}
     trained = {n: v for n, v in ((n, round(sum(by.get(n, {}).values()), 1)) for n in specs)}
+    from memetic_mj.analysis.plotting import plot_paths
+    from memetic_mj.experiments.reproduce import figures
+
+    figures(study, load_parts(study, out, 1), out, backend)  # the first look's runs: every one to its full budget
+    plot_paths(out / "paths.png", claims, seq["levels"], seq["looks"], f"{study.name} on {backend}: each check across the looks")
     runs = max((s.runs for s in specs.values()), default=0)
     cmd = command or f"memetic-mj reproduce --study {study.path} --backend {backend} --out {out}"
     write_claims(out, claims, backend, runs, specs, seq["core_s"], trained, study, provenance(specs, backend), cmd, seq)
