@@ -314,3 +314,22 @@ def test_the_add_a_check_kind_example_of_the_development_page_works(tmp_path):
         json.loads((tmp_path / "claims.json").read_text())
     finally:
         checks.KINDS.pop("noninferiority", None)
+
+
+def test_one_run_per_experiment_decides_no_claim(tmp_path):
+    """`reproduce --runs 1`: every row not resolved, with its reason, and no claim decided."""
+    import json
+
+    from memetic_mj.cli import main
+
+    out = tmp_path / "one"
+    study = tmp_path / "fixed.toml"
+    study.write_text(TOY.replace("[design]\nspending", "[x]\nspending").split("[x]")[0] + TOY.split("cap_core_hours = 1\n")[1])
+    args = ["reproduce", "--study", str(study), "--backend", "kinematic", "--runs", "1", "--out", str(out), "--no-progress"]
+    assert main(args) == 0
+    claims = json.loads((out / "claims.json").read_text())["claims"]
+    assert {c["verdict"] for c in claims} <= {"not resolved", "not evaluated"} and "not resolved" in {
+        c["verdict"] for c in claims
+    }
+    rows = [r for c in claims for r in c["checks"] if r["evaluated"]]
+    assert rows and all(r["verdict"] == "not resolved" and "fewer than 2 runs" in r["why"] for r in rows)
