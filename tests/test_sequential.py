@@ -333,3 +333,23 @@ def test_one_run_per_experiment_decides_no_claim(tmp_path):
     }
     rows = [r for c in claims for r in c["checks"] if r["evaluated"]]
     assert rows and all(r["verdict"] == "not resolved" and "fewer than 2 runs" in r["why"] for r in rows)
+
+
+def test_the_projection_charges_a_part_every_session_that_trained_it(tmp_path):
+    import dataclasses
+    import json
+
+    from memetic_mj.experiments.sequential import Ledger, projected_core_s
+
+    entries = [  # memetic's look-1 part: killed after 60 s, finished in a second session in 40 s
+        {"experiment": "mem", "look": 1, "runs": [0, 10], "trials": 100, "cpu_s": 60.0, "status": "running"},
+        {"experiment": "mem", "look": 1, "runs": [0, 10], "trials": 100, "cpu_s": 40.0, "status": "complete"},
+        {"experiment": "rl", "look": 1, "runs": [0, 10], "trials": 100, "cpu_s": 10.0, "status": "complete"},
+    ]
+    (tmp_path / "compute.json").write_text(json.dumps({"entries": entries}))
+    ledger = Ledger(tmp_path)
+    assert ledger.spent_core_s() == 110.0
+    spec = experiment_specs(load_study(CONFIRM), "kinematic", 10, 0, Config())["memetic"]
+    part = dataclasses.replace(spec, runs=20, trials=50)
+    assert projected_core_s(ledger, {"mem": part}) == pytest.approx(20 * 50 * 100.0 / 1000)  # 0.1 s a run-trial
+    assert projected_core_s(ledger, {"ga": part}) == pytest.approx(20 * 50 * 0.1)  # never measured: the dearest

@@ -251,13 +251,20 @@ def decide_look(study: Study, backend: str, loaded: dict, look: int, previous: d
 
 def projected_core_s(ledger: Ledger, parts: dict[str, ExperimentSpec]) -> float:
     """The core-seconds ``parts`` would take at the rates the ledger measured: per experiment,
-    CPU seconds per run per trial per robot of its finished entries (a part of one never measured
-    counts at the dearest measured rate)."""
-    rate = {}
+    the CPU seconds of each finished part (every session that trained it, interrupted ones
+    included) per run per trial per robot, the dearest of its parts; a part of an experiment never
+    measured counts at the dearest rate of any."""
+    spent: dict[tuple, float] = {}
+    done: dict[tuple, tuple[int, int]] = {}
     for e in ledger.data["entries"]:
-        if e.get("status") == "complete" and e["cpu_s"] > 0:
-            runs = e["runs"][1] - e["runs"][0]
-            rate[e["experiment"]] = max(rate.get(e["experiment"], 0.0), e["cpu_s"] / (runs * e["trials"]))
+        key = (e["experiment"], e["look"])
+        spent[key] = spent.get(key, 0.0) + float(e.get("cpu_s", 0.0))
+        if e.get("status") == "complete":
+            done[key] = (e["runs"][1] - e["runs"][0], e["trials"])
+    rate: dict[str, float] = {}
+    for (name, look), (runs, trials) in done.items():
+        if spent[(name, look)] > 0:
+            rate[name] = max(rate.get(name, 0.0), spent[(name, look)] / (runs * trials))
     top = max(rate.values(), default=0.0)
     return sum(spec.runs * spec.trials * rate.get(name, top) for name, spec in parts.items())
 
