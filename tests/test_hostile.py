@@ -345,12 +345,11 @@ def test_a_bad_value_in_a_config_file_names_the_file(tmp_path, capsys, toml, nee
 
 
 # 6. the Python APIs refuse what their specs forbid
-def test_dm_env_refuses_actions_outside_its_spec_and_steps_after_the_end():
+def test_dm_env_refuses_actions_outside_its_spec_and_starts_an_episode_when_stepped_fresh_or_after_the_end():
     from memetic_mj.rig import dmc
 
     env = dmc.load(seed=0)
-    with pytest.raises(RuntimeError, match="reset"):
-        env.step(0)  # before any reset
+    assert env.step(0).first()  # a fresh environment's step starts an episode (dm_env), its action ignored
     env.reset()
     for bad in (2, -1, 0.5, np.array([0, 1]), True, "left"):
         with pytest.raises(ValueError, match="outside the action space"):
@@ -358,9 +357,8 @@ def test_dm_env_refuses_actions_outside_its_spec_and_steps_after_the_end():
     ts = env.step(np.int64(1))
     while not ts.last():
         ts = env.step(1)
-    with pytest.raises(RuntimeError, match="episode has ended"):
-        env.step(0)
-    assert env.reset().first()
+    assert env.step(5).first()  # after the last step: a new episode, the (out-of-spec) action ignored
+    assert env.step(0).mid() and env.reset().first()
     cont = dmc.load(seed=0, discrete=False)
     cont.reset()
     for bad in (np.zeros(2), np.zeros((1, 1)), 5.0, float("nan"), -1.0):

@@ -163,24 +163,15 @@ class TrailerBacking(base.Task):
 
 class Environment(control.Environment):
     """dm-control's environment, stricter where the task's specs say so: an action outside
-    :meth:`action_spec` is a ValueError before anything moves, and a step after the episode's
-    last time step is an error (call ``reset()``) rather than a silent new episode."""
+    :meth:`action_spec` is a ValueError before anything moves. As the dm_env contract says (and
+    dm-control's environment does), ``step()`` on a fresh environment, or after the episode's
+    last time step, ignores its action and starts a new episode, returning its FIRST time step."""
 
     def step(self, action):
         if self._reset_next_step:
-            raise RuntimeError(
-                "the episode has ended (its last time step was returned): call reset() before step()"
-                if self._started
-                else "call reset() before step()"
-            )
+            return self.reset()  # the dm_env contract: the action is ignored
         self._task.check_action(action)
         return super().step(action)
-
-    def reset(self):
-        self._started = True
-        return super().reset()
-
-    _started = False
 
 
 def load(
