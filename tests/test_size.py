@@ -75,3 +75,22 @@ def test_runs_needed_gives_the_stated_power():
     assert runs_needed(0.3, (0.0, 0.0), 0.045) == 2 and RUNS_LIMIT == 100_000
     one = runs_needed(0.05, (0.01,), 0.045)
     assert one < n  # one group's mean against a fixed threshold needs fewer runs than a difference
+
+
+def test_the_betting_tests_keep_their_size_on_every_shape_where_the_others_lose_it():
+    """The fourth wave's family (outliers, non-learning runs, ties, different shapes) at 10 runs:
+    every null error of the claims' betting tests within 5.5 %; the third wave's Hall t and the
+    studentized permutation test each far above it somewhere (why they were not chosen)."""
+    from memetic_mj.analysis.size import FAMILY, POWER, simulate_family
+
+    rows = simulate_family(np.random.default_rng(7), 600, (10,))
+    assert {r["kind"] for r in rows} == {k for k, *_ in FAMILY}
+
+    def err(r):
+        return r["contradicted"] if r["kind"] == "sesoi" else max(r["holds"], r["contradicted"])
+
+    worst = {m: max(err(r) for r in rows if r["method"] == m) for m in ("betting", "permutation", "hall")}
+    assert worst["betting"] <= 0.055
+    assert worst["permutation"] > 0.1 and worst["hall"] > 0.1
+    power = simulate_family(np.random.default_rng(8), 300, (10,), methods=("betting",), scenarios=POWER[:1])
+    assert power[0]["holds"] > 0.4  # a 0.4 difference is shown in about half the 10-run studies (SIZE.md: 55 %)
