@@ -337,7 +337,7 @@ def test_the_report_states_each_claim_and_where_it_is_tested(cfg):
         got = [(ch["at"], ch["comparison"]) for ch in c["checks"]]
         assert got[1:] == checks[1:] if c["id"] == 1 else got == checks
         assert c["checks"][0]["at"] == checks[0][0]
-        assert all("p" in ch for ch in c["checks"]) == (c["id"] >= 3)
+        assert all("p" in ch for ch in c["checks"]) == (c["id"] != 2)  # equivalence rows give their two one-sided p
     rl = claims[0]["checks"][0]
     assert rl["comparison"].startswith("RL success over trials 491-500 > 0.90")
 

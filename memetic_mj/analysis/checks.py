@@ -361,9 +361,9 @@ def threshold_row(e, v, check, where: str, label: str, ctx: Context) -> dict:
     else:
         lo, hi = robust.betting_bounds(v[None], lv, ctx.n_plan)
         r = robust.threshold_decisions(v[None], check.threshold, lv, ctx.n_plan)
-        e = robust.evidence(v[None], check.threshold, lv, ctx.n_plan)
+        ev = robust.evidence(v[None], check.threshold, lv, ctx.n_plan)
         c |= {"lower_bound": r4(lo[0]), "upper_bound": r4(hi[0])}
-        c |= {"p": sig(min(1.0, 1 / e["e_above"][0])), "p_reverse": sig(min(1.0, 1 / e["e_below"][0]))}
+        c |= {"p": sig(min(1.0, 1 / ev["e_above"][0])), "p_reverse": sig(min(1.0, 1 / ev["e_below"][0]))}
         c["verdict"] = HOLDS if r["holds"][0] else CONTRADICTED if r["contradicted"][0] else NOT_RESOLVED
     c |= {"bound_level": round(1 - lv, 6), "threshold": check.threshold}
     if c["verdict"] == NOT_RESOLVED and not why:
