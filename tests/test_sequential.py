@@ -353,3 +353,29 @@ def test_the_projection_charges_a_part_every_session_that_trained_it(tmp_path):
     part = dataclasses.replace(spec, runs=20, trials=50)
     assert projected_core_s(ledger, {"mem": part}) == pytest.approx(20 * 50 * 100.0 / 1000)  # 0.1 s a run-trial
     assert projected_core_s(ledger, {"ga": part}) == pytest.approx(20 * 50 * 0.1)  # never measured: the dearest
+
+
+@pytest.mark.parametrize(
+    ("extra", "content", "needle"),
+    [
+        ([], "not json", "not a compute ledger"),
+        ([], '{"entries": 5}', "not a compute ledger"),
+        (["--budget", "pop=5"], None, "budgets and experiments are its study file's"),
+        (["--only", "rl"], None, "budgets and experiments are its study file's"),
+    ],
+)
+def test_a_design_refuses_bad_input_in_one_line_and_keeps_what_is_saved(tmp_path, capsys, extra, content, needle):
+    from memetic_mj.cli import main
+
+    study = tmp_path / "toy.toml"
+    study.write_text(TOY)
+    out = tmp_path / "out"
+    out.mkdir()
+    if content is not None:
+        (out / "compute.json").write_text(content)
+    code = main(["reproduce", "--study", str(study), "--backend", "kinematic", "--out", str(out), "--no-progress", *extra])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and needle in err[0] and err[0].startswith("memetic-mj: error:")
+    if content is not None:
+        assert (out / "compute.json").read_text() == content  # nothing saved was changed
+    assert sorted(p.name for p in out.iterdir()) == (["compute.json"] if content is not None else [])
