@@ -379,3 +379,20 @@ def test_a_design_refuses_bad_input_in_one_line_and_keeps_what_is_saved(tmp_path
     if content is not None:
         assert (out / "compute.json").read_text() == content  # nothing saved was changed
     assert sorted(p.name for p in out.iterdir()) == (["compute.json"] if content is not None else [])
+
+
+def test_a_threshold_row_reads_its_curve_where_every_run_reaches(toy):
+    """A later look's shorter parts pad their runs with NaN beyond their budget: the threshold
+    row's curve (first window reaching it, last window's mean) stays on the windows every run has."""
+    import dataclasses
+
+    from memetic_mj.analysis.checks import Context, threshold_row
+    from memetic_mj.analysis.loaded import Loaded
+
+    spec = experiment_specs(toy, "kinematic", 4, 0, Config())["rl"]
+    success = np.full((4, spec.steps), 0.95)
+    success[2:, 10:] = np.nan  # runs 2-3 trained to 10 trials
+    e = Loaded(spec, success)
+    check = dataclasses.replace(toy.claims[0].checks[0], kind="threshold", series="rl", threshold=0.9, pairs=(), window=5)
+    row = threshold_row(e, np.full(4, 0.95) + [0.01, -0.01, 0.0, 0.0], check, "x", "RL", Context(0.8))
+    assert row["final_window_mean"] == 0.95 and row["first_window_reaching_threshold"] == 5

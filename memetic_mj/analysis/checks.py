@@ -377,7 +377,8 @@ def threshold_row(e, v, check, where: str, label: str, ctx: Context) -> dict:
     w = check.window
     ends = np.arange(w, named(check.axis).last(e) + 1e-9, w)
     curve = [value(e, check.axis, x, w, ctx.points) for x in ends]
-    means = np.array([v_.mean() for v_ in curve if v_ is not None])
+    # windows every run reaches (a sequential design's later parts may be trained shorter)
+    means = np.array([v_.mean() for v_ in curve if v_ is not None and np.isfinite(v_).all()])
     if means.size:
         reach = np.flatnonzero(means >= check.threshold)
         c["first_window_reaching_threshold"] = number(ends[reach[0]]) if reach.size else None
