@@ -277,7 +277,6 @@ def run_design(
     decided, at the last look, when the next look's projected compute would pass the cap, or
     after ``max_looks`` looks in this call (the next call resumes). Writes ``looks.json`` (each
     look's rows) and returns the state."""
-    from memetic_mj.results_io import write_json as save
 
     looks, cap_h = _design(study, backend)
     cfg = cfg if cfg is not None else load_config(None)
@@ -304,7 +303,8 @@ def run_design(
         status = "last look"
     state = state or {"rows": {}, "open": set(), "look": 0}
     state["status"] = status
-    save(out / "looks.json", {"status": status, "look": state["look"], "rows": [[list(k), r] for k, r in state["rows"].items()]})
+    rows = [[list(k), r] for k, r in state["rows"].items()]
+    write_json(out / "looks.json", {"status": status, "look": state["look"], "rows": rows})
     return state
 
 
