@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 MJ := $(BIN)/memetic-mj
 VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 
-.PHONY: confirm reproduce ablate test lint docs bench validate mujoco videos calibrate mutants mutants-resume size transfer regimes fleets fleets-rig clean
+.PHONY: reference confirm reproduce ablate test lint docs bench validate mujoco videos calibrate mutants mutants-resume size transfer regimes fleets fleets-rig clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -22,6 +22,11 @@ reproduce: $(STAMP)
 # module fixtures, and the Ray tests, which must not start clusters side by side)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n auto --dist loadfile
+
+# the committed reference pages docs/reference/cli.md and config.md, from the parser and the config
+# dataclasses (a test fails when they drift)
+reference: $(STAMP)
+	$(BIN)/python -c "from memetic_mj.cli import write_reference_pages; write_reference_pages()"
 
 # the documentation site into site/ (--strict: a broken link or a missing page fails)
 docs: $(STAMP)

@@ -1,7 +1,8 @@
 """MkDocs hooks: the pages generated at every build of the site (so they cannot drift).
 
-* ``reference/cli.md`` and ``reference/config.md`` from the command line's parser and the config
-  dataclasses (:mod:`memetic_mj.tools.reference`);
+(``reference/cli.md`` and ``reference/config.md`` are committed pages, written by ``make
+reference`` from :mod:`memetic_mj.tools.reference`; a test fails when they drift from the code.)
+
 * ``results/``: every study folder's ``CLAIMS.md`` (and the other reports: ``VALIDATION.md``,
   ``ABLATION.md``, ``TRANSFER.md``, ``COMPARISON.md``, ``SIZE.md``) as a page, followed by a
   gallery of that folder's figures and videos, and the figures, videos and tables themselves,
@@ -94,10 +95,6 @@ def results_index() -> str:
 
 
 def on_files(files, config):
-    from memetic_mj.tools.reference import cli_reference, config_reference
-
-    files.append(File.generated(config, "reference/cli.md", content=cli_reference()))
-    files.append(File.generated(config, "reference/config.md", content=config_reference()))
     files.append(File.generated(config, "results/index.md", content=results_index()))
     for uri, text in result_pages().items():
         files.append(File.generated(config, uri, content=text))

@@ -9,6 +9,7 @@ one, and a range check. Unknown TOML keys are errors, not silently ignored.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import tomllib
 from dataclasses import dataclass, field, fields
@@ -49,6 +50,18 @@ def check_range(name: str, value, lo=None, hi=None, lo_open: bool = False, hi_op
     return value
 
 
+@contextlib.contextmanager
+def _naming(where: str, default: str):
+    """Errors raised inside name ``where`` first, unless it is the section's own default name
+    (the caller then names the file)."""
+    try:
+        yield
+    except ConfigError as exc:
+        if where == default or str(exc).startswith(where):
+            raise
+        raise ConfigError(f"{where}: {exc}") from None
+
+
 def _coerce(cls, value: Any, where: str):
     """A validated ``cls`` (:class:`Regime` or :class:`Fleet`) from an instance, a dict of
     settings, None (the default) or, where ``cls`` parses it, the command line's text."""
@@ -72,27 +85,40 @@ class Regime:
     Only ``speed_mps`` has a kinematic meaning (it is the task's backing speed); the kinematic
     backend refuses the others."""
 
-    friction: float | None = None
+    friction: float | None = field(
+        default=None, metadata={"range": (0.0, 10.0), "help": "sliding mu, model 1.5", "nominal": "model friction"}
+    )
     """Sliding friction coefficient mu of the tyre-ground contact (the model's: 1.5)."""
-    speed_mps: float | None = None
+    speed_mps: float | None = field(
+        default=None,
+        metadata={"range": (0.0, 10.0), "help": "backing speed; the kinematic backend honours it", "nominal": "task speed"},
+    )
     """Backing speed (m/s); sets task.speed_mps on both backends."""
-    payload_kg: float | None = None
+    payload_kg: float | None = field(
+        default=None, metadata={"range": (0.0, 1000.0), "help": "on the trailer bed", "nominal": 0.0}
+    )
     """Payload on the trailer bed (kg): a uniform box over the bed, with that box's inertia."""
-    tyre_timeconst_s: float | None = None
+    tyre_timeconst_s: float | None = field(
+        default=None,
+        metadata={"range": (0.0, 1.0), "help": "contact softness, model 0.02 s", "nominal": "model contact time constant"},
+    )
     """Contact softness: the time constant of the tyre-ground contact (MuJoCo solref[0], s; the
     model's: 0.02). Larger is softer; at least twice the physics timestep."""
-    steer_rate_radps: float | None = None
+    steer_rate_radps: float | None = field(
+        default=None, metadata={"range": (0.0, 1000.0), "help": "steering servo's top speed", "nominal": None}
+    )
     """Steering rate limit: the fastest the steering servos' setpoint may move (rad/s); unlimited
     in the model."""
 
-    RANGES = {
-        "friction": (0.0, 10.0),
-        "speed_mps": (0.0, 10.0),
-        "payload_kg": (0.0, 1000.0),
-        "tyre_timeconst_s": (0.0, 1.0),
-        "steer_rate_radps": (0.0, 1000.0),
-    }
-    """Each setting's range (lo, hi]."""
+    # Each setting is declared once, above: its range (lo, hi], its help on the command line and
+    # its nominal value ("model ...", "task speed", a number, or None where the nominal rig has
+    # no value on the setting's axis: an unlimited steering rate). RANGES, the command line's
+    # --regime help and transfer's nominal points are read from there.
+
+    @classmethod
+    def declared(cls) -> dict[str, dict]:
+        """Each setting's declaration (its field's metadata: ``range``, ``help``, ``nominal``)."""
+        return {f.name: dict(f.metadata) for f in fields(cls)}
 
     def validate(self) -> Regime:
         for name, value in self.settings().items():
@@ -122,6 +148,11 @@ class Regime:
         finite number."""
         if not isinstance(values, dict):
             raise ConfigError(f"{where} must be a table of settings")
+        with _naming(where, "[regime]"):
+            return cls._from_dict(values)
+
+    @classmethod
+    def _from_dict(cls, values: dict) -> Regime:
         known = [f.name for f in fields(cls)]
         kwargs = {}
         for key, val in values.items():
@@ -158,6 +189,19 @@ class Regime:
         """A validated regime from what a Python API takes: a :class:`Regime`, a dict of settings
         or the command line's ``K=V,...`` text (None: the nominal rig)."""
         return _coerce(cls, value, where)
+
+
+Regime.RANGES = {name: d["range"] for name, d in Regime.declared().items()}
+"""Each regime setting's range (lo, hi], from its declaration."""
+
+
+def regime_help() -> str:
+    """The command line's ``--regime`` help, from the settings' declarations."""
+    items = ", ".join(f"{name} ({d['help']})" for name, d in Regime.declared().items())
+    return (
+        f"physics regime of the MuJoCo rig, KEY=VALUE[,KEY=VALUE]: {items}; e.g. friction=0.4,payload_kg=20. "
+        "Default: the model as it is. Joins a config file's [regime]"
+    )
 
 
 BUILD_PARAMS = ("wheelbase_m", "hitch_offset_m", "trailer_length_m")
@@ -240,12 +284,19 @@ class Fleet:
         of numbers for the per-robot values (setting ``size`` to their length unless given)."""
         if not isinstance(values, dict):
             raise ConfigError(f"{where} must be a table of settings")
+        with _naming(where, "[fleet]"):
+            return cls._from_dict(values)
+
+    @classmethod
+    def _from_dict(cls, values: dict) -> Fleet:
         known = {f.name: f for f in fields(cls)}
         kwargs: dict[str, Any] = {}
         for key, val in values.items():
             if key not in known:
                 raise ConfigError(f"unknown fleet setting 'fleet.{key}' (known: {', '.join(known)})")
             if key in BUILD_PARAMS:
+                if isinstance(val, (list, tuple)) and not val:
+                    raise ConfigError(f"'fleet.{key}' is an empty list: give one value per robot, or leave it out (the model's)")
                 if not isinstance(val, (list, tuple)) or not all(
                     isinstance(v, (int, float)) and not isinstance(v, bool) for v in val
                 ):
@@ -405,9 +456,9 @@ def field_docs(cls: type) -> dict[str, str]:
     return docs
 
 
-def build_section(cls: type, section: str, values: Any) -> Any:
-    """An instance of the frozen params dataclass ``cls`` from a TOML table; unknown keys and
-    wrong types are errors naming ``section.key``."""
+def section_values(cls: type, section: str, values: Any) -> dict[str, Any]:
+    """The settings of a TOML table for the frozen params dataclass ``cls``, checked: unknown
+    keys (with the known ones listed) and wrong types are errors naming ``section.key``."""
     if not isinstance(values, dict):
         raise ConfigError(f"[{section}] must be a table")
     known = {f.name: f for f in fields(cls)}
@@ -425,19 +476,28 @@ def build_section(cls: type, section: str, values: Any) -> Any:
         if isinstance(val, float) and not math.isfinite(val):
             raise ConfigError(f"'{section}.{key}' must be a finite number, got {val!r}")
         kwargs[key] = val
-    return cls(**kwargs)
+    return kwargs
 
 
-def read_toml(path: str | Path) -> dict[str, Any]:
-    """The tables of a TOML file; a missing or malformed file is a :class:`ConfigError`."""
+def build_section(cls: type, section: str, values: Any) -> Any:
+    """An instance of the frozen params dataclass ``cls`` from a TOML table
+    (:func:`section_values`)."""
+    return cls(**section_values(cls, section, values))
+
+
+def read_toml(path: str | Path, kind: str = "config file") -> dict[str, Any]:
+    """The tables of a TOML file; a missing, malformed or hostile file (nested too deeply for
+    the parser) is a :class:`ConfigError` naming it as ``kind`` (a config file, a study file...)."""
     p = Path(path)
     if p.is_dir():
-        raise ConfigError(f"config file {p} is a folder, not a TOML file")
+        raise ConfigError(f"{kind} {p} is a folder, not a TOML file")
     if not p.is_file():
-        raise ConfigError(f"config file not found: {p}")
+        raise ConfigError(f"{kind} not found: {p}")
     try:
         return tomllib.loads(p.read_bytes().decode("utf-8"))
     except UnicodeDecodeError as exc:
-        raise ConfigError(f"config file {p} is not UTF-8 text (byte {exc.start}); TOML files are UTF-8") from None
+        raise ConfigError(f"{kind} {p} is not UTF-8 text (byte {exc.start}); TOML files are UTF-8") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config file {p} is not valid TOML: {exc}") from None
+        raise ConfigError(f"{kind} {p} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{kind} {p} nests its tables or arrays too deeply to read") from None

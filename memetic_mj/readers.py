@@ -112,8 +112,9 @@ def read_experiment_config(path, what: str = "") -> dict:
     for key, lo, required in (("runs", 1, True), ("trials", 1, True), ("seed", 0, True), ("population", 1, False)):
         _int(path, meta, key, lo, required)
     _str(path, meta, "status", ("running", "complete"), required=False)
-    if meta.get("elapsed_s") is not None:
-        _number(path, meta, "elapsed_s", lo=0.0)
+    for key in ("elapsed_s", "queue_s"):
+        if meta.get(key) is not None:
+            _number(path, meta, key, lo=0.0)
     if "config" not in meta:
         _fail(path, "'config'", "is missing")
     try:

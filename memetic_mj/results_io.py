@@ -20,7 +20,7 @@ import numpy as np
 from memetic_mj.config import ConfigError
 
 # Keys of config.json that do not make two experiments different.
-_INCIDENTAL = ("memetic_mj_version", "command", "elapsed_s", "status", "init_from_folder")
+_INCIDENTAL = ("memetic_mj_version", "command", "elapsed_s", "queue_s", "status", "init_from_folder")
 """Keys of config.json that do not identify the results (a warm start's source is identified by
 its fingerprint, ``init_from``, wherever its folder is)."""
 
@@ -67,10 +67,57 @@ def is_experiment_folder(path) -> bool:
     return p.is_dir() and any((p / f).exists() for f in EXPERIMENT_FILES)
 
 
-def reset_guard() -> None:
-    """Forget what was read and owned (a new command starts)."""
+REPORTS = {
+    "claims.json": "reproduce",
+    "CLAIMS.md": "reproduce",
+    "looks.json": "reproduce",
+    "compute.json": "reproduce",
+    "study.json": "reproduce",
+    "ablation.json": "ablate",
+    "ABLATION.md": "ablate",
+    "ablation.png": "ablate",
+    "transfer.json": "transfer",
+    "TRANSFER.md": "transfer",
+    "transfer.csv": "transfer",
+    "transfer.png": "transfer",
+    "validation.json": "validate",
+    "VALIDATION.md": "validate",
+}
+"""Each command's own report files: no other command may write one (``compare --out
+A/CLAIMS.md`` would replace a study's report), and a folder holding one is that command's."""
+COMMAND: contextvars.ContextVar[str | None] = contextvars.ContextVar("memetic_mj_command", default=None)
+"""The command this process runs (set by the CLI; None from Python: the report rule is off)."""
+
+
+def reset_guard(command: str | None = None) -> None:
+    """Forget what was read and owned (a new command starts); ``command`` is its name."""
     READ.clear()
     OWN.clear()
+    COMMAND.set(command)
+
+
+def guard_report(path, what: str = "output") -> None:
+    """Refuse ``path`` where it is another command's report file (:data:`REPORTS`)."""
+    owner, command = REPORTS.get(Path(path).name), COMMAND.get()
+    if owner is not None and command is not None and owner != command:
+        raise ConfigError(
+            f"{what} {path}: {Path(path).name} is the {owner} command's report; a report is only ever written by its "
+            "own command (choose another name)"
+        )
+
+
+def folder_owner(path) -> str | None:
+    """The command whose report files ``path`` holds (None: none)."""
+    p = Path(path)
+    return next((REPORTS[f.name] for f in sorted(p.iterdir()) if f.name in REPORTS), None) if p.is_dir() else None
+
+
+def guard_command_folder(path, command: str, what: str = "--out") -> None:
+    """Refuse an output folder that holds another command's reports (an ablation's folder as a
+    study's, a study's as a transfer's, ...)."""
+    owner = folder_owner(path)
+    if owner is not None and owner != command:
+        raise ConfigError(f"{what} {path} holds the {owner} command's report; {command} writes its own folder (choose another)")
 
 
 def _in_own(p: Path) -> bool:
@@ -103,6 +150,7 @@ def guard_output(path, what: str = "output") -> None:
         return
     if p in READ:
         raise ConfigError(f"{what} {path} is one of this command's inputs; writing it would overwrite it (choose another name)")
+    guard_report(path, what)
     folder = _experiment_around(p.parent)
     if folder is not None:
         raise ConfigError(
@@ -355,6 +403,8 @@ def load_json(path: Path, what: str = "") -> Any:
         return data
     except FileNotFoundError:
         raise ConfigError(f"{label}: no such file") from None
+    except RecursionError:
+        raise ConfigError(f"{label} is not readable JSON (it nests its arrays or objects too deeply)") from None
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise ConfigError(f"{label} is not readable JSON ({type(exc).__name__}: {str(exc).splitlines()[0]})") from None
 

@@ -25,8 +25,10 @@ instead of starting another, and a rerun of a finished folder logs nothing twice
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import sys
 import threading
 from pathlib import Path
 from typing import Any
@@ -104,7 +106,7 @@ def curve_metrics(rows: list[dict], time_rows: list[dict]) -> list[tuple[str, fl
 def _read_record(folder: Path) -> dict:
     try:
         rec = json.loads((folder / TRACK_FILE).read_text())
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         return {}
     return rec if isinstance(rec, dict) else {}
 
@@ -128,6 +130,32 @@ def _locked(fn):
     return call
 
 
+def _guarded(fn):
+    """A tracked run's logging call, one at a time (:data:`_LOCK`). A tracker that fails once its
+    run is open (a full disk under a TensorBoard folder, a tracking server gone away) costs one
+    warning line on stderr and the rest of the command's tracking; the experiment and its
+    results go on unaffected."""
+
+    def call(self, *a, **k):
+        with _LOCK:
+            if self.tracker.broken:
+                return None
+            try:
+                return fn(self, *a, **k)
+            except Exception as exc:  # noqa: BLE001 - whatever the tracker's library raises is one line
+                lines = str(exc).strip().splitlines()
+                why = f"{type(exc).__name__}: {lines[0] if lines else 'no message'}"
+                self.tracker.broken = why
+                print(
+                    f"memetic-mj: warning: --track {self.tracker.key}: {why}; tracking stops here, the results are not affected",
+                    file=sys.stderr,
+                )
+                return None
+
+    call.__name__, call.__doc__ = fn.__name__, fn.__doc__
+    return call
+
+
 class TrackedRun:
     """One run of a tracker, bound to an output folder (module doc)."""
 
@@ -146,37 +174,41 @@ class TrackedRun:
         self.state[what] = True
         self._save()
 
-    @_locked
+    @_guarded
     def start(self, params: dict[str, str], tags: dict[str, str]) -> None:
         if not self.done("params"):
             self.tracker.log_params(self, params, tags)
             self.mark("params")
 
-    @_locked
+    @_guarded
     def log_curve(self, rows: list[dict], time_rows: list[dict]) -> None:
         if not self.done("curve"):
             self.tracker.log_metrics(self, curve_metrics(rows, time_rows))
             self.mark("curve")
 
-    @_locked
+    @_guarded
     def log_progress(self, trials_done: int) -> None:
         self.tracker.log_metrics(self, [("trials_done", float(trials_done), int(trials_done))])
 
-    @_locked
+    @_guarded
     def log_files(self, paths: list[Path], what: str) -> None:
         if not self.done(what):
             self.tracker.log_files(self, [p for p in paths if p.is_file()])
             self.mark(what)
 
-    @_locked
+    @_guarded
     def log_tags(self, tags: dict[str, str]) -> None:
         self.tracker.log_tags(self, tags)
 
-    @_locked
     def child(self, folder: Path, name: str) -> TrackedRun:
+        run = self._child(folder, name)
+        return run if run is not None else TrackedRun(self.tracker, Path(folder), "", {})
+
+    @_guarded
+    def _child(self, folder: Path, name: str) -> TrackedRun:
         return self.tracker.open(folder, name, parent=self)
 
-    @_locked
+    @_guarded
     def close(self, status: str = "FINISHED") -> None:
         self.tracker.close(self, status)
 
@@ -185,6 +217,8 @@ class Tracker:
     """Base of the two trackers: :meth:`open` finds or starts a folder's run."""
 
     key: str
+    broken: str | None = None
+    """Why tracking stopped, once a call of an open run failed (:func:`_guarded`)."""
 
     @_locked
     def open(self, folder: Path, name: str, parent: TrackedRun | None = None) -> TrackedRun:
@@ -224,6 +258,47 @@ class Tracker:
         pass
 
 
+class EventFile:
+    """A TensorBoard event file written in the caller's thread (tensorboardX's event and summary
+    protocol buffers, without ``SummaryWriter``'s writer thread): a write that fails (a full
+    disk, a vanished folder) raises here, where the tracker turns it into one line, instead of
+    killing a background thread with a traceback and leaving its queue to block."""
+
+    def __init__(self, folder: Path):
+        from tensorboardX.event_file_writer import EventsWriter
+
+        folder.mkdir(parents=True, exist_ok=True)
+        self._w = EventsWriter(str(folder / "events"))
+
+    def _add(self, summary, step: int) -> None:
+        import time
+
+        from tensorboardX.proto import event_pb2
+
+        self._w.write_event(event_pb2.Event(summary=summary, step=int(step), wall_time=time.time()))
+
+    def add_scalar(self, tag: str, value: float, step: int) -> None:
+        from tensorboardX.summary import scalar
+
+        self._add(scalar(tag, float(value)), step)
+
+    def add_text(self, tag: str, text: str, step: int) -> None:
+        from tensorboardX.summary import text as text_summary
+
+        self._add(text_summary(tag, text), step)
+
+    def add_image(self, tag: str, img, step: int, dataformats: str) -> None:
+        from tensorboardX.summary import image
+
+        self._add(image(tag, img, dataformats=dataformats), step)
+
+    def flush(self) -> None:
+        self._w.flush()
+
+    def close(self) -> None:
+        self._w.close()
+
+
 class TensorBoardTracker(Tracker):
     """Event files written by tensorboardX's ``SummaryWriter``: a run is a folder under DIR (a
     reproduce's experiments are sub-folders of its run); ``tensorboard --logdir DIR`` shows them."""
@@ -250,9 +325,7 @@ class TensorBoardTracker(Tracker):
 
     def _writer(self, run: TrackedRun):
         if run.ref not in self._writers:
-            from tensorboardX import SummaryWriter
-
-            self._writers[run.ref] = SummaryWriter(str(self.root / run.ref), flush_secs=5)
+            self._writers[run.ref] = EventFile(self.root / run.ref)
         return self._writers[run.ref]
 
     def log_params(self, run, params, tags) -> None:
@@ -282,7 +355,7 @@ class TensorBoardTracker(Tracker):
         for p in paths:
             if p.suffix == ".png":
                 img = iio.imread(p)
-                w.add_image(p.stem, img[..., :3] if img.ndim == 3 else img, 0, dataformats="HWC" if img.ndim == 3 else "HW")
+                w.add_image(p.stem, img[..., :3] if img.ndim == 3 else img, 0, "HWC" if img.ndim == 3 else "HW")
             else:
                 w.add_text(p.name, p.read_text(), 0)
         w.flush()
@@ -312,14 +385,17 @@ class MlflowTracker(Tracker):
             from mlflow.tracking import MlflowClient
 
             try:
-                client = MlflowClient(tracking_uri=self.uri)
-                exp = client.get_experiment_by_name(MLFLOW_EXPERIMENT)
-                if exp is None:
-                    self.experiment_id = client.create_experiment(MLFLOW_EXPERIMENT, artifact_location=self._artifacts())
-                else:
-                    self.experiment_id = exp.experiment_id
+                probe_server(self.uri)
+                with _http_limits():  # a server that answers no request fails in bounded time, not after minutes of retries
+                    client = MlflowClient(tracking_uri=self.uri)
+                    exp = client.get_experiment_by_name(MLFLOW_EXPERIMENT)
+                    if exp is None:
+                        self.experiment_id = client.create_experiment(MLFLOW_EXPERIMENT, artifact_location=self._artifacts())
+                    else:
+                        self.experiment_id = exp.experiment_id
             except Exception as exc:  # noqa: BLE001 - any failure to reach the store is one line
-                why = f"{type(exc).__name__}: {exc}"
+                lines = str(exc).strip().splitlines()
+                why = f"{type(exc).__name__}: {lines[0] if lines else 'no message'}"
                 raise ConfigError(f"--track mlflow:{self.uri}: cannot open the tracking store ({why})") from None
             self._client = client
         return self._client
@@ -375,6 +451,42 @@ class MlflowTracker(Tracker):
 
     def close(self, run, status) -> None:
         self.client.set_terminated(run.ref, status=status)
+
+
+CONNECT_TIMEOUT_S = 5.0
+"""How long opening a tracking server's TCP connection may take before ``--track`` fails."""
+OPEN_LIMITS = {"MLFLOW_HTTP_REQUEST_TIMEOUT": "5", "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "0"}
+"""MLflow's HTTP settings while the store is first opened (a user's own values win): one
+request of at most 5 s, so an unreachable or silent server fails within about 15 s."""
+
+
+def probe_server(uri: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """For an ``http(s)://`` tracking URI, open (and close) a TCP connection to its host within
+    ``timeout_s``; an OSError names the host when nothing answers. Other URIs are local stores."""
+    import socket
+    from urllib.parse import urlsplit
+
+    u = urlsplit(uri)
+    if u.scheme not in ("http", "https"):
+        return
+    port = u.port or (443 if u.scheme == "https" else 80)
+    try:
+        socket.create_connection((u.hostname or "localhost", port), timeout=timeout_s).close()
+    except OSError as exc:
+        why = "timed out" if isinstance(exc, TimeoutError) else (exc.strerror or type(exc).__name__)
+        raise OSError(f"nothing answers at {u.hostname}:{port} within {timeout_s:g} s ({why})") from None
+
+
+@contextlib.contextmanager
+def _http_limits():
+    """:data:`OPEN_LIMITS` in the environment for the block, where the user has not set them."""
+    added = {k: v for k, v in OPEN_LIMITS.items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
 
 
 def quiet_mlflow() -> None:

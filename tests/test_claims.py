@@ -589,7 +589,7 @@ default = 100
 {experiments}
 [[claims]]
 id = 1
-figure = "none"
+figure = "none (no figure)"
 claim = "A's lead over B shrinks from the first setting to the second"
 [[claims.checks]]
 kind = "interaction"
@@ -662,7 +662,7 @@ label = "The solo learner"
 short = "solo"
 [[claims]]
 id = 1
-figure = "none"
+figure = "none (no figure)"
 claim = "solo reaches 0.6"
 [[claims.checks]]
 kind = "threshold"
@@ -707,7 +707,7 @@ default = 100
 {experiments}
 [[claims]]
 id = 1
-figure = "none"
+figure = "none (no figure)"
 claim = "every kind of check at two positions"
 [[claims.checks]]
 kind = "threshold"

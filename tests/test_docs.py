@@ -70,9 +70,10 @@ def _parser_inventory():
 
 
 def test_the_cli_reference_lists_every_subcommand_and_option():
+    from memetic_mj.cli import build_parser
     from memetic_mj.tools.reference import cli_reference
 
-    text = cli_reference()
+    text = cli_reference(build_parser())
     inventory = _parser_inventory()
     assert len(inventory) >= 10
     for name, options in inventory.items():
@@ -141,3 +142,67 @@ def test_the_readme_is_short_and_what_it_gave_up_is_on_the_site():
     assert not missing
     # the quickstart's two commands, still first
     assert "make reproduce" in readme and "make test" in readme
+
+
+def test_the_committed_reference_pages_are_what_the_code_writes():
+    """docs/reference/cli.md and config.md are committed (readable in the repository, linked from
+    the README); a change to an option or a config key without ``make reference`` fails here."""
+    from memetic_mj.cli import build_parser
+    from memetic_mj.tools.reference import pages
+
+    for name, text in pages(build_parser()).items():
+        committed = (ROOT / "docs" / "reference" / name).read_text()
+        assert committed == text, f"docs/reference/{name} drifted from the code: run make reference"
+
+
+def _links(path: Path):
+    text = path.read_text()
+    text = re.sub(r"```.*?```", "", text, flags=re.S)  # code blocks hold no links
+    for target in re.findall(r"\]\(([^)\s]+)\)", text):
+        if re.match(r"^[a-z]+:|^#", target):  # a URL or an anchor on the page
+            continue
+        yield target.split("#", 1)[0]
+
+
+def test_every_relative_link_of_the_readme_and_the_docs_resolves_in_the_repository():
+    """A link from the README or a docs page names a file that is in the repository (a results
+    page of the site is generated from results/, so a link into docs/results/ names a report
+    there)."""
+    sys.path.insert(0, str(ROOT / "docs"))
+    try:
+        from hooks import result_pages
+    finally:
+        sys.path.pop(0)
+    generated = {"results/index.md", *result_pages()}
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    broken = []
+    for page in pages:
+        for target in _links(page):
+            resolved = (page.parent / target).resolve()
+            if resolved.exists() or (target.startswith("results/") and (ROOT / target).exists()):
+                continue  # the hooks resolve a link written from the root (results/...) on every page
+            rel = resolved.relative_to(ROOT / "docs").as_posix() if resolved.is_relative_to(ROOT / "docs") else None
+            if rel is not None and (rel in generated or rel.startswith("results/")):
+                continue
+            broken.append(f"{page.relative_to(ROOT)} -> {target}")
+    assert not broken, broken
+
+
+def test_the_study_format_page_documents_every_key_the_loader_reads():
+    """own-study.md has one table per table of the format (marked ``<!-- keys: PATH -->``) whose
+    first column is exactly the keys the loader accepts there, and an axes table with every
+    axis's default window and label."""
+    from memetic_mj.analysis.axis import AXES
+    from memetic_mj.analysis.study import KEYS, check_keys
+
+    text = (ROOT / "docs" / "tutorials" / "own-study.md").read_text()
+    documented = {}
+    for path, body in re.findall(r"<!-- keys: (\S+) -->\n(.*?)(?:\n\n(?!\|)|\Z)", text, flags=re.S):
+        rows = [line for line in body.splitlines() if line.startswith("| `")]
+        documented["" if path == "(top)" else path] = tuple(re.match(r"\| `([^`]+)`", r).group(1) for r in rows)
+    expected = dict(KEYS) | {"claims.checks": check_keys()}
+    assert set(documented) == set(expected)
+    for path, keys in expected.items():
+        assert sorted(documented[path]) == sorted(keys), path
+    for name, ax in AXES.items():
+        assert f"| `{name}` | {ax.window:g} | `{ax.at_label}` |" in text, name

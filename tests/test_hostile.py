@@ -240,7 +240,7 @@ def test_empty_and_missing_are_errors(tmp_path, capsys, args, needle):
         (["reproduce", "--out", "{e}", "--runs", "2"], "is the experiment folder"),
         (["ablate", "--out", "{e}/abl", "--runs", "2"], "inside the experiment folder"),
         (["compare", "{s}", "{s}", "--out", "{s}/rl/x.md"], "inside the experiment folder"),
-        (["plan", "--claims", "{s}/claims.json", "--rate", "1e6", "--json", "{s}/claims.json"], "one of this command's inputs"),
+        (["plan", "--claims", "{s}/claims.json", "--rate", "1e6", "--json", "{s}/claims.json"], "the reproduce command's report"),
     ],
 )
 def test_outputs_never_land_in_someone_elses_experiment(exp, study, tmp_path, capsys, args, needle):
@@ -255,7 +255,7 @@ def test_outputs_never_land_in_someone_elses_experiment(exp, study, tmp_path, ca
 def test_an_output_that_names_an_input_is_refused(study, tmp_path, capsys):
     s = _copy(study, tmp_path / "s")
     before = _snapshot(s)
-    f = tmp_path / "claims.json"
+    f = tmp_path / "report.json"  # a claims report under a name of its own (claims.json is reproduce's alone)
     f.write_bytes((s / "claims.json").read_bytes())
     code = main(["plan", "--claims", str(f), "--rate", "1e6", "--json", str(f)])
     one_line_exit_2(code, capsys, "one of this command's inputs")

@@ -176,7 +176,7 @@ def test_plan_command_prints_and_writes_json(tmp_path, capsys):
         (["--only", ""], "--only takes a comma list"),
         (["--budget", "trials_rl"], "--budget takes NAME=N"),
         (["--budget", "nope=3", "--rate", "1"], "unknown budget nope"),
-        (["--study", "{tmp}/none.toml"], "config file not found"),
+        (["--study", "{tmp}/none.toml"], "study file not found"),
         (["--bench", "{tmp}/missing.json"], "no such file"),
         (["--rate", "1e4", "--json", "{tmp}"], "is a folder"),
     ],

@@ -125,3 +125,28 @@ def test_a_broken_plugin_is_named_when_asked_for_and_breaks_nothing_else(tmp_pat
     _install(clash, source=PLUGIN.replace('name = "random_search"', 'name = "rl"'))
     r = _run(clash, "train", "random_search", "--out", str(tmp_path / "y"))
     assert r.returncode == 2 and "its name 'rl' is empty or already taken" in r.stderr
+
+
+def test_the_tutorials_package_installs_with_pip_and_trains(tmp_path):
+    """The tutorial's pyproject.toml is complete: pip builds and installs the package it
+    describes (the tutorial's module as my_package/learner.py; offline, with the build backend
+    the dev extra installs), and the learner then trains from its entry point."""
+    text = DOC.read_text()
+    pyproject = text.split("<!-- plugin-pyproject -->\n```toml\n", 1)[1].split("```", 1)[0]
+    pkg = tmp_path / "my-package"
+    (pkg / "my_package").mkdir(parents=True)
+    (pkg / "pyproject.toml").write_text(pyproject)
+    (pkg / "my_package" / "__init__.py").write_text("")
+    (pkg / "my_package" / "learner.py").write_text(textwrap.dedent(PLUGIN))
+    site = tmp_path / "site"
+    pip = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation", "--no-index"]
+    r = subprocess.run([*pip, "--target", str(site), str(pkg)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    (info,) = site.glob("my_package-0.1.0.dist-info")
+    assert "random_search = my_package.learner:LEARNER" in (info / "entry_points.txt").read_text()
+    out = tmp_path / "rs"
+    r = _run(
+        site, "train", "random_search", "--runs", "2", "--trials", "4", "--population", "3", "--out", str(out), "--no-progress"
+    )
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "config.json").read_text())["learner"] == "random_search"

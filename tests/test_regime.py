@@ -305,3 +305,28 @@ def test_the_regime_of_a_nominal_result_is_absent_from_its_records():
     cfg = config_from_dict(json.loads(json.dumps(meta["config"])))
     assert cfg == Config().validate()
     assert dataclasses.replace(cfg.task, regime=Regime()) == cfg.task
+
+
+def test_every_list_of_regime_settings_comes_from_their_one_declaration():
+    """A regime setting is declared once (its field: range, help, nominal); the ranges, the
+    command line's --regime help and transfer's nominal points are read from there, so a setting
+    added there appears in each, and the steering rate (unlimited in the model) is the one with
+    no nominal point."""
+    import dataclasses
+
+    from memetic_mj.config import Regime, TaskConfig, regime_help
+    from memetic_mj.tools.transfer import nominal_values
+
+    names = [f.name for f in dataclasses.fields(Regime)]
+    assert list(Regime.RANGES) == names == list(Regime.declared())
+    text = regime_help()
+    for name, d in Regime.declared().items():
+        assert f"{name} ({d['help']})" in text
+        lo, hi = d["range"]
+        with pytest.raises(ConfigError, match=name):
+            Regime(**{name: hi * 2}).validate()
+    nominal = nominal_values(TaskConfig())
+    assert (
+        set(nominal) == {n for n, d in Regime.declared().items() if d["nominal"] is not None} == set(names) - {"steer_rate_radps"}
+    )
+    assert nominal == {"friction": 1.5, "speed_mps": 0.5, "payload_kg": 0.0, "tyre_timeconst_s": 0.02}

@@ -138,7 +138,10 @@ def test_a_tracked_run_writes_byte_identical_results(tmp_path, monkeypatch):
         for f in RESULT_FILES:
             a, b = (tmp_path / "plain" / f).read_bytes(), (tmp_path / folder / f).read_bytes()
             if f == "config.json":  # the same but for where it was written and how long it took
-                a, b = (json.loads(x) | {"elapsed_s": 0, "command": _without_out(json.loads(x)["command"])} for x in (a, b))
+                a, b = (
+                    json.loads(x) | {"elapsed_s": 0, "queue_s": 0, "command": _without_out(json.loads(x)["command"])}
+                    for x in (a, b)
+                )
             assert a == b, (folder, f)
     assert "--track" not in json.loads((tmp_path / "tb" / "config.json").read_text())["command"]
 

@@ -60,7 +60,7 @@ from memetic_mj.analysis.checks import (
     var,
 )
 from memetic_mj.analysis.curves import mean_ci95
-from memetic_mj.results_io import atomic_write_bytes, write_json
+from memetic_mj.results_io import atomic_write_bytes, staged, write_json
 
 VERDICTS = (HOLDS, CONTRADICTED, NOT_RESOLVED, NOT_EVALUATED)
 POINTS = ("window", "point")
@@ -249,6 +249,7 @@ def _kinds(claim) -> list[str]:
     return [ch.kind for ch in claim.checks for _ in ch.at for _ in (ch.pairs or (None,))]
 
 
+@staged()  # both files appear together, or neither
 def write_claims(
     out: Path,
     claims: list[dict],

@@ -28,7 +28,9 @@ FILE`` runs any other file of the same format. The format (README, "Write your o
     ``at``, ``window`` and ``lines`` (each: ``label``, ``marker``, ``points``: [x, experiment]
     pairs, x a number or, for categories side by side, a name).
 ``[[claims]]``
-    ``id``, ``figure``, ``claim`` (the words), ``checks`` (each: ``kind`` threshold |
+    ``id``, ``figure`` (the figure the claim is read from: the file names of the study's figures or
+    sweeps, comma-separated, each checked; or free text for a figure outside the study, such as
+    the paper's ``"Fig. 2"``), ``claim`` (the words), ``checks`` (each: ``kind`` threshold |
     superiority | equivalence | interaction, ``series`` or ``pairs`` ([A, B, C, D] quads for an
     interaction: A - B > C - D), ``axis``, ``at``, optional ``window``,
     ``threshold``, ``margin``, ``alpha``, ``comparison`` and ``at_label``), ``report`` (as-found
@@ -248,6 +250,37 @@ class Study:
 
 # -- parsing ----------------------------------------------------------------------------------
 
+KEYS: dict[str, tuple[str, ...]] = {
+    "": ("study", "budgets", "experiments", "figures", "sweeps", "claims", "design"),
+    "study": ("name", "title", "alpha", "power", "min_evaluated", "ablation_claims"),
+    "experiments": (
+        "name",
+        "learner",
+        "budget",
+        "seed",
+        "label",
+        "short",
+        "marker",
+        "schedule",
+        "config",
+        "options",
+        "init_from",
+        "backend",
+    ),
+    "figures": ("file", "title", "axis", "xlabel", "every", "window", "series", "until", "panels", "only_with"),
+    "figures.series": ("experiment", "every", "window", "until"),
+    "figures.panels": ("axis", "xlabel", "title"),
+    "sweeps": ("file", "title", "xlabel", "axis", "at", "window", "lines"),
+    "sweeps.lines": ("label", "marker", "points"),
+    "claims": ("id", "figure", "claim", "checks", "report", "waiting"),
+    "claims.report": ("key", "title", "pairs", "axis", "at", "window", "at_label"),
+    "design": ("spending", *BACKENDS),
+    "design.BACKEND": ("looks", "cap_core_hours"),
+}
+"""Every table of the format (by its path in the file; "" is the file's top level) and the keys
+it may hold; a claim check's keys are :func:`check_keys` (they grow with the registered kinds).
+``docs/tutorials/own-study.md`` documents each of them, and a test holds the two together."""
+
 
 class _Reader:
     """Typed access to one table of the file, every error naming the file and the field."""
@@ -355,7 +388,7 @@ def _check(path: str, where: str, t: dict, names: dict, alpha: float) -> Check:
         path,
         where,
         t,
-        _check_keys(),
+        check_keys(),
     )
     kind = r.str("kind", choices=tuple(CHECK_KINDS))  # read now: a kind registered after import counts
     axis = _AXES[r.str("axis", choices=AXES)]
@@ -385,13 +418,13 @@ def _check(path: str, where: str, t: dict, names: dict, alpha: float) -> Check:
 _COMMON_KEYS = ("kind", "series", "pairs", "axis", "at", "window", "alpha", "threshold", "margin", "comparison", "at_label")
 
 
-def _check_keys() -> tuple[str, ...]:
+def check_keys() -> tuple[str, ...]:
     """A check table's keys: the common ones, then every registered kind's own."""
     return tuple(dict.fromkeys(_COMMON_KEYS + tuple(k for kind in CHECK_KINDS.values() for k in kind.keys) + ("sesoi",)))
 
 
 def _report(path: str, where: str, t: dict, names: dict) -> Report:
-    r = _Reader(path, where, t, ("key", "title", "pairs", "axis", "at", "window", "at_label"))
+    r = _Reader(path, where, t, KEYS["claims.report"])
     axis = _AXES[r.str("axis", choices=AXES)]
     return Report(
         key=r.str("key"),
@@ -407,7 +440,7 @@ def _report(path: str, where: str, t: dict, names: dict) -> Report:
 def _series(path: str, where: str, item: Any, names: dict, every, window, until) -> Series:
     if isinstance(item, str):
         item = {"experiment": item}
-    r = _Reader(path, where, item, ("experiment", "every", "window", "until"))
+    r = _Reader(path, where, item, KEYS["figures.series"])
     name = r.str("experiment")
     if name not in names:
         r.fail(f"{where}.experiment names '{name}', which is not an experiment of the study (known: {', '.join(names)})")
@@ -417,7 +450,7 @@ def _series(path: str, where: str, item: Any, names: dict, every, window, until)
 
 
 def _figure(path: str, where: str, t: dict, names: dict) -> Figure:
-    r = _Reader(path, where, t, ("file", "title", "axis", "xlabel", "every", "window", "series", "until", "panels", "only_with"))
+    r = _Reader(path, where, t, KEYS["figures"])
     file = r.str("file")
     if not file.replace("_", "").replace("-", "").isalnum():
         r.fail(f"{where}.file must be a plain file name (letters, digits, - and _), got {file!r}")
@@ -433,7 +466,7 @@ def _figure(path: str, where: str, t: dict, names: dict) -> Figure:
     panels = []
     for i, p in enumerate(raw_panels):
         pw = f"{where}.panels[{i}]" if r.has("panels") else where
-        pr = _Reader(path, pw, {k: v for k, v in p.items() if v is not None}, ("axis", "xlabel", "title"))
+        pr = _Reader(path, pw, {k: v for k, v in p.items() if v is not None}, KEYS["figures.panels"])
         axis = _AXES[pr.str("axis", choices=AXES)]
         series = tuple(_series(path, f"{where}.series[{j}]", s, names, every, window, until) for j, s in enumerate(items))
         panels.append(Panel(axis, pr.str("xlabel", axis.replace("_", " ")), pr.str("title", ""), series))
@@ -441,7 +474,7 @@ def _figure(path: str, where: str, t: dict, names: dict) -> Figure:
 
 
 def _sweep(path: str, where: str, t: dict, names: dict) -> Sweep:
-    r = _Reader(path, where, t, ("file", "title", "xlabel", "axis", "at", "window", "lines"))
+    r = _Reader(path, where, t, KEYS["sweeps"])
     file = r.str("file")
     if not file.replace("_", "").replace("-", "").isalnum():
         r.fail(f"{where}.file must be a plain file name (letters, digits, - and _), got {file!r}")
@@ -453,7 +486,7 @@ def _sweep(path: str, where: str, t: dict, names: dict) -> Sweep:
     lines = []
     for i, line in enumerate(r.list("lines")):
         lw = f"{where}.lines[{i}]"
-        lr = _Reader(path, lw, line, ("label", "marker", "points"))
+        lr = _Reader(path, lw, line, KEYS["sweeps.lines"])
         points = []
         for pt in lr.list("points"):
             ok = isinstance(pt, list) and len(pt) == 2 and isinstance(pt[1], str)
@@ -473,13 +506,7 @@ def _sweep(path: str, where: str, t: dict, names: dict) -> Sweep:
 
 
 def _experiment(path: str, where: str, t: dict, budgets: dict) -> StudyExperiment:
-    r = _Reader(
-        path,
-        where,
-        t,
-        ("name", "learner", "budget", "seed", "label", "short", "marker", "schedule", "config", "options")
-        + ("init_from", "backend"),
-    )
+    r = _Reader(path, where, t, KEYS["experiments"])
     name = r.str("name")
     if not name.replace("_", "").replace("-", "").isalnum():
         r.fail(f"{where}.name must be a plain folder name (letters, digits, - and _), got {name!r}")
@@ -508,12 +535,12 @@ def _experiment(path: str, where: str, t: dict, budgets: dict) -> StudyExperimen
 
 
 def _design(path: str, t: Any) -> Design:
-    r = _Reader(path, "[design]", t, ("spending",) + BACKENDS)
+    r = _Reader(path, "[design]", t, KEYS["design"])
     looks, caps = {}, {}
     for backend in BACKENDS:
         if not r.has(backend):
             continue
-        b = _Reader(path, f"[design.{backend}]", r.table(backend), ("looks", "cap_core_hours"))
+        b = _Reader(path, f"[design.{backend}]", r.table(backend), KEYS["design.BACKEND"])
         seq = b.list("looks")
         prev = 1
         for n in seq:
@@ -533,10 +560,10 @@ def load_study(path: str | Path = PAPER) -> Study:
     """Read and check a study file (module doc); any problem is a ConfigError naming the file
     and the field."""
     p = Path(path)
-    data = read_toml(p)
+    data = read_toml(p, "study file")
     shown = str(path)
-    top = _Reader(shown, "the file", data, ("study", "budgets", "experiments", "figures", "sweeps", "claims", "design"))
-    s = _Reader(shown, "[study]", top.table("study"), ("name", "title", "alpha", "power", "min_evaluated", "ablation_claims"))
+    top = _Reader(shown, "the file", data, KEYS[""])
+    s = _Reader(shown, "[study]", top.table("study"), KEYS["study"])
     alpha = s.open_num("alpha", 0.05, 0, 0.5)
     budgets = {}
     for name, by_backend in top.table("budgets").items():
@@ -559,7 +586,7 @@ def load_study(path: str | Path = PAPER) -> Study:
     claims = []
     for i, t in enumerate(top.list("claims", [], nonempty=False)):
         where = f"claims[{i}]"
-        c = _Reader(shown, where, t, ("id", "figure", "claim", "checks", "report", "waiting"))
+        c = _Reader(shown, where, t, KEYS["claims"])
         cid = t.get("id", i + 1)
         if isinstance(cid, bool) or not isinstance(cid, (int, str)):
             c.fail(f"{where}.id must be an integer or a string, got {cid!r}")
@@ -574,6 +601,14 @@ def load_study(path: str | Path = PAPER) -> Study:
         )
     if len({c.id for c in claims}) < len(claims):
         top.fail("two claims share an id")
+    files = [f.file for f in figures] + [f.file for f in sweeps]
+    for i, c in enumerate(claims):
+        for part in (p.strip() for p in c.figure.split(",")):
+            if _plain(part) and part not in files:
+                top.fail(
+                    f"claims[{i}].figure names '{part}', which is not a figure of the study (its figures: "
+                    f"{', '.join(files) or 'none'}); a figure outside the study is free text, e.g. the paper's 'Fig. 2'"
+                )
     ablation = s.list("ablation_claims", None)
     if ablation is not None and not set(ablation) <= {c.id for c in claims}:
         s.fail(f"[study].ablation_claims names a claim the file does not have: {ablation!r}")
@@ -593,6 +628,11 @@ def load_study(path: str | Path = PAPER) -> Study:
         sweeps=sweeps,
         design=_design(shown, top.table("design")) if top.has("design") else None,
     )
+
+
+def _plain(name: str) -> bool:
+    """A name a figure's ``file`` could have (letters, digits, - and _)."""
+    return bool(name) and name.replace("_", "").replace("-", "").isalnum()
 
 
 _CLAIM_FIELDS = {"id", "figure", "claim", "test", "checks", "verdict", "dropped", "runs_needed", "waiting_fraction"}

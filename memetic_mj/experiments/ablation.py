@@ -29,7 +29,7 @@ from memetic_mj.config import ConfigError
 from memetic_mj.experiments.context import RunContext
 from memetic_mj.experiments.reproduce import experiment_specs, run_all
 from memetic_mj.learners import Config
-from memetic_mj.results_io import atomic_write_bytes, write_json
+from memetic_mj.results_io import atomic_write_bytes, staged, write_json
 
 
 def ablation_claims(study: Study) -> tuple[list, list[str]]:
@@ -114,7 +114,12 @@ def parse_variants(text: str | None) -> list[str]:
 def plan(names: list[str], runs: int, seed: int, cfg: Config, base: Path, out: Path, budgets: dict | None, study: Study):
     """For each variant: experiment name -> (spec, folder). A variant's experiment whose
     settings equal the default's is the default's own folder (under ``base``)."""
-    _, experiments = ablation_claims(study)
+    claims, experiments = ablation_claims(study)
+    if not claims:
+        raise ConfigError(
+            f"study file {study.path} has no claims: ablate decides a study's claims under each reading of the "
+            "paper's open points, so it has nothing to decide (add [[claims]], or run the study with reproduce)"
+        )
     default = experiment_specs(study, "kinematic", runs, seed, cfg, budgets)
     plans = {}
     for name in names:
@@ -156,7 +161,18 @@ def ablate(
 ) -> dict:
     """Train (or load) every variant's experiments, decide the claims under each, and write
     ``ablation.json``, ``ABLATION.md`` and ``ablation.png`` to ``out``."""
+    from memetic_mj.experiments.reproduce import study_of_folder
+    from memetic_mj.results_io import guard_command_folder
+
     study = study or load_study()
+    guard_command_folder(out, "ablate")
+    guard_command_folder(base, "reproduce", "--base")
+    held = study_of_folder(base)
+    if held is not None and held.get("name") != study.name:
+        raise ConfigError(
+            f"--base {base} holds the study '{held.get('name')}', not '{study.name}': its experiments would be mixed "
+            "into another study's folder (give --base a folder of this study)"
+        )
     plans = plan(names, runs, seed, cfg, base, out, budgets, study)
     ids = [c.id for c in ablation_claims(study)[0]]
     folders: dict[Path, object] = {}
@@ -190,9 +206,10 @@ def ablate(
         "order": names,
         "variants": table,
     }
-    write_json(out / "ablation.json", result)
-    atomic_write_bytes(out / "ABLATION.md", report(result).encode())
-    plot_ablation(out / "ablation.png", result)
+    with staged():  # the report, its data and its figure appear together, or none of them
+        write_json(out / "ablation.json", result)
+        atomic_write_bytes(out / "ABLATION.md", report(result).encode())
+        plot_ablation(out / "ablation.png", result)
     return result
 
 

@@ -83,9 +83,13 @@ def _trials(spec, a: int, b: int) -> int:
     return (b - a) * spec.trials_per_run
 
 
-def execute(spec, out: Path, ex: ExecConfig, meta: dict, bar, log, shared=None) -> dict[str, np.ndarray]:
+def execute(
+    spec, out: Path, ex: ExecConfig, meta: dict, bar, log, shared=None, spans: list | None = None
+) -> dict[str, np.ndarray]:
     """Compute (or load) every chunk of ``spec`` and return the merged per-run arrays (with the
-    processes executor, in the :class:`WorkerPool` ``shared`` if given)."""
+    processes executor, in the :class:`WorkerPool` ``shared`` if given). ``spans``, if given,
+    receives each computed chunk's (start, end) wall-clock time where it ran
+    (:func:`busy_seconds` turns them into the training time)."""
     ex.validate()
     if ex.chunk_runs:
         size = ex.chunk_runs
@@ -105,7 +109,9 @@ def execute(spec, out: Path, ex: ExecConfig, meta: dict, bar, log, shared=None) 
     if results and missing:
         log(f"resuming: {len(results)} of {len(bounds)} chunks already done")
 
-    def finished(ab, arrays):
+    def finished(ab, arrays, span):
+        if spans is not None:
+            spans.append(span)
         ck.save(*ab, arrays)
         results[ab] = arrays
         if hasattr(bar, "set_postfix_str"):
@@ -113,7 +119,9 @@ def execute(spec, out: Path, ex: ExecConfig, meta: dict, bar, log, shared=None) 
 
     if ex.executor == "local":
         for ab in missing:
-            finished(ab, run_chunk(spec, *ab, ex, progress=bar.update))
+            t0 = time.time()
+            arrays = run_chunk(spec, *ab, ex, progress=bar.update)
+            finished(ab, arrays, (t0, time.time()))
         return _merge(results, bounds)
     if ex.threads is None:
         ex = dataclasses.replace(ex, threads=1)  # one core per worker process or Ray task
@@ -122,6 +130,25 @@ def execute(spec, out: Path, ex: ExecConfig, meta: dict, bar, log, shared=None) 
     else:
         _run_ray(spec, missing, ex, bar, finished, log)
     return _merge(results, bounds)
+
+
+def _timed(fn, *args):
+    """``fn(*args)`` in a worker, with the (start, end) wall-clock time it ran."""
+    t0 = time.time()
+    out = fn(*args)
+    return out, (t0, time.time())
+
+
+def busy_seconds(spans: list[tuple[float, float]]) -> float:
+    """How long at least one of the chunks was running: the length of the union of their
+    (start, end) spans (chunks of one experiment run side by side on several workers, and wait
+    in a shared pool's queue behind another experiment's)."""
+    total, end = 0.0, -math.inf
+    for a, b in sorted(spans):
+        if b > end:
+            total += b - max(a, end)
+            end = b
+    return total
 
 
 def _merge(results: dict, bounds: list[tuple[int, int]]) -> dict[str, np.ndarray]:
@@ -264,7 +291,7 @@ def _run_processes(spec, missing, ex: ExecConfig, bar, finished, log, shared: Wo
         while todo:
             futures = {}
             for ab in todo:
-                p, f = pool.submit(run_chunk, spec, *ab, ex)
+                p, f = pool.submit(_timed, run_chunk, spec, *ab, ex)
                 futures[f] = (ab, p)
             broken = False
             pending = set(futures)
@@ -273,12 +300,12 @@ def _run_processes(spec, missing, ex: ExecConfig, bar, finished, log, shared: Wo
                 for f in done:
                     ab, p = futures[f]
                     try:
-                        arrays = f.result()
+                        arrays, span = f.result()
                     except BrokenProcessPool:
                         broken = True
                         pool.broken(p)
                         continue
-                    finished(ab, arrays)
+                    finished(ab, arrays, span)
                     todo.remove(ab)
                     bar.update(_trials(spec, *ab))
             if broken and todo:
@@ -327,7 +354,7 @@ def _run_ray(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
             for r in done:
                 ab = refs[r]
                 try:
-                    arrays, node = ray.get(r)
+                    arrays, node, span = ray.get(r)
                 except ray.exceptions.RayError as exc:
                     failures[ab] += 1
                     if failures[ab] > MAX_RETRIES:
@@ -337,13 +364,16 @@ def _run_ray(spec, missing, ex: ExecConfig, bar, finished, log) -> None:
                     refs[r2] = ab
                     pending.append(r2)
                     continue
-                finished(ab, arrays)
+                finished(ab, arrays, span)
                 log(f"chunk runs {ab[0]}-{ab[1] - 1} done on Ray node {node}")
                 bar.update(_trials(spec, *ab))
 
 
 def _chunk_on_node(spec, a: int, b: int, ex: ExecConfig):
-    """A Ray task: :func:`run_chunk`, and the id of the node that ran it (for the log)."""
+    """A Ray task: :func:`run_chunk`, the id of the node that ran it (for the log) and the
+    (start, end) wall-clock time it ran."""
     import ray
 
-    return run_chunk(spec, a, b, ex), ray.get_runtime_context().get_node_id()
+    t0 = time.time()
+    arrays = run_chunk(spec, a, b, ex)
+    return arrays, ray.get_runtime_context().get_node_id(), (t0, time.time())

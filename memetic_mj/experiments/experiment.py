@@ -37,7 +37,7 @@ from memetic_mj.analysis.plotting import plot_curves, series_from_rows
 from memetic_mj.analysis.policy_plot import plot_policy
 from memetic_mj.config import ConfigError, TaskConfig
 from memetic_mj.experiments.context import RunContext
-from memetic_mj.experiments.execution import Checkpoints, execute
+from memetic_mj.experiments.execution import Checkpoints, busy_seconds, execute
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.readers import read_policies_npz, read_runs_npz
 from memetic_mj.resources import check_fits
@@ -132,9 +132,13 @@ def write_derived(
     return todo
 
 
-def save_experiment(out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray], elapsed_s: float | None = None):
+def save_experiment(
+    out: Path, spec: ExperimentSpec, arrays: dict[str, np.ndarray], elapsed_s: float | None = None, queue_s: float | None = None
+):
     """Write every output; ``config.json`` (status complete) last, once everything is in place."""
     meta = spec.meta() | {"command": recorded_command(), "elapsed_s": elapsed_s, "status": "complete"}
+    if queue_s is not None:
+        meta["queue_s"] = queue_s
     check_out_dir(out, meta)
     arrays = with_fleet_clock(spec, arrays)
     policies = {k: v for k, v in arrays.items() if k not in RAW and k != "end_step"}
@@ -262,10 +266,14 @@ def _train(spec: ExperimentSpec, out: Path, ctx: RunContext, meta: dict, run) ->
             ctx.log(f"{out}: repaired {', '.join(repaired)}" if repaired else f"{out} already holds this experiment's results")
             return curve_rows(spec, arrays), arrays
     write_json(out / "config.json", meta | {"command": recorded_command(), "status": "running"})
-    t0 = time.perf_counter()
+    t0 = time.time()
+    spans: list[tuple[float, float]] = []
     bar = ctx.bar(spec.runs * spec.trials_per_run, f"{spec.learner}/{spec.backend}")
     with bar if run is None else TrackedBar(bar, run) as bar:
-        arrays = execute(spec, out, ctx.ex, meta, bar, ctx.log, ctx.pool)
-    rows = save_experiment(out, spec, arrays, round(time.perf_counter() - t0, 2))
+        arrays = execute(spec, out, ctx.ex, meta, bar, ctx.log, ctx.pool, spans)
+    # the training time is while a chunk of it ran; the rest of the wall time (waiting for a
+    # worker of a pool shared with other experiments, loading checkpoints) is recorded apart
+    trained = busy_seconds(spans)
+    rows = save_experiment(out, spec, arrays, round(trained, 2), round(max(0.0, time.time() - t0 - trained), 2))
     Checkpoints(out, meta).clear()
     return rows, arrays

@@ -38,43 +38,79 @@ from memetic_mj.results_io import check_out_dir, check_output_dir, write_csv
 
 
 def _with(cfg: Config, sections: dict) -> Config:
+    """``cfg`` with a study experiment's ``config`` overrides: each section's keys checked as a
+    config file's are (unknown keys and wrong types named, the known ones listed)."""
+    from memetic_mj.config import section_values
+    from memetic_mj.learners import SECTIONS
+
     for section, values in sections.items():
         if section == "regime":  # a study experiment's own physics regime (joins the command's)
-            cfg = with_regime(cfg, Regime.from_table(values, "a study experiment's config.regime"))
+            cfg = with_regime(cfg, Regime.from_table(values, "config.regime"))
             continue
         if section == "fleet":  # a study experiment's robots of different build
-            cfg = with_fleet(cfg, Fleet.from_table(values, "a study experiment's config.fleet"))
+            cfg = with_fleet(cfg, Fleet.from_table(values, "config.fleet"))
             continue
-        if section not in {f.name for f in dataclasses.fields(cfg)}:
-            raise ConfigError(f"unknown config section [{section}] in a study experiment")
-        try:
-            cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), **values)})
-        except TypeError as exc:
-            raise ConfigError(f"a study experiment's [{section}] overrides: {exc}") from None
-    return cfg
+        if section not in SECTIONS:
+            known = ", ".join([*SECTIONS, "regime", "fleet"])
+            raise ConfigError(f"unknown config section 'config.{section}' (known: {known})")
+        kwargs = section_values(SECTIONS[section], f"config.{section}", values)
+        cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), **kwargs)})
+    return cfg.validate()
+
+
+_STUDY_KEYS = {"--init-from": "init_from", "--schedule": "schedule"}
+"""The command-line flags whose messages a study experiment's key stands for."""
+
+
+@contextlib.contextmanager
+def study_experiment(study: Study, name: str):
+    """Any error in building or checking experiment ``name`` of ``study`` names the study file,
+    the experiment (its index and name) and then the key, never a Python internal."""
+    index = list(study.experiments).index(name)
+    where = f"study file {study.path}: experiments[{index}] ('{name}')"
+    try:
+        yield
+    except ConfigError as exc:
+        msg = str(exc)
+        if msg.startswith("study file "):
+            raise
+        for prefix in (f"{study.path}: experiment {name}: ", f"config file {study.path}: "):
+            msg = msg.removeprefix(prefix)
+        for flag, key in _STUDY_KEYS.items():
+            if msg.startswith(flag):
+                msg = key + msg[len(flag) :]
+        raise ConfigError(f"{where}: {msg}") from None
 
 
 def experiment_specs(
     study: Study, backend: str, runs: int, seed: int, cfg: Config, budgets: dict[str, int] | None = None
 ) -> dict[str, ExperimentSpec]:
-    """Every experiment of ``study`` as a spec: ``cfg`` with the experiment's config overrides,
-    schedule and options, on ``backend`` unless it pins its own, its budget there (``budgets``
-    overrides by name), and seed ``seed`` + its own."""
+    """Every experiment of ``study`` as a checked spec: ``cfg`` with the experiment's config
+    overrides, schedule and options, on ``backend`` unless it pins its own, its budget there
+    (``budgets`` overrides by name), and seed ``seed`` + its own. A problem with an experiment is
+    one error naming the study file, the experiment and the key (:func:`study_experiment`)."""
     unknown = sorted(set(budgets or {}) - set(study.budgets))
     if unknown:
         raise ConfigError(f"unknown budget {unknown[0]} (the study's budgets: {', '.join(study.budgets)})")
     specs = {}
     for name, e in study.experiments.items():
-        learner = get_learner(e.learner)
-        c = _with(cfg, e.config)
-        options = dict(e.options) | ({"schedule": e.schedule} if e.schedule else {})
-        try:
-            c = with_options(c, learner, **options)
-        except ConfigError as exc:
-            raise ConfigError(f"{study.path}: experiment {name}: {exc}") from None
-        on = e.backend or backend  # an experiment may pin its backend (e.g. a kinematic reference)
-        trials = study.budget(e.budget, on, budgets)
-        specs[name] = ExperimentSpec(e.learner, on, runs, trials, seed + e.seed, c, init_from=e.init_from)
+        with study_experiment(study, name):
+            try:
+                learner = get_learner(e.learner)
+            except ConfigError as exc:
+                raise ConfigError(f"learner: {exc}") from None
+            c = _with(cfg, e.config)
+            options = dict(e.options) | ({"schedule": e.schedule} if e.schedule else {})
+            for opt, val in options.items():
+                try:
+                    c = with_options(c, learner, **{opt: val})
+                except ConfigError as exc:
+                    key = "schedule" if opt == "schedule" and e.schedule else f"options.{opt}"
+                    raise ConfigError(f"{key}: {exc}") from None
+            on = e.backend or backend  # an experiment may pin its backend (e.g. a kinematic reference)
+            trials = study.budget(e.budget, on, budgets)
+            spec = ExperimentSpec(e.learner, on, runs, trials, seed + e.seed, c, init_from=e.init_from)
+            specs[name] = spec.validate(budget=False)  # the budget's floor: budget_floor, named by the caller
     return specs
 
 
@@ -88,7 +124,11 @@ def budget_floor(study: Study, specs: dict[str, ExperimentSpec]) -> dict[str, in
 
 
 def run_all(
-    specs: dict[str, ExperimentSpec], out: Path, ctx: RunContext, dirs: dict[str, Path] | None = None
+    specs: dict[str, ExperimentSpec],
+    out: Path,
+    ctx: RunContext,
+    dirs: dict[str, Path] | None = None,
+    before=None,
 ) -> dict[str, Loaded]:
     """Train (or load) every experiment, under one overall progress bar (all runs' trials).
 
@@ -96,7 +136,8 @@ def run_all(
     sharing one pool of workers (processes: chunks then as large as the workers allow,
     :func:`_chunk_runs`) or one Ray session (its scheduler shares the cluster), so a core never
     idles while one experiment's last chunk finishes. Results never depend on any of this.
-    Experiment ``name`` lives in ``dirs[name]`` if given, else ``out / name``."""
+    Experiment ``name`` lives in ``dirs[name]`` if given, else ``out / name``; ``before`` (if
+    given) is called once every check has passed, before the first experiment starts."""
     folder = {n: (dirs or {}).get(n, out / n) for n in specs}
     for n, spec in specs.items():  # refuse a conflicting folder before any experiment starts
         spec.validate()
@@ -105,6 +146,8 @@ def run_all(
     need = sum(s.memory_bytes(ctx.ex.chunk_runs, ctx.ex.n_workers()) for s in specs.values())  # all at once, loaded together
     runs = max((s.runs for s in specs.values()), default=0)
     check_fits(need, f"this study ({len(specs)} experiments, up to {runs} runs each)", "use fewer runs or a smaller budget")
+    if before is not None:
+        before()
     total = sum(s.runs * s.trials_per_run for s in specs.values())
     with ctx.bar(total, "reproduce") as overall:
         if ctx.ex.executor not in ("processes", "ray") or len(specs) < 2:
@@ -347,6 +390,56 @@ def provenance(specs: dict[str, ExperimentSpec], backend: str) -> dict:
     return out
 
 
+STUDY_FILE = "study.json"
+"""A study folder's identity while its study runs (its claims.json, once written, says the same)."""
+
+
+def study_of_folder(out: Path) -> dict | None:
+    """The study a folder holds (its name, file and SHA-256): from its claims.json, or from the
+    :data:`STUDY_FILE` a run that has not finished left; None for a folder that holds none."""
+    import json
+
+    for name, key in (("claims.json", "study"), (STUDY_FILE, None)):
+        path = out / name
+        if not path.is_file():
+            continue
+        try:  # read directly: the folder's own record, which this command may go on to rewrite
+            data = json.loads(path.read_bytes().decode("utf-8"))
+        except (OSError, ValueError, RecursionError):
+            raise ConfigError(f"{path}: not readable JSON, so the study this folder holds is unknown") from None
+        record = data.get(key) if key and isinstance(data, dict) else data
+        if record is None and key:
+            return None  # a claims report written without a study
+        if not isinstance(record, dict) or not isinstance(record.get("name"), str):
+            raise ConfigError(f"{path}: it does not name its study (an object with the study's name)")
+        return record
+    return None
+
+
+def check_study_folder(out: Path, study: Study) -> None:
+    """One folder holds one study: refuse ``out`` where it holds another study (by name) or
+    another command's reports."""
+    from memetic_mj.results_io import guard_command_folder
+
+    guard_command_folder(out, "reproduce")
+    held = study_of_folder(out)
+    if held is not None and held.get("name") != study.name:
+        raise ConfigError(
+            f"--out {out} holds the study '{held.get('name')}' ({held.get('file')}); this is the study '{study.name}' "
+            f"({study.path}): one folder holds one study (choose another --out)"
+        )
+
+
+def mark_study_folder(out: Path, study: Study) -> None:
+    """Record the study ``out`` holds (:data:`STUDY_FILE`) once every check has passed and
+    before any experiment starts, unless its claims.json already names it."""
+    from memetic_mj.results_io import write_json
+
+    check_study_folder(out, study)
+    if study_of_folder(out) is None:
+        write_json(out / STUDY_FILE, study.provenance())
+
+
 def reproduce(
     backend: str,
     runs: int,
@@ -373,6 +466,7 @@ def reproduce(
     for s in specs.values():
         s.validate()
     ctx.ex.preflight()
+    check_study_folder(out, study)
     parent = None
     if ctx.track is not None:
         from memetic_mj.tracking import TrackedRun
@@ -394,7 +488,7 @@ def reproduce(
 
 
 def _reproduce(study, specs, backend, runs, out, ctx, command) -> list[dict]:
-    loaded = run_all(specs, out, ctx)
+    loaded = run_all(specs, out, ctx, before=lambda: mark_study_folder(out, study))
     figures(study, loaded, out, backend)
     claims = evaluate_claims(study, loaded)
     trained_s = {n: read_experiment_config(out / n / "config.json").get("elapsed_s") for n in loaded}
@@ -413,4 +507,5 @@ def _reproduce(study, specs, backend, runs, out, ctx, command) -> list[dict]:
         provenance(specs, backend),
         command,
     )
+    (out / STUDY_FILE).unlink(missing_ok=True)  # claims.json now says which study the folder holds
     return claims

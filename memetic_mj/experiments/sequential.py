@@ -87,7 +87,7 @@ class Ledger:
         if self.path.exists():  # read directly: the ledger is this command's own record, which it goes on writing
             try:
                 self.data = json.loads(self.path.read_text())
-            except (ValueError, UnicodeDecodeError):
+            except (ValueError, UnicodeDecodeError, RecursionError):
                 raise ConfigError(f"{self.path}: not a compute ledger (not JSON)") from None
         if not isinstance(self.data, dict) or not isinstance(self.data.get("entries"), list):
             raise ConfigError(f"{self.path}: not a compute ledger (an object with a list 'entries')")
@@ -278,8 +278,11 @@ def run_design(
     after ``max_looks`` looks in this call (the next call resumes). Writes ``looks.json`` (each
     look's rows) and returns the state."""
 
+    from memetic_mj.experiments.reproduce import check_study_folder, mark_study_folder
+
     looks, cap_h = _design(study, backend)
     cfg = cfg if cfg is not None else load_config(None)
+    check_study_folder(out, study)
     ledger = Ledger(out)
     state, undecided, status = None, None, "running"
     for look in range(1, len(looks) + 1):
@@ -291,6 +294,8 @@ def run_design(
         if pending and max_looks is not None and look > max_looks:
             status = "paused"
             break
+        if pending:
+            mark_study_folder(out, study)
         train_look(study, backend, out, look, ctx, seed, cfg, undecided)
         ledger = Ledger(out)
         state = decide_look(study, backend, load_parts(study, out, look), look, state)
@@ -335,7 +340,7 @@ def write_design_report(study: Study, backend: str, out: Path, state: dict, comm
     status and the compute per experiment and look (from the ledger)."""
     from memetic_mj.analysis.claims import write_claims
     from memetic_mj.analysis.robust import look_levels
-    from memetic_mj.experiments.reproduce import provenance
+    from memetic_mj.experiments.reproduce import STUDY_FILE, provenance
 
     looks, cap_h = _design(study, backend)
     loaded = load_parts(study, out, max(state["look"], 1))
@@ -364,6 +369,7 @@ def write_design_report(study: Study, backend: str, out: Path, state: dict, comm
     runs = max((s.runs for s in specs.values()), default=0)
     cmd = command or f"memetic-mj reproduce --study {study.path} --backend {backend} --out {out}"
     write_claims(out, claims, backend, runs, specs, seq["core_s"], trained, study, provenance(specs, backend), cmd, seq)
+    (out / STUDY_FILE).unlink(missing_ok=True)  # claims.json now says which study the folder holds
     return claims
 
 

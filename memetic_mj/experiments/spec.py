@@ -46,7 +46,9 @@ class ExperimentSpec:
 
         return dataclasses.replace(self, init_sha256=fingerprint(self.init_from))
 
-    def validate(self) -> ExperimentSpec:
+    def validate(self, budget: bool = True) -> ExperimentSpec:
+        """Check every setting (``budget=False``: all but whether the budget holds one step of
+        the learner, which a caller may check first with its own message)."""
         lrn = get_learner(self.learner)
         if self.backend not in BACKENDS:
             raise ConfigError(f"unknown backend '{self.backend}' (choose from: {', '.join(BACKENDS)})")
@@ -65,7 +67,8 @@ class ExperimentSpec:
             from memetic_mj.rig.physics import model_layout_geometry
 
             model_layout_geometry(self.config.task)
-        lrn.check_budget(self.config, self.trials)
+        if budget:
+            lrn.check_budget(self.config, self.trials)
         if self.init_from is not None:
             from memetic_mj.experiments.warm import source_record
 

@@ -175,7 +175,8 @@ def with_options(cfg: Config, learner: Learner, **values) -> Config:
         if val is None:
             continue
         if opt not in learner.options:
-            raise ConfigError(f"{opt.replace('_', '-')} does not apply to learner '{learner.name}'")
+            takes = ", ".join(learner.options) or "none"
+            raise ConfigError(f"{opt.replace('_', '-')} does not apply to learner '{learner.name}' (its options: {takes})")
         section, key = learner.options[opt]
         cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), **{key: val})})
     return cfg.validate()

@@ -219,13 +219,29 @@ def plan(
     }
 
 
-def extra_runs_from_claims(path: Path) -> dict[str, int]:
+def extra_runs_from_claims(path: Path, study=None) -> dict[str, int]:
     """From a claims.json: per experiment, the runs beyond those done that its unresolved checks
-    need (``runs_needed.per_experiment`` minus each experiment's runs)."""
+    need (``runs_needed.per_experiment`` minus each experiment's runs). With ``study`` (the study
+    being planned), a report of another study file, or one that names an experiment the study
+    does not have, is refused: its runs would be costed against the wrong experiments."""
     data = read_claims_json(path)
     if "runs_needed" not in data or "experiments" not in data:
         raise ConfigError(f"{path} is not a claims report with runs needed (rerun reproduce to write one)")
     need = data["runs_needed"]["per_experiment"]
+    if study is not None:
+        theirs = data.get("study") or {}
+        if theirs.get("sha256") not in (None, study.sha256):
+            raise ConfigError(
+                f"--claims {path}: that report is of the study file {theirs.get('file', '?')} (SHA-256 "
+                f"{str(theirs.get('sha256'))[:12]}...), not of {study.path} ({study.sha256[:12]}...); give its study "
+                "with --study"
+            )
+        unknown = sorted((set(need) | set(data["experiments"])) - set(study.experiments))
+        if unknown:
+            raise ConfigError(
+                f"--claims {path}: it names the experiment '{unknown[0]}', which the study {study.path} does not have "
+                f"(its experiments: {', '.join(study.experiments)})"
+            )
     done = {n: int(m.get("runs", 0)) for n, m in data["experiments"].items()}
     return {n: v - done.get(n, 0) for n, v in need.items() if v > done.get(n, 0)}
 

@@ -17,7 +17,17 @@ from memetic_mj.readers import read_curve_csv, read_experiment_config
 from memetic_mj.results_io import staged, write_csv
 
 X_AXES = ("trials_per_robot", "total_trials", "generation", "fleet_time_s")
-_IGNORED = ("command", "elapsed_s", "status", "memetic_mj_version", "outcome_codes", "learner", "backend", "generations")
+_IGNORED = (
+    "command",
+    "elapsed_s",
+    "queue_s",
+    "status",
+    "memetic_mj_version",
+    "outcome_codes",
+    "learner",
+    "backend",
+    "generations",
+)
 
 
 def _flat(d: dict, prefix: str = "") -> dict:

@@ -1,5 +1,6 @@
-"""The documentation site's generated reference pages (``docs/hooks.py`` builds them at every
-``mkdocs build``, so they cannot drift from the code):
+"""The generated reference pages, committed as ``docs/reference/cli.md`` and ``config.md`` so that
+they can be read in the repository too (``make reference``, which calls
+:func:`memetic_mj.cli.write_reference_pages`; a test fails when they drift from the code):
 
 * :func:`cli_reference` - every subcommand of ``memetic-mj``, from the argparse parser itself:
   its usage, description, every option with its default and help, and its epilog;
@@ -13,9 +14,12 @@ from __future__ import annotations
 
 import argparse
 import ast
+import contextlib
 import dataclasses
 import inspect
+import os
 import textwrap
+from pathlib import Path
 
 UNITS = {
     "_mps": "m/s",
@@ -49,15 +53,36 @@ def _option_row(action: argparse.Action, parser: argparse.ArgumentParser) -> str
     return f"| {flags} | {default} | {_esc(help_text)} |"
 
 
-def cli_reference() -> str:
-    """Markdown for every subcommand and option of ``memetic-mj``."""
-    from memetic_mj.cli import build_parser
+WIDTH = 100
+"""The width the usage lines are wrapped at (argparse's own wrapping otherwise follows the terminal)."""
 
-    parser = build_parser()
+
+@contextlib.contextmanager
+def _columns(width: int):
+    old = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = str(width)
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("COLUMNS", None)
+        else:
+            os.environ["COLUMNS"] = old
+
+
+def cli_reference(parser: argparse.ArgumentParser) -> str:
+    """Markdown for every subcommand and option of ``parser`` (``memetic_mj.cli.build_parser()``;
+    usage wrapped at :data:`WIDTH` whatever the terminal)."""
+    with _columns(WIDTH):
+        return _cli_reference(parser)
+
+
+def _cli_reference(parser: argparse.ArgumentParser) -> str:
     out = [
         "# Command line",
         "",
-        "Generated from the command line's own parser at every build of this site. `memetic-mj COMMAND --help` prints the same.",
+        "Generated from the command line's own parser (`make reference`; a test fails when this page drifts from it). "
+        "`memetic-mj COMMAND --help` prints the same.",
         "",
         "```text",
         parser.format_usage().strip(),
@@ -143,7 +168,8 @@ def config_reference() -> str:
     out = [
         "# Configuration keys",
         "",
-        "Generated from the config dataclasses at every build of this site. A TOML file (`--config FILE.toml`) "
+        "Generated from the config dataclasses (`make reference`; a test fails when this page drifts from them). "
+        "A TOML file (`--config FILE.toml`) "
         "may hold any of these sections; every key is optional, and an unknown key or an out-of-range value is "
         "one clear error. `config.json` beside every result records the values used.",
         "",
@@ -166,3 +192,26 @@ def config_reference() -> str:
             out.append(f"| `{f.name}` | {_esc(kind)} | `{default!r}` | {_unit(f.name)} | {rng} | {_esc(docs.get(f.name, ''))} |")
         out.append("")
     return "\n".join(out) + "\n"
+
+
+def pages(parser: argparse.ArgumentParser) -> dict[str, str]:
+    """Each committed reference page's name and its text as the code gives it now (``parser``:
+    the command line's); only the built-in learners (a plug-in installed here would add its own
+    to the pages)."""
+    from memetic_mj.learners import PLUGINS
+
+    if PLUGINS:
+        raise RuntimeError(
+            f"plug-in learners are installed ({', '.join(PLUGINS)}): the committed pages describe the built-in ones; "
+            "write them from an environment without plug-ins"
+        )
+    return {"cli.md": cli_reference(parser), "config.md": config_reference()}
+
+
+def write_pages(parser: argparse.ArgumentParser, folder: str | Path = "docs/reference") -> None:
+    """Write :func:`pages` into ``folder`` (``make reference``)."""
+    from memetic_mj.results_io import atomic_write_bytes
+
+    for name, text in pages(parser).items():
+        atomic_write_bytes(Path(folder) / name, text.encode())
+        print(f"-> {Path(folder) / name}")

@@ -81,7 +81,7 @@ def read_grid(path: str | Path) -> dict[str, list[float]]:
     """A TOML file with a ``[grid]`` table of setting = [values]."""
     from memetic_mj.config import read_toml
 
-    data = read_toml(path)
+    data = read_toml(path, "grid file")
     unknown = sorted(set(data) - {"grid"})
     if unknown or "grid" not in data:
         raise ConfigError(f"grid file {path}: expected one [grid] table, got {', '.join(map(str, unknown)) or 'none'}")
@@ -419,18 +419,27 @@ def report(summary: dict) -> str:
 
 
 def nominal_values(task: TaskConfig) -> dict[str, float]:
-    """Where the nominal rig sits on each parameter's axis (the figure's first point): the task's
-    speed, no payload, and the model's own friction and contact time constant."""
+    """Where the nominal rig sits on each regime setting's axis (the figure's first point), from
+    each setting's declared nominal (:meth:`memetic_mj.config.Regime.declared`): the task's speed,
+    a number (no payload), or the model's own friction and contact time constant. A setting whose
+    nominal is None (the steering rate: unlimited in the model) has no point on its axis, so none
+    is given."""
     from memetic_mj.rig.physics import model_layout_geometry
 
     model = model_layout_geometry(task)[0]
     hit = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
-    return {
-        "speed_mps": task.speed_mps,
-        "payload_kg": 0.0,
-        "friction": float(model.geom_friction[hit, 0].max()),
-        "tyre_timeconst_s": float(model.geom_solref[hit, 0].max()),
+    of = {
+        "task speed": lambda: task.speed_mps,
+        "model friction": lambda: float(model.geom_friction[hit, 0].max()),
+        "model contact time constant": lambda: float(model.geom_solref[hit, 0].max()),
     }
+    out = {}
+    for name, d in Regime.declared().items():
+        nominal = d["nominal"]
+        if nominal is None:
+            continue
+        out[name] = float(nominal) if isinstance(nominal, (int, float)) else of[nominal]()
+    return out
 
 
 def plot(path: Path, summary: dict) -> None:
@@ -488,10 +497,11 @@ def transfer(
     """Evaluate every job (resuming), then write transfer.json, TRANSFER.md, transfer.csv and
     transfer.png to ``out``; on ``model`` where given (:func:`sources`)."""
     from memetic_mj.experiments.execution import WorkerPool
-    from memetic_mj.results_io import write_csv, write_json
+    from memetic_mj.results_io import staged, write_csv, write_json
 
     srcs = sources(folders, model)
     todo = jobs(srcs, grid, n_starts, seed)
+    check_jobs(todo)
     total = sum(j.runs * j.n_starts for j in todo)
     results = {}
     with bar_factory(total, "transfer") as bar:
@@ -503,11 +513,26 @@ def transfer(
             if pool is not None:
                 pool.close()
     summary = summarize(results, srcs, grid, n_starts, seed)
-    write_json(out / "transfer.json", summary)
-    write_csv(out / "transfer.csv", csv_rows(summary))
-    _write_text(out / "TRANSFER.md", report(summary))
-    plot(out / "transfer.png", summary)
+    with staged():  # the four files appear together, or none of them
+        write_json(out / "transfer.json", summary)
+        write_csv(out / "transfer.csv", csv_rows(summary))
+        _write_text(out / "TRANSFER.md", report(summary))
+        plot(out / "transfer.png", summary)
     return summary
+
+
+def check_jobs(todo: list) -> None:
+    """Every job's rig compiles in its regime (each rig model once), before any job folder is
+    made: a regime the rig refuses (a contact time constant under twice its timestep...) is one
+    error and leaves nothing behind."""
+    from memetic_mj.rig.physics import model_layout_geometry
+
+    seen = set()
+    for j in todo:
+        key = (str(j.task.model_file), j.task.regime)
+        if j.backend == "mujoco" and key not in seen:
+            seen.add(key)
+            model_layout_geometry(j.task)
 
 
 def _write_text(path: Path, text: str) -> None:
