@@ -273,12 +273,19 @@ def test_reproduce_runs_experiments_at_once_through_one_pool(tmp_path, monkeypat
     a single-robot learner's runs form one chunk, a population learner's are split only when
     there are more workers than experiments, and the results equal a local run's."""
     from memetic_mj.analysis.study import load_study
-    from memetic_mj.experiments.reproduce import _chunk_runs, experiment_specs
+    from memetic_mj.experiments.context import ExecConfig
+    from memetic_mj.experiments.execution import executor_for
+    from memetic_mj.experiments.reproduce import experiment_specs
     from memetic_mj.learners import Config
 
     specs = experiment_specs(load_study(), "kinematic", 100, 0, Config())
-    assert [_chunk_runs(specs[n], 2, 6) for n in ("rl", "ga_k1", "memetic")] == [100, 100, 100]
-    assert [_chunk_runs(specs[n], 16, 6) for n in ("rl", "ga_k1", "sarsa")] == [100, 50, 100]
+
+    def chunk(name, workers):
+        return executor_for(ExecConfig("processes", workers)).study_chunk_runs(specs[name], 6)
+
+    assert [chunk(n, 2) for n in ("rl", "ga_k1", "memetic")] == [100, 100, 100]
+    assert [chunk(n, 16) for n in ("rl", "ga_k1", "sarsa")] == [100, 50, 100]
+    assert executor_for(ExecConfig("processes", 16, chunk_runs=7)).study_chunk_runs(specs["ga_k1"], 6) is None  # the setting's
     import memetic_mj.experiments.reproduce as rep
 
     seen = {}

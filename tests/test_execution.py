@@ -215,3 +215,17 @@ def test_worker_pool_fails_queued_chunks_of_a_broken_pool_so_their_owner_resubmi
             queued.result(timeout=60)  # queued for the old pool: its owner resubmits it
         p2, again = pool.submit(_started_at, 0.0)  # a fresh pool
         assert p2 is not p and again.result(timeout=60) > 0
+
+
+def test_each_executor_is_one_object_with_its_own_chunk_policy():
+    """--executor names one of the executor classes; each owns its default chunk size, its chunks
+    in flight (the memory check) and whether experiments share it."""
+    from memetic_mj.experiments.context import EXECUTORS, ExecConfig
+    from memetic_mj.experiments.execution import EXECUTOR_CLASSES, executor_for
+
+    assert tuple(EXECUTOR_CLASSES) == EXECUTORS
+    local, procs, ray = (executor_for(ExecConfig(name, workers=4)) for name in EXECUTORS)
+    assert (local.chunk_runs(10), local.concurrent(), local.shares) == (10, 1, False)
+    assert (procs.chunk_runs(10), procs.concurrent(), procs.shares) == (3, 4, True)
+    assert (ray.chunk_runs(10), ray.concurrent(), ray.shares) == (3, 4, True)
+    assert executor_for(ExecConfig("local", chunk_runs=4)).chunk_runs(10) == 4  # the setting wins

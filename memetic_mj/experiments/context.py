@@ -40,18 +40,24 @@ class ExecConfig:
         return self
 
     def preflight(self) -> None:
-        """Checks that need the outside world (Ray installed, its address answering), before any write."""
-        if self.executor != "ray":
-            return
-        try:
-            import ray  # noqa: F401
-        except ImportError:
-            raise ConfigError("the ray executor needs Ray: pip install 'memetic-mj[ray]'") from None
-        if self.ray_address:
-            check_ray_address(self.ray_address)
+        """Checks that need the outside world (Ray installed, its address answering), before any
+        write: the executor's own (:meth:`memetic_mj.experiments.execution.Executor.preflight`)."""
+        from memetic_mj.experiments.execution import executor_for
+
+        executor_for(self.validate()).preflight()
 
     def n_workers(self) -> int:
         return self.workers or os.cpu_count() or 1
+
+
+def ray_preflight(ex: ExecConfig) -> None:
+    """The Ray executor's checks: Ray installed, the cluster's address answering."""
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        raise ConfigError("the ray executor needs Ray: pip install 'memetic-mj[ray]'") from None
+    if ex.ray_address:
+        check_ray_address(ex.ray_address)
 
 
 def check_ray_address(address: str) -> None:

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from memetic_mj.experiments.context import ExecConfig
+from memetic_mj.experiments.context import ExecConfig, ray_preflight
 from memetic_mj.experiments.driver import run_chunk
 from memetic_mj.results_io import located, write_npz_uncompressed
 
@@ -86,18 +86,13 @@ def _trials(spec, a: int, b: int) -> int:
 def execute(
     spec, out: Path, ex: ExecConfig, meta: dict, bar, log, shared=None, spans: list | None = None
 ) -> dict[str, np.ndarray]:
-    """Compute (or load) every chunk of ``spec`` and return the merged per-run arrays (with the
-    processes executor, in the :class:`WorkerPool` ``shared`` if given). ``spans``, if given,
-    receives each computed chunk's (start, end) wall-clock time where it ran
-    (:func:`busy_seconds` turns them into the training time)."""
-    ex.validate()
-    if ex.chunk_runs:
-        size = ex.chunk_runs
-    elif ex.executor == "local":
-        size = spec.runs
-    else:
-        size = math.ceil(spec.runs / ex.n_workers())
-    bounds = chunk_bounds(spec.runs, size)
+    """Compute (or load) every chunk of ``spec`` and return the merged per-run arrays, on the
+    executor ``ex`` names (:func:`executor_for`; with the processes executor, in the
+    :class:`WorkerPool` ``shared`` if given). ``spans``, if given, receives each computed chunk's
+    (start, end) wall-clock time where it ran (:func:`busy_seconds` turns them into the
+    training time)."""
+    runner = executor_for(ex.validate())
+    bounds = chunk_bounds(spec.runs, runner.chunk_runs(spec.runs))
     ck = Checkpoints(out, meta)
     results: dict[tuple[int, int], dict] = {}
     for ab in bounds:
@@ -117,19 +112,125 @@ def execute(
         if hasattr(bar, "set_postfix_str"):
             bar.set_postfix_str(f"chunks {len(results)}/{len(bounds)}")
 
-    if ex.executor == "local":
+    runner.run(spec, missing, bar, finished, log, shared)
+    return _merge(results, bounds)
+
+
+class Executor:
+    """Where an experiment's chunks run: each executor owns its chunk policy, how many chunks
+    are in flight at once (for the memory check), the pool or session several experiments share,
+    and the running of the chunks. :func:`executor_for` makes the one an :class:`ExecConfig`
+    names; nothing about it changes the results."""
+
+    name: str
+    shares = False
+    """Whether several experiments run at once through one shared pool or session (reproduce)."""
+
+    def __init__(self, ex: ExecConfig):
+        self.ex = ex
+
+    def chunk_runs(self, runs: int) -> int:
+        """Runs per chunk: the setting's, else this executor's default."""
+        return self.ex.chunk_runs or self.default_chunk_runs(runs)
+
+    def default_chunk_runs(self, runs: int) -> int:
+        return math.ceil(runs / self.ex.n_workers())
+
+    def concurrent(self) -> int:
+        """Chunks in flight at once."""
+        return self.ex.n_workers()
+
+    def study_chunk_runs(self, spec, experiments: int) -> int | None:
+        """Runs per chunk when ``experiments`` share this executor (None: the default)."""
+        return None
+
+    def session(self):
+        """The pool or session experiments running at once share (a context manager)."""
+        return contextlib.nullcontext()
+
+    def pool(self) -> WorkerPool | None:
+        """A pool of workers for jobs this process hands out one by one (None: none needed)."""
+        return None
+
+    def preflight(self) -> None:
+        """Checks that need the outside world, before anything is written (none here)."""
+
+    def run(self, spec, missing, bar, finished, log, shared=None) -> None:
+        raise NotImplementedError
+
+
+class LocalExecutor(Executor):
+    """This process, one chunk after another (by default one chunk of every run)."""
+
+    name = "local"
+
+    def default_chunk_runs(self, runs: int) -> int:
+        return runs
+
+    def concurrent(self) -> int:
+        return 1
+
+    def run(self, spec, missing, bar, finished, log, shared=None) -> None:
         for ab in missing:
             t0 = time.time()
-            arrays = run_chunk(spec, *ab, ex, progress=bar.update)
+            arrays = run_chunk(spec, *ab, self.ex, progress=bar.update)
             finished(ab, arrays, (t0, time.time()))
-        return _merge(results, bounds)
-    if ex.threads is None:
-        ex = dataclasses.replace(ex, threads=1)  # one core per worker process or Ray task
-    if ex.executor == "processes":
-        _run_processes(spec, missing, ex, bar, finished, log, shared)
-    else:
-        _run_ray(spec, missing, ex, bar, finished, log)
-    return _merge(results, bounds)
+
+
+class ProcessesExecutor(Executor):
+    """Worker processes (spawned, one thread each by default), in this process's own
+    :class:`WorkerPool` or in one several experiments share."""
+
+    name = "processes"
+    shares = True
+
+    def study_chunk_runs(self, spec, experiments: int) -> int | None:
+        """A single robot's runs form one chunk (its time is its sequential control steps, which
+        splitting its runs does not shorten); a population learner's runs are split only when
+        there are more workers than experiments, since every chunk pays the engine's
+        per-control-step cost again."""
+        if self.ex.chunk_runs is not None:
+            return None
+        chunks = 1 if spec.population == 1 else max(1, self.ex.n_workers() // experiments)
+        return -(-spec.runs // chunks)
+
+    def session(self):
+        return WorkerPool(self.ex.n_workers())
+
+    def pool(self) -> WorkerPool | None:
+        return WorkerPool(self.ex.n_workers())
+
+    def run(self, spec, missing, bar, finished, log, shared=None) -> None:
+        _run_processes(spec, missing, _one_thread(self.ex), bar, finished, log, shared)
+
+
+class RayExecutor(Executor):
+    """Ray tasks (one CPU each), on a cluster at ``ray_address`` or a local Ray instance."""
+
+    name = "ray"
+    shares = True
+
+    def session(self):
+        return ray_session(self.ex)
+
+    def preflight(self) -> None:
+        ray_preflight(self.ex)
+
+    def run(self, spec, missing, bar, finished, log, shared=None) -> None:
+        _run_ray(spec, missing, _one_thread(self.ex), bar, finished, log)
+
+
+EXECUTOR_CLASSES: dict[str, type[Executor]] = {c.name: c for c in (LocalExecutor, ProcessesExecutor, RayExecutor)}
+"""The executors by name (``--executor``)."""
+
+
+def executor_for(ex: ExecConfig) -> Executor:
+    """The executor ``ex`` names."""
+    return EXECUTOR_CLASSES[ex.executor](ex)
+
+
+def _one_thread(ex: ExecConfig) -> ExecConfig:
+    return ex if ex.threads is not None else dataclasses.replace(ex, threads=1)  # one core per worker or Ray task
 
 
 def _timed(fn, *args):

@@ -37,7 +37,7 @@ from memetic_mj.analysis.plotting import plot_curves, series_from_rows
 from memetic_mj.analysis.policy_plot import plot_policy
 from memetic_mj.config import ConfigError, TaskConfig
 from memetic_mj.experiments.context import RunContext
-from memetic_mj.experiments.execution import Checkpoints, busy_seconds, execute
+from memetic_mj.experiments.execution import Checkpoints, busy_seconds, execute, executor_for
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.readers import read_policies_npz, read_runs_npz
 from memetic_mj.resources import check_fits
@@ -219,9 +219,8 @@ def load_arrays(out: Path, meta: dict | None = None) -> dict[str, np.ndarray]:
 
 def check_memory(spec: ExperimentSpec, ex) -> None:
     """Refuse, before anything is written, an experiment that cannot fit in memory."""
-    local = ex.executor == "local"
-    chunk = ex.chunk_runs or (spec.runs if local else -(-spec.runs // ex.n_workers()))
-    need = spec.memory_bytes(chunk, 1 if local else ex.n_workers())
+    runner = executor_for(ex)
+    need = spec.memory_bytes(runner.chunk_runs(spec.runs), runner.concurrent())
     check_fits(
         need, f"this experiment ({spec.runs} runs x {spec.trials_per_run} trials per run)", "use fewer runs or a smaller budget"
     )

@@ -28,7 +28,7 @@ from memetic_mj.analysis.plotting import plot_curves, plot_panels, plot_sweep
 from memetic_mj.analysis.study import STEP, Study, load_study
 from memetic_mj.config import ConfigError, Fleet, Regime
 from memetic_mj.experiments.context import RunContext
-from memetic_mj.experiments.execution import WorkerPool, ray_session
+from memetic_mj.experiments.execution import WorkerPool, executor_for
 from memetic_mj.experiments.experiment import train
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.learners import Config, get_learner, with_fleet, with_options, with_regime
@@ -132,10 +132,11 @@ def run_all(
 ) -> dict[str, Loaded]:
     """Train (or load) every experiment, under one overall progress bar (all runs' trials).
 
-    With the processes or Ray executor the experiments run at once, largest first, their chunks
-    sharing one pool of workers (processes: chunks then as large as the workers allow,
-    :func:`_chunk_runs`) or one Ray session (its scheduler shares the cluster), so a core never
-    idles while one experiment's last chunk finishes. Results never depend on any of this.
+    With an executor that shares (processes, Ray) the experiments run at once, largest first,
+    their chunks sharing its session (:meth:`~memetic_mj.experiments.execution.Executor.session`:
+    one pool of workers, with chunks as large as the workers allow, or one Ray session, whose
+    scheduler shares the cluster), so a core never idles while one experiment's last chunk
+    finishes. Results never depend on any of this.
     Experiment ``name`` lives in ``dirs[name]`` if given, else ``out / name``; ``before`` (if
     given) is called once every check has passed, before the first experiment starts."""
     folder = {n: (dirs or {}).get(n, out / n) for n in specs}
@@ -149,26 +150,26 @@ def run_all(
     if before is not None:
         before()
     total = sum(s.runs * s.trials_per_run for s in specs.values())
+    runner = executor_for(ctx.ex)
     with ctx.bar(total, "reproduce") as overall:
-        if ctx.ex.executor not in ("processes", "ray") or len(specs) < 2:
+        if not runner.shares or len(specs) < 2:
             for name, spec in specs.items():
                 _train_one(name, spec, folder[name], ctx, overall)
         else:
             order = sorted(specs, key=lambda n: -_cost(specs[n]))
-            processes = ctx.ex.executor == "processes"
             with contextlib.ExitStack() as stack:
-                # processes: one shared pool of workers; Ray: one session, its scheduler shares the cluster
-                pool = stack.enter_context(WorkerPool(ctx.ex.n_workers())) if processes else None
-                if not processes:
-                    stack.enter_context(ray_session(ctx.ex))
+                # one pool of workers (processes) or one session (Ray, whose scheduler shares the cluster)
+                shared = stack.enter_context(runner.session())
                 threads = stack.enter_context(ThreadPoolExecutor(len(specs)))
                 futures = {}
                 for rank, name in enumerate(order):  # the pool's queue takes chunks largest experiment first
                     spec = specs[name]
                     ex = ctx.ex
-                    if ex.chunk_runs is None and processes:
-                        ex = dataclasses.replace(ex, chunk_runs=_chunk_runs(spec, ctx.ex.n_workers(), len(specs)))
-                    sctx = dataclasses.replace(ctx, ex=ex, pool=pool.at(rank) if processes else None)
+                    chunk = runner.study_chunk_runs(spec, len(specs))
+                    if chunk is not None:
+                        ex = dataclasses.replace(ex, chunk_runs=chunk)
+                    pool = shared.at(rank) if isinstance(shared, WorkerPool) else None
+                    sctx = dataclasses.replace(ctx, ex=ex, pool=pool)
                     futures[name] = threads.submit(_train_one, name, spec, folder[name], sctx, overall)
                 for f in futures.values():
                     f.result()
@@ -177,15 +178,6 @@ def run_all(
         z = read_runs_npz(folder[name] / "runs.npz", {"runs": spec.runs, "population": spec.population})
         loaded[name] = Loaded(spec, per_step_success(z["outcome"]), z["outcome"], z["length"])
     return loaded
-
-
-def _chunk_runs(spec: ExperimentSpec, workers: int, experiments: int) -> int:
-    """Runs per chunk when experiments share the workers: a single robot's runs form one chunk
-    (its time is its sequential control steps, which splitting its runs does not shorten); a
-    population learner's runs are split only when there are more workers than experiments,
-    since every chunk pays the engine's per-control-step cost again."""
-    chunks = 1 if spec.population == 1 else max(1, workers // experiments)
-    return -(-spec.runs // chunks)
 
 
 def _cost(spec: ExperimentSpec) -> float:

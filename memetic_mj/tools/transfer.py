@@ -496,7 +496,7 @@ def transfer(
 ) -> dict:
     """Evaluate every job (resuming), then write transfer.json, TRANSFER.md, transfer.csv and
     transfer.png to ``out``; on ``model`` where given (:func:`sources`)."""
-    from memetic_mj.experiments.execution import WorkerPool
+    from memetic_mj.experiments.execution import executor_for
     from memetic_mj.results_io import staged, write_csv, write_json
 
     srcs = sources(folders, model)
@@ -505,7 +505,7 @@ def transfer(
     total = sum(j.runs * j.n_starts for j in todo)
     results = {}
     with bar_factory(total, "transfer") as bar:
-        pool = WorkerPool(ex.n_workers()) if ex.executor == "processes" else None
+        pool = executor_for(ex).pool()
         try:
             for j in todo:
                 results[(j.source.name, j.backend, j.regime.label())] = run_job(j, out, ex, bar, log, pool)
