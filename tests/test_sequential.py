@@ -263,6 +263,49 @@ def test_a_design_runs_resumes_and_reports(toy, tmp_path):
     assert "## The sequential design" in (out / "CLAIMS.md").read_text()
 
 
+LEDGER_STUDY = """
+[study]
+name = "ledger"
+[budgets.trials]
+default = 600
+[[experiments]]
+name = "ga"
+learner = "ga"
+budget = "trials"
+[[claims]]
+claim = "the GA passes 99 %"
+[[claims.checks]]
+kind = "threshold"
+series = "ga"
+axis = "trials_per_robot"
+at = [600]
+threshold = 0.99
+[design]
+spending = "pocock"
+[design.kinematic]
+looks = [6, 12]
+cap_core_hours = 1
+"""
+
+
+def test_the_ledger_counts_the_worker_processes_cpu(tmp_path):
+    """On the processes executor the training runs in worker processes: the ledger's core-seconds
+    count their CPU (once their pool closes), so the cap holds on that executor too."""
+    import json
+
+    from memetic_mj.experiments.context import ExecConfig, RunContext
+    from memetic_mj.experiments.sequential import look_dir, run_design
+
+    f = tmp_path / "ledger.toml"
+    f.write_text(LEDGER_STUDY)
+    out = tmp_path / "out"
+    run_design(load_study(f), "kinematic", out, RunContext(ex=ExecConfig("processes", workers=1), progress=False), max_looks=1)
+    (e,) = json.loads((out / "compute.json").read_text())["entries"]
+    trained = json.loads((look_dir(out, "ga", 1) / "config.json").read_text())["elapsed_s"]
+    assert trained > 2.5  # the worker trains for long enough that its CPU outweighs the parent's
+    assert e["cpu_s"] >= 0.8 * trained, e  # the parent alone spends a fraction of that while its worker trains
+
+
 def test_plan_projects_a_designs_first_look_and_its_most_against_the_cap(capsys, monkeypatch):
     from pathlib import Path
 

@@ -107,19 +107,29 @@ class Ledger:
             write_json(self.path, self.data)
 
 
+def _cpu_s() -> float:
+    """CPU seconds of this process and of its finished child processes: the processes
+    executor's workers count once their pool closes at the end of a part (Ray's workers are not
+    this process's children, so a design on Ray counts only its driver)."""
+    import resource
+
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
+
+
 class _Meter:
     """Keeps one ledger entry's wall and CPU seconds current while a part trains (saved every
     :data:`LEDGER_EVERY_S` and at the end, so a killed session loses at most that much)."""
 
     def __init__(self, ledger: Ledger, entry: dict):
         self.ledger, self.entry = ledger, entry
-        self.t0, self.c0 = time.perf_counter(), time.process_time()
+        self.t0, self.c0 = time.perf_counter(), _cpu_s()
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._beat, daemon=True)
 
     def _update(self, status: str) -> None:
         self.entry["wall_s"] = round(time.perf_counter() - self.t0, 1)
-        self.entry["cpu_s"] = round(time.process_time() - self.c0, 1)
+        self.entry["cpu_s"] = round(_cpu_s() - self.c0, 1)
         self.entry["status"] = status
         self.ledger.save()
 
