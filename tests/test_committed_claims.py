@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from memetic_mj.analysis.claims import evaluate_claims
-from memetic_mj.analysis.loaded import load_experiment
 from memetic_mj.analysis.study import PAPER, load_study
+from memetic_mj.experiments.experiment import load_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = {

@@ -6,10 +6,10 @@ import shutil
 import numpy as np
 import pytest
 
-from memetic_mj.analysis.equivalence import curve_equivalence
 from memetic_mj.cli import main
 from memetic_mj.config import ConfigError
 from memetic_mj.rig.task import Outcome
+from memetic_mj.tools.equivalence import curve_equivalence
 
 
 @pytest.fixture(scope="module")

@@ -92,3 +92,38 @@ def test_no_experiment_is_named_outside_the_learners_and_the_study_files():
         for node in ast.walk(ast.parse(text)):
             if isinstance(node, ast.Constant) and isinstance(node.value, str):
                 assert node.value not in names, f"{p.relative_to(PKG)} names the experiment {node.value!r}"
+
+
+LAYERS = [
+    ("memetic_mj", "memetic_mj.config", "memetic_mj.rng", "memetic_mj.results_io", "memetic_mj.gl"),
+    ("memetic_mj.resources", "memetic_mj.jit"),
+    ("memetic_mj.rig",),
+    ("memetic_mj.engine",),
+    ("memetic_mj.learners",),
+    ("memetic_mj.analysis",),
+    ("memetic_mj.readers", "memetic_mj.tracking"),
+    ("memetic_mj.experiments", "memetic_mj.envs"),
+    ("memetic_mj.tools",),
+    ("memetic_mj.commands",),
+    ("memetic_mj.cli", "memetic_mj.__main__"),
+]
+"""docs/reference/layout.md's layers, top to bottom: a module may import only its own layer and
+the ones above it."""
+
+
+def _layer(module: str) -> int:
+    best = None
+    for i, prefixes in enumerate(LAYERS):
+        for p in prefixes:
+            if (module == p or module.startswith(p + ".")) and (best is None or len(p) > best[1]):
+                best = (i, len(p))
+    assert best is not None, module
+    return best[0]
+
+
+def test_no_import_goes_up_a_layer():
+    """Counting imports inside functions: no module imports one from a layer below its own (the
+    study layer reads an experiment's spec through a protocol, the reference pages get the parser
+    they describe)."""
+    up = [(m, n) for m, deps in import_graph().items() for n in deps if _layer(n) > _layer(m) and not n.startswith(m + ".")]
+    assert up == [], up

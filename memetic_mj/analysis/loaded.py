@@ -5,10 +5,29 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
 from memetic_mj.analysis.fleet import FLEET_WINDOW_S, fleet_steps, waiting_fraction, window_success
+
+
+class ExperimentView(Protocol):
+    """What the study layer reads of an experiment's spec (an
+    :class:`~memetic_mj.experiments.spec.ExperimentSpec`, which lives a layer above): its config,
+    learner, schedule and the sizes of its steps."""
+
+    config: Any
+    schedule: str
+
+    @property
+    def algo(self) -> Any: ...
+
+    @property
+    def trials_per_step(self) -> int: ...
+
+    @property
+    def population(self) -> int: ...
 
 
 @dataclass
@@ -17,7 +36,7 @@ class Loaded:
     ``length`` (each trial's outcome code and length in control steps, (runs, steps, population,
     k)) also its fleet clock."""
 
-    spec: ExperimentSpec  # noqa: F821 (memetic_mj.experiments.spec; not imported: the study layer sits below it)
+    spec: ExperimentView
     success: np.ndarray  # (runs, steps)
     outcome: np.ndarray | None = None
     length: np.ndarray | None = None
@@ -58,21 +77,3 @@ class Loaded:
         if not sel.any() or end > x[-1]:
             return None
         return self.success[:, sel].mean(axis=1)
-
-
-def load_experiment(folder, runs: int | None = None):
-    """(config.json, :class:`Loaded`) of the experiment in ``folder``, cut to its first ``runs``
-    runs."""
-    from pathlib import Path
-
-    from memetic_mj.analysis.curves import per_step_success
-    from memetic_mj.experiments.spec import ExperimentSpec
-    from memetic_mj.readers import experiment_config, read_runs_npz
-
-    folder = Path(folder)
-    meta, cfg = experiment_config(folder / "config.json")
-    z = read_runs_npz(folder / "runs.npz", meta)
-    n = runs or meta["runs"]
-    spec = ExperimentSpec(meta["learner"], meta["backend"], n, meta["trials"], meta["seed"], cfg)
-    outcome, length = z["outcome"][:n], z["length"][:n]
-    return meta, Loaded(spec, per_step_success(outcome), outcome, length)

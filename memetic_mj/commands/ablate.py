@@ -16,6 +16,7 @@ from memetic_mj.commands.common import (
     seed_arg,
 )
 from memetic_mj.experiments.ablation import VARIANTS
+from memetic_mj.experiments.execution import preflight
 from memetic_mj.learners import load_config
 from memetic_mj.results_io import (
     check_output_dir,
@@ -68,7 +69,7 @@ def run(a) -> int:
     check_output_dir(base, "--base")
     ctx = context(a)
     ctx = dataclasses.replace(ctx, log=progress_line("ablate"))
-    ctx.ex.preflight()
+    preflight(ctx.ex)
     from memetic_mj.analysis.study import PAPER, load_study
 
     study = load_study(a.study or PAPER)

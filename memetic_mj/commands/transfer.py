@@ -16,6 +16,7 @@ from memetic_mj.commands.common import (
     seed_arg,
     source_dir,
 )
+from memetic_mj.experiments.execution import preflight
 from memetic_mj.results_io import (
     check_output_dir,
     check_output_file,
@@ -99,7 +100,7 @@ def run(a) -> int:
         return 0
     ctx = context(a)
     ex = ctx.ex if ctx.ex.chunk_runs else dataclasses.replace(ctx.ex, chunk_runs=10)  # resumable in small pieces
-    ctx.ex.preflight()
+    preflight(ctx.ex)
     summary = transfer(a.folders, grid, a.starts, a.seed, out, ex, ctx.bar, progress_line("transfer"), a.model)
     for b in summary["boundaries"]:
         where = "none within the grid" if b["boundary"] is None else f"{b['boundary']:g} (drop {b['drop_pp']:+.1f} pp)"

@@ -72,7 +72,7 @@ def add_arguments(p) -> None:
 
 
 def run(a) -> int:
-    from memetic_mj.analysis.equivalence import check_studies
+    from memetic_mj.tools.equivalence import check_studies
     from memetic_mj.tools.validation import VALIDATION_FILES, ValidationConfig, memory_bytes, validate
 
     cfg = with_model(with_regime(load_config(a.config), regime_of(a)), a)

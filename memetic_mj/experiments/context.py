@@ -39,13 +39,6 @@ class ExecConfig:
                 raise ConfigError(f"execution setting {name} must be a positive integer, got {v!r}")
         return self
 
-    def preflight(self) -> None:
-        """Checks that need the outside world (Ray installed, its address answering), before any
-        write: the executor's own (:meth:`memetic_mj.experiments.execution.Executor.preflight`)."""
-        from memetic_mj.experiments.execution import executor_for
-
-        executor_for(self.validate()).preflight()
-
     def n_workers(self) -> int:
         return self.workers or os.cpu_count() or 1
 

@@ -229,6 +229,12 @@ def executor_for(ex: ExecConfig) -> Executor:
     return EXECUTOR_CLASSES[ex.executor](ex)
 
 
+def preflight(ex: ExecConfig) -> None:
+    """The executor's checks that need the outside world (Ray installed, its address
+    answering), before anything is written."""
+    executor_for(ex.validate()).preflight()
+
+
 def _one_thread(ex: ExecConfig) -> ExecConfig:
     return ex if ex.threads is not None else dataclasses.replace(ex, threads=1)  # one core per worker or Ray task
 
@@ -426,7 +432,7 @@ def ray_session(ex: ExecConfig):
     experiments of one ``reproduce`` share one session."""
     import ray
 
-    ex.preflight()
+    ray_preflight(ex)
     started = False
     if not ray.is_initialized():
         kwargs = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}

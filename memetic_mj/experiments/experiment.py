@@ -31,15 +31,16 @@ from typing import Any
 
 import numpy as np
 
-from memetic_mj.analysis.curves import curve
+from memetic_mj.analysis.curves import curve, per_step_success
 from memetic_mj.analysis.fleet import TIME_FIELDS, fleet_steps, time_curve
+from memetic_mj.analysis.loaded import Loaded
 from memetic_mj.analysis.plotting import plot_curves, series_from_rows
 from memetic_mj.analysis.policy_plot import plot_policy
 from memetic_mj.config import ConfigError, TaskConfig
 from memetic_mj.experiments.context import RunContext
-from memetic_mj.experiments.execution import Checkpoints, busy_seconds, execute, executor_for
+from memetic_mj.experiments.execution import Checkpoints, busy_seconds, execute, executor_for, preflight
 from memetic_mj.experiments.spec import ExperimentSpec
-from memetic_mj.readers import read_policies_npz, read_runs_npz
+from memetic_mj.readers import experiment_config, read_policies_npz, read_runs_npz
 from memetic_mj.resources import check_fits
 from memetic_mj.results_io import check_out_dir, check_output_dir, load_json, same_experiment, write_csv, write_json, write_npz
 from memetic_mj.rig.geometry import model_fingerprint
@@ -231,7 +232,7 @@ def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> lis
     and save. A folder that already holds this experiment's finished results is left as it is."""
     ctx = (ctx or RunContext()).validate()
     spec = spec.validate().pinned()
-    ctx.ex.preflight()
+    preflight(ctx.ex)
     check_output_dir(out)
     check_memory(spec, ctx.ex)
     meta = spec.meta()
@@ -276,3 +277,15 @@ def _train(spec: ExperimentSpec, out: Path, ctx: RunContext, meta: dict, run) ->
     rows = save_experiment(out, spec, arrays, round(trained, 2), round(max(0.0, time.time() - t0 - trained), 2))
     Checkpoints(out, meta).clear()
     return rows, arrays
+
+
+def load_experiment(folder, runs: int | None = None):
+    """(config.json, :class:`Loaded`) of the experiment in ``folder``, cut to its first ``runs``
+    runs."""
+    folder = Path(folder)
+    meta, cfg = experiment_config(folder / "config.json")
+    z = read_runs_npz(folder / "runs.npz", meta)
+    n = runs or meta["runs"]
+    spec = ExperimentSpec(meta["learner"], meta["backend"], n, meta["trials"], meta["seed"], cfg)
+    outcome, length = z["outcome"][:n], z["length"][:n]
+    return meta, Loaded(spec, per_step_success(outcome), outcome, length)

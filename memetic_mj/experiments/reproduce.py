@@ -28,7 +28,7 @@ from memetic_mj.analysis.plotting import plot_curves, plot_panels, plot_sweep
 from memetic_mj.analysis.study import STEP, Study, load_study
 from memetic_mj.config import ConfigError, Fleet, Regime
 from memetic_mj.experiments.context import RunContext
-from memetic_mj.experiments.execution import WorkerPool, executor_for
+from memetic_mj.experiments.execution import WorkerPool, executor_for, preflight
 from memetic_mj.experiments.experiment import train
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.learners import Config, get_learner, with_fleet, with_options, with_regime
@@ -457,7 +457,7 @@ def reproduce(
         specs = {k: v for k, v in specs.items() if k in only}
     for s in specs.values():
         s.validate()
-    ctx.ex.preflight()
+    preflight(ctx.ex)
     check_study_folder(out, study)
     parent = None
     if ctx.track is not None:

@@ -211,7 +211,8 @@ def load_parts(study: Study, out: Path, look: int) -> dict:
     """Every experiment's runs of looks 1..``look`` as one :class:`~memetic_mj.analysis.loaded.Loaded`
     (runs in order; a part trained shorter is padded with NaN success beyond its budget, where
     only rows decided earlier lie)."""
-    from memetic_mj.analysis.loaded import Loaded, load_experiment
+    from memetic_mj.analysis.loaded import Loaded
+    from memetic_mj.experiments.experiment import load_experiment
 
     loaded = {}
     for name in study.experiments:

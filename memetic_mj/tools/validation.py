@@ -25,7 +25,6 @@ from pathlib import Path
 import numpy as np
 
 from memetic_mj.analysis.curves import rl_curve
-from memetic_mj.analysis.equivalence import MARGIN, curve_equivalence, plot_equivalence
 from memetic_mj.analysis.plotting import plot_curves, pyplot, save_figure, series_from_rows
 from memetic_mj.engine.trials import run_trials
 from memetic_mj.experiments.driver import run_learner
@@ -37,6 +36,7 @@ from memetic_mj.rig.kinematic import KinematicBackend, kinematic_step
 from memetic_mj.rig.mujoco_backend import MujocoBackend
 from memetic_mj.rig.task import Outcome, Pose, observe, sample_start, steer_command, trailer_rear_xy, wrap_angle
 from memetic_mj.rng import RunRngs
+from memetic_mj.tools.equivalence import MARGIN, curve_equivalence, plot_equivalence
 from memetic_mj.tools.validation_report import write_report
 
 VALIDATION_FILES = (

@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from memetic_mj.analysis.claims import value
-from memetic_mj.analysis.loaded import load_experiment
 from memetic_mj.analysis.stats import bootstrap_paired
 from memetic_mj.analysis.study import AXES, Study, load_study
 from memetic_mj.config import ConfigError
+from memetic_mj.experiments.experiment import load_experiment
 from memetic_mj.readers import read_experiment_config
 from memetic_mj.results_io import identity
 
