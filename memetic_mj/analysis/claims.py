@@ -232,6 +232,10 @@ def _sequential_lines(seq: dict) -> list[str]:
         "",
         f"Compute: {seq['core_s']:.0f} core-seconds ({seq['core_s'] / 3600:.2f} core-hours) of the cap's "
         f"{seq['cap_core_hours']:g}; per experiment and look: {json.dumps(seq['core_s_by_experiment'])}.",
+        "",
+        f"The figures show the first look's {seq['looks'][0]} runs per experiment, each trained to its full budget; "
+        "a later look's runs are trained only as far as its open checks need, so they count in the checks above, "
+        "not in the figures' curves. paths.png draws each check across the looks.",
     ]
     return lines
 
