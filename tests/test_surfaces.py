@@ -206,6 +206,14 @@ def test_a_folder_holds_one_study(tmp_path, capsys, held):
     (half).mkdir()
     (half / "study.json").write_text(json.dumps({"name": "mine", "file": "mine.toml", "sha256": "0"}))
     one_line_exit_2(main([*args[:-2], str(half), "--no-progress"]), capsys, "holds the study 'mine'")
+    # the same study on another backend is another set of results: another folder
+    mine = str(held.parent / "mine.toml")
+    one_line_exit_2(
+        main(["reproduce", "--study", mine, "--backend", "mujoco", "--runs", "2", "--out", str(held), "--no-progress"]),
+        capsys,
+        "on the kinematic backend; this run is on mujoco",
+    )
+    assert _snapshot(held) == before
     # the same study goes on in its own folder
     capsys.readouterr()
     assert main(["reproduce", "--study", str(held.parent / "mine.toml"), "--runs", "2", "--out", str(held), "--no-progress"]) == 0

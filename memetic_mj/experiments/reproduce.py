@@ -387,8 +387,9 @@ STUDY_FILE = "study.json"
 
 
 def study_of_folder(out: Path) -> dict | None:
-    """The study a folder holds (its name, file and SHA-256): from its claims.json, or from the
-    :data:`STUDY_FILE` a run that has not finished left; None for a folder that holds none."""
+    """The study a folder holds (its name, file and SHA-256, and the backend it ran on): from its
+    claims.json, or from the :data:`STUDY_FILE` a run that has not finished left; None for a
+    folder that holds none."""
     import json
 
     for name, key in (("claims.json", "study"), (STUDY_FILE, None)):
@@ -404,13 +405,14 @@ def study_of_folder(out: Path) -> dict | None:
             return None  # a claims report written without a study
         if not isinstance(record, dict) or not isinstance(record.get("name"), str):
             raise ConfigError(f"{path}: it does not name its study (an object with the study's name)")
-        return record
+        backend = data.get("backend") if key else record.get("backend")
+        return record | ({"backend": backend} if isinstance(backend, str) else {})
     return None
 
 
-def check_study_folder(out: Path, study: Study) -> None:
-    """One folder holds one study: refuse ``out`` where it holds another study (by name) or
-    another command's reports."""
+def check_study_folder(out: Path, study: Study, backend: str | None = None) -> None:
+    """One folder holds one study on one backend: refuse ``out`` where it holds another study (by
+    name), the same study on another backend, or another command's reports."""
     from memetic_mj.results_io import guard_command_folder
 
     guard_command_folder(out, "reproduce")
@@ -420,16 +422,21 @@ def check_study_folder(out: Path, study: Study) -> None:
             f"--out {out} holds the study '{held.get('name')}' ({held.get('file')}); this is the study '{study.name}' "
             f"({study.path}): one folder holds one study (choose another --out)"
         )
+    if held is not None and backend is not None and held.get("backend") not in (None, backend):
+        raise ConfigError(
+            f"--out {out} holds the study '{study.name}' on the {held['backend']} backend; this run is on {backend}: "
+            "one folder holds one study on one backend (choose another --out)"
+        )
 
 
-def mark_study_folder(out: Path, study: Study) -> None:
-    """Record the study ``out`` holds (:data:`STUDY_FILE`) once every check has passed and
-    before any experiment starts, unless its claims.json already names it."""
+def mark_study_folder(out: Path, study: Study, backend: str | None = None) -> None:
+    """Record the study ``out`` holds and its backend (:data:`STUDY_FILE`) once every check has
+    passed and before any experiment starts, unless its claims.json already names it."""
     from memetic_mj.results_io import write_json
 
-    check_study_folder(out, study)
+    check_study_folder(out, study, backend)
     if study_of_folder(out) is None:
-        write_json(out / STUDY_FILE, study.provenance())
+        write_json(out / STUDY_FILE, study.provenance() | ({"backend": backend} if backend else {}))
 
 
 def reproduce(
@@ -458,7 +465,7 @@ def reproduce(
     for s in specs.values():
         s.validate()
     preflight(ctx.ex)
-    check_study_folder(out, study)
+    check_study_folder(out, study, backend)
     parent = None
     if ctx.track is not None:
         from memetic_mj.tracking import TrackedRun
@@ -480,7 +487,7 @@ def reproduce(
 
 
 def _reproduce(study, specs, backend, runs, out, ctx, command) -> list[dict]:
-    loaded = run_all(specs, out, ctx, before=lambda: mark_study_folder(out, study))
+    loaded = run_all(specs, out, ctx, before=lambda: mark_study_folder(out, study, backend))
     figures(study, loaded, out, backend)
     claims = evaluate_claims(study, loaded)
     trained_s = {n: read_experiment_config(out / n / "config.json").get("elapsed_s") for n in loaded}

@@ -293,7 +293,7 @@ def run_design(
 
     looks, cap_h = _design(study, backend)
     cfg = cfg if cfg is not None else load_config(None)
-    check_study_folder(out, study)
+    check_study_folder(out, study, backend)
     ledger = Ledger(out)
     state, undecided, status = None, None, "running"
     for look in range(1, len(looks) + 1):
@@ -306,7 +306,7 @@ def run_design(
             status = "paused"
             break
         if pending:
-            mark_study_folder(out, study)
+            mark_study_folder(out, study, backend)
         train_look(study, backend, out, look, ctx, seed, cfg, undecided)
         ledger = Ledger(out)
         state = decide_look(study, backend, load_parts(study, out, look), look, state)
