@@ -112,3 +112,27 @@ def test_the_study_chunk_is_timed_alone_and_two_side_by_side(monkeypatch):
     assert got["warm_from"] == str(src) and set(starts) == {str(src)} and len(starts) == 6
     got = bench.study_chunk_rate(Config().validate(), generations=3, repeats=1, warm_from=str(study / "nowhere"))
     assert got["warm_from"] is None
+
+
+def test_a_ratio_is_the_median_of_interleaved_pairs_in_alternating_order():
+    """paired_ratio runs the two sides in turns (A B, B A, A B, ...), so a host that slows down
+    over the pairs hits both sides of each, and reports the median of the per-pair ratios with
+    their range."""
+    calls, clock = [], [0]
+
+    def rate(side, base):
+        def f():
+            clock[0] += 1
+            calls.append(side)
+            return base / clock[0]  # the host gets slower at every call
+
+        return f
+
+    p = bench.paired_ratio(rate("a", 2.0), rate("b", 1.0), pairs=5)
+    assert calls == ["a", "b", "b", "a", "a", "b", "b", "a", "a", "b"]
+    assert p["pairs"] == 5 and len(p["ratios"]) == 5
+    # each pair's two calls are adjacent: a slow-down between pairs cancels, within one it is one step
+    assert p["ratios"] == pytest.approx([2 * 2 / 1, 2 * 3 / 4, 2 * 6 / 5, 2 * 7 / 8, 2 * 10 / 9])
+    assert p["median"] == pytest.approx(np.median(p["ratios"])) and p["low"] == min(p["ratios"]) and p["high"] == max(p["ratios"])
+    assert p["best_a"] == pytest.approx(2.0) and p["best_b"] == pytest.approx(1.0 / 2)
+    assert "median of 5 interleaved pairs; range" in bench.ratio_words(p)

@@ -39,6 +39,41 @@ def _best(fn, repeats: int) -> float:
     return max(fn() for _ in range(repeats))
 
 
+PAIRS = 5
+"""Interleaved pairs behind every ratio ``bench`` reports (docs/explanations/performance.md)."""
+
+
+def paired_ratio(a, b, pairs: int = PAIRS) -> dict:
+    """The ratio of two rates ``a()`` / ``b()`` measured in interleaved turns, so that the two
+    sides of each pair are seconds apart and a drift of the host hits both: pairs alternate
+    their order (A B, B A, A B, ...), and the ratio is the median of the per-pair ratios, with
+    their range. Each side's best rate over the pairs comes beside it."""
+    ratios, best_a, best_b = [], 0.0, 0.0
+    for i in range(pairs):
+        if i % 2 == 0:
+            ra = a()
+            rb = b()
+        else:
+            rb = b()
+            ra = a()
+        ratios.append(ra / rb)
+        best_a, best_b = max(best_a, ra), max(best_b, rb)
+    return {
+        "median": float(np.median(ratios)),
+        "low": float(min(ratios)),
+        "high": float(max(ratios)),
+        "pairs": pairs,
+        "ratios": [float(x) for x in ratios],
+        "best_a": best_a,
+        "best_b": best_b,
+    }
+
+
+def ratio_words(p: dict) -> str:
+    """A paired ratio as the report gives it: its median, and its range over the pairs."""
+    return f"median of {p['pairs']} interleaved pairs; range {p['low']:.2f}-{p['high']:.2f}"
+
+
 def kinematic_bare_step_per_s(cfg: Config, n: int, repeats: int, steps: int = 50) -> float:
     """Robot-control-steps/s of the bare compiled step and observation on ``n`` kinematic rigs
     (``observe_states`` then ``step_actions`` with fixed random actions, all rigs every step, no
@@ -235,7 +270,9 @@ def _warm_worker(i: int, spec=None) -> int:
 
 def executor_speedup(cfg: Config, runs: int, generations: int, workers: int, repeats: int = 2) -> dict:
     """Trials/s of one process and of ``workers`` processes on the same experiment, best of
-    ``repeats`` each (like every other figure here), and whether their curves are byte-identical.
+    ``repeats`` turns each, and whether their curves are byte-identical; the speed-ups are the
+    median of the turns' own ratios (each turn runs the three cases seconds apart, in alternating
+    order), with their range.
     ``processes``: long-lived workers, started and warmed once (as ``reproduce``'s shared pool
     is for all its experiments' chunks); ``processes_cold``: a fresh pool per experiment, its
     start-up included (what one ``train --executor processes`` pays)."""
@@ -257,16 +294,21 @@ def executor_speedup(cfg: Config, runs: int, generations: int, workers: int, rep
         for f in [pool.submit(_warm_worker, i)[1] for i in range(workers)]:
             f.result()
         cases = (("local", ExecConfig(), None), ("processes", proc, pool), ("processes_cold", proc, None))
-        for rep in range(repeats):
-            for name, ex, shared in cases:
+        turns = {name: [] for name, _, _ in cases}
+        for rep in range(repeats):  # in turns, the order alternating: each turn's three seconds apart
+            for name, ex, shared in cases if rep % 2 == 0 else cases[::-1]:
                 folder = Path(d) / f"{name}{rep}"
                 t0 = time.perf_counter()
                 train(spec, folder, RunContext(ex, progress=False, log=lambda m: None, pool=shared))
-                out[name] = max(out[name], trials / (time.perf_counter() - t0))
+                rate = trials / (time.perf_counter() - t0)
+                out[name] = max(out[name], rate)
+                turns[name].append(rate)
                 curves.add((folder / "curve.csv").read_bytes())
     out["identical"] = len(curves) == 1
-    out["speedup"] = out["processes"] / out["local"]
-    out["speedup_cold"] = out["processes_cold"] / out["local"]
+    for key, name in (("speedup", "processes"), ("speedup_cold", "processes_cold")):
+        ratios = [p / q for p, q in zip(turns[name], turns["local"], strict=True)]
+        out[key] = float(np.median(ratios))
+        out[f"{key}_pairs"] = {"median": out[key], "low": min(ratios), "high": max(ratios), "pairs": repeats, "ratios": ratios}
     return out
 
 
@@ -454,21 +496,25 @@ def _async_pairs(cfg: Config) -> list[tuple[str, Config, str, Config]]:
 def async_pairs_trials_per_s(cfg: Config, runs: int, budget: int, repeats: int) -> dict:
     """Trials/s of each asynchronous experiment of the paper's study and of its generational twin
     (:func:`_async_pairs`) on the kinematic backend, ``runs`` runs x ``budget`` trials per robot,
-    each the best of ``repeats`` taken in turns (the pair's two sides alternate, so that a slow
-    stretch of the host hits both), and the first over the second."""
+    each side's best of ``repeats`` turns, and the first over the second as the median of the
+    ``repeats`` interleaved pairs' ratios (:func:`paired_ratio`)."""
     from memetic_mj.analysis.study import load_study
 
     learner = {n: e.learner for n, e in load_study().experiments.items()}
     out = {"runs": runs, "trials_per_robot": budget, "trials_per_s": {}, "async_over_generational": {}}
+    out["async_over_generational_pairs"] = {}
     for name, c, twin, tc in _async_pairs(cfg):
-        best = {name: 0.0, twin: 0.0}
         for conf in (c, tc):  # warm-up: the first run of a schedule in a process loads its kernels
             learner_trials_per_s(conf, "kinematic", learner[name], 2, 2)
-        for _ in range(repeats):
-            for key, conf in ((name, c), (twin, tc)):
-                best[key] = max(best[key], learner_trials_per_s(conf, "kinematic", learner[name], runs, budget))
-        out["trials_per_s"].update(best)
-        out["async_over_generational"][name] = best[name] / best[twin]
+        lrn = learner[name]
+        p = paired_ratio(
+            lambda c=c, lrn=lrn: learner_trials_per_s(c, "kinematic", lrn, runs, budget),
+            lambda tc=tc, lrn=lrn: learner_trials_per_s(tc, "kinematic", lrn, runs, budget),
+            repeats,
+        )
+        out["trials_per_s"].update({name: p["best_a"], twin: p["best_b"]})
+        out["async_over_generational"][name] = p["median"]
+        out["async_over_generational_pairs"][name] = p
     return out
 
 
@@ -497,10 +543,13 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     for variant in ("numpy", "rk4"):
         r[f"kinematic_robot_steps_per_s_N5000_{variant}"] = kinematic_steps_per_s(cfg, n_kin, 5, variant)
     r["kinematic_bare_step_per_s_N5000"] = kinematic_bare_step_per_s(cfg, n_kin, 10)
-    r["kinematic_engine_over_bare_step"] = r["kinematic_robot_steps_per_s_N5000"] / r["kinematic_bare_step_per_s_N5000"]
-    # a mixed fleet beside the identical one, measured the same way (best of 10)
+    pairs = 3 if quick else PAIRS
+    # each ratio from interleaved pairs, each side of a pair the best of 3 short runs
+    p = paired_ratio(lambda: kinematic_steps_per_s(cfg, n_kin, 3), lambda: kinematic_bare_step_per_s(cfg, n_kin, 3), pairs)
+    r["kinematic_engine_over_bare_step"], r["kinematic_engine_over_bare_step_pairs"] = p["median"], p
     r["kinematic_robot_steps_per_s_N5000_mixed_fleet"] = kinematic_steps_per_s(cfg, n_kin, 10, "mixed")
-    r["mixed_fleet_over_identical"] = r["kinematic_robot_steps_per_s_N5000_mixed_fleet"] / r["kinematic_robot_steps_per_s_N5000"]
+    p = paired_ratio(lambda: kinematic_steps_per_s(cfg, n_kin, 3, "mixed"), lambda: kinematic_steps_per_s(cfg, n_kin, 3), pairs)
+    r["mixed_fleet_over_identical"], r["mixed_fleet_over_identical_pairs"] = p["median"], p
     n_mj, k_mj = (50, 60) if quick else (200, 400)
     for th in (1, 2):
         log(f"MuJoCo batch, {th} thread(s), N={n_mj}, {k_mj} control steps ...")
@@ -533,11 +582,11 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     # fleet clock (a few robots still running) weighs as much as the learning
     runs, budget = (4, 4) if quick else (100, 50)
     log(f"the asynchronous schedule beside the generational, {runs} runs x {budget} trials per robot (kinematic) ...")
-    r["async_100_runs_kinematic"] = async_pairs_trials_per_s(cfg, runs, budget, 2 if quick else 3)
+    r["async_100_runs_kinematic"] = async_pairs_trials_per_s(cfg, runs, budget, 2 if quick else PAIRS)
     # 250 generations: a short experiment is dominated by the workers' start-up (about 1-2 s,
     # numba's cached kernels included), which 50 generations (5 s in one process) no longer hide
     log("processes executor vs one process (100 runs x 250 generations, kinematic) ...")
-    r["executor_100_runs_kinematic"] = executor_speedup(cfg, 100, 3 if quick else 250, 2, repeats=reps)
+    r["executor_100_runs_kinematic"] = executor_speedup(cfg, 100, 3 if quick else 250, 2, repeats=2 if quick else PAIRS)
     log("the processes executor's start-up and per-chunk costs (for plan's projection to many cores) ...")
     r["executor_overheads"] = {be: executor_overheads(cfg, be, 2 if quick else 3) for be in ("kinematic", "mujoco")}
     log("a chunk of the MuJoCo study, alone and two side by side (for plan's MuJoCo projection) ...")
@@ -545,6 +594,12 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     log("memory of a 100 x 50 MuJoCo batch ...")
     r["mujoco_batch_5000"] = mujoco_batch_memory(cfg, 5000)
     return r
+
+
+def _pairs(p: dict | None) -> str:
+    """``; median of N interleaved pairs; range a-b`` for a ratio's pairs (None, as in a bench
+    file from before the pairs: nothing)."""
+    return f"; {ratio_words(p)}" if p else ""
 
 
 def format_table(r: dict) -> str:
@@ -559,12 +614,13 @@ def format_table(r: dict) -> str:
         (
             "the bare compiled step and observation alone, N=5,000",
             f"{r['kinematic_bare_step_per_s_N5000']:,.0f} robot-control-steps/s "
-            f"(the engine reaches {r['kinematic_engine_over_bare_step']:.2f} of it)",
+            f"(the engine reaches {r['kinematic_engine_over_bare_step']:.2f} of it"
+            f"{_pairs(r.get('kinematic_engine_over_bare_step_pairs'))})",
         ),
         (
             "same, a mixed fleet of 50 builds (+-30 % every dimension)",
             f"{r['kinematic_robot_steps_per_s_N5000_mixed_fleet']:,.0f} robot-control-steps/s "
-            f"({r['mixed_fleet_over_identical']:.2f} x the identical fleet)",
+            f"({r['mixed_fleet_over_identical']:.2f} x the identical fleet{_pairs(r.get('mixed_fleet_over_identical_pairs'))})",
         ),
     ]
     for th in (1, 2):
@@ -618,15 +674,17 @@ def format_table(r: dict) -> str:
             rows.append(
                 (
                     f"{k}/kinematic, {a['runs']} runs x {a['trials_per_robot']} trials per robot",
-                    f"{a['trials_per_s'][k]:,.0f} trials/s: {v:.2f} x its generational twin's",
+                    f"{a['trials_per_s'][k]:,.0f} trials/s: {v:.2f} x its generational twin's"
+                    f"{_pairs(a.get('async_over_generational_pairs', {}).get(k))}",
                 )
             )
     e = r["executor_100_runs_kinematic"]
     rows.append(
         (
             f"processes (2) vs local, 100 runs x {e['generations']} gen.",
-            f"{e['processes']:,.0f} vs {e['local']:,.0f} trials/s = {e['speedup']:.2f}x with long-lived workers, "
-            f"{e['speedup_cold']:.2f}x with the pool's start-up (identical results: {e['identical']})",
+            f"{e['processes']:,.0f} vs {e['local']:,.0f} trials/s = {e['speedup']:.2f}x with long-lived workers"
+            f"{_pairs(e.get('speedup_pairs'))}, {e['speedup_cold']:.2f}x with the pool's start-up "
+            f"(identical results: {e['identical']})",
         )
     )
     s = r.get("mujoco_study_chunk")
