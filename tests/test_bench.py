@@ -136,3 +136,9 @@ def test_a_ratio_is_the_median_of_interleaved_pairs_in_alternating_order():
     assert p["median"] == pytest.approx(np.median(p["ratios"])) and p["low"] == min(p["ratios"]) and p["high"] == max(p["ratios"])
     assert p["best_a"] == pytest.approx(2.0) and p["best_b"] == pytest.approx(1.0 / 2)
     assert "median of 5 interleaved pairs; range" in bench.ratio_words(p)
+
+
+def test_render_frames_are_timed_as_render_makes_them():
+    got = bench.render_frames_per_s(Config().validate(), frames=2)
+    assert got["frames_per_s"] > 0 and (got["width"], got["height"], got["cameras"]) == (640, 480, 2)
+    assert got["offsamples"] == 4  # the model's multisampling, which render uses as it is

@@ -439,3 +439,27 @@ def test_a_threshold_row_reads_its_curve_where_every_run_reaches(toy):
     check = dataclasses.replace(toy.claims[0].checks[0], kind="threshold", series="rl", threshold=0.9, pairs=(), window=5)
     row = threshold_row(e, np.full(4, 0.95) + [0.01, -0.01, 0.0, 0.0], check, "x", "RL", Context(0.8))
     assert row["final_window_mean"] == 0.95 and row["first_window_reaching_threshold"] == 5
+
+
+def test_a_part_refused_before_it_starts_books_nothing(toy, tmp_path):
+    """A look's part whose folder holds another experiment is refused before its ledger entry
+    opens: the ledger keeps only compute that was spent."""
+    import json
+
+    from memetic_mj.config import ConfigError
+    from memetic_mj.experiments.context import ExecConfig, RunContext
+    from memetic_mj.experiments.sequential import look_dir, train_look
+
+    out = tmp_path / "out"
+    squatter = look_dir(out, "rl", 1)
+    assert main_train(squatter) == 0  # another experiment in rl's look-1 folder
+    with pytest.raises(ConfigError, match="holds another experiment"):
+        train_look(toy, "kinematic", out, 1, RunContext(ex=ExecConfig(), progress=False))
+    ledger = out / "compute.json"
+    assert not ledger.exists() or all(e["experiment"] != "rl" for e in json.loads(ledger.read_text())["entries"])
+
+
+def main_train(folder):
+    from memetic_mj.cli import main
+
+    return main(["train", "sarsa", "--runs", "1", "--trials", "3", "--no-progress", "--out", str(folder)])

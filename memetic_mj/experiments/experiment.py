@@ -227,16 +227,23 @@ def check_memory(spec: ExperimentSpec, ex) -> None:
     )
 
 
-def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> list[dict[str, Any]]:
-    """Validate, refuse a conflicting output folder up front, run (resuming from finished chunks),
-    and save. A folder that already holds this experiment's finished results is left as it is."""
-    ctx = (ctx or RunContext()).validate()
+def check_train(spec: ExperimentSpec, out: Path, ctx: RunContext) -> tuple[ExperimentSpec, dict]:
+    """Everything :func:`train` refuses before it starts (the spec, the executor's preflight, the
+    output folder, the memory), as (the pinned spec, its config.json record)."""
     spec = spec.validate().pinned()
     preflight(ctx.ex)
     check_output_dir(out)
     check_memory(spec, ctx.ex)
     meta = spec.meta()
     check_out_dir(out, meta)
+    return spec, meta
+
+
+def train(spec: ExperimentSpec, out: Path, ctx: RunContext | None = None) -> list[dict[str, Any]]:
+    """Validate, refuse a conflicting output folder up front, run (resuming from finished chunks),
+    and save. A folder that already holds this experiment's finished results is left as it is."""
+    ctx = (ctx or RunContext()).validate()
+    spec, meta = check_train(spec, out, ctx)
     run = open_run(ctx.track, out, out.name)
     if run is None:
         return _train(spec, out, ctx, meta, None)[0]

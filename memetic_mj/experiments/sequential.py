@@ -32,7 +32,7 @@ import numpy as np
 from memetic_mj.analysis.study import Study, load_study
 from memetic_mj.config import ConfigError
 from memetic_mj.experiments.context import ExecConfig, RunContext
-from memetic_mj.experiments.experiment import is_complete, train
+from memetic_mj.experiments.experiment import check_train, is_complete, train
 from memetic_mj.experiments.reproduce import experiment_specs
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.learners import load_config
@@ -197,6 +197,7 @@ def train_look(
         if is_complete(folder, spec.validate().pinned().meta()):
             continue
         a, b = spec.first_run, spec.first_run + spec.runs
+        check_train(spec, folder, ctx)  # a part refused before it starts books nothing in the ledger
         entry = ledger.open(look, name, (a, b), spec.trials)
         ctx.log(f"{name}: look {look}, runs {a}-{b - 1}, {spec.trials} trials per robot")
         with _Meter(ledger, entry):

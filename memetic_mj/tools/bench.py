@@ -430,6 +430,32 @@ def study_chunk_rate(
     }
 
 
+def render_frames_per_s(cfg: Config, frames: int = 30, width: int = 640, height: int = 480) -> dict:
+    """Frames/s of ``render``'s offscreen frames: both cameras at ``width`` x ``height`` each (one
+    1280 x 480 frame), the recorded trail drawn, on whatever GL ``MUJOCO_GL`` names (software EGL
+    here), without the overlay text or the encoder; the best of 3 runs of ``frames`` frames."""
+    from memetic_mj.rig.frames import FrameMaker
+    from memetic_mj.rig.physics import model_layout_geometry
+
+    model = model_layout_geometry(cfg.task)[0]
+    maker = FrameMaker(model, width, height, "both")
+    try:
+        qpos = maker.data.qpos.copy()
+        trail = np.zeros((60, 2))
+        maker.frame(qpos, trail)  # the context's first frame compiles its shaders
+
+        def once():
+            t0 = time.perf_counter()
+            for _ in range(frames):
+                maker.frame(qpos, trail)
+            return frames / (time.perf_counter() - t0)
+
+        best = _best(once, 3)
+    finally:
+        maker.close()
+    return {"frames_per_s": best, "width": width, "height": height, "cameras": 2, "offsamples": int(model.vis.quality.offsamples)}
+
+
 def _rss_mb() -> float:
     with open("/proc/self/status") as f:
         for line in f:
@@ -591,6 +617,8 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     r["executor_overheads"] = {be: executor_overheads(cfg, be, 2 if quick else 3) for be in ("kinematic", "mujoco")}
     log("a chunk of the MuJoCo study, alone and two side by side (for plan's MuJoCo projection) ...")
     r["mujoco_study_chunk"] = study_chunk_rate(cfg, 2 if quick else 10, 1 if quick else 2)
+    log("render's offscreen frames, both cameras at 640 x 480 ...")
+    r["render"] = render_frames_per_s(cfg, 5 if quick else 30)
     log("memory of a 100 x 50 MuJoCo batch ...")
     r["mujoco_batch_5000"] = mujoco_batch_memory(cfg, 5000)
     return r
@@ -703,6 +731,14 @@ def format_table(r: dict) -> str:
                 f"processes executor, a {be} chunk beyond its work",
                 f"{o['chunk_s']:.3f} s on a warm worker, {o['worker_start_s']:.2f} s more on a fresh one; "
                 f"{o['backend_build_s']:.3f} s to build its backend (the chunk in one process: {o['chunk_work_s']:.3f} s)",
+            )
+        )
+    if r.get("render"):
+        g = r["render"]
+        rows.append(
+            (
+                f"render, both cameras at {g['width']} x {g['height']} ({g['offsamples']}x MSAA)",
+                f"{g['frames_per_s']:.1f} frames/s (offscreen, MUJOCO_GL={r['machine'].get('MUJOCO_GL')})",
             )
         )
     mem = r["mujoco_batch_5000"]
