@@ -33,7 +33,7 @@ Rerunning the same command after an interruption resumes from the finished chunk
 the same seed and config give byte-identical results whatever the executor, workers or chunks.
 
 The TOML file may hold the sections {sections}; every key is optional and unknown keys are
-errors (every key: the config reference of the docs site, `make docs`). The output folder receives config.json, curve.csv,
+errors (every key: docs/reference/config.md). The output folder receives config.json, curve.csv,
 runs.npz, policies.npz and curve.png.
 
 learners:
@@ -73,7 +73,7 @@ def add_arguments(p) -> None:
     )
     add_learner_options(p)
     p.add_argument("--seed", type=seed_arg, default=0, help="experiment seed; run i uses SeedSequence(seed).spawn(runs)[i]")
-    p.add_argument("--config", metavar="FILE.toml", help="task and learner settings (every key: the docs' config reference)")
+    p.add_argument("--config", metavar="FILE.toml", help="task and learner settings (every key: docs/reference/config.md)")
     add_model_arg(p, "--config's task.model_path, else models/truck_trailer.xml")
     add_regime_arg(p)
     p.add_argument(
