@@ -340,3 +340,23 @@ def test_the_training_time_is_recorded_apart_from_the_wait(tmp_path):
     assert all(m["elapsed_s"] > 0 and m["queue_s"] >= 0 for m in meta)
     assert sum(m["elapsed_s"] for m in meta) <= wall
     assert max(m["queue_s"] for m in meta) >= 0.5 * min(m["elapsed_s"] for m in meta)  # one waited while the other ran
+
+
+@pytest.mark.parametrize(
+    "grid,needle",
+    [
+        ('friction = ["a", 1.0]', "'regime.friction' must be a number, got str 'a'"),
+        ("friction = [true]", "got bool True"),
+        ("frction = [1.0]", "unknown regime setting 'regime.frction' (known: friction"),
+        ("friction = []", "non-empty list"),
+        ("friction = 1.0", "non-empty list"),
+    ],
+)
+def test_a_transfer_grid_files_bad_values_name_the_grid_file(tmp_path, capsys, held, grid, needle):
+    f = tmp_path / "grid.toml"
+    f.write_text(f"[grid]\n{grid}\n")
+    out = tmp_path / "tr"
+    one_line_exit_2(
+        main(["transfer", str(held / "zz"), "--grid", str(f), "--out", str(out), "--plan"]), capsys, f"grid file {f}", needle
+    )
+    assert not out.exists()
