@@ -88,7 +88,7 @@ PID_MAX = test "$$(cat /proc/sys/kernel/pid_max 2>/dev/null || echo 4194304)" -g
 
 mutants: $(STAMP)
 	rm -rf mutants
-	mkdir -p mutants && ln -sfn ../results mutants/results  # the tests that read committed results find them
+	mkdir -p mutants && ln -sfn ../results mutants/results && ln -sfn ../docs mutants/docs  # the tests that read committed results and the docs' examples find them
 	@$(PID_MAX)
 	$(BIN)/mutmut run --max-children 2 > /dev/null || true
 	$(BIN)/python benchmarks/mutation_state.py save
@@ -98,7 +98,7 @@ mutants: $(STAMP)
 # without one, those of functions whose source changed and those that changed tests reach are run
 mutants-resume: $(STAMP)
 	test -d mutants || $(BIN)/python benchmarks/mutation_state.py restore
-	ln -sfn ../results mutants/results
+	ln -sfn ../results mutants/results && ln -sfn ../docs mutants/docs
 	@$(PID_MAX)
 	$(BIN)/mutmut run --max-children 2 > /dev/null || true
 	$(BIN)/python benchmarks/mutation_state.py save
