@@ -145,12 +145,9 @@ class Executor:
         return None
 
     def session(self):
-        """The pool or session experiments running at once share (a context manager)."""
+        """The pool or session that experiments (or a transfer's jobs) running through this
+        executor share (a context manager; what it yields is passed on as ``shared``)."""
         return contextlib.nullcontext()
-
-    def pool(self) -> WorkerPool | None:
-        """A pool of workers for jobs this process hands out one by one (None: none needed)."""
-        return None
 
     def preflight(self) -> None:
         """Checks that need the outside world, before anything is written (none here)."""
@@ -195,9 +192,6 @@ class ProcessesExecutor(Executor):
         return -(-spec.runs // chunks)
 
     def session(self):
-        return WorkerPool(self.ex.n_workers())
-
-    def pool(self) -> WorkerPool | None:
         return WorkerPool(self.ex.n_workers())
 
     def run(self, spec, missing, bar, finished, log, shared=None) -> None:

@@ -505,13 +505,9 @@ def transfer(
     total = sum(j.runs * j.n_starts for j in todo)
     results = {}
     with bar_factory(total, "transfer") as bar:
-        pool = executor_for(ex).pool()
-        try:
+        with executor_for(ex).session() as shared:  # one worker pool (or Ray session) for every job
             for j in todo:
-                results[(j.source.name, j.backend, j.regime.label())] = run_job(j, out, ex, bar, log, pool)
-        finally:
-            if pool is not None:
-                pool.close()
+                results[(j.source.name, j.backend, j.regime.label())] = run_job(j, out, ex, bar, log, shared)
     summary = summarize(results, srcs, grid, n_starts, seed)
     with staged():  # the four files appear together, or none of them
         write_json(out / "transfer.json", summary)
