@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 MJ := $(BIN)/memetic-mj
 VIDEO := --episodes 2 --camera both --size 480x352 --fps 25 --no-progress
 
-.PHONY: reference confirm reproduce ablate test lint docs bench validate mujoco videos calibrate mutants mutants-resume size transfer regimes fleets fleets-rig clean
+.PHONY: reference confirm reproduce ablate test lint docs bench validate mujoco videos calibrate mutants mutants-resume size transfer regimes fleets fleets-rig encodings encodings-rig clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -78,6 +78,15 @@ regimes: $(STAMP)
 
 fleets: $(STAMP)
 	$(MJ) reproduce --study memetic_mj/studies/fleets.toml --backend kinematic --runs 100 --executor processes --out results/fleets
+
+# meme encodings (issue "Different meme encodings"): each learner on the paper's grid, a non-uniform
+# grid, tile coding and distance bands (memetic_mj/studies/encodings.toml), then grid against tile
+# coding on the rig at 2 m/s (encodings_rig.toml, a sequential design of 10 and 20 runs)
+encodings: $(STAMP)
+	$(MJ) reproduce --study memetic_mj/studies/encodings.toml --backend kinematic --runs 100 --executor processes --out results/encodings
+
+encodings-rig: $(STAMP)
+	$(MJ) reproduce --study memetic_mj/studies/encodings_rig.toml --backend mujoco --out results/encodings_rig --executor local --chunk-runs 2 --threads 1 --no-progress
 
 fleets-rig: $(STAMP)
 	$(MJ) reproduce --study memetic_mj/studies/fleets_rig.toml --backend mujoco --runs 10 --executor processes --chunk-runs 1 --out results/fleets_rig

@@ -59,6 +59,7 @@ nav:
       - Reproduce the paper: tutorials/reproduce.md
       - Write your own study: tutorials/own-study.md
       - Write your own learner: tutorials/own-learner.md
+      - Write your own meme encoding: tutorials/own-encoding.md
       - Run on a Ray cluster: tutorials/ray.md
       - Plot and compare experiments: tutorials/plot-and-compare.md
       - The task from your own code (dm_env, Gymnasium): tutorials/own-code.md

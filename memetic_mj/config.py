@@ -18,36 +18,12 @@ from typing import Any
 
 import numpy as np
 
+from memetic_mj.encoding import Encoding, Grid, encoding_from_table
+from memetic_mj.settings import ConfigError, check, check_range, section_values
+
 _PKG = Path(__file__).resolve().parent
 # The repository's models/ (source checkout, editable install) or the copy a wheel carries.
 MODELS_DIR = _PKG.parent / "models" if (_PKG.parent / "models").is_dir() else _PKG / "models"
-
-
-class ConfigError(ValueError):
-    """A configuration value or file is invalid; the message names the problem."""
-
-
-def check(cond: bool, msg: str) -> None:
-    if not cond:
-        raise ConfigError(msg)
-
-
-def check_range(name: str, value, lo=None, hi=None, lo_open: bool = False, hi_open: bool = False, integer: bool = False):
-    """``value`` is a finite number (an int if ``integer``) within [lo, hi] (open ends as asked);
-    otherwise a :class:`ConfigError` naming ``name`` and showing the bad value ("got inf")."""
-    kind = "an integer" if integer else "a number"
-    if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)):
-        raise ConfigError(f"{name} must be {kind}, got {value!r}")
-    if not math.isfinite(value):
-        raise ConfigError(f"{name} must be a finite number, got {value!r}")
-    below = lo is not None and (value <= lo if lo_open else value < lo)
-    above = hi is not None and (value >= hi if hi_open else value > hi)
-    if below or above:
-        left = "-inf" if lo is None else f"{lo:g}"
-        right = "inf" if hi is None else f"{hi:g}"
-        interval = f"{'(' if lo_open or lo is None else '['}{left}, {right}{')' if hi_open or hi is None else ']'}"
-        raise ConfigError(f"{name} must be in {interval}, got {value!r}")
-    return value
 
 
 @contextlib.contextmanager
@@ -357,6 +333,9 @@ class TaskConfig:
     """The physics regime (its own ``[regime]`` section; :class:`Regime`)."""
     fleet: Fleet = field(default_factory=Fleet)
     """The robots' builds (its own ``[fleet]`` section; :class:`Fleet`)."""
+    encoding: Encoding = field(default_factory=Grid)
+    """The meme encoding (its own ``[encoding]`` section; :mod:`memetic_mj.encoding`): the
+    paper's uniform grid by default."""
 
     def validate(self) -> TaskConfig:
         f = self.model_file
@@ -388,6 +367,8 @@ class TaskConfig:
         self.regime.validate()
         check(isinstance(self.fleet, Fleet), f"task.fleet must be a Fleet, got {type(self.fleet).__name__}")
         self.fleet.validate()
+        check(isinstance(self.encoding, Encoding), f"task.encoding must be an Encoding, got {type(self.encoding).__name__}")
+        self.encoding.validate(self)
         speed = self.regime.speed_mps
         check(
             speed is None or speed == self.speed_mps,
@@ -419,11 +400,46 @@ class TaskConfig:
 
     @property
     def n_states(self) -> int:
-        return self.n_bins * self.n_bins
+        """Memes in a policy (the paper's grid: n_bins**2)."""
+        return self.n_bins * self.n_bins if type(self.encoding) is Grid else self.encoding.n_memes(self)
+
+    @property
+    def memes_per_step(self) -> int:
+        """Memes active at each control step (1 but for an encoding of several tilings)."""
+        return 1 if type(self.encoding) is Grid else self.encoding.k(self)
 
     @property
     def steer_rad(self) -> float:
         return math.radians(self.steer_deg)
+
+
+TASK_SECTIONS = ("regime", "fleet", "encoding")
+"""The task's parts that have a config section of their own (``[regime]``, ``[fleet]``,
+``[encoding]``); config.json records each only where it is not the task's default (results from
+before the part existed keep their identity and regenerate byte-identically)."""
+
+
+def task_sections(task: TaskConfig) -> dict[str, dict[str, Any]]:
+    """config.json's sections of ``task``'s own parts (:data:`TASK_SECTIONS`) that are not at
+    their defaults: the regime's settings, the fleet's, the encoding's kind and parameters."""
+    from memetic_mj.encoding import encoding_settings
+
+    out: dict[str, dict[str, Any]] = {}
+    if not task.regime.nominal:
+        out["regime"] = task.regime.settings()
+    if not task.fleet.identical:
+        out["fleet"] = task.fleet.settings()
+    if not task.encoding.default:
+        out["encoding"] = encoding_settings(task.encoding)
+    return out
+
+
+def with_encoding_task(task: TaskConfig, values: Any, where: str = "[encoding]") -> TaskConfig:
+    """``task`` with the encoding of a TOML table or config.json object (checked, then checked
+    against the task: its number of memes)."""
+    import dataclasses
+
+    return dataclasses.replace(task, encoding=encoding_from_table(values, where)).validate()
 
 
 def with_regime_task(task: TaskConfig, regime: Regime, speed_given: bool = False) -> TaskConfig:
@@ -454,29 +470,6 @@ def field_docs(cls: type) -> dict[str, str]:
             if isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str):
                 docs[node.target.id] = " ".join(nxt.value.value.split())
     return docs
-
-
-def section_values(cls: type, section: str, values: Any) -> dict[str, Any]:
-    """The settings of a TOML table for the frozen params dataclass ``cls``, checked: unknown
-    keys (with the known ones listed) and wrong types are errors naming ``section.key``."""
-    if not isinstance(values, dict):
-        raise ConfigError(f"[{section}] must be a table")
-    known = {f.name: f for f in fields(cls)}
-    kwargs = {}
-    for key, val in values.items():
-        if key not in known:
-            raise ConfigError(f"unknown key '{section}.{key}' (known: {', '.join(known)})")
-        default = known[key].default
-        if not isinstance(default, (bool, int, float, str)):
-            raise ConfigError(f"'{section}.{key}' cannot be set")
-        if isinstance(default, float) and isinstance(val, int) and not isinstance(val, bool):
-            val = float(val)
-        if type(val) is not type(default):
-            raise ConfigError(f"'{section}.{key}' must be {type(default).__name__}, got {type(val).__name__} {val!r}")
-        if isinstance(val, float) and not math.isfinite(val):
-            raise ConfigError(f"'{section}.{key}' must be a finite number, got {val!r}")
-        kwargs[key] = val
-    return kwargs
 
 
 def build_section(cls: type, section: str, values: Any) -> Any:

@@ -181,7 +181,7 @@ def test_a_mixed_fleets_robot_is_shown_on_its_own_build(tmp_path, cfg, monkeypat
     exp = tmp_path / "mem"
     train(ExperimentSpec("memetic", "kinematic", 1, 2, 0, c).validate(), exp)
     rng = np.random.default_rng(0)
-    table, task, label, build = load_policy(str(exp), 0, None, rng, robot=3)
+    table, _, task, label, build = load_policy(str(exp), 0, None, rng, robot=3)
     assert build == 1 and "robot 3" in label and "trailer 0.90 m" in label
     assert not task.fleet.identical
     with pytest.raises(ConfigError, match="--robot I"):

@@ -88,9 +88,9 @@ def test_the_compiled_act_step_chooses_as_epsilon_greedy_does():
     q[:, 1] = rows
     z = np.zeros_like(q)
     u = draws[:, None, :].copy()
-    prev_s, prev_a = np.full(n, -1, np.int64), np.full(n, -1, np.int64)
+    prev_s, prev_a = np.full((n, 1), -1, np.int64), np.full(n, -1, np.int64)
     actions = np.full(n, -1, np.int8)
-    runs, t, states = np.arange(n, dtype=np.int64), np.zeros(n, np.int64), np.ones(n, np.int64)
+    runs, t, states = np.arange(n, dtype=np.int64), np.zeros(n, np.int64), np.ones((n, 1), np.int64)
     _act_kernel(q, z, u, prev_s, prev_a, runs, t, states, 0.2, 0.1, 1.0, 0.9, actions)
     assert_array_equal(actions, epsilon_greedy(rows, draws, 0.2))
     assert_array_equal(actions, [LEFT, RIGHT, LEFT, RIGHT, RIGHT, LEFT, LEFT, LEFT])

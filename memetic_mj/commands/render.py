@@ -86,7 +86,7 @@ def run(a) -> int:
         check_output_file(a.still, "--still", ".png")
     task = load_config(a.config).task if a.config else None
     rng = np.random.default_rng(a.seed)
-    table, task, label, build = load_policy(a.policy, a.run, task, rng, a.robot, a.model)
+    table, votes, task, label, build = load_policy(a.policy, a.run, task, rng, a.robot, a.model)
     regime = regime_of(a)
     if regime is not None and not regime.nominal:
         task = task.in_regime(regime)
@@ -97,7 +97,7 @@ def run(a) -> int:
     check_fits(
         a.episodes * (per_episode + MUJOCO_RIG_BYTES), f"--episodes {a.episodes} (recorded substeps)", "render fewer episodes"
     )
-    episodes, drawn = simulate_picked(task, table, a.episodes, rng, a.pick, build=build)
+    episodes, drawn = simulate_picked(task, table, a.episodes, rng, a.pick, build=build, votes=votes)
     if a.pick != "any":
         label = f"{label} | {a.pick}s picked: the first {a.episodes} of {drawn} starts"
     t0 = time.perf_counter()

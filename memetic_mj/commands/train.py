@@ -19,7 +19,7 @@ from memetic_mj.commands.common import (
     seed_arg,
     with_model,
 )
-from memetic_mj.config import ConfigError
+from memetic_mj.config import TASK_SECTIONS, ConfigError
 from memetic_mj.learners import REGISTRY, load_config, with_options, with_regime
 from memetic_mj.rig import BACKENDS, DEFAULT_BACKEND
 
@@ -51,7 +51,7 @@ def parser_args() -> dict:
         "config.json, curve.csv, runs.npz, policies.npz and curve.png to --out.",
         epilog=EPILOG_TRAIN.format(
             sections=", ".join(
-                f"[{k}]" for k in ("task", "regime", "fleet", *dict.fromkeys(s for lr in REGISTRY.values() for s in lr.sections))
+                f"[{k}]" for k in ("task", *TASK_SECTIONS, *dict.fromkeys(s for lr in REGISTRY.values() for s in lr.sections))
             ),
             learners="\n".join(f"  {n:<8} {lr.title} (default --trials {lr.default_trials})" for n, lr in REGISTRY.items()),
         ),

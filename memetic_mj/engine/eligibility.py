@@ -58,12 +58,14 @@ def trace_reference(states: list[int], n_states: int, cfg: TraceConfig) -> np.nd
 
 
 class SlotTraces:
-    """Eligibility traces of ``n`` rig slots, each slot on its own trial clock ``t`` (0-based)."""
+    """Eligibility traces of ``n`` rig slots, each slot on its own trial clock ``t`` (0-based),
+    with ``k`` memes active per step (an encoding's tilings; each raised, each tiling's entry
+    judged on its own for ``on_entry``)."""
 
-    def __init__(self, n: int, n_states: int, cfg: TraceConfig):
-        self.cfg = cfg
+    def __init__(self, n: int, n_states: int, cfg: TraceConfig, k: int = 1):
+        self.cfg, self.k = cfg, k
         self.scaled = np.zeros((n, n_states))
-        self.prev = np.full(n, -1, dtype=np.int64)
+        self.prev = np.full((n, k), -1, dtype=np.int64)
         self.t0 = np.zeros(n, dtype=np.int64)
         # delta**k for k = -1 .. RENORM_STEPS and delta**-k, as Python scalar powers (exactly the
         # numbers a scalar d ** k gives), looked up per slot
@@ -78,14 +80,15 @@ class SlotTraces:
         self.t0[ids] = 0
 
     def visit(self, ids: np.ndarray, t: np.ndarray, states: np.ndarray) -> None:
-        """Step ``t`` of slots ``ids`` in ``states``: decay all their traces, raise the visited one."""
+        """Step ``t`` of slots ``ids`` in ``states`` ((n,), or (n, k) memes): decay all their
+        traces, raise the active ones."""
         _visit_kernel(
             self.scaled,
             self.prev,
             self.t0,
             np.ascontiguousarray(ids, dtype=np.int64),
             np.ascontiguousarray(t, dtype=np.int64),
-            np.ascontiguousarray(states, dtype=np.int64),
+            np.ascontiguousarray(states, dtype=np.int64).reshape(len(ids), self.k),
             self._pow,
             self._inv,
             float(self.cfg.increment),
@@ -99,19 +102,21 @@ class SlotTraces:
 
 def _visit_kernel(scaled, prev, t0, ids, t, states, pow_, inv, increment, on_entry):  # pragma: no cover - compiled
     for j in range(ids.shape[0]):
-        i, s = ids[j], states[j]
+        i = ids[j]
         k = t[j] - t0[i]
         if k >= RENORM_STEPS:  # fold the decay so far into the stored traces
             scaled[i, :] *= pow_[k + 1]
             t0[i] = t[j]
             k = 0
-        if on_entry:
-            entered = s != prev[i]
-            prev[i] = s
-            if not entered:
-                continue
-        true = scaled[i, s] * pow_[k + 1]
-        scaled[i, s] = min(true + increment, 1.0) * inv[k + 1]
+        for q in range(states.shape[1]):
+            s = states[j, q]
+            if on_entry:
+                entered = s != prev[i, q]
+                prev[i, q] = s
+                if not entered:
+                    continue
+            true = scaled[i, s] * pow_[k + 1]
+            scaled[i, s] = min(true + increment, 1.0) * inv[k + 1]
 
 
 _visit_kernel = compiled(_visit_kernel)

@@ -34,14 +34,17 @@ _DIVERGED = int(Outcome.DIVERGED)
 
 
 def replay(scaled, seq, i, n, pow_, inv, inc):  # pragma: no cover - compiled
-    """Apply slot ``i``'s first ``n`` buffered visits of its renormalization epoch (``seq[i, k]``:
-    the state raised at step k of the epoch, or -1 for none) to its stored traces, in order:
-    exactly :meth:`SlotTraces.visit`'s raises."""
+    """Apply slot ``i``'s first ``n`` steps of buffered visits of its renormalization epoch
+    (``seq[i, k * K + q]``: the meme of tiling q raised at step k of the epoch, or -1 for none;
+    ``K = seq.shape[1] // RENORM_STEPS`` memes a step) to its stored traces, in order: exactly
+    :meth:`SlotTraces.visit`'s raises."""
+    kk = seq.shape[1] // RENORM_STEPS
     for k in range(n):
-        s = seq[i, k]
-        if s >= 0:
-            true = scaled[i, s] * pow_[k + 1]
-            scaled[i, s] = min(true + inc, 1.0) * inv[k + 1]
+        for q in range(kk):
+            s = seq[i, k * kk + q]
+            if s >= 0:
+                true = scaled[i, s] * pow_[k + 1]
+                scaled[i, s] = min(true + inc, 1.0) * inv[k + 1]
 
 
 replay = compiled(replay, inline=True)
@@ -59,12 +62,12 @@ flush_kernel = compiled(flush_kernel)
 
 
 def decide_kernel(  # pragma: no cover - compiled
-    ids, out, states, t, max_steps, diverged, active, slot_table, n_states,
+    ids, out, states, t, max_steps, diverged, active, slot_table, slot_vote, n_states,
     scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
     slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
     fin_ids, done_jobs, run_ids, actions,
 ):  # fmt: skip
-    """Slots ``ids`` whose rigs classify as ``out`` in ``states``: each trial that has ended is
+    """Slots ``ids`` whose rigs classify as ``out`` with memes ``states`` (n, K): each trial that has ended is
     recorded and its slot freed; each other one's traces are decayed and raised, its visit
     counted, its action looked up and its clock advanced. Returns (trials ended, jobs completed,
     slots still running), with those slots in ``fin_ids``/``run_ids``, the completed jobs in
@@ -75,8 +78,12 @@ def decide_kernel(  # pragma: no cover - compiled
     (:func:`replay`): the same operations on the same numbers, but a step writes one small
     entry rather than a random one of a large table.
 
+    With one meme a step (K = 1) the action is the table's; with several, the sign of the sum
+    of their votes ``slot_vote[i, meme]``, a tie going to the first tiling's meme's action.
+
     One loop with the decisions written out: a per-slot function of these many arrays, even
     inlined, costs numba about 20x as much per slot."""
+    kk = states.shape[1]
     n_fin = 0
     n_done = 0
     n_run = 0
@@ -106,8 +113,7 @@ def decide_kernel(  # pragma: no cover - compiled
             fin_ids[n_fin] = i
             n_fin += 1
             continue
-        s = states[j]
-        if traces_on:  # SlotTraces.visit, its raise buffered until the epoch ends or the trial does
+        if traces_on:  # SlotTraces.visit, its raises buffered until the epoch ends or the trial does
             k = t[i] - t0[i]
             if k >= RENORM_STEPS:
                 replay(scaled, seq, i, k, pow_, inv, inc)
@@ -115,16 +121,28 @@ def decide_kernel(  # pragma: no cover - compiled
                     scaled[i, c] *= pow_[k + 1]
                 t0[i] = t[i]
                 k = 0
-            entry = s
-            if on_entry:
-                if s == prev[i]:
-                    entry = -1
-                prev[i] = s
-            seq[i, k] = entry
+            for q in range(kk):
+                s = states[j, q]
+                entry = s
+                if on_entry:
+                    if s == prev[i, q]:
+                        entry = -1
+                    prev[i, q] = s
+                seq[i, k * kk + q] = entry
         if counting:
-            visits[slot_run[i] * n_states + s] += 1
+            for q in range(kk):
+                visits[slot_run[i] * n_states + states[j, q]] += 1
         t[i] += 1
-        actions[n_run] = slot_table[i, s]
+        a = slot_table[i, states[j, 0]]
+        if kk > 1:  # a vote of the active memes
+            v = 0.0
+            for q in range(kk):
+                v += slot_vote[i, states[j, q]]
+            if v > 0.0:
+                a = 1
+            elif v < 0.0:
+                a = 0
+        actions[n_run] = a
         run_ids[n_run] = i
         n_run += 1
     return n_fin, n_done, n_run
@@ -149,8 +167,8 @@ progress_kernel = compiled(progress_kernel)
 
 
 def kinematic_steps_kernel(  # pragma: no cover - compiled
-    st, hitch_offset, back, slot_build, limits, n_bins, kconst,
-    ids, out, states, t, max_steps, diverged, active, slot_table, n_states,
+    st, hitch_offset, back, slot_build, limits, enc, kconst,
+    ids, out, states, t, max_steps, diverged, active, slot_table, slot_vote, n_states,
     scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
     slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
     fin_ids, done_jobs, run_ids, actions, ids_buf, budget, queued, stop_on_done, done_buf,
@@ -176,9 +194,9 @@ def kinematic_steps_kernel(  # pragma: no cover - compiled
         for j in range(cur.shape[0]):
             i = cur[j]
             b = slot_build[i]
-            out[j], states[j] = observe_state_one(st, i, hitch_offset[b], back[b], limits, n_bins)
+            out[j] = observe_state_one(st, i, hitch_offset[b], back[b], limits, enc, states, j)
         n_fin, n_done, n_run = decide_kernel(
-            cur, out, states, t, max_steps, diverged, active, slot_table, n_states,
+            cur, out, states, t, max_steps, diverged, active, slot_table, slot_vote, n_states,
             scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
             slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
             fin_ids, done_jobs, run_ids, actions,

@@ -40,8 +40,8 @@ from memetic_mj.rig.task import (
     apply_limits,
     classify,
     observe,
+    observed_states,
     start_pose,
-    state_index,
     steer_command,
 )
 
@@ -72,6 +72,9 @@ class Job:
     Trial ``j`` writes its outcome and length to the client's ``outcome``/``length`` buffers at
     flat index ``dest + j`` and, if the client asks for traces, its final traces to row
     ``trace_row + j`` of the client's ``traces`` buffer. ``run`` is passed to :meth:`Client.act`.
+    ``scores`` (m, S), for an encoding that votes (several memes a step): each meme's score,
+    which weighs its vote (None: every vote weighs the same, the GA's); or ``votes`` (m, S), each
+    meme's signed vote itself (+ for action 1), which then stands instead (a saved policy's).
     Each of ``dest``, ``trace_row`` and ``run`` may instead be an array (m,) of per-trial values
     (a job of trials from several runs). ``build`` is the build each trial's rig has (an index
     into the backend's ``builds``, a fleet of robots of different build; one value or (m,)).
@@ -84,6 +87,8 @@ class Job:
     trace_row: int | np.ndarray = 0
     run: int | np.ndarray = 0
     build: int | np.ndarray = 0
+    scores: np.ndarray | None = None
+    votes: np.ndarray | None = None
     started: int = 0  # engine bookkeeping: trials handed to slots so far
     id: int = -1  # engine bookkeeping: index in the engine's job list
 
@@ -175,6 +180,9 @@ class Engine:
         self.slot_trace_row = np.zeros(m, dtype=np.int64)
         self.slot_run = np.zeros(m, dtype=np.int64)
         self.slot_table = np.zeros((m, task.n_states), dtype=np.int8)
+        self.k = task.memes_per_step  # memes active at each step
+        # each slot's signed meme votes, where the encoding votes (several memes a step)
+        self.slot_vote = np.zeros((m, task.n_states) if self.k > 1 else (1, 1))
         self.slot_per_step = np.zeros(m, dtype=bool)
         self.per_step_jobs = False  # has any job without tables started?
         self.t = np.zeros(m, dtype=np.int64)
@@ -183,7 +191,7 @@ class Engine:
         self.max_t_seen = 0  # an upper bound of every slot's t: skip the cap check below max_steps
         # one trace store per distinct trace config; client_group[c] = its store, or -1
         configs = list(dict.fromkeys(c.trace_config for c in clients if c.trace_config is not None))
-        self.groups = [SlotTraces(m, task.n_states, cfg) for cfg in configs]
+        self.groups = [SlotTraces(m, task.n_states, cfg, self.k) for cfg in configs]
         self.client_group = np.array([configs.index(c.trace_config) if c.trace_config is not None else -1 for c in clients])
         self.one_group = len(configs) == 1 and (self.client_group == 0).all()
         self.counting = [c for c, client in enumerate(clients) if getattr(client, "visits", None) is not None]
@@ -275,17 +283,25 @@ class Engine:
         client = clients[0]
         if self.groups:
             tr = self.groups[0]
-            seq = np.full((m, RENORM_STEPS), -1, np.int16)  # each slot's raises, buffered (fused.decide_kernel)
+            seq = np.full((m, RENORM_STEPS * self.k), -1, np.int16)  # each slot's raises, buffered (fused.decide_kernel)
             traces = (tr.scaled, seq, tr.prev, tr.t0, tr._pow, tr._inv, float(tr.cfg.increment), tr.cfg.mode == "on_entry", True)
             c_traces = client.traces
         else:
             z = np.zeros(1)
-            traces = (np.zeros((1, 1)), np.zeros((1, 1), np.int16), np.zeros(1, np.int64), np.zeros(1, np.int64), z, z, 0.0)
+            traces = (
+                np.zeros((1, 1)),
+                np.zeros((1, RENORM_STEPS), np.int16),
+                np.zeros((1, 1), np.int64),
+                np.zeros(1, np.int64),
+                z,
+                z,
+                0.0,
+            )
             traces += (False, False)
             c_traces = np.zeros((1, 1))
         counting = bool(self.counting)
         visits = client.visits if counting else np.zeros(1, np.int64)
-        out, states = np.empty(m, np.int8), np.empty(m, np.int64)
+        out, states = np.empty(m, np.int8), np.empty((m, self.k), np.int64)
         fin_ids, run_ids, done_jobs = np.empty(m, np.int64), np.empty(m, np.int64), np.empty(m, np.int64)
         actions = np.empty(m, np.int8)
         max_steps = int(self.task.max_steps)
@@ -293,7 +309,7 @@ class Engine:
         def tail(ids):
             """The arguments after the classification: slots, clocks, traces, buffers, outputs."""
             return (
-                ids, out, states, self.t, max_steps, self.diverged, self.active, self.slot_table, s, *traces,
+                ids, out, states, self.t, max_steps, self.diverged, self.active, self.slot_table, self.slot_vote, s, *traces,
                 visits, counting, self.slot_run, self.slot_dest, self.slot_trace_row, self.slot_job,
                 client.outcome, client.length, c_traces, self.job_remaining, fin_ids, done_jobs, run_ids, actions,
             )  # fmt: skip
@@ -352,9 +368,9 @@ class Engine:
                 o, st = self._observe_states(ids)
             else:
                 hitch, goal, dist = self._observe(ids)
-                o, st = classify(hitch, goal, dist, task), state_index(hitch, goal, task.n_bins)
+                o, st = classify(hitch, goal, dist, task), observed_states(hitch, goal, dist, task)
             n = len(ids)
-            out[:n], states[:n] = o, st
+            out[:n], states[:n] = o, st.reshape(n, -1)
             n_fin, n_done, n_run = decide_kernel(*tail(ids))
             if not n_run:
                 after(n_fin, n_done)
@@ -432,6 +448,11 @@ class Engine:
             self.per_step_jobs |= job.tables is None
             if job.tables is not None:
                 self.slot_table[sl] = job.tables[j0 : j0 + k]
+                if self.k > 1 and job.votes is not None:
+                    self.slot_vote[sl] = job.votes[j0 : j0 + k]
+                elif self.k > 1:
+                    scores = None if job.scores is None else job.scores[j0 : j0 + k]
+                    self.slot_vote[sl] = self.task.encoding.vote_weights(job.tables[j0 : j0 + k], scores)
             goal.append(job.goal[j0 : j0 + k])
             hitch.append(job.hitch[j0 : j0 + k])
             if self.mixed:
@@ -503,7 +524,7 @@ class Engine:
             out, states = self._observe_states(ids)
         else:
             hitch, goal, dist = self._observe(ids)
-            out, states = classify(hitch, goal, dist, task), state_index(hitch, goal, task.n_bins)
+            out, states = classify(hitch, goal, dist, task), observed_states(hitch, goal, dist, task)
         out = apply_limits(
             out,
             task,
@@ -594,10 +615,19 @@ class Engine:
         for g, tr in enumerate(self.groups):
             sel = self._in_group(ids, g)
             tr.visit(ids[sel], t[sel], states[sel])
+        s = self.task.n_states
+        row = ids if states.ndim == 1 else ids[:, None]
         for c in self.counting:
             sel = slice(None) if len(self.clients) == 1 else self.slot_client[ids] == c
-            count_visits(self.clients[c].visits, self.slot_run[ids[sel]] * self.task.n_states + states[sel])
-        actions = self.slot_table.reshape(-1)[ids * self.task.n_states + states]  # flat: 2x faster than [ids, states]
+            count_visits(self.clients[c].visits, (self.slot_run[row[sel]] * s + states[sel]).ravel())
+        if states.ndim == 1:
+            actions = self.slot_table.reshape(-1)[ids * s + states]  # flat: 2x faster than [ids, states]
+        else:  # a vote of the active memes; a tie goes to the first tiling's meme
+            vote = np.zeros(len(ids))
+            for q in range(states.shape[1]):  # in tiling order, as the fused step adds them
+                vote += self.slot_vote[ids, states[:, q]]
+            first = self.slot_table[ids, states[:, 0]]
+            actions = np.where(vote > 0, 1, np.where(vote < 0, 0, first)).astype(np.int8)
         if self.per_step_jobs:
             per_step = self.slot_per_step[ids]
             cl = self.slot_client[ids]
@@ -623,10 +653,11 @@ class TrialResult:
 class _Batch:
     """A client with one job of N trials, for :func:`run_trials`."""
 
-    def __init__(self, tables, goal, hitch, n_states, trace, builds=None):
+    def __init__(self, tables, goal, hitch, n_states, trace, builds=None, votes=None):
         n = len(tables)
         build = 0 if builds is None else np.asarray(builds, np.int64)
-        self.job = Job(np.asarray(goal, float), np.asarray(hitch, float), np.asarray(tables, np.int8), dest=0, build=build)
+        goal, hitch = np.asarray(goal, float), np.asarray(hitch, float)
+        self.job = Job(goal, hitch, np.asarray(tables, np.int8), dest=0, build=build, votes=votes)
         self.outcome = np.zeros(n, dtype=np.int8)
         self.length = np.zeros(n, dtype=np.int32)
         self.trace_config = trace
@@ -649,6 +680,7 @@ def run_trials(
     on_step=None,
     pool_size: int | None = None,
     builds: np.ndarray | None = None,
+    votes: np.ndarray | None = None,
 ) -> TrialResult:
     """Run one trial for each of N rigs with policy ``tables`` (N, S) of actions 0/1.
 
@@ -657,11 +689,13 @@ def run_trials(
     traces (Eq. 1-2) are returned. ``on_step(t, ids, state, action)``, if given, sees every
     decision; with the default pool (N slots) trial i runs in slot i from step 0. ``builds``
     (N,): each trial's build, an index into the backend's ``builds`` (a mixed fleet).
+    ``votes`` (N, S): each meme's signed vote, under an encoding that votes (default: equal
+    votes for each table's actions).
     """
     tables = np.asarray(tables)
     n, n_states = tables.shape
     if n_states != task.n_states:
         raise ValueError(f"tables have {n_states} states, the task has {task.n_states}")
-    batch = _Batch(tables, start_goal, start_hitch, n_states, trace, builds)
+    batch = _Batch(tables, start_goal, start_hitch, n_states, trace, builds, votes)
     Engine(backend, task, pool_size or max(n, 1), on_step=on_step).run([batch])
     return TrialResult(batch.outcome, batch.length, batch.traces)

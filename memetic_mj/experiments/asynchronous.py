@@ -101,10 +101,15 @@ class AsyncClient:
         dest, rows, run = np.empty(n * k, np.int64), np.empty(n * k, np.int64), np.empty(n * k, np.int64)
         _job_index_kernel(runs, robots, self.step, self.steps, self.p, k, dest, rows, run)
         tables = None if ask.tables is None else ask.tables.reshape(n * k, -1)
+        scores = None
+        if tables is not None and self.cfg.task.memes_per_step > 1:  # the encoding votes, weighed by the scores
+            scores = self.algo.vote_scores(self.state, runs, robots)
+            scores = None if scores is None else np.repeat(scores[:, 0], k, axis=0)
         build = 0
         if not self._identical:  # each trial on its robot's build
             build = np.repeat(self.spec.builds_of(self.first + runs, robots), k)
-        return [Job(ask.goal.reshape(-1), ask.hitch.reshape(-1), tables, dest=dest, trace_row=rows, run=run, build=build)]
+        goal, hitch = ask.goal.reshape(-1), ask.hitch.reshape(-1)
+        return [Job(goal, hitch, tables, dest=dest, trace_row=rows, run=run, build=build, scores=scores)]
 
     # -- engine protocol ------------------------------------------------------------------------
 

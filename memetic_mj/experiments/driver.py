@@ -39,6 +39,7 @@ class LearnerClient:
         self.outcome = np.zeros(r * steps * self.m, dtype=np.int8)
         self.length = np.zeros(r * steps * self.m, dtype=np.uint16)
         self.trace_config = self.algo.trace_config(self.cfg)
+        self.votes = self.cfg.task.memes_per_step > 1  # the encoding votes: jobs carry the scores
         self.traces = np.zeros((r * self.m, self.cfg.task.n_states)) if self.trace_config is not None else None
         self.step = np.zeros(r, dtype=np.int64)
         self.visits = np.zeros(r * self.cfg.task.n_states, dtype=np.int64)  # decisions per (run, state)
@@ -54,6 +55,9 @@ class LearnerClient:
         if not self.cfg.task.fleet.identical:  # each trial on its robot's build
             robots = np.arange(m) // self.spec.trials_per_step
             builds = np.broadcast_to(self.spec.builds_of(self.first + runs[:, None], robots[None, :]), (len(runs), m))
+        scores = self.algo.vote_scores(self.state, runs) if self.votes and a.tables is not None else None
+        if scores is not None and scores.shape[1] != m:  # a robot's k trials share its scores
+            scores = np.repeat(scores, m // scores.shape[1], axis=1)
         return [
             Job(
                 goal=a.goal[i],
@@ -63,6 +67,7 @@ class LearnerClient:
                 trace_row=int(r) * m,
                 run=int(r),
                 build=0 if builds is None else builds[i].copy(),
+                scores=None if scores is None else scores[i],
             )
             for i, r in enumerate(runs)
         ]

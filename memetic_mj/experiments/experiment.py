@@ -35,7 +35,7 @@ from memetic_mj.analysis.curves import curve, per_step_success
 from memetic_mj.analysis.fleet import TIME_FIELDS, fleet_steps, time_curve
 from memetic_mj.analysis.loaded import Loaded
 from memetic_mj.analysis.plotting import plot_curves, series_from_rows
-from memetic_mj.analysis.policy_plot import plot_policy
+from memetic_mj.analysis.policy_plot import plot_encoded_policy, plot_policy
 from memetic_mj.config import ConfigError, TaskConfig
 from memetic_mj.experiments.context import RunContext
 from memetic_mj.experiments.execution import Checkpoints, busy_seconds, execute, executor_for, preflight
@@ -121,7 +121,16 @@ def write_derived(
             xlabel="trials per robot",
             title=f"{spec.algo.title}, {spec.backend} backend (mean of {spec.runs} runs, 95% CI)",
         )
-    if "policy.png" in todo:
+    if "policy.png" in todo and not spec.config.task.encoding.default:
+        plot_encoded_policy(
+            out / "policy.png",
+            arrays["best"],
+            spec.algo.saved_votes(spec.config.task, arrays),
+            arrays.get("visits"),
+            spec.config.task,
+            f"{spec.algo.title}, {spec.backend} backend, {spec.runs} runs x {spec.trials} trials per robot",
+        )
+    elif "policy.png" in todo:
         plot_policy(
             out / "policy.png",
             arrays["best"],

@@ -40,7 +40,7 @@ from memetic_mj.results_io import check_out_dir, check_output_dir, write_csv
 def _with(cfg: Config, sections: dict) -> Config:
     """``cfg`` with a study experiment's ``config`` overrides: each section's keys checked as a
     config file's are (unknown keys and wrong types named, the known ones listed)."""
-    from memetic_mj.config import section_values
+    from memetic_mj.config import TASK_SECTIONS, section_values, with_encoding_task
     from memetic_mj.learners import SECTIONS
 
     for section, values in sections.items():
@@ -50,8 +50,11 @@ def _with(cfg: Config, sections: dict) -> Config:
         if section == "fleet":  # a study experiment's robots of different build
             cfg = with_fleet(cfg, Fleet.from_table(values, "config.fleet"))
             continue
+        if section == "encoding":  # a study experiment's meme encoding
+            cfg = dataclasses.replace(cfg, task=with_encoding_task(cfg.task, values, "config.encoding"))
+            continue
         if section not in SECTIONS:
-            known = ", ".join([*SECTIONS, "regime", "fleet"])
+            known = ", ".join([*SECTIONS, *TASK_SECTIONS])
             raise ConfigError(f"unknown config section 'config.{section}' (known: {known})")
         kwargs = section_values(SECTIONS[section], f"config.{section}", values)
         cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), **kwargs)})

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from memetic_mj import __version__
-from memetic_mj.config import BUILD_PARAMS, ConfigError
+from memetic_mj.config import BUILD_PARAMS, TASK_SECTIONS, ConfigError, task_sections
 from memetic_mj.learners import Config, get_learner
 from memetic_mj.learners.base import Learner
 from memetic_mj.rig import BACKENDS, check_kinematic_regime
@@ -131,15 +131,11 @@ class ExperimentSpec:
 
     def _task_settings(self) -> dict[str, Any]:
         task = recorded(self.config.task)
-        task.pop("regime")  # its own section, where it is not nominal
-        task.pop("fleet")  # likewise, where the robots are not all the model's
+        for part in TASK_SECTIONS:  # each its own section, where it is not the default
+            task.pop(part)
         if self.backend != "kinematic":
             task.pop("kinematic_integrator", None)  # a kinematic-backend setting only
         return task
-
-    def _regime(self) -> dict[str, Any]:
-        regime = self.config.task.regime
-        return {} if regime.nominal else {"regime": regime.settings()}
 
     def _builds(self) -> dict[str, Any]:
         """Each robot's build, where the robots are not all the model's (column by parameter)."""
@@ -174,8 +170,7 @@ class ExperimentSpec:
             "population": self.population,
             "generations": self.steps if self.algo.generational else None,
             "config": {"task": self._task_settings()}
-            | self._regime()
-            | ({"fleet": self.config.task.fleet.settings()} if not self.config.task.fleet.identical else {})
+            | task_sections(self.config.task)
             | {s: rec for s in self.algo.sections if (rec := recorded(getattr(c, s))) or not _optional(getattr(c, s))},
             "geometry": dataclasses.asdict(geom),
             **self._builds(),

@@ -25,7 +25,18 @@ from dataclasses import field
 from pathlib import Path
 from typing import Any
 
-from memetic_mj.config import ConfigError, Fleet, Regime, TaskConfig, build_section, read_toml, with_regime_task
+from memetic_mj.config import (
+    TASK_SECTIONS,
+    ConfigError,
+    Fleet,
+    Regime,
+    TaskConfig,
+    build_section,
+    read_toml,
+    task_sections,
+    with_encoding_task,
+    with_regime_task,
+)
 from memetic_mj.engine.eligibility import TraceConfig
 from memetic_mj.learners import comms, genetic, memetic, rl, sarsa
 from memetic_mj.learners.base import Learner
@@ -107,13 +118,9 @@ def _to_dict(self) -> dict[str, Any]:
     """Every section as a dict; the regime as its own section, and only where it is not nominal
     (results of the nominal rig keep the shape they had before regimes existed)."""
     out = dataclasses.asdict(self)
-    out["task"].pop("regime", None)
-    out["task"].pop("fleet", None)
-    if not self.task.regime.nominal:
-        out["regime"] = self.task.regime.settings()
-    if not self.task.fleet.identical:
-        out["fleet"] = self.task.fleet.settings()
-    return out
+    for part in TASK_SECTIONS:
+        out["task"].pop(part, None)
+    return out | task_sections(self.task)
 
 
 Config = dataclasses.make_dataclass(
@@ -130,14 +137,16 @@ def config_from_dict(data: dict[str, Any]) -> Config:
     if not isinstance(data, dict):
         raise ConfigError("a config must be a table of sections")
     for key in data:
-        if key not in SECTIONS and key not in ("regime", "fleet"):
-            raise ConfigError(f"unknown section '[{key}]' (known: {', '.join([*SECTIONS, 'regime', 'fleet'])})")
+        if key not in SECTIONS and key not in TASK_SECTIONS:
+            raise ConfigError(f"unknown section '[{key}]' (known: {', '.join([*SECTIONS, *TASK_SECTIONS])})")
     parts = {name: build_section(cls, name, data.get(name, {})) for name, cls in SECTIONS.items()}
     if "regime" in data:
         speed_given = "speed_mps" in data.get("task", {})
         parts["task"] = with_regime_task(parts["task"], Regime.from_table(data["regime"]), speed_given)
     if "fleet" in data:
         parts["task"] = dataclasses.replace(parts["task"], fleet=Fleet.from_table(data["fleet"]))
+    if "encoding" in data:
+        parts["task"] = with_encoding_task(parts["task"], data["encoding"])
     return Config(**parts).validate()
 
 

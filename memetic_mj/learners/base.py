@@ -217,6 +217,10 @@ class Learner:
     warm_keys: tuple[str, ...] = ("tables",)
     """The arrays of a saved experiment's policies.npz a warm start (``train --init-from``) puts
     into the state, run r from run r (:meth:`warm_start`)."""
+    vote_key: str | None = None
+    """Under an encoding that votes (several memes a step): the state's array (runs, population,
+    S) of each meme's score, which weighs its vote (RL's and memetic learning's "scores"); None
+    (the GA): every vote weighs the same."""
     params: type | None = None
     """A plug-in learner's params dataclass (its TOML section ``sections[0]``); the built-in
     learners' are listed in :data:`memetic_mj.learners.SECTIONS`."""
@@ -267,6 +271,22 @@ class Learner:
 
     def tell_robots(self, cfg, state: dict, runs: np.ndarray, robots: np.ndarray, rngs: Rng, told: Told, last: np.ndarray):
         raise NotImplementedError(f"{self.name} has no asynchronous schedule")
+
+    def vote_scores(self, state: dict, runs: np.ndarray, robots: np.ndarray | None = None) -> np.ndarray | None:
+        """The scores that weigh the votes of each trial asked for ``runs`` (n, population, S),
+        or of robot ``robots[i]`` of run ``runs[i]`` (n, 1, S); None without :attr:`vote_key`."""
+        if self.vote_key is None:
+            return None
+        scores = state[self.vote_key]
+        return scores[runs] if robots is None else scores[runs, robots][:, None]
+
+    def saved_votes(self, task, policies: dict[str, np.ndarray]) -> np.ndarray:
+        """(R, S) each run's best policy's signed meme votes (+ for action 1) under an encoding
+        that votes, as the learner acts on them: by default the best table's actions weighed by
+        its scores (:meth:`confidence`) where the learner's votes are weighed (:attr:`vote_key`),
+        else equal votes. For ``policy.png`` and ``render``."""
+        scores = self.confidence(policies) if self.vote_key is not None else None
+        return task.encoding.vote_weights(policies["best"], scores)
 
     def warm_start(self, cfg, state: dict, saved: dict[str, np.ndarray]) -> None:
         """Start from saved arrays (``warm_keys``, each (runs, ...) as the state's) instead of the

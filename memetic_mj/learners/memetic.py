@@ -142,11 +142,25 @@ def neighbourhood(n_bins: int) -> np.ndarray:
     return out
 
 
-def generalize(traces: np.ndarray, fraction: float, n_bins: int) -> np.ndarray:
+def grid_neighbourhood(grid: int | np.ndarray) -> np.ndarray:
+    """The (9, S) neighbourhood of the paper's grid of ``grid`` bins per angle, or ``grid``
+    itself: an encoding's (:meth:`memetic_mj.encoding.Encoding.neighbourhood`, its planes' 3 x 3
+    neighbourhoods in the same order)."""
+    return neighbourhood(grid) if isinstance(grid, (int, np.integer)) else grid
+
+
+@functools.lru_cache(maxsize=8)
+def task_neighbourhood(task) -> int | np.ndarray:
+    """What :func:`generalize` and :func:`splice_fleet` take for ``task``: its bins per angle on
+    the paper's grid, else its encoding's neighbourhood."""
+    return int(task.n_bins) if task.encoding.default else task.encoding.neighbourhood(task)
+
+
+def generalize(traces: np.ndarray, fraction: float, n_bins: int | np.ndarray) -> np.ndarray:
     """Traces (..., S) with each cell's 8 grid neighbours moved by ``fraction`` of its trace:
     e'_l = e_l + fraction * sum of e_n over the neighbours n of l (the paper's "combine
     splicing with generalization", Sec. 4)."""
-    nb = neighbourhood(n_bins)[1:]
+    nb = grid_neighbourhood(n_bins)[1:]
     padded = np.concatenate([traces, np.zeros((*traces.shape[:-1], 1))], axis=-1)  # index -1 reads 0
     return traces + fraction * padded[..., nb].sum(axis=-2)
 
@@ -174,7 +188,7 @@ def splice_fleet(
     hears: np.ndarray,
     mc: MemeticConfig,
     comms,
-    n_bins: int,
+    n_bins: int | np.ndarray,
     similarity: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Splicing on a fleet that communicates imperfectly, with the splicing variants: for the
@@ -205,7 +219,7 @@ def splice_fleet(
     loci = np.arange(n_loci)
     copied = replace & (np.maximum(view_scores[runs, donors, loci], 0.0) > mc.donor_threshold)
     if mc.splicing == "region":
-        nb = neighbourhood(n_bins)
+        nb = grid_neighbourhood(n_bins)
         source = np.full((r, q, n_loci), -1, dtype=np.int64)
         for o in range(len(nb)):
             centre = nb[_OPPOSITE[o]]  # the centre whose region reaches each cell at offset o
@@ -502,6 +516,8 @@ class Memetic(Learner):
     def population(self, cfg):
         return cfg.memetic.population
 
+    vote_key = "scores"
+
     def trace_config(self, cfg):
         return cfg.rl
 
@@ -535,7 +551,7 @@ class Memetic(Learner):
         hearing uniforms, then :func:`splice_fleet`'s."""
         from memetic_mj.learners.comms import History, hearing
 
-        mc, comms, n_bins = cfg.memetic, cfg.comms, cfg.task.n_bins
+        mc, comms, n_bins = cfg.memetic, cfg.comms, task_neighbourhood(cfg.task)
         tables, scores = state["tables"], state["scores"]
         rows = (np.broadcast_to(runs[:, None], robots.shape), robots)
         own_t, own_s = tables[rows], scores[rows]

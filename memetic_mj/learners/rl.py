@@ -21,6 +21,7 @@ class RL(Learner):
     title = "RL with eligibility traces"
     sections = ("rl",)
     warm_keys = ("tables", "scores")
+    vote_key = "scores"
     default_trials = 1000
     curve_block = 10
     generational = False

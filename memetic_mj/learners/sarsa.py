@@ -9,7 +9,10 @@ paper's RL. Each control step the robot picks its action epsilon-greedily from i
 
 with reward R = 0 on every step but the last: +1 when the trial succeeds, -1 when it fails
 (jackknife, missed goal, step cap or a diverged simulation), after which Q(S', .) = 0. Traces
-start at zero each trial. gamma = 1 by default: the task is episodic and the reward comes only
+start at zero each trial. Under an encoding of several tilings (tile coding), Q is linear in the
+active memes: Q(S, A) is the sum of the K active memes' values, each gets a replacing trace and
+the step is alpha / K (Sutton & Barto's tile-coded SARSA). gamma = 1 by default: the task is
+episodic and the reward comes only
 at the end.
 
 The two uniforms each step needs (explore?, which action / tie-break) are drawn when the trial is
@@ -62,17 +65,33 @@ def epsilon_greedy(q: np.ndarray, u: np.ndarray, epsilon: float) -> np.ndarray:
 
 def td_update(q, z, runs, s, a, target, alpha, gamma_lambda) -> None:
     """One SARSA(lambda) update of runs ``runs`` in place: delta = target - Q(s, a), replacing
-    trace z(s, a) = 1, Q += alpha delta z, z *= gamma lambda."""
-    _td_kernel(q, z, _i64(runs), _i64(s), _i64(a), np.ascontiguousarray(target, dtype=float), float(alpha), float(gamma_lambda))
+    trace z(s, a) = 1, Q += alpha delta z, z *= gamma lambda. ``s`` (n,) states, or (n, K) memes
+    active together (an encoding of K tilings: Q(s, a) is the sum of their values, each gets a
+    replacing trace, and the step is alpha / K)."""
+    s = _i64(s)
+    s = s.reshape(len(s), -1)
+    _td_kernel(q, z, _i64(runs), s, _i64(a), np.ascontiguousarray(target, dtype=float), float(alpha), float(gamma_lambda))
 
 
 def _i64(x) -> np.ndarray:
     return np.ascontiguousarray(x, dtype=np.int64)
 
 
+def q_value(q, r, s, a):  # pragma: no cover - compiled
+    """Q(s, a) of run ``r`` at memes ``s`` (K,): the sum of their values (one meme: its value)."""
+    v = q[r, s[0], a]
+    for p in range(1, s.shape[0]):
+        v += q[r, s[p], a]
+    return v
+
+
+q_value = compiled(q_value, inline=True)
+
+
 def _td_run(q, z, r, s, a, target, alpha, gamma_lambda):  # pragma: no cover - compiled
-    step = alpha * (target - q[r, s, a])
-    z[r, s, a] = 1.0
+    step = alpha * (target - q_value(q, r, s, a)) / s.shape[0]
+    for p in range(s.shape[0]):
+        z[r, s[p], a] = 1.0
     for i in range(q.shape[1]):
         for k in range(q.shape[2]):
             q[r, i, k] += step * z[r, i, k]
@@ -84,7 +103,7 @@ _td_run = compiled(_td_run)
 
 def _td_kernel(q, z, runs, s, a, target, alpha, gamma_lambda):  # pragma: no cover - compiled
     for j in range(runs.shape[0]):
-        _td_run(q, z, runs[j], s[j], a[j], target[j], alpha, gamma_lambda)
+        _td_run(q, z, runs[j], s[j, :], a[j], target[j], alpha, gamma_lambda)
 
 
 _td_kernel = compiled(_td_kernel)
@@ -93,20 +112,22 @@ _td_kernel = compiled(_td_kernel)
 def _act_kernel(q, z, u, prev_s, prev_a, runs, t, states, epsilon, alpha, gamma, gamma_lambda, actions):  # pragma: no cover
     """:func:`epsilon_greedy` from each run's current Q, then the TD update of its previous pair."""
     for j in range(runs.shape[0]):
-        r, s = runs[j], states[j]
+        r, s = runs[j], states[j, :]
         u0, u1 = u[r, t[j], 0], u[r, t[j], 1]
         coin = LEFT if u1 < 0.5 else RIGHT
+        q_left, q_right = q_value(q, r, s, LEFT), q_value(q, r, s, RIGHT)
         if u0 < epsilon:
             act = coin
-        elif q[r, s, LEFT] > q[r, s, RIGHT]:
+        elif q_left > q_right:
             act = LEFT
-        elif q[r, s, RIGHT] > q[r, s, LEFT]:
+        elif q_right > q_left:
             act = RIGHT
         else:
             act = coin
         if t[j] > 0:  # the first step has no previous pair to update
-            _td_run(q, z, r, prev_s[r], prev_a[r], gamma * q[r, s, act], alpha, gamma_lambda)
-        prev_s[r], prev_a[r] = s, act
+            _td_run(q, z, r, prev_s[r, :], prev_a[r], gamma * q_value(q, r, s, act), alpha, gamma_lambda)
+        prev_s[r, :] = s
+        prev_a[r] = act
         actions[j] = act
 
 
@@ -127,7 +148,7 @@ class Sarsa(Learner):
         return {
             "q": np.zeros((r, s, 2)),
             "z": np.zeros((r, s, 2)),
-            "prev_state": np.zeros(r, dtype=np.int64),
+            "prev_state": np.zeros((r, cfg.task.memes_per_step), dtype=np.int64),
             "prev_action": np.zeros(r, dtype=np.int64),
             "u": np.zeros((r, cfg.task.max_steps, 2)),
         }
@@ -143,7 +164,7 @@ class Sarsa(Learner):
         actions = np.empty(len(runs), dtype=np.int8)
         _act_kernel(
             state["q"], state["z"], state["u"], state["prev_state"], state["prev_action"],
-            _i64(runs), _i64(t), _i64(states), sc.epsilon, sc.alpha, sc.gamma, sc.gamma * sc.lam, actions,
+            _i64(runs), _i64(t), _i64(states).reshape(len(runs), -1), sc.epsilon, sc.alpha, sc.gamma, sc.gamma * sc.lam, actions,
         )  # fmt: skip
         return actions
 
@@ -157,6 +178,11 @@ class Sarsa(Learner):
     def confidence(self, policies):
         q = policies.get("q")
         return None if q is None else np.clip(np.abs(q[..., RIGHT] - q[..., LEFT]), 0.0, 1.0)
+
+    def saved_votes(self, task, policies):
+        """Q(right) - Q(left) of each meme: their sum over the active memes is the greedy choice."""
+        q = policies["q"]
+        return q[..., RIGHT] - q[..., LEFT]
 
     def policies(self, cfg, state):
         q = state["q"]

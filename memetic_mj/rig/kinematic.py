@@ -39,12 +39,13 @@ from memetic_mj.rig.geometry import Geometry, build_geometries, stack_geometries
 from memetic_mj.rig.observers import Observable
 from memetic_mj.rig.task import (
     Pose,
-    _bin,
     classify,
     classify_args,
     classify_one,
+    encode_one,
+    encoding_args,
     observe,
-    state_index,
+    observed_states,
     steer_command,
     trailer_rear_xy,
 )
@@ -206,19 +207,21 @@ def _observe_kernel(st, ids, hitch_offset, back, build, hitch, goal, dist):  # p
 _observe_kernel = compiled(_observe_kernel)
 
 
-def observe_state_one(st, i, m, d, limits, n_bins):  # pragma: no cover - compiled
-    """(outcome code, discrete state) of rig ``i``: :func:`observe_one`, classified and binned."""
+def observe_state_one(st, i, m, d, limits, enc, states, j):  # pragma: no cover - compiled
+    """The outcome code of rig ``i`` (:func:`observe_one`, classified); its active memes go to
+    row ``j`` of ``states`` (:func:`memetic_mj.rig.task.encode_one`)."""
     h, g, dist = observe_one(st, i, m, d)
-    return classify_one(h, g, dist, limits[0], limits[1], limits[2]), _bin(h, n_bins) * n_bins + _bin(g, n_bins)
+    encode_one(h, g, dist, enc, states, j)
+    return classify_one(h, g, dist, limits[0], limits[1], limits[2])
 
 
 observe_state_one = compiled(observe_state_one, inline=True)
 
 
-def _observe_states_kernel(st, ids, hitch_offset, back, build, limits, n_bins, out, states):  # pragma: no cover
+def _observe_states_kernel(st, ids, hitch_offset, back, build, limits, enc, out, states):  # pragma: no cover
     for j in range(ids.shape[0]):
         i = ids[j]
-        out[j], states[j] = observe_state_one(st, i, hitch_offset[build[i]], back[build[i]], limits, n_bins)
+        out[j] = observe_state_one(st, i, hitch_offset[build[i]], back[build[i]], limits, enc, states, j)
 
 
 _observe_states_kernel = compiled(_observe_states_kernel)
@@ -282,6 +285,7 @@ class KinematicBackend(Observable):
         self._back = np.array([g.trailer_length_m + g.rear_overhang_m for g in self.builds])
         *limits, self._nb = classify_args(task)
         self._limits = np.array(limits)
+        self._enc = encoding_args(task)
         # per build, for reset_at_start: start_pose adds these two one after the other
         self._trailer = np.array([g.trailer_length_m for g in self.builds])
         self._overhang = np.array([g.rear_overhang_m for g in self.builds])
@@ -348,11 +352,11 @@ class KinematicBackend(Observable):
         :func:`memetic_mj.rig.task.state_index` of :meth:`observe_task`, in one compiled pass."""
         if not self.exact:
             h, g, d = self.observe_task(ids)
-            return classify(h, g, d, self.task), state_index(h, g, self.task.n_bins)
+            return classify(h, g, d, self.task), observed_states(h, g, d, self.task)
         ids = np.ascontiguousarray(ids, dtype=np.int64)
-        out, states = np.empty(len(ids), dtype=np.int8), np.empty(len(ids), dtype=np.int64)
-        _observe_states_kernel(self._st, ids, self._hitch, self._back, self._slot_build, self._limits, self._nb, out, states)
-        return out, states
+        out, states = np.empty(len(ids), dtype=np.int8), np.empty((len(ids), self.task.memes_per_step), dtype=np.int64)
+        _observe_states_kernel(self._st, ids, self._hitch, self._back, self._slot_build, self._limits, self._enc, out, states)
+        return out, states[:, 0] if states.shape[1] == 1 else states
 
     def fused_state(self) -> tuple | None:
         """The arrays :func:`memetic_mj.engine.fused.kinematic_steps_kernel` reads and advances (the
@@ -360,7 +364,7 @@ class KinematicBackend(Observable):
         the compiled exact one. Valid until the next :meth:`allocate`."""
         if not self.exact:
             return None
-        return (self._st, self._hitch, self._back, self._slot_build, self._limits, self._nb, self._k)
+        return (self._st, self._hitch, self._back, self._slot_build, self._limits, self._enc, self._k)
 
     def step_actions(self, ids: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """Advance rigs ``ids`` one control period under discrete ``actions`` (0 left, 1 right)."""

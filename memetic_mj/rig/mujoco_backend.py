@@ -31,7 +31,7 @@ from memetic_mj.jit import compiled
 from memetic_mj.rig.geometry import Geometry, geometry_from_model, stack_geometries
 from memetic_mj.rig.observers import Observable
 from memetic_mj.rig.physics import build_models, model_layout_geometry, wheel_commands, write_start, yaw_from_xmat
-from memetic_mj.rig.task import GOAL_XY, Pose, _bin, classify_args, classify_one, steer_command
+from memetic_mj.rig.task import GOAL_XY, Pose, classify_args, classify_one, encode_one, encoding_args, steer_command
 
 
 def observe_site_one(site_xpos, xmat, i, rear_site, truck, trailer, gx, gy):  # pragma: no cover - compiled
@@ -59,12 +59,12 @@ _observe_sites_kernel = compiled(_observe_sites_kernel)
 
 
 def _observe_site_states_kernel(  # pragma: no cover - compiled
-    site_xpos, xmat, ids, rear_site, truck, trailer, gx, gy, limits, n_bins, out, states
+    site_xpos, xmat, ids, rear_site, truck, trailer, gx, gy, limits, enc, out, states
 ):
     for j in range(ids.shape[0]):
         h, g, d = observe_site_one(site_xpos, xmat, ids[j], rear_site, truck, trailer, gx, gy)
         out[j] = classify_one(h, g, d, limits[0], limits[1], limits[2])
-        states[j] = _bin(h, n_bins) * n_bins + _bin(g, n_bins)
+        encode_one(h, g, d, enc, states, j)
 
 
 _observe_site_states_kernel = compiled(_observe_site_states_kernel)
@@ -139,6 +139,7 @@ class MujocoBackend(Observable):
         self._models_stale = self._starts_stale = False
         *limits, self._nb = classify_args(task)
         self._limits = np.array(limits)
+        self._enc = encoding_args(task)
         lay = self.layout  # what the compiled observation reads: the sites, the bodies, the goal
         self._sites = (lay.trailer_rear_site, lay.truck_body, lay.trailer_body, float(GOAL_XY[0]), float(GOAL_XY[1]))
         self._deferring = False  # a step's physics runs: resets wait in _pending until it is done
@@ -281,9 +282,9 @@ class MujocoBackend(Observable):
         """(outcome codes, discrete states) of rigs ``ids``: :func:`memetic_mj.rig.task.classify` and
         :func:`memetic_mj.rig.task.state_index` of :meth:`observe_task`, in one compiled pass."""
         ids = np.ascontiguousarray(ids, dtype=np.int64)
-        out, states = np.empty(len(ids), dtype=np.int8), np.empty(len(ids), dtype=np.int64)
-        _observe_site_states_kernel(self._site_xpos, self._xmat, ids, *self._sites, self._limits, self._nb, out, states)
-        return out, states
+        out, states = np.empty(len(ids), dtype=np.int8), np.empty((len(ids), self.task.memes_per_step), dtype=np.int64)
+        _observe_site_states_kernel(self._site_xpos, self._xmat, ids, *self._sites, self._limits, self._enc, out, states)
+        return out, states[:, 0] if states.shape[1] == 1 else states
 
     def step(self, ids: np.ndarray, steer_rad: np.ndarray, beside=None) -> np.ndarray:
         """Advance rigs ``ids`` (ascending) one control period; returns a diverged flag per rig.

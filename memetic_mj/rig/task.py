@@ -135,6 +135,66 @@ def state_index(hitch: np.ndarray, goal: np.ndarray, n_bins: int) -> np.ndarray:
     return (hb * n_bins + gb).reshape(shape)
 
 
+def encode_one(h, g, d, enc, states, j):  # pragma: no cover - compiled
+    """Write the memes active at observation (hitch ``h``, goal ``g``, distance ``d``) into row
+    ``j`` of ``states`` (one per tiling): :meth:`memetic_mj.encoding.Encoding.active`, compiled.
+    ``enc`` is :func:`encoding_args`: (n_bins, uniform, edges, n_edges, stride, base)."""
+    n_bins, uniform, edges, n_edges, stride, base = enc
+    if uniform:  # the paper's grid, exactly as before encodings
+        states[j, 0] = _bin(h, n_bins) * n_bins + _bin(g, n_bins)
+        return
+    for t in range(base.shape[0]):
+        m = base[t]
+        for a in range(3):
+            ne = n_edges[t, a]
+            if ne == 0:
+                continue
+            v = h if a == 0 else (g if a == 1 else d)
+            lo, hi = 0, ne  # the number of edges at or below v (NaN: none)
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if edges[t, a, mid] <= v:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            m += lo * stride[t, a]
+        states[j, t] = m
+
+
+encode_one = compiled(encode_one, inline=True)
+
+
+def _encode_kernel(hitch, goal, dist, enc, states):  # pragma: no cover - compiled
+    for j in range(hitch.shape[0]):
+        encode_one(hitch[j], goal[j], dist[j], enc, states, j)
+
+
+_encode_kernel = compiled(_encode_kernel)
+
+
+def encoding_args(task: TaskConfig) -> tuple:
+    """The task's encoding as the compiled kernels take it (:func:`encode_one`'s ``enc``)."""
+    tl = task.encoding.tilings(task)
+    return (int(task.n_bins), bool(tl.uniform), tl.edges, tl.n_edges, tl.stride, tl.base)
+
+
+def encode(hitch, goal, dist, task: TaskConfig) -> np.ndarray:
+    """(n, k) memes active at each observation under the task's encoding (compiled); the
+    paper's grid gives :func:`state_index` as its one column."""
+    shape, (h, g, d) = _flat(hitch, goal, dist)
+    states = np.empty((h.shape[0], task.memes_per_step), np.int64)
+    _encode_kernel(h, g, d, encoding_args(task), states)
+    return states
+
+
+def observed_states(hitch, goal, dist, task: TaskConfig) -> np.ndarray:
+    """The engine's states: (n,) for an encoding of one tiling, (n, k) for several."""
+    if task.encoding.default:
+        return state_index(hitch, goal, task.n_bins)
+    st = encode(hitch, goal, dist, task)
+    return st[:, 0] if st.shape[1] == 1 else st
+
+
 def steer_command(actions: np.ndarray, task: TaskConfig) -> np.ndarray:
     """Bicycle-equivalent steering angle (rad) of discrete actions (0 = left, 1 = right)."""
     return np.where(np.asarray(actions) == LEFT, task.steer_rad, -task.steer_rad)

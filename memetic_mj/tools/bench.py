@@ -100,18 +100,21 @@ def kinematic_bare_step_per_s(cfg: Config, n: int, repeats: int, steps: int = 50
     return _best(once, repeats)
 
 
-def kinematic_steps_per_s(cfg: Config, n: int, repeats: int, variant: str = "compiled") -> float:
+def kinematic_steps_per_s(cfg: Config, n: int, repeats: int, variant: str = "compiled", encoding=None) -> float:
     """Robot-control-steps/s of the trials engine on ``n`` kinematic rigs (one trial each of a
     random table, RL traces on). ``variant``: "compiled" (the backend's kernels), "numpy" (the
     same exact step and observation in NumPy), "rk4" (the first wave's NumPy RK4) or "mixed"
     (the compiled kernels on a fleet of 50 builds, every dimension spread by +-30 %, rig i of
-    build i % 50)."""
+    build i % 50). ``encoding``: a meme encoding in place of the paper's grid (the compiled
+    kernels; equal votes where it votes)."""
     from memetic_mj.engine.trials import run_trials
     from memetic_mj.learners.base import random_tables
     from memetic_mj.rig import make_backend
     from memetic_mj.rig.task import sample_start
 
     task = cfg.task if variant != "rk4" else dataclasses.replace(cfg.task, kinematic_integrator="rk4")
+    if encoding is not None:
+        task = dataclasses.replace(task, encoding=encoding).validate()
     builds = None
     if variant == "mixed":
         from memetic_mj.config import Fleet
@@ -126,7 +129,7 @@ def kinematic_steps_per_s(cfg: Config, n: int, repeats: int, variant: str = "com
     rng = np.random.default_rng(0)
 
     def once():
-        tables = random_tables(rng, (n, cfg.task.n_states))
+        tables = random_tables(rng, (n, task.n_states))
         g, h = sample_start(rng, (n,), cfg.task)
         t0 = time.perf_counter()
         res = run_trials(be, tables, g, h, task, cfg.rl, builds=builds)
@@ -558,6 +561,14 @@ def _learner_cases(cfg: Config) -> list[tuple[str, object, Config]]:
     return out
 
 
+def bench_encodings() -> list:
+    """The meme encodings ``bench`` times beside the paper's grid: every built-in other than the
+    grid, at its defaults."""
+    from memetic_mj.encoding import BUILTIN
+
+    return [cls() for kind, cls in BUILTIN.items() if kind != "grid"]
+
+
 def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     r = {"machine": machine()}
     reps = 1 if quick else 2
@@ -574,6 +585,17 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     p = paired_ratio(lambda: kinematic_steps_per_s(cfg, n_kin, 3), lambda: kinematic_bare_step_per_s(cfg, n_kin, 3), pairs)
     r["kinematic_engine_over_bare_step"], r["kinematic_engine_over_bare_step_pairs"] = p["median"], p
     r["kinematic_robot_steps_per_s_N5000_mixed_fleet"] = kinematic_steps_per_s(cfg, n_kin, 10, "mixed")
+    log("kinematic engine under each meme encoding, beside the paper's grid ...")
+    r["encoding_over_grid"], r["encoding_over_grid_pairs"] = {}, {}
+    for enc in bench_encodings():
+        kinematic_steps_per_s(cfg, n_kin, 1, encoding=enc)  # its kernels' first call compiles
+        r[f"kinematic_robot_steps_per_s_N5000_{enc.kind}"] = kinematic_steps_per_s(cfg, n_kin, 10, encoding=enc)
+        p = paired_ratio(
+            lambda enc=enc: kinematic_steps_per_s(cfg, n_kin, 3, encoding=enc),
+            lambda: kinematic_steps_per_s(cfg, n_kin, 3),
+            pairs,
+        )
+        r["encoding_over_grid"][enc.kind], r["encoding_over_grid_pairs"][enc.kind] = p["median"], p
     p = paired_ratio(lambda: kinematic_steps_per_s(cfg, n_kin, 3, "mixed"), lambda: kinematic_steps_per_s(cfg, n_kin, 3), pairs)
     r["mixed_fleet_over_identical"], r["mixed_fleet_over_identical_pairs"] = p["median"], p
     n_mj, k_mj = (50, 60) if quick else (200, 400)
@@ -651,6 +673,14 @@ def format_table(r: dict) -> str:
             f"({r['mixed_fleet_over_identical']:.2f} x the identical fleet{_pairs(r.get('mixed_fleet_over_identical_pairs'))})",
         ),
     ]
+    for kind, ratio in r.get("encoding_over_grid", {}).items():
+        rows.append(
+            (
+                f"same, meme encoding {kind}",
+                f"{r[f'kinematic_robot_steps_per_s_N5000_{kind}']:,.0f} robot-control-steps/s "
+                f"({ratio:.2f} x the paper's grid{_pairs(r['encoding_over_grid_pairs'][kind])})",
+            )
+        )
     for th in (1, 2):
         x = r[f"mujoco_threads{th}"]
         rows.append(

@@ -257,17 +257,18 @@ def format_plan(p: dict) -> str:  # pragma: no mutate block (report wording)
         if p.get("claims")
         else f"reproduce --backend {p['backend']} --runs {p['runs']}"
     )
+    w = max([15, *(len(r["experiment"]) + 2 for r in p["experiments"])])  # the name column fits the longest name
     lines = [
         f"study: {head}; speed {p['rate_per_core']:,.0f} {p['unit']}/s per core",
         "",
-        f"{'experiment':<15}{'trials':>12}{'steps/trial':>13}{p['unit']:>22}{'core-hours':>12}  lengths from",
+        f"{'experiment':<{w}}{'trials':>12}{'steps/trial':>13}{p['unit']:>22}{'core-hours':>12}  lengths from",
     ]
     for r in p["experiments"]:
         lines.append(
-            f"{r['experiment']:<15}{r['trials']:>12,}{r['mean_trial_steps']:>13.1f}{r['sim_steps']:>22,}"
+            f"{r['experiment']:<{w}}{r['trials']:>12,}{r['mean_trial_steps']:>13.1f}{r['sim_steps']:>22,}"
             f"{r['core_hours']:>12.2f}  {r['lengths_from']}"
         )
-    lines += [f"{'total':<15}{'':>12}{'':>13}{p['sim_steps']:>22,}{p['core_hours']:>12.2f}", ""]
+    lines += [f"{'total':<{w}}{'':>12}{'':>13}{p['sim_steps']:>22,}{p['core_hours']:>12.2f}", ""]
     if p.get("left_out"):
         pins = ", ".join(f"{k} ({v})" for k, v in p["left_out"].items())
         lines += [f"left out (the study pins them to another backend, not costed at this rate): {pins}", ""]

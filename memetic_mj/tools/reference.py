@@ -191,7 +191,29 @@ def config_reference() -> str:
                 rng = " \\| ".join(f"`{c}`" for c in choices)
             out.append(f"| `{f.name}` | {_esc(kind)} | `{default!r}` | {_unit(f.name)} | {rng} | {_esc(docs.get(f.name, ''))} |")
         out.append("")
-    return "\n".join(out) + "\n"
+    return "\n".join(out + encoding_reference()) + "\n"
+
+
+def encoding_reference() -> list[str]:
+    """The ``[encoding]`` section's lines: ``kind``, then each built-in kind's parameters."""
+    from memetic_mj.config import field_docs
+    from memetic_mj.encoding import BUILTIN, keys
+
+    out = ["## [encoding]", "", _esc((inspect.getdoc(__import__("memetic_mj.encoding").encoding) or "").split("\n\n")[0]), ""]
+    out += [f"`kind`: one of {', '.join(f'`{k}` ({c.title})' for k, c in BUILTIN.items())}; default `grid`.", ""]
+    for kind, cls in BUILTIN.items():
+        docs = {}
+        for base in reversed(cls.__mro__):
+            if dataclasses.is_dataclass(base):
+                docs |= field_docs(base)
+        out += [f'`kind = "{kind}"` ({cls.title}):', "", "| key | type | default | range | meaning |", "|---|---|---|---|---|"]
+        for key, name in keys(cls).items():
+            f = next(f for f in dataclasses.fields(cls) if f.name == name)
+            lo, hi = f.metadata.get("range", ("", ""))
+            kind_t = f.type if isinstance(f.type, str) else f.type.__name__
+            out.append(f"| `{key}` | {kind_t} | `{f.default!r}` | [{lo}, {hi}] | {_esc(docs.get(name, ''))} |")
+        out.append("")
+    return out
 
 
 def pages(parser: argparse.ArgumentParser) -> dict[str, str]:

@@ -81,10 +81,12 @@ class SubstepRecorder(BackendObserver):
 
 
 def simulate(
-    task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.Generator, threads=1, build: int = 0
+    task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.Generator, threads=1, build: int = 0, votes=None
 ) -> list[Episode]:
     """Run ``episodes`` trials of one policy table from sampled start states, recorded, on the
-    rig of the fleet's build ``build`` (0 for identical robots)."""
+    rig of the fleet's build ``build`` (0 for identical robots); ``votes`` (S,): its memes'
+    signed votes, under an encoding that votes (default: equal votes). A decision's state is
+    its meme (an int), or the tuple of its active memes."""
     be = MujocoBackend(task, threads=threads)
     rec = be.add_observer(SubstepRecorder())
     g, h = sample_start(rng, (episodes,), task)
@@ -95,11 +97,12 @@ def simulate(
         log.append((t, ids.copy(), states.copy(), actions.copy(), hitch, goal))
 
     builds = np.full(episodes, build) if len(be.builds) > 1 else None
-    res = run_trials(be, np.repeat(table[None], episodes, axis=0), g, h, task, on_step=on_step, builds=builds)
+    votes = None if votes is None else np.repeat(np.asarray(votes, float)[None], episodes, axis=0)
+    res = run_trials(be, np.repeat(table[None], episodes, axis=0), g, h, task, on_step=on_step, builds=builds, votes=votes)
     out = []
     for i in range(episodes):  # unpacking the recording, once per episode
         decisions = [
-            (t, int(s[k]), int(a[k]), float(hh[k]), float(gg[k]))
+            (t, int(s[k]) if s.ndim == 1 else tuple(s[k].tolist()), int(a[k]), float(hh[k]), float(gg[k]))
             for t, ids, s, a, hh, gg in log
             for k in np.flatnonzero(ids == i)
         ]
@@ -112,20 +115,27 @@ PICKS = ("any", "failure", "success")
 
 
 def simulate_picked(
-    task: TaskConfig, table: np.ndarray, episodes: int, rng: np.random.Generator, pick: str, max_starts: int = 200, build: int = 0
+    task: TaskConfig,
+    table: np.ndarray,
+    episodes: int,
+    rng: np.random.Generator,
+    pick: str,
+    max_starts: int = 200,
+    build: int = 0,
+    votes=None,
 ) -> tuple[list[Episode], int]:
     """``episodes`` recorded trials whose outcome is ``pick`` (a failure: anything but success),
     from the start states ``rng`` draws in turn, batch by batch (at most ``max_starts``), and how
     many starts were drawn. ``any`` is :func:`simulate`."""
     if pick == "any":
-        return simulate(task, table, episodes, rng, build=build), episodes
+        return simulate(task, table, episodes, rng, build=build, votes=votes), episodes
     if pick not in PICKS:
         raise ConfigError(f"--pick must be one of {', '.join(PICKS)}, got {pick!r}")
     kept: list[Episode] = []
     drawn = 0
     while len(kept) < episodes and drawn < max_starts:
         batch = min(max(2 * episodes, 8), max_starts - drawn)
-        eps = simulate(task, table, batch, rng, build=build)
+        eps = simulate(task, table, batch, rng, build=build, votes=votes)
         drawn += batch
         want = [e for e in eps if (e.outcome == Outcome.SUCCESS) == (pick == "success")]
         kept += want[: episodes - len(kept)]
@@ -140,13 +150,15 @@ def simulate_picked(
 def load_policy(
     policy: str, run: int, task: TaskConfig | None, rng: np.random.Generator, robot: int | None = None, model: str | None = None
 ):
-    """(table, task, label, build) for ``policy``: a train output folder, 'random', 'left' or
-    'right'. ``robot``: that individual's table of a population learner's run (default: the
-    run's best), on its own build of a mixed fleet (robot i drives build i % the fleet's size;
-    a single-robot learner's run r drives build r % size). ``model``: the MJCF rig to show it on
-    (default: the task's); a MuJoCo-trained policy shown on a rig other than its own (by SHA-256)
+    """(table, votes, task, label, build) for ``policy``: a train output folder, 'random', 'left'
+    or 'right'; ``votes`` (S,) are its memes' signed votes under an encoding that votes (as the
+    learner acts on them; None: equal votes, or an encoding of one meme a step). ``robot``: that
+    individual's table of a population learner's run (default: the run's best), on its own build
+    of a mixed fleet (robot i drives build i % the fleet's size; a single-robot learner's run r
+    drives build r % size). ``model``: the MJCF rig to show it on (default: the task's); a
+    MuJoCo-trained policy shown on a rig other than its own (by SHA-256)
     is said on stderr."""
-    table, task, label, build, trained_on = _load_policy(policy, run, task, rng, robot)
+    table, votes, task, label, build, trained_on = _load_policy(policy, run, task, rng, robot)
     if model is not None:
         task = task.with_model(model)
     if trained_on is not None:
@@ -158,11 +170,11 @@ def load_policy(
                 f"(give --model the rig it ran on to see it there)",
                 file=sys.stderr,
             )
-    return table, task, label, build
+    return table, votes, task, label, build
 
 
 def _load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.Generator, robot: int | None):
-    """:func:`load_policy`'s (table, task, label, build) and the SHA-256 of the rig a MuJoCo
+    """:func:`load_policy`'s (table, votes, task, label, build) and the SHA-256 of the rig a MuJoCo
     result trained on (None for a baseline or a kinematic result)."""
     if policy in ("random", "left", "right"):
         if robot is not None:
@@ -172,7 +184,7 @@ def _load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.
             table = random_tables(rng, (task.n_states,))
         else:
             table = np.full(task.n_states, LEFT if policy == "left" else 1 - LEFT, dtype=np.int8)
-        return table, task, f"{policy} policy", 0, None
+        return table, None, task, f"{policy} policy", 0, None
     d = Path(policy)
     if not d.is_dir():
         what = "is a file, not" if d.exists() else "is neither random, left, right nor"
@@ -210,7 +222,14 @@ def _load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.
         g = build_geometries(task)[build]
         label += f", build {build}: trailer {g.trailer_length_m:.2f} m, hitch {g.hitch_offset_m:.2f} m"
         label += f", wheelbase {g.wheelbase_m:.2f} m"
-    return table.astype(np.int8), task, label, build, meta.get("model_sha256")
+    votes = None
+    if task.memes_per_step > 1 and robot is None:  # the run's best, as the learner acts on it
+        from memetic_mj.learners import get_learner
+
+        votes = get_learner(meta.get("learner", "")).saved_votes(task, {"best": tables} | dict(arrays))[run]
+    elif task.memes_per_step > 1 and "scores" in arrays:  # one robot's own table and scores
+        votes = task.encoding.vote_weights(table, arrays["scores"][run, robot])
+    return table.astype(np.int8), votes, task, label, build, meta.get("model_sha256")
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -234,6 +253,22 @@ def frame_plan(episodes: list[Episode], fps: int, dt_s: float) -> list[tuple[int
             plan.append((e, min(n_sub, int(round(i / fps / dt_s))), False))
         plan += [(e, n_sub, True)] * fps
     return plan
+
+
+def meme_text(task: TaskConfig, state) -> str:
+    """The overlay's words for a decision's active memes: the paper's cell and its bins; a
+    meme's plane and cell; or, with several a step, each tiling's meme and that they vote."""
+    nb = task.n_bins
+    if task.encoding.default:
+        return f"cell {state:2d} (hitch bin {state // nb}, goal bin {state % nb})"
+    if isinstance(state, tuple):
+        return f"memes {' '.join(str(s) for s in state)} (vote of {len(state)} tilings)"
+    for plane in reversed(task.encoding.planes(task)):
+        if state >= plane.base:
+            i, j = divmod(state - plane.base, plane.shape[1])
+            where = f"{plane.label}, " if plane.label else ""
+            return f"meme {state:3d} ({where}hitch cell {i}, goal cell {j})"
+    return f"meme {state}"
 
 
 def render_video(
@@ -283,12 +318,11 @@ def render_video(
                 ep = episodes[e]
                 step = min(k // layout.nsub, len(ep.decisions) - 1)
                 t, state, action, hitch, goal = ep.decisions[step]
-                nb = task.n_bins
                 steer = "left" if action == LEFT else "right"
                 lines = [
                     f"{label}  trial {e + 1}/{len(episodes)}  t = {k * dt:5.1f} s",
                     f"hitch {np.degrees(hitch):+6.1f} deg   goal {np.degrees(goal):+6.1f} deg",
-                    f"cell {state:2d} (hitch bin {state // nb}, goal bin {state % nb})  steer {steer}",
+                    f"{meme_text(task, state)}  steer {steer}",
                 ]
                 raw = maker.frame(ep.qpos[k], ep.rear_xy[: k + 1])
                 big = OUTCOME_TEXT.get(Outcome(ep.outcome)) if hold else None

@@ -80,7 +80,7 @@ def test_sarsa_updates_only_the_runs_whose_trial_took_a_step(cfg):
 
     c = dataclasses.replace(cfg, sarsa=SarsaConfig(alpha=0.5, lam=0.5, epsilon=0.0, gamma=1.0))
     state = SARSA.init(c, [None] * 3, steps=1)
-    state["prev_state"][:], state["prev_action"][:] = [3, 4, 5], [RIGHT, LEFT, RIGHT]
+    state["prev_state"][:], state["prev_action"][:] = [[3], [4], [5]], [RIGHT, LEFT, RIGHT]
     told = Told(np.array([[Outcome.SUCCESS], [Outcome.JACKKNIFE], [Outcome.SUCCESS]], np.int8), np.array([[0], [1], [2]]))
     SARSA.tell(c, state, np.arange(3), None, told, last=False)
     want = np.zeros_like(state["q"])

@@ -143,7 +143,7 @@ def test_the_decide_step_returns_and_lists_the_trials_that_ended():
     m, n_states, max_steps = 6, 4, 50
     ids = np.array([0, 1, 2, 3, 4, 5], np.int64)
     out = np.array([R, S, R, R, R, J], np.int8)
-    states = np.array([2, 0, 1, 3, 1, 0], np.int64)
+    states = np.array([[2], [0], [1], [3], [1], [0]], np.int64)  # one meme a step
     t = np.array([7, 9, max_steps, 3, 11, 4], np.int64)
     diverged = np.array([False, False, False, True, False, False])
     active = np.ones(m, bool)
@@ -155,9 +155,10 @@ def test_the_decide_step_returns_and_lists_the_trials_that_ended():
     fin_ids, done_jobs, run_ids = np.full(m, -9, np.int64), np.full(m, -9, np.int64), np.full(m, -9, np.int64)
     actions = np.full(m, -9, np.int8)
     z = np.zeros(1)
-    traces = (np.zeros((1, 1)), np.zeros((1, 1), np.int16), np.zeros(1, np.int64), np.zeros(1, np.int64), z, z, 0.0, False, False)
+    traces = (np.zeros((1, 1)), np.zeros((1, 256), np.int16), np.zeros((1, 1), np.int64), np.zeros(1, np.int64), z, z, 0.0)
+    traces += (False, False)
     n_fin, n_done, n_run = decide_kernel(
-        ids, out, states, t, max_steps, diverged, active, slot_table, n_states, *traces,
+        ids, out, states, t, max_steps, diverged, active, slot_table, np.zeros((1, 1)), n_states, *traces,
         np.zeros(1, np.int64), False, np.zeros(m, np.int64), slot_dest, np.zeros(m, np.int64), slot_job,
         c_outcome, c_length, np.zeros((1, 1)), job_remaining, fin_ids, done_jobs, run_ids, actions,
     )  # fmt: skip
