@@ -56,41 +56,72 @@ ENTRY_POINTS = "memetic_mj.encodings"
 
 
 @dataclass(frozen=True)
+class Regular:
+    """An axis cut into ``cells`` cells of equal width: value v is in cell
+    floor((v - origin) * scale), clipped to [0, cells - 1] (NaN: cell 0). One multiply and a
+    floor, where :class:`Tilings`' edges take a search."""
+
+    origin: float
+    scale: float  # 1 / the cells' width
+    cells: int
+
+    def edges(self) -> np.ndarray:
+        """The interior edges (for pictures; the cells are the formula's)."""
+        return self.origin + np.arange(1, self.cells) / self.scale
+
+    def cell(self, v: np.ndarray) -> np.ndarray:
+        x = np.floor((np.asarray(v, float) - self.origin) * self.scale)
+        return np.where(np.isnan(x), 0, np.clip(np.nan_to_num(x), 0, self.cells - 1)).astype(np.int64)
+
+
+@dataclass(frozen=True)
 class Tilings:
     """An encoding as the compiled hot path takes it: ``k`` axis-aligned grids over (hitch,
-    goal, distance). On tiling t, axis a's cell is the number of its interior edges
-    ``edges[t, a, :n_edges[t, a]]`` (ascending) at or below the value (NaN: cell 0), and the
-    active meme is ``base[t] + sum_a cell_a * stride[t, a]``. ``uniform``: the paper's grid,
-    computed exactly as the first waves did (floor of the scaled angle), not from edges."""
+    goal, distance). On tiling t, axis a's cell is, for a :class:`Regular` axis
+    (``scale[t, a] > 0``), floor((v - origin) * scale) clipped to its ``n_edges + 1`` cells, and
+    otherwise the number of its interior edges ``edges[t, a, :n_edges[t, a]]`` (ascending) at or
+    below the value (NaN: cell 0); the active meme is ``base[t] + sum_a cell_a * stride[t, a]``.
+    ``uniform``: the paper's grid, computed exactly as the first waves did (floor of the scaled
+    angle)."""
 
     edges: np.ndarray  # (k, 3, E) float64, padded with +inf
     n_edges: np.ndarray  # (k, 3) int64
     stride: np.ndarray  # (k, 3) int64
     base: np.ndarray  # (k,) int64
     uniform: bool = False
+    origin: np.ndarray | None = None  # (k, 3) float64: a Regular axis's origin
+    scale: np.ndarray | None = None  # (k, 3) float64: a Regular axis's scale, 0 for an axis of edges
 
     @property
     def k(self) -> int:
         return int(self.base.shape[0])
 
     @classmethod
-    def of(cls, grids: list[tuple[int, list[np.ndarray], list[int]]], uniform: bool = False) -> Tilings:
-        """From ``(base, [edges per axis], [stride per axis])`` per tiling (empty edges: the
-        axis is not cut)."""
-        k, e = len(grids), max(1, max(len(x) for _, axes, _ in grids for x in axes))
+    def of(cls, grids: list[tuple[int, list, list[int]]], uniform: bool = False) -> Tilings:
+        """From ``(base, [axis] * 3, [stride per axis])`` per tiling, each axis an array of
+        interior edges (empty: the axis is not cut) or a :class:`Regular` axis."""
+        k = len(grids)
+        e = max(1, max(len(x) for _, axes, _ in grids for x in axes if not isinstance(x, Regular)))
         edges = np.full((k, 3, e), np.inf)
         n_edges = np.zeros((k, 3), np.int64)
+        origin, scale = np.zeros((k, 3)), np.zeros((k, 3))
         for t, (_, axes, _) in enumerate(grids):
             for a, x in enumerate(axes):
-                edges[t, a, : len(x)] = x
-                n_edges[t, a] = len(x)
+                if isinstance(x, Regular):
+                    origin[t, a], scale[t, a], n_edges[t, a] = x.origin, x.scale, x.cells - 1
+                else:
+                    edges[t, a, : len(x)] = x
+                    n_edges[t, a] = len(x)
         stride = np.array([list(s) for _, _, s in grids], np.int64).reshape(k, 3)
         base = np.array([b for b, _, _ in grids], np.int64)
-        return cls(edges, n_edges, stride, base, uniform)
+        return cls(edges, n_edges, stride, base, uniform, origin, scale)
 
     def args(self) -> tuple:
         """The arrays as the compiled kernels take them (:func:`memetic_mj.rig.task.encode_one`)."""
-        return (self.uniform, self.edges, self.n_edges, self.stride, self.base)
+        k = self.k
+        origin = np.zeros((k, 3)) if self.origin is None else self.origin
+        scale = np.zeros((k, 3)) if self.scale is None else self.scale
+        return (self.uniform, self.edges, self.n_edges, self.stride, self.base, origin, scale)
 
 
 @dataclass(frozen=True)
@@ -187,11 +218,17 @@ class Encoding:
             cells = [np.where(np.isnan(c), 0, c).astype(np.int64) for c in cells]
             return (cells[0] * n + cells[1])[:, None]
         out = np.empty((len(h), tl.k), np.int64)
+        _, _, _, _, _, origin, scale = tl.args()
         for t in range(tl.k):
             m = np.full(len(h), tl.base[t])
             for a, v in enumerate((h, g, d)):
-                e = tl.edges[t, a, : tl.n_edges[t, a]]
-                cell = np.where(np.isnan(v), 0, np.searchsorted(e, v, side="right"))
+                if tl.n_edges[t, a] == 0:
+                    continue
+                if scale[t, a] > 0:
+                    cell = Regular(origin[t, a], scale[t, a], int(tl.n_edges[t, a]) + 1).cell(v)
+                else:
+                    e = tl.edges[t, a, : tl.n_edges[t, a]]
+                    cell = np.where(np.isnan(v), 0, np.searchsorted(e, v, side="right"))
                 m += cell * tl.stride[t, a]
             out[:, t] = m
         return out
@@ -274,10 +311,10 @@ class TileCoding(Encoding):
         n = self.tilings_n
         return t / n, (3 * t % n) / n
 
-    def _axis(self, n: int, offset: float) -> np.ndarray:
-        """The n interior edges of a tiling axis shifted down by ``offset`` of a bin (n + 1 cells)."""
-        w = math.pi / n
-        return -_HALF + w * (np.arange(1, n + 1) - offset)
+    def _axis(self, n: int, offset: float) -> Regular:
+        """A tiling axis of n + 1 cells of the grid's width (180 deg / n), shifted down by
+        ``offset`` of a cell: its edges at -90 deg + width (j - offset), j = 1..n."""
+        return Regular(-_HALF - offset * math.pi / n, n / math.pi, n + 1)
 
     def tilings(self, task) -> Tilings:
         n, c = task.n_bins, task.n_bins + 1
@@ -292,8 +329,8 @@ class TileCoding(Encoding):
         out = []
         for t in range(self.tilings_n):
             oh, og = self._offsets(t)
-            he = np.concatenate([[-_HALF], self._axis(n, oh), [_HALF]])
-            ge = np.concatenate([[-_HALF], self._axis(n, og), [_HALF]])
+            he = np.concatenate([[-_HALF], self._axis(n, oh).edges(), [_HALF]])
+            ge = np.concatenate([[-_HALF], self._axis(n, og).edges(), [_HALF]])
             out.append(Plane(t * c * c, np.minimum(he, _HALF), np.minimum(ge, _HALF), f"tiling {t}"))
         return out
 

@@ -83,11 +83,15 @@ def test_tile_coding_activates_one_tile_per_offset_tiling():
     assert encode(D(10.0), D(-10.0), 4.0, task)[0].tolist() == want
     assert enc.active(D(10.0), D(-10.0), 4.0, task)[0].tolist() == want
     assert encode(0.0, 0.0, 4.0, task)[0].tolist() == [40, 121, 202, 283]
-    # tiling 1's hitch edge at -90 + 22.5 * 0.75 deg: on it, cell 1; just below, cell 0
-    edge = enc.tilings(task).edges[1, 0, 0]
+    # tiling 1's first hitch edge is at -90 + 22.5 * 0.75 deg: just above it cell 1, just below cell 0
+    (edge,) = enc.planes(task)[1].hitch_edges[1:2]
     assert math.isclose(math.degrees(edge), -90 + 22.5 * 0.75)
-    assert encode(edge, 0.0, 4.0, task)[0, 1] == 81 + 1 * 9 + 4
-    assert encode(np.nextafter(edge, -2), 0.0, 4.0, task)[0, 1] == 81 + 0 * 9 + 4
+    assert encode(edge + 1e-12, 0.0, 4.0, task)[0, 1] == 81 + 1 * 9 + 4
+    assert encode(edge - 1e-12, 0.0, 4.0, task)[0, 1] == 81 + 0 * 9 + 4
+    tl = enc.tilings(task)
+    assert (tl.scale > 0)[:, :2].all() and (tl.scale[:, 2] == 0).all()  # equal cells on both angles: no search
+    # past the limits: the first and last tiles; the tiles cover the angles' whole range
+    assert encode(D(-120.0), D(120.0), 4.0, task)[0].tolist() == [0 * 9 + 8, 81 + 0 * 9 + 8, 162 + 8, 243 + 8]
     assert encode(np.nan, np.nan, 4.0, task)[0].tolist() == [0, 81, 162, 243]
 
 
@@ -178,6 +182,7 @@ def test_the_engine_acts_by_the_vote_on_both_of_its_paths(with_scores):
     tables, slow = _tile_trials(enc, scores, on_step=lambda t, ids, st, a: seen.append((ids.copy(), st.copy(), a.copy())))
     for ids, st, a in seen:
         votes = enc.vote_weights(tables[ids[:, None], st], None if scores is None else scores[ids[:, None], st])
+        votes = votes.astype(np.float32)  # as the engine holds them
         total = np.zeros(len(ids))
         for q in range(st.shape[1]):
             total += votes[:, q]

@@ -133,16 +133,13 @@ def decide_kernel(  # pragma: no cover - compiled
             for q in range(kk):
                 visits[slot_run[i] * n_states + states[j, q]] += 1
         t[i] += 1
-        a = slot_table[i, states[j, 0]]
-        if kk > 1:  # a vote of the active memes
+        if kk == 1:
+            actions[n_run] = slot_table[i, states[j, 0]]
+        else:  # a vote of the active memes; a tie goes to the first tiling's meme
             v = 0.0
             for q in range(kk):
                 v += slot_vote[i, states[j, q]]
-            if v > 0.0:
-                a = 1
-            elif v < 0.0:
-                a = 0
-        actions[n_run] = a
+            actions[n_run] = 1 if v > 0.0 else (0 if v < 0.0 else slot_table[i, states[j, 0]])
         run_ids[n_run] = i
         n_run += 1
     return n_fin, n_done, n_run

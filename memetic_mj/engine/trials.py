@@ -181,8 +181,9 @@ class Engine:
         self.slot_run = np.zeros(m, dtype=np.int64)
         self.slot_table = np.zeros((m, task.n_states), dtype=np.int8)
         self.k = task.memes_per_step  # memes active at each step
-        # each slot's signed meme votes, where the encoding votes (several memes a step)
-        self.slot_vote = np.zeros((m, task.n_states) if self.k > 1 else (1, 1))
+        # each slot's signed meme votes, where the encoding votes (several memes a step); float32:
+        # the vote is their sign, and half the memory of a large encoding's rows is 5 % of its speed
+        self.slot_vote = np.zeros((m, task.n_states) if self.k > 1 else (1, 1), np.float32)
         self.slot_per_step = np.zeros(m, dtype=bool)
         self.per_step_jobs = False  # has any job without tables started?
         self.t = np.zeros(m, dtype=np.int64)

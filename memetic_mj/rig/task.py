@@ -138,8 +138,12 @@ def state_index(hitch: np.ndarray, goal: np.ndarray, n_bins: int) -> np.ndarray:
 def encode_one(h, g, d, enc, states, j):  # pragma: no cover - compiled
     """Write the memes active at observation (hitch ``h``, goal ``g``, distance ``d``) into row
     ``j`` of ``states`` (one per tiling): :meth:`memetic_mj.encoding.Encoding.active`, compiled.
-    ``enc`` is :func:`encoding_args`: (n_bins, uniform, edges, n_edges, stride, base)."""
-    n_bins, uniform, edges, n_edges, stride, base = enc
+    ``enc`` is :func:`encoding_args`: (n_bins, uniform, edges, n_edges, stride, base, origin,
+    scale); an axis with ``scale > 0`` is regular (:class:`memetic_mj.encoding.Regular`).
+
+    One loop written out: a helper per axis, even compiled, costs numba a reference count of
+    every array it is passed, about 10x the arithmetic."""
+    n_bins, uniform, edges, n_edges, stride, base, origin, scale = enc
     if uniform:  # the paper's grid, exactly as before encodings
         states[j, 0] = _bin(h, n_bins) * n_bins + _bin(g, n_bins)
         return
@@ -147,16 +151,20 @@ def encode_one(h, g, d, enc, states, j):  # pragma: no cover - compiled
         m = base[t]
         for a in range(3):
             ne = n_edges[t, a]
-            if ne == 0:
+            if ne == 0:  # the axis is not cut
                 continue
             v = h if a == 0 else (g if a == 1 else d)
-            lo, hi = 0, ne  # the number of edges at or below v (NaN: none)
-            while lo < hi:
-                mid = (lo + hi) // 2
-                if edges[t, a, mid] <= v:
-                    lo = mid + 1
-                else:
-                    hi = mid
+            if scale[t, a] > 0.0:  # equal cells: floor((v - origin) * scale), clipped (NaN: 0)
+                x = math.floor((v - origin[t, a]) * scale[t, a]) if v == v else 0.0
+                lo = 0 if not x >= 0 else (ne if x > ne else int(x))
+            else:
+                lo, hi = 0, ne  # the number of edges at or below v (NaN compares false: none)
+                while lo < hi:
+                    mid = (lo + hi) // 2
+                    if edges[t, a, mid] <= v:
+                        lo = mid + 1
+                    else:
+                        hi = mid
             m += lo * stride[t, a]
         states[j, t] = m
 
@@ -175,7 +183,8 @@ _encode_kernel = compiled(_encode_kernel)
 def encoding_args(task: TaskConfig) -> tuple:
     """The task's encoding as the compiled kernels take it (:func:`encode_one`'s ``enc``)."""
     tl = task.encoding.tilings(task)
-    return (int(task.n_bins), bool(tl.uniform), tl.edges, tl.n_edges, tl.stride, tl.base)
+    uniform, edges, n_edges, stride, base, origin, scale = tl.args()
+    return (int(task.n_bins), bool(uniform), edges, n_edges, stride, base, origin, scale)
 
 
 def encode(hitch, goal, dist, task: TaskConfig) -> np.ndarray:
