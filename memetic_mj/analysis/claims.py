@@ -380,6 +380,7 @@ def write_claims(
         # what sets an experiment apart in a study that mixes them (absent where it does not)
         | ({"backend": s.backend} if s.backend != backend else {})
         | ({"regime": s.config.task.regime.label()} if not s.config.task.regime.nominal else {})
+        | ({"encoding": s.config.task.encoding.label()} if not s.config.task.encoding.default else {})
         | ({"init_from": str(s.init_from)} if s.init_from is not None else {})
         for n, s in specs.items()
     }
