@@ -85,6 +85,7 @@ nav:
       - Policies across regimes: results/transfer/TRANSFER.md
       - Fleets (kinematic): results/fleets/CLAIMS.md
       - Fleets on the rig: results/fleets_rig/CLAIMS.md
+      - Meme encodings: results/encodings/CLAIMS.md
       - Statistical size of the tests: results/stats/SIZE.md
       - Videos: results/videos.md
   - Reference:
