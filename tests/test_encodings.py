@@ -432,3 +432,60 @@ def test_the_asynchronous_schedule_votes_with_each_robots_own_scores(learner):
         flat = dataclasses.replace(cfg, task=task_with(TileCoding(tilings_n=3, vote_floor=1.0)))
         other = train(learner, flat, 4, 2, 15)
         assert not np.array_equal(out["length"], other["length"])
+
+
+def test_a_saved_policy_is_driven_as_its_learner_acts_on_it(tmp_path):
+    """render and transfer drive a saved run's best table with the votes its learner acts on:
+    RL's and memetic learning's scores, SARSA's Q(right) - Q(left), the GA's equal votes; and
+    a transfer job's trials are exactly run_trials' with those votes."""
+    from memetic_mj.learners import best_policies
+    from memetic_mj.tools.render import load_policy
+
+    enc = TileCoding(tilings_n=3)
+    cfg = cfg_with(enc)
+    for learner in ("rl", "memetic", "ga", "sarsa"):
+        out = train(learner, cfg, 1, 2, 6)
+        tables, votes = best_policies(cfg.task, learner, out)
+        assert np.array_equal(tables, out["best"])
+        if learner == "sarsa":
+            assert np.array_equal(votes, out["q"][..., 1] - out["q"][..., 0])
+        elif learner == "ga":
+            assert np.array_equal(votes, 2.0 * out["best"] - 1.0)
+        else:
+            scores = out["scores"][np.arange(2), out["scores"].sum(axis=2).argmax(axis=1)]
+            assert np.allclose(votes, (2.0 * out["best"] - 1.0) * (scores + 0.1))
+    assert best_policies(Config().task, "rl", train("rl", Config().validate(), 1, 2, 4))[1] is None
+    # a saved folder: render's policy carries run 1's votes
+    from memetic_mj.experiments.experiment import save_experiment
+    from memetic_mj.experiments.spec import ExperimentSpec
+
+    spec = ExperimentSpec("rl", "kinematic", 2, 6, 1, cfg).validate()
+    out = train("rl", cfg, 1, 2, 6)
+    save_experiment(tmp_path / "rl", spec, out)
+    table, votes, task, _, _ = load_policy(str(tmp_path / "rl"), 1, None, np.random.default_rng(0))
+    assert task.encoding == enc and np.array_equal(table, out["best"][1])
+    assert np.allclose(votes, best_policies(cfg.task, "rl", out)[1][1])
+
+
+def test_the_environments_observe_an_encodings_memes():
+    """Gymnasium's discrete observation is the encoding's meme (Discrete(S)), or its k memes
+    (MultiDiscrete); dm_env's state_index is the meme of a one-tiling angle encoding, and a
+    clear error where two angles cannot give it."""
+    from memetic_mj.envs.gym_env import TruckTrailerEnv
+    from memetic_mj.rig.dmc import TrailerBacking
+
+    for enc, space in ((NonUniformGrid(), "Discrete"), (TileCoding(tilings_n=3), "MultiDiscrete")):
+        task = task_with(enc)
+        env = TruckTrailerEnv(config=task, discrete_obs=True)
+        obs, _ = env.reset(seed=1)
+        assert type(env.observation_space).__name__ == space and env.observation_space.contains(obs)
+        _, h, g, d = env.rigs.observe(np.arange(1))
+        want = encode(h, g, d, task)[0]
+        assert np.array_equal(np.atleast_1d(obs), want)
+        obs, *_ = env.step(0)
+        assert env.observation_space.contains(obs)
+    t = TrailerBacking(task_with(NonUniformGrid()))
+    o = {"hitch_angle": np.float64(0.05), "goal_angle": np.float64(-0.3)}
+    assert t.state_index(o) == int(encode(0.05, -0.3, 0.0, task_with(NonUniformGrid()))[0, 0])
+    with pytest.raises(ValueError, match="cuts the distance to the goal"):
+        TrailerBacking(task_with(DistanceGrid())).state_index(o)

@@ -30,7 +30,7 @@ from gymnasium.vector.utils import batch_space
 from memetic_mj.config import ConfigError, TaskConfig
 from memetic_mj.learners import load_config
 from memetic_mj.rig import make_backend
-from memetic_mj.rig.task import Outcome, Pose, observe, sample_start, start_pose, state_index, steer_command, trial_outcome
+from memetic_mj.rig.task import Outcome, Pose, observe, observed_states, sample_start, start_pose, steer_command, trial_outcome
 
 OUTCOME_NAMES = {int(o): o.name.lower() for o in Outcome}
 _FAILED = (Outcome.JACKKNIFE, Outcome.MISSED_GOAL, Outcome.DIVERGED)
@@ -79,6 +79,8 @@ class _Rigs:
         self.paths: list[list[np.ndarray]] = [[] for _ in range(n)]
 
     def observation_space(self):
+        if self.discrete_obs and self.task.memes_per_step > 1:  # an encoding of k tilings: its k active memes
+            return spaces.MultiDiscrete(np.full(self.task.memes_per_step, self.task.n_states))
         if self.discrete_obs:
             return spaces.Discrete(self.task.n_states)
         return spaces.Box(-np.pi, np.pi, shape=(2,), dtype=np.float64)
@@ -101,7 +103,7 @@ class _Rigs:
                 self.paths[i].append(np.array(p))
         hitch, goal, dist = observe(rear, y0, y1)
         if self.discrete_obs:
-            obs = state_index(hitch, goal, self.task.n_bins)
+            obs = observed_states(hitch, goal, dist, self.task)
         else:
             obs = np.stack([hitch, goal], axis=-1).astype(np.float64)
         return obs, hitch, goal, dist

@@ -25,6 +25,8 @@ from dataclasses import field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from memetic_mj.config import (
     TASK_SECTIONS,
     ConfigError,
@@ -97,6 +99,17 @@ def _load_plugins() -> None:
 
 
 _load_plugins()
+
+
+def best_policies(task: TaskConfig, learner: str, arrays) -> tuple[np.ndarray, np.ndarray | None]:
+    """Each run's best table (R, S) of a saved experiment's policies.npz ``arrays``, and, under
+    an encoding that votes, its memes' signed votes as ``learner`` acts on them (R, S; else
+    None): what ``render`` and ``transfer`` drive."""
+    tables = np.asarray(arrays["best"] if "best" in arrays else arrays["tables"][:, 0], np.int8)
+    if task.memes_per_step == 1:
+        return tables, None
+    saved = {k: arrays[k] for k in arrays} | {"best": tables}
+    return tables, get_learner(learner).saved_votes(task, saved)
 
 
 def get_learner(name: str) -> Learner:

@@ -35,6 +35,7 @@ from memetic_mj.rig.physics import model_layout_geometry, wheel_commands, write_
 from memetic_mj.rig.task import (
     Outcome,
     classify,
+    encode,
     goal_angle,
     goal_distance,
     hitch_angle,
@@ -141,8 +142,20 @@ class TrailerBacking(base.Task):
         return collections.OrderedDict(hitch_angle=np.float64(physics.hitch_angle()), goal_angle=np.float64(physics.goal_angle()))
 
     def state_index(self, observation) -> int:
-        """The 64-state cell of an observation (the policy tables' index)."""
-        return int(state_index(observation["hitch_angle"], observation["goal_angle"], self.config.n_bins))
+        """The 64-state cell of an observation (the policy tables' index), on the paper's grid;
+        an encoding that also cuts the distance to the goal, or votes, needs more than the two
+        angles the task observes (:func:`memetic_mj.rig.task.encode` takes all three)."""
+        h, g, task = observation["hitch_angle"], observation["goal_angle"], self.config
+        if task.encoding.default:
+            return int(state_index(h, g, task.n_bins))
+        tl = task.encoding.tilings(task)
+        if tl.k > 1 or tl.n_edges[:, 2].any():
+            raise ValueError(
+                f"state_index is one meme of the two observed angles; this task's encoding {task.encoding.label()} "
+                "has several a step or cuts the distance to the goal: call memetic_mj.rig.task.encode(hitch, goal, "
+                "distance, task) for its memes"
+            )
+        return int(encode(h, g, 0.0, task)[0, 0])
 
     def _classify(self, physics: Physics) -> Outcome:
         out = classify(

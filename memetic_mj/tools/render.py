@@ -22,6 +22,7 @@ import numpy as np
 
 from memetic_mj.config import ConfigError, TaskConfig
 from memetic_mj.engine.trials import run_trials
+from memetic_mj.learners import best_policies
 from memetic_mj.learners.base import random_tables
 from memetic_mj.readers import experiment_config, read_policies_npz
 from memetic_mj.results_io import adopt, atomic_write_bytes, staged
@@ -198,7 +199,7 @@ def _load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.
         raise ConfigError(f"--policy {policy}: tables have {saved_task.n_states} states, the --config task has {task.n_states}")
     task = task or saved_task
     arrays = read_policies_npz(pf, meta, task.n_states, "--policy")
-    tables = arrays["best"] if "best" in arrays else arrays["tables"][:, 0]
+    tables, all_votes = best_policies(task, meta.get("learner", ""), arrays)
     if not 0 <= run < tables.shape[0]:
         raise ConfigError(f"--run {run} is out of range: {policy} holds runs 0..{tables.shape[0] - 1}")
     label = f"{meta.get('learner', '?')} run {run} ({meta.get('backend', '?')})"
@@ -222,12 +223,8 @@ def _load_policy(policy: str, run: int, task: TaskConfig | None, rng: np.random.
         g = build_geometries(task)[build]
         label += f", build {build}: trailer {g.trailer_length_m:.2f} m, hitch {g.hitch_offset_m:.2f} m"
         label += f", wheelbase {g.wheelbase_m:.2f} m"
-    votes = None
-    if task.memes_per_step > 1 and robot is None:  # the run's best, as the learner acts on it
-        from memetic_mj.learners import get_learner
-
-        votes = get_learner(meta.get("learner", "")).saved_votes(task, {"best": tables} | dict(arrays))[run]
-    elif task.memes_per_step > 1 and "scores" in arrays:  # one robot's own table and scores
+    votes = None if all_votes is None or robot is not None else all_votes[run]  # the run's best, as the learner acts on it
+    if task.memes_per_step > 1 and robot is not None and "scores" in arrays:  # one robot's own table and scores
         votes = task.encoding.vote_weights(table, arrays["scores"][run, robot])
     return table.astype(np.int8), votes, task, label, build, meta.get("model_sha256")
 

@@ -150,13 +150,17 @@ def sources(folders: list[str], model: str | None = None) -> list[Source]:
     return found
 
 
-def best_tables(src: Source) -> np.ndarray:
-    """(runs, states) each run's best table, from a source whose policies.npz is unchanged."""
+def best_tables(src: Source) -> tuple[np.ndarray, np.ndarray | None]:
+    """(runs, states) each run's best table, from a source whose policies.npz is unchanged, and
+    its memes' votes under an encoding that votes (else None;
+    :func:`memetic_mj.learners.best_policies`)."""
+    from memetic_mj.learners import best_policies
+
     path = Path(src.folder) / "policies.npz"
     if _sha(path) != src.sha256:
         raise ConfigError(f"{path} changed while transfer was running")
     with np.load(path) as z:
-        return np.asarray(z["best"] if "best" in z.files else z["tables"][:, 0], np.int8)
+        return best_policies(src.task, src.learner, {k: z[k] for k in z.files})
 
 
 def start_states(task: TaskConfig, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -212,12 +216,19 @@ class TransferJob:
         from memetic_mj.rig import make_backend
 
         task = self.task
-        tables = best_tables(self.source)[a:b]
+        tables, votes = best_tables(self.source)
+        tables, votes = tables[a:b], None if votes is None else np.repeat(votes[a:b], self.n_starts, axis=0)
         g, h = start_states(task, self.n_starts, self.seed)
         n = (b - a) * self.n_starts
         be = make_backend(self.backend, task, threads=getattr(ex, "threads", None))
         res = run_trials(
-            be, np.repeat(tables, self.n_starts, axis=0), np.tile(g, b - a), np.tile(h, b - a), task, pool_size=min(n, POOL)
+            be,
+            np.repeat(tables, self.n_starts, axis=0),
+            np.tile(g, b - a),
+            np.tile(h, b - a),
+            task,
+            pool_size=min(n, POOL),
+            votes=votes,
         )
         if progress is not None:
             progress(n)
