@@ -30,6 +30,8 @@ run's results never depend on which runs share a call, or when.
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,6 +41,31 @@ from memetic_mj.config import ConfigError
 from memetic_mj.jit import compiled
 from memetic_mj.rig.task import Outcome, random_tables
 from memetic_mj.rng import Rng
+
+
+@dataclass(frozen=True)
+class State(Mapping):
+    """Base of a learner's typed state (after evosax's ``State``): a frozen dataclass of arrays
+    over the R runs of an experiment (or chunk), each (R, ...). ``ask``/``tell`` update the
+    arrays' rows in place and never rebind a field, so the state a client holds is the one the
+    learner updates. Fields are read by name too (``state["tables"]``), as warm starts
+    (``warm_keys``) and code written for any learner do; a plug-in learner may keep a plain
+    dict of arrays instead."""
+
+    def __getitem__(self, key: str) -> Any:
+        if key not in self.keys():
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __iter__(self):
+        return iter(self.keys())
+
+    def __len__(self) -> int:
+        return len(self.keys())
+
+    def keys(self) -> tuple[str, ...]:
+        """The fields that hold arrays (an optional field left None is absent)."""
+        return tuple(f.name for f in dataclasses.fields(self) if getattr(self, f.name) is not None)
 
 
 @dataclass
@@ -315,4 +342,4 @@ class Learner:
         return scores[np.arange(len(scores)), scores.sum(axis=2).argmax(axis=1)]
 
 
-__all__ = ["SCHEDULES", "Ask", "Learner", "Told", "random_tables"]
+__all__ = ["SCHEDULES", "Ask", "Learner", "State", "Told", "random_tables"]

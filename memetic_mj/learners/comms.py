@@ -130,6 +130,14 @@ class History:
         self.tables = np.repeat(tables[:, :, None], latency, axis=2)  # (R, P, L, S)
         self.scores = np.repeat(scores[:, :, None], latency, axis=2)
         self.count = np.zeros(tables.shape[:2], dtype=np.int64)  # trials each robot has been told of
+        self.begun = False  # :meth:`begin` has filled the ring
+
+    def begin(self, tables: np.ndarray, scores: np.ndarray) -> None:
+        """Fill every robot's ring with what it has before its first trial (a warm start's
+        tables, if any), as the ring of a History made from them holds."""
+        self.tables[...] = tables[:, :, None]
+        self.scores[...] = scores[:, :, None]
+        self.begun = True
 
     def view(self, runs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(tables, scores) (n, P, S) each robot of ``runs`` had L of its trials ago: after

@@ -45,6 +45,7 @@ from memetic_mj.learners.base import (
     Ask,
     EventClock,
     Learner,
+    State,
     Told,
     end_event,
     next_event,
@@ -376,6 +377,17 @@ def _steady_state_events(
 _steady_state_events = compiled(_steady_state_events)
 
 
+@dataclass(frozen=True)
+class GAState(State):
+    """Each run's population: tables (R, P, S), their last fitness (R, P), the run's best table
+    (R, S); on the asynchronous schedule, whether each robot has been evaluated (R, P)."""
+
+    tables: np.ndarray
+    fitness: np.ndarray
+    best: np.ndarray
+    evaluated: np.ndarray | None = None
+
+
 class GA(Learner):
     """Per step (a generation): each individual's k trials, then the next generation; after the
     last generation, each run's best individual (ties broken at random)."""
@@ -411,10 +423,8 @@ class GA(Learner):
 
     def init(self, cfg, rngs, steps):
         r, p, s = len(rngs), cfg.ga.population, cfg.task.n_states
-        state = {"tables": random_tables(rngs, (r, p, s)), "fitness": np.zeros((r, p)), "best": np.zeros((r, s), np.int8)}
-        if cfg.ga.schedule == "async":
-            state["evaluated"] = np.zeros((r, p), dtype=bool)
-        return state
+        evaluated = np.zeros((r, p), dtype=bool) if cfg.ga.schedule == "async" else None
+        return GAState(random_tables(rngs, (r, p, s)), np.zeros((r, p)), np.zeros((r, s), np.int8), evaluated)
 
     def ask(self, cfg, state, runs, rngs):
         p, k = cfg.ga.population, cfg.ga.fitness_trials

@@ -48,6 +48,7 @@ from memetic_mj.learners.base import (
     Ask,
     EventClock,
     Learner,
+    State,
     Told,
     end_event,
     next_event,
@@ -498,6 +499,17 @@ def _async_events(
 _async_events = compiled(_async_events)
 
 
+@dataclass(frozen=True)
+class MemeticState(State):
+    """Each run's population: tables (R, P, S) and scores (R, P, S); with a latency
+    (``comms.latency``), what each robot offered its last L trials ago (a
+    :class:`~memetic_mj.learners.comms.History`, filled before the first trial is learned from)."""
+
+    tables: np.ndarray
+    scores: np.ndarray
+    history: object | None = None
+
+
 class Memetic(Learner):
     """Per step (a generation): one trial for each individual, the direct-experience update for
     all, then imitation by the failed. Best individual: the highest total score (ties to the
@@ -522,8 +534,11 @@ class Memetic(Learner):
         return cfg.rl
 
     def init(self, cfg, rngs, steps):
+        from memetic_mj.learners.comms import History
+
         r, p, s = len(rngs), cfg.memetic.population, cfg.task.n_states
-        return {"tables": random_tables(rngs, (r, p, s)), "scores": np.zeros((r, p, s))}
+        history = History(np.zeros((r, p, s), np.int8), np.zeros((r, p, s)), cfg.comms.latency) if cfg.comms.latency else None
+        return MemeticState(random_tables(rngs, (r, p, s)), np.zeros((r, p, s)), history)
 
     def ask(self, cfg, state, runs, rngs):
         goal, hitch = sample_start(rngs, (len(runs), cfg.memetic.population), cfg.task)
@@ -549,7 +564,7 @@ class Memetic(Learner):
         fleet's communication (``[comms]``) and the splicing variants (:func:`splice_fleet`):
         traces (n, Q, S), feedback and failed (n, Q). Draws per run: the 'random' topology's
         hearing uniforms, then :func:`splice_fleet`'s."""
-        from memetic_mj.learners.comms import History, hearing
+        from memetic_mj.learners.comms import hearing
 
         mc, comms, n_bins = cfg.memetic, cfg.comms, task_neighbourhood(cfg.task)
         tables, scores = state["tables"], state["scores"]
@@ -557,10 +572,11 @@ class Memetic(Learner):
         own_t, own_s = tables[rows], scores[rows]
         view = None
         if comms.latency:
-            if "history" not in state:  # what every robot had before its first trial (a warm start's tables)
-                state["history"] = History(tables, scores, comms.latency)
-            state["history"].push(*rows, own_t, own_s)  # what the told robots had before this trial
-            view = state["history"].view(runs)
+            history = state["history"]
+            if not history.begun:  # what every robot had before its first trial (a warm start's tables)
+                history.begin(tables, scores)
+            history.push(*rows, own_t, own_s)  # what the told robots had before this trial
+            view = history.view(runs)
         if mc.generalization:
             traces = generalize(traces, mc.generalization, n_bins)
         new_s, new_t = apply_feedback(own_s, own_t, traces, feedback)

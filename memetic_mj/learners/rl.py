@@ -9,11 +9,21 @@ k + 1 as soon as its trial k ends.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from memetic_mj.engine.eligibility import apply_feedback
-from memetic_mj.learners.base import Ask, Learner, Told, random_tables
+from memetic_mj.learners.base import Ask, Learner, State, Told, random_tables
 from memetic_mj.rig.task import sample_start
+
+
+@dataclass(frozen=True)
+class RLState(State):
+    """Each run's one robot: its table (R, 1, S) of actions 0/1 and its scores (R, 1, S)."""
+
+    tables: np.ndarray
+    scores: np.ndarray
 
 
 class RL(Learner):
@@ -31,7 +41,7 @@ class RL(Learner):
 
     def init(self, cfg, rngs, steps):
         s = cfg.task.n_states
-        return {"tables": random_tables(rngs, (len(rngs), 1, s)), "scores": np.zeros((len(rngs), 1, s))}
+        return RLState(random_tables(rngs, (len(rngs), 1, s)), np.zeros((len(rngs), 1, s)))
 
     def ask(self, cfg, state, runs, rngs):
         goal, hitch = sample_start(rngs, (len(runs), 1), cfg.task)

@@ -28,7 +28,7 @@ import numpy as np
 
 from memetic_mj.config import check_range
 from memetic_mj.jit import compiled
-from memetic_mj.learners.base import Ask, Learner, Told
+from memetic_mj.learners.base import Ask, Learner, State, Told
 from memetic_mj.rig.task import LEFT, RIGHT, sample_start
 from memetic_mj.rng import uniform
 
@@ -134,6 +134,18 @@ def _act_kernel(q, z, u, prev_s, prev_a, runs, t, states, epsilon, alpha, gamma,
 _act_kernel = compiled(_act_kernel)
 
 
+@dataclass(frozen=True)
+class SarsaState(State):
+    """Each run's robot: action values ``q`` and traces ``z`` (R, S, 2), its previous step's
+    memes (R, k) and action (R,), and the uniforms of its current trial (R, max_steps, 2)."""
+
+    q: np.ndarray
+    z: np.ndarray
+    prev_state: np.ndarray
+    prev_action: np.ndarray
+    u: np.ndarray
+
+
 class Sarsa(Learner):
     name = "sarsa"
     title = "SARSA(lambda)"
@@ -145,13 +157,13 @@ class Sarsa(Learner):
 
     def init(self, cfg, rngs, steps):
         r, s = len(rngs), cfg.task.n_states
-        return {
-            "q": np.zeros((r, s, 2)),
-            "z": np.zeros((r, s, 2)),
-            "prev_state": np.zeros((r, cfg.task.memes_per_step), dtype=np.int64),
-            "prev_action": np.zeros(r, dtype=np.int64),
-            "u": np.zeros((r, cfg.task.max_steps, 2)),
-        }
+        return SarsaState(
+            q=np.zeros((r, s, 2)),
+            z=np.zeros((r, s, 2)),
+            prev_state=np.zeros((r, cfg.task.memes_per_step), dtype=np.int64),
+            prev_action=np.zeros(r, dtype=np.int64),
+            u=np.zeros((r, cfg.task.max_steps, 2)),
+        )
 
     def ask(self, cfg, state, runs, rngs):
         goal, hitch = sample_start(rngs, (len(runs), 1), cfg.task)
