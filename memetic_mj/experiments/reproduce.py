@@ -147,13 +147,14 @@ def run_all(
         spec.validate()
         check_output_dir(folder[n])
         check_out_dir(folder[n], spec.meta())
-    need = sum(s.memory_bytes(ctx.ex.chunk_runs, ctx.ex.n_workers()) for s in specs.values())  # all at once, loaded together
+    runner = executor_for(ctx.ex)
+    # all at once, loaded together, with as many chunks in flight as this executor runs at once
+    need = sum(s.memory_bytes(ctx.ex.chunk_runs, runner.concurrent()) for s in specs.values())
     runs = max((s.runs for s in specs.values()), default=0)
     check_fits(need, f"this study ({len(specs)} experiments, up to {runs} runs each)", "use fewer runs or a smaller budget")
     if before is not None:
         before()
     total = sum(s.runs * s.trials_per_run for s in specs.values())
-    runner = executor_for(ctx.ex)
     with ctx.bar(total, "reproduce") as overall:
         if not runner.shares or len(specs) < 2:
             for name, spec in specs.items():
