@@ -61,14 +61,9 @@ def flush_kernel(ids, t, scaled, seq, t0, pow_, inv, inc):  # pragma: no cover -
 flush_kernel = compiled(flush_kernel)
 
 
-def decide_kernel(  # pragma: no cover - compiled
-    ids, out, states, t, max_steps, diverged, active, slot_table, slot_vote, n_states,
-    scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
-    slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
-    fin_ids, done_jobs, run_ids, actions,
-):  # fmt: skip
-    """Slots ``ids`` whose rigs classify as ``out`` with memes ``states`` (n, K): each trial that has ended is
-    recorded and its slot freed; each other one's traces are decayed and raised, its visit
+def decide_kernel(ids, out, states, slots, tr, client, outs):  # pragma: no cover - compiled
+    """Slots ``ids`` whose rigs classify as ``out`` with memes ``states`` (n, K): each trial that
+    has ended is recorded and its slot freed; each other one's traces are decayed and raised, its visit
     counted, its action looked up and its clock advanced. Returns (trials ended, jobs completed,
     slots still running), with those slots in ``fin_ids``/``run_ids``, the completed jobs in
     ``done_jobs`` (in slot order) and the running slots' actions in ``actions``.
@@ -82,7 +77,18 @@ def decide_kernel(  # pragma: no cover - compiled
     of their votes ``slot_vote[i, meme]``, a tie going to the first tiling's meme's action.
 
     One loop with the decisions written out: a per-slot function of these many arrays, even
-    inlined, costs numba about 20x as much per slot."""
+    inlined, costs numba about 20x as much per slot.
+
+    The arrays come in bundles, one per concern (tuples, which numba passes as they are):
+    ``slots`` (t, max_steps, diverged, active, slot_table, slot_vote, n_states): the engine's
+    slot arrays; ``tr`` (scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on): a trace
+    store's; ``client`` (visits, counting, slot_run, slot_dest, slot_trace_row, slot_job,
+    c_outcome, c_length, c_traces, job_remaining): where the client's results go; ``outs``
+    (fin_ids, done_jobs, run_ids, actions): what the step returns."""
+    t, max_steps, diverged, active, slot_table, slot_vote, n_states = slots
+    scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on = tr
+    visits, counting, slot_run, slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining = client
+    fin_ids, done_jobs, run_ids, actions = outs
     kk = states.shape[1]
     n_fin = 0
     n_done = 0
@@ -164,11 +170,7 @@ progress_kernel = compiled(progress_kernel)
 
 
 def kinematic_steps_kernel(  # pragma: no cover - compiled
-    st, hitch_offset, back, slot_build, limits, enc, kconst,
-    ids, out, states, t, max_steps, diverged, active, slot_table, slot_vote, n_states,
-    scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
-    slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
-    fin_ids, done_jobs, run_ids, actions, ids_buf, budget, queued, stop_on_done, done_buf,
+    rig, ids, out, states, slots, tr, client, outs, bufs, budget, queued, stop_on_done
 ):  # fmt: skip
     """Up to ``budget`` kinematic control steps, each on the slots the one before left running:
     the kinematic backend's observation of the slots (into ``out``/``states``),
@@ -181,7 +183,14 @@ def kinematic_steps_kernel(  # pragma: no cover - compiled
     ``done_jobs``), and the engine tells them at the stop. The engine then does the last step's
     Python. Returns (steps taken, slots stepped over all of them, and the last step's trials
     ended, jobs completed (on every step, without ``stop_on_done``) and slots still running, as
-    :func:`decide_kernel` returns them)."""
+    :func:`decide_kernel` returns them).
+
+    ``rig`` is the backend's :meth:`~memetic_mj.rig.kinematic.KinematicBackend.fused_state` (st,
+    hitch_offset, back, slot_build, limits, enc, kconst); ``slots``, ``tr``, ``client`` and
+    ``outs`` are :func:`decide_kernel`'s bundles; ``bufs`` (ids_buf, done_buf) its scratch."""
+    st, hitch_offset, back, slot_build, limits, enc, kconst = rig
+    ids_buf, done_buf = bufs
+    run_ids, actions, done_jobs = outs[2], outs[3], outs[1]
     cur = ids
     rigs = 0
     k = 0
@@ -192,12 +201,7 @@ def kinematic_steps_kernel(  # pragma: no cover - compiled
             i = cur[j]
             b = slot_build[i]
             out[j] = observe_state_one(st, i, hitch_offset[b], back[b], limits, enc, states, j)
-        n_fin, n_done, n_run = decide_kernel(
-            cur, out, states, t, max_steps, diverged, active, slot_table, slot_vote, n_states,
-            scaled, seq, prev, t0, pow_, inv, inc, on_entry, traces_on, visits, counting, slot_run,
-            slot_dest, slot_trace_row, slot_job, c_outcome, c_length, c_traces, job_remaining,
-            fin_ids, done_jobs, run_ids, actions,
-        )  # fmt: skip
+        n_fin, n_done, n_run = decide_kernel(cur, out, states, slots, tr, client, outs)
         for j in range(n_run):
             i = run_ids[j]
             step_one(st, i, kconst[slot_build[i], actions[j]])

@@ -307,13 +307,15 @@ class Engine:
         actions = np.empty(m, np.int8)
         max_steps = int(self.task.max_steps)
 
-        def tail(ids):
-            """The arguments after the classification: slots, clocks, traces, buffers, outputs."""
-            return (
-                ids, out, states, self.t, max_steps, self.diverged, self.active, self.slot_table, self.slot_vote, s, *traces,
-                visits, counting, self.slot_run, self.slot_dest, self.slot_trace_row, self.slot_job,
-                client.outcome, client.length, c_traces, self.job_remaining, fin_ids, done_jobs, run_ids, actions,
-            )  # fmt: skip
+        # fused.decide_kernel's bundles: the slots, the trace store, the client's buffers, the outputs
+        slots = (self.t, max_steps, self.diverged, self.active, self.slot_table, self.slot_vote, s)
+        to_slots = (visits, counting, self.slot_run, self.slot_dest, self.slot_trace_row, self.slot_job)
+        to_slots += (client.outcome, client.length, c_traces)
+        outs = (fin_ids, done_jobs, run_ids, actions)
+
+        def to_client():
+            """The client bundle, with the job counts as they are now (_enqueue grows that array)."""
+            return (*to_slots, self.job_remaining)
 
         def after(n_fin, n_done):
             """Python's part of a fused step: the clients of completed jobs, polling, refills."""
@@ -337,7 +339,7 @@ class Engine:
         if kin is not None:
             from memetic_mj.engine.fused import kinematic_steps_kernel
 
-            ids_buf, done_buf = np.empty(m, np.int64), np.empty(m, np.int64)
+            bufs = (np.empty(m, np.int64), np.empty(m, np.int64))  # the next step's slots, the gathered jobs
             stop_on_done = bool(getattr(client, "done_queues", True))
 
             def step_kinematic(ids, budget):
@@ -347,7 +349,7 @@ class Engine:
                 in freed slots; no poll or release due), so only their poll counts are kept here.
                 Returns (slots running after the last step, steps taken, slots stepped)."""
                 k, rigs, n_fin, n_done, n_run = kinematic_steps_kernel(
-                    *kin, *tail(ids), ids_buf, budget, bool(self.queue), stop_on_done, done_buf
+                    kin, ids, out, states, slots, traces, to_client(), outs, bufs, budget, bool(self.queue), stop_on_done
                 )
                 if k > 1:
                     for c in self.polling:
@@ -372,7 +374,7 @@ class Engine:
                 o, st = classify(hitch, goal, dist, task), observed_states(hitch, goal, dist, task)
             n = len(ids)
             out[:n], states[:n] = o, st.reshape(n, -1)
-            n_fin, n_done, n_run = decide_kernel(*tail(ids))
+            n_fin, n_done, n_run = decide_kernel(ids, out, states, slots, traces, to_client(), outs)
             if not n_run:
                 after(n_fin, n_done)
                 return 0

@@ -157,11 +157,10 @@ def test_the_decide_step_returns_and_lists_the_trials_that_ended():
     z = np.zeros(1)
     traces = (np.zeros((1, 1)), np.zeros((1, 256), np.int16), np.zeros((1, 1), np.int64), np.zeros(1, np.int64), z, z, 0.0)
     traces += (False, False)
-    n_fin, n_done, n_run = decide_kernel(
-        ids, out, states, t, max_steps, diverged, active, slot_table, np.zeros((1, 1)), n_states, *traces,
-        np.zeros(1, np.int64), False, np.zeros(m, np.int64), slot_dest, np.zeros(m, np.int64), slot_job,
-        c_outcome, c_length, np.zeros((1, 1)), job_remaining, fin_ids, done_jobs, run_ids, actions,
-    )  # fmt: skip
+    slots = (t, max_steps, diverged, active, slot_table, np.zeros((1, 1), np.float32), n_states)
+    client = (np.zeros(1, np.int64), False, np.zeros(m, np.int64), slot_dest, np.zeros(m, np.int64), slot_job)
+    client += (c_outcome, c_length, np.zeros((1, 1)), job_remaining)
+    n_fin, n_done, n_run = decide_kernel(ids, out, states, slots, traces, client, (fin_ids, done_jobs, run_ids, actions))
     assert (n_fin, n_done, n_run) == (4, 1, 2)
     assert fin_ids[:4].tolist() == [1, 2, 3, 5] and done_jobs[:1].tolist() == [1]
     assert c_outcome[[11, 12, 13, 15]].tolist() == [S, int(Outcome.CAPPED), int(Outcome.DIVERGED), J]
