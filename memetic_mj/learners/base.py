@@ -134,6 +134,12 @@ class EventClock:
     """(R x P x k, S): each robot's last trials' final eligibility traces, if the learner asks
     for them (else an empty array)."""
 
+    def bundle(self) -> tuple:
+        """The clock as one argument of a compiled handler: its fields in order (key, pending,
+        outcome, length, step, began, steps, k, u, pos, fill, starved, out_run, out_robot,
+        out_goal, out_hitch, out_tables, n_out, traces), the arrays themselves."""
+        return tuple(getattr(self, f.name) for f in dataclasses.fields(self))
+
 
 def next_event(key, pending, run):  # pragma: no cover - compiled
     """For a compiled event handler: the robot of run ``run`` whose event may go now (the least

@@ -267,38 +267,16 @@ def steady_state_replace(
     return np.where(elite[:, None], tables[rows, robots], child), elite
 
 
-def _steady_state_events(
-    key,
-    pending,
-    outcome,
-    length,
-    step,
-    began,
-    steps,
-    k,
-    u,
-    pos,
-    fill,
-    starved,
-    out_run,
-    out_robot,
-    out_goal,
-    out_hitch,
-    out_tables,
-    n_out,
-    tables,
-    fitness,
-    evaluated,
-    n_elite,
-    matched,
-    bonus,
-    rate,
-    goal_scale,
-    hitch_scale,
-):  # pragma: no cover - compiled
+def _steady_state_events(clock, population, settings):  # pragma: no cover - compiled
     """:meth:`GA.tell_robots` then :meth:`GA.ask_robots` for every event that may go
     (:class:`~memetic_mj.learners.base.EventClock`), run by run, with the draws of
-    :func:`steady_state_replace` and :func:`~memetic_mj.rig.task.sample_start` in their order."""
+    :func:`steady_state_replace` and :func:`~memetic_mj.rig.task.sample_start` in their order.
+    In bundles: ``clock`` (:meth:`EventClock.bundle`), ``population`` (tables, fitness,
+    evaluated), ``settings`` (n_elite, matched, bonus, rate, goal_scale, hitch_scale)."""
+    key, pending, outcome, length, step, began, steps, k, u, pos, fill, starved = clock[:12]
+    out_run, out_robot, out_goal, out_hitch, out_tables, n_out, _ = clock[12:]
+    tables, fitness, evaluated = population
+    n_elite, matched, bonus, rate, goal_scale, hitch_scale = settings
     r, p, n_loci = tables.shape
     draws = (p if matched else 0) + 4 + n_loci + 2 * k
     cum = np.empty(p)
@@ -473,11 +451,7 @@ class GA(Learner):
         )  # fmt: skip
 
         def handle(cfg, state, c: EventClock) -> int:
-            return _steady_state_events(
-                c.key, c.pending, c.outcome, c.length, c.step, c.began, c.steps, c.k, c.u, c.pos, c.fill, c.starved,
-                c.out_run, c.out_robot, c.out_goal, c.out_hitch, c.out_tables, c.n_out,
-                state["tables"], state["fitness"], state["evaluated"], *settings,
-            )  # fmt: skip
+            return _steady_state_events(c.bundle(), (state["tables"], state["fitness"], state["evaluated"]), settings)
 
         return (ga.population if matched else 0) + 4 + cfg.task.n_states + 2 * ga.fitness_trials, handle
 

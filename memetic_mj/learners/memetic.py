@@ -405,37 +405,18 @@ def splice_robot(
 IMITATED_SCORES = ("keep", "donor", "reset")
 
 
-def _async_events(
-    key,
-    pending,
-    outcome,
-    step,
-    began,
-    steps,
-    u,
-    pos,
-    fill,
-    starved,
-    out_run,
-    out_robot,
-    out_goal,
-    out_hitch,
-    out_tables,
-    n_out,
-    tables,
-    scores,
-    traces,
-    before_flip,
-    mode,
-    bonus,
-    goal_scale,
-    hitch_scale,
-):  # pragma: no cover - compiled
+def _async_events(clock, population, settings):  # pragma: no cover - compiled
     """:meth:`Memetic.tell_robots` (the paper's splicing; ``mode`` indexes
     :data:`IMITATED_SCORES`) then :meth:`Memetic.ask_robots` for every event that may go
     (:class:`~memetic_mj.learners.base.EventClock`), run by run, with the draws of
     :func:`splice_robot` and :func:`~memetic_mj.rig.task.sample_start` in their order;
-    ``traces`` (R x P, L): each robot's last trial's final traces."""
+    ``traces`` (R x P, L): each robot's last trial's final traces. In bundles: ``clock``
+    (:meth:`EventClock.bundle`), ``population`` (tables, scores), ``settings`` (before_flip,
+    mode, bonus, goal_scale, hitch_scale)."""
+    key, pending, outcome, _, step, began, steps, _, u, pos, fill, starved = clock[:12]
+    out_run, out_robot, out_goal, out_hitch, out_tables, n_out, traces = clock[12:]
+    tables, scores = population
+    before_flip, mode, bonus, goal_scale, hitch_scale = settings
     r, p, n_loci = tables.shape
     draws = 2 * n_loci + 2
     cum = np.empty(p)
@@ -619,11 +600,7 @@ class Memetic(Learner):
         )  # fmt: skip
 
         def handle(cfg, state, c: EventClock) -> int:
-            return _async_events(
-                c.key, c.pending, c.outcome, c.step, c.began, c.steps, c.u, c.pos, c.fill, c.starved,
-                c.out_run, c.out_robot, c.out_goal, c.out_hitch, c.out_tables, c.n_out,
-                state["tables"], state["scores"], c.traces, *settings,
-            )  # fmt: skip
+            return _async_events(c.bundle(), (state["tables"], state["scores"]), settings)
 
         return 2 * cfg.task.n_states + 2, handle
 
