@@ -136,11 +136,11 @@ def test_render_says_when_a_rig_policy_is_shown_on_another_rig(tmp_path, capsys)
     assert meta["config"]["task"]["model_path"] == R25 and meta["model_sha256"] == model_fingerprint(MODELS_DIR / R25)
     rng = np.random.default_rng(0)
     capsys.readouterr()
-    _, task, *_ = load_policy(str(exp), 0, None, rng)
+    _, _, task, *_ = load_policy(str(exp), 0, None, rng)
     assert task.model_path == R25 and "note:" not in capsys.readouterr().err
-    _, task, *_ = load_policy(str(exp), 0, None, rng, model=str(MODELS_DIR / R25))  # the same files by path
+    _, _, task, *_ = load_policy(str(exp), 0, None, rng, model=str(MODELS_DIR / R25))  # the same files by path
     assert "note:" not in capsys.readouterr().err
-    _, task, *_ = load_policy(str(exp), 0, None, rng, model=RIG12)
+    _, _, task, *_ = load_policy(str(exp), 0, None, rng, model=RIG12)
     assert task.model_path == RIG12
     err = capsys.readouterr().err
     assert "was trained on a rig with SHA-256" in err and RIG12 in err
@@ -187,7 +187,7 @@ def test_a_finished_experiment_follows_its_model_when_the_file_moves(tmp_path, c
     assert {n: b for n, b in ((f.name, f.read_bytes()) for f in out.iterdir() if f.is_file()) if n != "config.json"} == {
         n: b for n, b in files.items() if n != "config.json"
     }
-    _, task, *_ = load_policy(str(out), 0, None, np.random.default_rng(0))
+    _, _, task, *_ = load_policy(str(out), 0, None, np.random.default_rng(0))
     assert task.model_file == MODELS_DIR / R25
     assert "note:" not in capsys.readouterr().err
 

@@ -292,18 +292,30 @@ def test_the_ledger_counts_the_worker_processes_cpu(tmp_path):
     """On the processes executor the training runs in worker processes: the ledger's core-seconds
     count their CPU (once their pool closes), so the cap holds on that executor too."""
     import json
+    import resource
+    import time
 
     from memetic_mj.experiments.context import ExecConfig, RunContext
     from memetic_mj.experiments.sequential import look_dir, run_design
 
+    def children_cpu() -> float:
+        c = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return c.ru_utime + c.ru_stime
+
     f = tmp_path / "ledger.toml"
     f.write_text(LEDGER_STUDY)
     out = tmp_path / "out"
+    own0, kids0 = time.process_time(), children_cpu()
     run_design(load_study(f), "kinematic", out, RunContext(ex=ExecConfig("processes", workers=1), progress=False), max_looks=1)
+    own, kids = time.process_time() - own0, children_cpu() - kids0
     (e,) = json.loads((out / "compute.json").read_text())["entries"]
     trained = json.loads((look_dir(out, "ga", 1) / "config.json").read_text())["elapsed_s"]
     assert trained > 2.5  # the worker trains for long enough that its CPU outweighs the parent's
-    assert e["cpu_s"] >= 0.8 * trained, e  # the parent alone spends a fraction of that while its worker trains
+    # CPU, not wall time, so a loaded host (a worker given part of a core) reads the same: the
+    # worker did most of the work, and the ledger counts it beside the parent's own
+    assert kids > 2 * own, (kids, own)
+    assert e["cpu_s"] >= 0.9 * kids, (e, kids, own)
+    assert e["cpu_s"] <= own + kids + 0.5, (e, kids, own)
 
 
 def test_plan_projects_a_designs_first_look_and_its_most_against_the_cap(capsys, monkeypatch):
