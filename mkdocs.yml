@@ -86,6 +86,7 @@ nav:
       - Fleets (kinematic): results/fleets/CLAIMS.md
       - Fleets on the rig: results/fleets_rig/CLAIMS.md
       - Meme encodings: results/encodings/CLAIMS.md
+      - Meme encodings on the rig: results/encodings_rig/CLAIMS.md
       - Statistical size of the tests: results/stats/SIZE.md
       - Videos: results/videos.md
   - Reference:
