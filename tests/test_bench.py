@@ -142,3 +142,29 @@ def test_render_frames_are_timed_as_render_makes_them():
     got = bench.render_frames_per_s(Config().validate(), frames=2)
     assert got["frames_per_s"] > 0 and (got["width"], got["height"], got["cameras"]) == (640, 480, 2)
     assert got["offsamples"] == 4  # the model's multisampling, which render uses as it is
+
+
+def test_each_encoding_is_timed_beside_the_grid_and_reported():
+    """bench times every built-in encoding but the grid on the same engine and rigs, and its
+    table gives each one's rate and its paired ratio to the grid."""
+    from memetic_mj.encoding import BUILTIN
+    from memetic_mj.learners import Config
+    from memetic_mj.tools.bench import bench_encodings, format_table, kinematic_steps_per_s
+
+    kinds = [e.kind for e in bench_encodings()]
+    assert kinds == [k for k in BUILTIN if k != "grid"]
+    cfg = Config().validate()
+    for enc in bench_encodings():
+        assert kinematic_steps_per_s(cfg, 50, 1, encoding=enc) > 0
+    rows = {"encoding_over_grid": {"tiles": 0.61}, "kinematic_robot_steps_per_s_N5000_tiles": 1.5e6}
+    rows["encoding_over_grid_pairs"] = {"tiles": {"pairs": 5, "low": 0.55, "high": 0.89, "median": 0.61}}
+    table = format_table(_minimal_bench() | rows)
+    assert "meme encoding tiles" in table and "1,500,000" in table and "0.61 x the paper's grid" in table
+
+
+def _minimal_bench() -> dict:
+    """The committed bench's numbers (results/bench.json), which format_table reads."""
+    import json
+    from pathlib import Path
+
+    return json.loads((Path(__file__).resolve().parent.parent / "results" / "bench.json").read_text())
