@@ -367,15 +367,9 @@ PLUGIN_ERRORS: dict[str, str] = {}
 
 
 def _load_plugins() -> None:
-    from importlib.metadata import entry_points
+    from memetic_mj.plugins import load_entry_points
 
-    for ep in sorted(entry_points(group=ENTRY_POINTS), key=lambda e: e.name):
-        where = f"{ep.value} (package {ep.dist.name if ep.dist else '?'})"
-        try:
-            cls = ep.load()
-        except Exception as exc:  # a broken plug-in must not break the project: recorded, said on use
-            PLUGIN_ERRORS[ep.name] = f"{where} failed to load: {type(exc).__name__}: {exc}"
-            continue
+    for ep, where, cls in load_entry_points(ENTRY_POINTS, PLUGIN_ERRORS):
         why = None
         if not (isinstance(cls, type) and issubclass(cls, Encoding) and dataclasses.is_dataclass(cls)):
             why = "is not a dataclass subclassing memetic_mj.encoding.Encoding"

@@ -69,15 +69,9 @@ PLUGINS: dict[str, str] = {}
 
 
 def _load_plugins() -> None:
-    from importlib.metadata import entry_points
+    from memetic_mj.plugins import load_entry_points
 
-    for ep in sorted(entry_points(group=ENTRY_POINTS), key=lambda e: e.name):
-        where = f"{ep.value} (package {ep.dist.name if ep.dist else '?'})"
-        try:
-            obj = ep.load()
-        except Exception as exc:  # a broken plug-in must not break the project: recorded, said on use
-            PLUGIN_ERRORS[ep.name] = f"{where} failed to load: {type(exc).__name__}: {exc}"
-            continue
+    for ep, where, obj in load_entry_points(ENTRY_POINTS, PLUGIN_ERRORS):
         lrn = getattr(obj, "LEARNER", obj)
         params = getattr(lrn, "params", None)
         sections = tuple(getattr(lrn, "sections", ()))
