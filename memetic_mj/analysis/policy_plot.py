@@ -32,30 +32,39 @@ def policy_grids(best: np.ndarray, confidence: np.ndarray | None, visits: np.nda
     return out
 
 
-@one_at_a_time
-def plot_policy(path: Path, best, confidence, visits, n_bins: int, title: str) -> None:
+def _panels(g: dict, shade: np.ndarray, runs: int, shade_words: str, visit_words: str, **imshow):
+    """The three panels both policy figures draw (a figure and its axes): run 0's best policy
+    (blue left, red right, ``shade`` its alpha), the fraction of ``runs`` choosing left, and the
+    share of decisions, from ``g`` (``run0_left``, ``left_fraction`` and ``visit_share`` where
+    recorded); ``imshow``: the images' extent and interpolation."""
     plt = pyplot()
     from matplotlib.colors import LogNorm
 
-    g = policy_grids(best, confidence, visits, n_bins)
-    edges = np.linspace(-90, 90, n_bins + 1)
-    ticks = np.arange(n_bins + 1) - 0.5
     fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.6), dpi=100)
-    rgba = np.zeros((n_bins, n_bins, 4))
+    rgba = np.zeros((*g["run0_left"].shape, 4))
     rgba[..., :3] = np.where(g["run0_left"][..., None], [0.13, 0.4, 0.85], [0.85, 0.2, 0.15])
-    rgba[..., 3] = 0.15 + 0.85 * np.clip(g["run0_confidence"], 0, 1)
+    rgba[..., 3] = 0.15 + 0.85 * np.clip(shade, 0, 1)
     panels = [
-        (rgba, None, "run 0's best policy\n(blue left, red right; shade = confidence)"),
-        (g["left_fraction"], dict(cmap="coolwarm_r", vmin=0, vmax=1), f"fraction of {len(best)} runs choosing left"),
+        (rgba, None, f"run 0's best policy\n(blue left, red right; shade = {shade_words})"),
+        (g["left_fraction"], dict(cmap="coolwarm_r", vmin=0, vmax=1), f"fraction of {runs} runs choosing left"),
     ]
     if "visit_share" in g:
         share = np.maximum(g["visit_share"], 1e-6)
-        panels.append((share, dict(cmap="viridis", norm=LogNorm(vmin=1e-5, vmax=1)), "share of all decisions per cell"))
+        panels.append((share, dict(cmap="viridis", norm=LogNorm(vmin=1e-5, vmax=1)), visit_words))
     for ax, (img, kw, name) in zip(axes, panels, strict=False):
-        im = ax.imshow(img, origin="lower", **(kw or {}))
+        im = ax.imshow(img, origin="lower", **imshow, **(kw or {}))
         if kw is not None:
             fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
         ax.set_title(name, fontsize=9)
+    return fig, axes
+
+
+@one_at_a_time
+def plot_policy(path: Path, best, confidence, visits, n_bins: int, title: str) -> None:
+    g = policy_grids(best, confidence, visits, n_bins)
+    edges = np.linspace(-90, 90, n_bins + 1)
+    ticks = np.arange(n_bins + 1) - 0.5
+    fig, axes = _panels(g, g["run0_confidence"], len(best), "confidence", "share of all decisions per cell")
     if "visit_share" not in g:
         axes[2].text(0.5, 0.5, "visits not recorded\n(results older than this figure)", ha="center", va="center")
     for ax in axes:
@@ -104,29 +113,11 @@ def plot_encoded_policy(path: Path, best, votes, visits, task, title: str) -> No
     """``policy.png`` under an encoding other than the paper's grid: the same three panels as
     :func:`plot_policy`, drawn as maps over the angles (each point's action is the vote of the
     memes active there; one meme: its action), at half the start distance."""
-    plt = pyplot()
-    from matplotlib.colors import LogNorm
-
     g = encoded_maps(best, votes, visits, task)
-    ext = (-90, 90, -90, 90)
-    fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.6), dpi=100)
-    rgba = np.zeros((*g["run0_left"].shape, 4))
-    rgba[..., :3] = np.where(g["run0_left"][..., None], [0.13, 0.4, 0.85], [0.85, 0.2, 0.15])
-    rgba[..., 3] = 0.15 + 0.85 * np.clip(g["run0_strength"], 0, 1)
-    panels = [
-        (rgba, None, "run 0's best policy\n(blue left, red right; shade = strength of the vote)"),
-        (g["left_fraction"], dict(cmap="coolwarm_r", vmin=0, vmax=1), f"fraction of {len(best)} runs choosing left"),
-    ]
-    if "visit_share" in g:
-        share = np.maximum(g["visit_share"], 1e-6)
-        panels.append(
-            (share, dict(cmap="viridis", norm=LogNorm(vmin=1e-5, vmax=1)), "share of decisions per meme (mean of the active)")
-        )
-    for ax, (img, kw, name) in zip(axes, panels, strict=False):
-        im = ax.imshow(img, origin="lower", extent=ext, interpolation="nearest", **(kw or {}))
-        if kw is not None:
-            fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
-        ax.set_title(name, fontsize=9)
+    fig, axes = _panels(
+        g, g["run0_strength"], len(best), "strength of the vote", "share of decisions per meme (mean of the active)",
+        extent=(-90, 90, -90, 90), interpolation="nearest",
+    )  # fmt: skip
     if "visit_share" not in g:
         axes[2].text(0.5, 0.5, "visits not recorded", ha="center", va="center", transform=axes[2].transAxes)
     for plane in task.encoding.planes(task)[:1]:  # the first plane's cell edges, faintly
