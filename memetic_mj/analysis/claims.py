@@ -60,7 +60,7 @@ from memetic_mj.analysis.checks import (
     var,
 )
 from memetic_mj.analysis.curves import mean_ci95
-from memetic_mj.results_io import atomic_write_bytes, staged, write_json
+from memetic_mj.report import Doc, Report
 
 VERDICTS = (HOLDS, CONTRADICTED, NOT_RESOLVED, NOT_EVALUATED)
 POINTS = ("window", "point")
@@ -215,8 +215,8 @@ def _fmt(c: dict, kind: str | None = None) -> str:
 
 
 def _sequential_lines(seq: dict) -> list[str]:
-    """The report's summary of a sequential design's run: its looks and each one's level, where
-    it stopped and why, and the compute per experiment and look against the cap."""
+    """The report's summary of a sequential design's run, a paragraph each: its looks and each
+    one's level, where it stopped and why, and the compute per experiment and look against the cap."""
     why = {
         "decided": "every check was decided",
         "last look": "it reached its last look",
@@ -225,19 +225,16 @@ def _sequential_lines(seq: dict) -> list[str]:
         "running": "it is still running",
     }
     levels = ", ".join(f"{n} runs at {lv:.3g}" for n, lv in zip(seq["looks"], seq["levels"], strict=True))
-    lines = [
+    return [
         f"Looks (runs per experiment) and each look's share of alpha ({seq['spending']} spending): {levels}. "
         f"It stopped after look {seq['look']}: {why.get(seq['status'], seq['status'])}. A check decided at a look "
         "stays decided; each row above gives the look that decided it (or the last it was tested at) and its path.",
-        "",
         f"Compute: {seq['core_s']:.0f} core-seconds ({seq['core_s'] / 3600:.2f} core-hours) of the cap's "
         f"{seq['cap_core_hours']:g}; per experiment and look: {json.dumps(seq['core_s_by_experiment'])}.",
-        "",
         f"The figures show the first look's {seq['looks'][0]} runs per experiment, each trained to its full budget; "
         "a later look's runs are trained only as far as its open checks need, so they count in the checks above, "
         "not in the figures' curves. paths.png draws each check across the looks.",
     ]
-    return lines
 
 
 def _shown(out: Path) -> str:
@@ -253,33 +250,30 @@ def _kinds(claim) -> list[str]:
     return [ch.kind for ch in claim.checks for _ in ch.at for _ in (ch.pairs or (None,))]
 
 
-def _claim_lines(c: dict, study, test_level: float, power: float) -> list[str]:
+def _claim_section(doc: Doc, c: dict, study, test_level: float, power: float) -> None:
     """One claim's section of CLAIMS.md: its verdict, its test, each check's line, what was dropped,
     the runs that would resolve it, its as-found reports and its waiting fractions."""
-    lines = []
-    lines += ["", f"## {c['id']}. {c['claim']} ({c['figure']}): {WORD_MD[c['verdict']]}", "", f"Test: {c['test']}.", ""]
+    doc.heading(f"{c['id']}. {c['claim']} ({c['figure']}): {WORD_MD[c['verdict']]}").para(f"Test: {c['test']}.")
     spec = next((cl for cl in study.claims if cl.id == c["id"]), None) if study else None
     kinds = _kinds(spec) if spec is not None else [None] * len(c["checks"])
-    lines += [f"- {_fmt(ch, kind)}" for ch, kind in zip(c["checks"], kinds, strict=True)]
+    doc.bullets(_fmt(ch, kind) for ch, kind in zip(c["checks"], kinds, strict=True))
     if c.get("dropped"):
         n = len(c["checks"])
         share = study.min_evaluated if study else 0.75
-        lines += [
-            "",
+        doc.para(
             f"Decided on {n - len(c['dropped'])} of {n} comparisons: {len(c['dropped'])} outside the budget "
             f"are dropped by the rule that a claim with at least {share:.0%} of its comparisons "
-            "evaluated is decided on those.",
-        ]
+            "evaluated is decided on those."
+        )
     if c.get("runs_needed"):
-        lines += [
-            "",
+        doc.para(
             f"Runs per experiment that would resolve every unresolved check ({_pct(power)} power): "
-            + json.dumps(c["runs_needed"]),
-        ]
-    for rp in study.claims[[cl.id for cl in study.claims].index(c["id"])].report if study else ():
-        lines += ["", f"{rp.title}:", ""]
-        lines += [
-            f"- {x['comparison']} at {x['at']}: "
+            + json.dumps(c["runs_needed"])
+        )
+    for rp in spec.report if spec is not None else ():
+        doc.para(f"{rp.title}:")
+        doc.bullets(
+            f"{x['comparison']} at {x['at']}: "
             + (
                 f"diff {x['diff']:+.3f}, {_pct(1 - 2 * test_level)} CI [{x['ci'][0]:+.3f}, {x['ci'][1]:+.3f}], "
                 f"one-sided p = {x['p']:.2g}"
@@ -287,71 +281,65 @@ def _claim_lines(c: dict, study, test_level: float, power: float) -> list[str]:
                 else "not evaluated (outside the budget)"
             )
             for x in c[rp.key]
-        ]
+        )
     if c.get("waiting_fraction"):
-        lines += ["", "Waiting fraction (share of robot time spent waiting for other robots; mean over runs, 95% CI):", ""]
-        lines += [
-            f"- {n}: {100 * w['mean']:.1f}% [{100 * w['ci95'][0]:.1f}, {100 * w['ci95'][1]:.1f}]"
+        doc.para("Waiting fraction (share of robot time spent waiting for other robots; mean over runs, 95% CI):")
+        doc.bullets(
+            f"{n}: {100 * w['mean']:.1f}% [{100 * w['ci95'][0]:.1f}, {100 * w['ci95'][1]:.1f}]"
             for n, w in c["waiting_fraction"].items()
-        ]
-    return lines
+        )
 
 
-def _tail_lines(total: dict, power: float, sequential: dict | None, meta: dict, trained_s: dict | None) -> list[str]:
+def _tail(doc: Doc, total: dict, power: float, sequential: dict | None, meta: dict, trained_s: dict | None) -> None:
     """The end of CLAIMS.md: the runs that would resolve the unresolved checks, a sequential
     design's summary, the experiments and their training times."""
-    lines: list[str] = []
     if total["per_experiment"] or total["unresolvable"]:
-        lines += [
-            "",
-            "## Runs that would resolve the unresolved checks",
-            "",
+        doc.heading("Runs that would resolve the unresolved checks")
+        doc.para(
             f"Per experiment ({_pct(power)} power, resampling the observed runs): {json.dumps(total['per_experiment'])}; "
             f"{total['extra_runs']} runs beyond those done. `memetic-mj plan --claims` turns this into core-hours.",
-        ]
-        if total["unresolvable"]:
-            lines.append(f"No number of runs would resolve some check of: {', '.join(total['unresolvable'])}.")
+            f"No number of runs would resolve some check of: {', '.join(total['unresolvable'])}."
+            if total["unresolvable"]
+            else "",
+        )
     if sequential:
-        lines += ["", "## The sequential design", "", *_sequential_lines(sequential)]
-    lines += ["", "Experiments: " + json.dumps(meta)]
+        doc.heading("The sequential design")
+        for line in _sequential_lines(sequential):
+            doc.para(line)
+    doc.para("Experiments: " + json.dumps(meta))
     if trained_s and not sequential:
         tot = sum(v for v in trained_s.values() if v)
         longest = max((v for v in trained_s.values() if v), default=0)
-        lines += [
-            "",
+        doc.para(
             "Training time (s) per experiment, start to end, as recorded in each config.json: "
             + json.dumps(trained_s)
             + f"; {tot:.0f} s summed, the longest {longest:.0f} s (with the processes executor the "
-            "experiments run at once, so their times overlap).",
-        ]
-    return lines
+            "experiments run at once, so their times overlap)."
+        )
 
 
-def _header_lines(study, backend: str, cmd: str, alpha: float, out: Path, provenance: dict | None) -> list[str]:
+def _header(study, backend: str, cmd: str, alpha: float, out: Path, provenance: dict | None) -> Doc:
     """The head of CLAIMS.md: what made it, the tests and verdicts, the study file and what git
     shows of its pre-registration, and the provenance."""
-    lines = [
-        f"# Claims of the study '{study.name if study else 'paper'}', tested on the {backend} backend",
-        "",
+    doc = Doc(f"Claims of the study '{study.name if study else 'paper'}', tested on the {backend} backend")
+    doc.para(
         f"Generated by `{cmd}`; every number below is computed from the runs in this folder. Tests over "
         f"independent runs, each one-sided at alpha = {alpha}: {TEST}. Verdicts: holds, contradicted (the "
         "difference shown below the check's smallest effect of interest, or beyond its margin, or the mean below its "
-        "threshold), not resolved (with the runs to confirm and to contradict), not evaluated.",
-        "",
-    ]
+        "threshold), not resolved (with the runs to confirm and to contradict), not evaluated."
+    )
     if study:
         from memetic_mj.analysis.preregistration import history, sentence
         from memetic_mj.analysis.study import PAPER
 
         file = PAPER if study.path == "memetic_mj/studies/paper.toml" else Path(study.path)
         git = sentence(history(file, out), study.path, _shown(out))
-        lines += [f"Study file `{study.path}`, SHA-256 `{study.sha256}`. Pre-registration, as {git}", ""]
+        doc.para(f"Study file `{study.path}`, SHA-256 `{study.sha256}`. Pre-registration, as {git}")
     if provenance:
-        lines += ["Provenance: " + ", ".join(f"{k} {json.dumps(v)}" for k, v in provenance.items()) + ".", ""]
-    return lines
+        doc.para("Provenance: " + ", ".join(f"{k} {json.dumps(v)}" for k, v in provenance.items()) + ".")
+    return doc
 
 
-@staged()  # both files appear together, or neither
 def write_claims(
     out: Path,
     claims: list[dict],
@@ -399,16 +387,13 @@ def write_claims(
         "claims": claims,
         "runs_needed": total,
     } | ({"sequential": sequential} if sequential else {})
-    write_json(out / "claims.json", report)
     cmd = command or f"memetic-mj reproduce --backend {backend} --runs {runs}"
-    lines = _header_lines(study, backend, cmd, report["alpha"], out, provenance)
-    lines += ["| # | figure | claim | verdict |", "|---|---|---|---|"]
-    lines += [f"| {c['id']} | {c['figure']} | {c['claim']} | {WORD_MD[c['verdict']]} |" for c in claims]
+    doc = _header(study, backend, cmd, report["alpha"], out, provenance)
+    doc.table(["#", "figure", "claim", "verdict"], [[c["id"], c["figure"], c["claim"], WORD_MD[c["verdict"]]] for c in claims])
     for c in claims:
-        lines += _claim_lines(c, study, report["test_level"], power)
-    lines += _tail_lines(total, power, sequential, meta, trained_s)
-    lines += [""]
-    atomic_write_bytes(out / "CLAIMS.md", "\n".join(lines).encode())
+        _claim_section(doc, c, study, report["test_level"], power)
+    _tail(doc, total, power, sequential, meta, trained_s)
+    Report(data=report, json="claims.json", doc=doc, md="CLAIMS.md").write(out)
 
 
 # pragma: no mutate end

@@ -32,7 +32,7 @@ def add_arguments(p) -> None:
 
 def run(a) -> int:
     from memetic_mj.learners import Config
-    from memetic_mj.results_io import write_json
+    from memetic_mj.report import Report
     from memetic_mj.tools.bench import format_table, run_bench
 
     if a.json:
@@ -40,5 +40,5 @@ def run(a) -> int:
     r = run_bench(Config().validate(), quick=a.quick, log=progress_line("bench"))
     print(format_table(r))
     if a.json:
-        write_json(Path(a.json), r)
+        Report(data=r, json=Path(a.json).name).write(Path(a.json).parent)
     return 0

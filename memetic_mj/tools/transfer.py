@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from memetic_mj.config import ConfigError, Regime, TaskConfig
+from memetic_mj.report import Doc, Report
 
 DROP_PP = 5.0
 """A regime is past the boundary when success falls more than this many points below kinematic."""
@@ -362,71 +363,64 @@ def summarize(results: dict, srcs: list[Source], grid: dict, n_starts: int, seed
 
 def report(summary: dict) -> str:
     """TRANSFER.md: one table per parameter (success with CI, kinematic, drop), then the boundaries."""
+    return document(summary).markdown()
+
+
+def document(summary: dict) -> Doc:
+    """TRANSFER.md as a :class:`~memetic_mj.report.Doc`."""
     rows, grid = summary["rows"], summary["grid"]
     srcs = [s["name"] for s in summary["sources"]]
-    lines = [
-        "# Transfer of learned policies across physics regimes",
-        "",
+    doc = Doc("Transfer of learned policies across physics regimes")
+    doc.para(
         f"Each run's best table of {', '.join(f'`{s}`' for s in srcs)} on the MuJoCo rig, {summary['n_starts']} start "
         f"states per table (the same for every table and regime, seed {summary['seed']}), against the kinematic model on "
         "the same starts (at the regime's speed; it has no other setting). Success: mean over runs with its 95 % "
-        "interval; drop: kinematic minus MuJoCo in points, paired per run, with its 95 % interval.",
-        "",
-        "## The nominal rig",
-        "",
-        "| source | runs | success (95 % CI) | kinematic | drop (pp) | mean abs. difference (pp) | diverged |",
-        "|---|---|---|---|---|---|---|",
-    ]
+        "interval; drop: kinematic minus MuJoCo in points, paired per run, with its 95 % interval."
+    )
     runs = {s["name"]: s["runs"] for s in summary["sources"]}
-    for x in (x for x in rows if x["parameter"] == "nominal"):
-        lines.append(
-            f"| {x['source']} | {runs[x['source']]} | {x['success']:.3f} [{x['ci95'][0]:.3f}, {x['ci95'][1]:.3f}] | "
-            f"{x['kinematic']:.3f} | {x['drop_pp']:+.1f} [{x['drop_ci95_pp'][0]:+.1f}, {x['drop_ci95_pp'][1]:+.1f}] | "
-            f"{x['abs_diff_pp']:.1f} | {x['diverged']} |"
-        )
+    doc.heading("The nominal rig").table(
+        ["source", "runs", "success (95 % CI)", "kinematic", "drop (pp)", "mean abs. difference (pp)", "diverged"],
+        [
+            [
+                x["source"],
+                runs[x["source"]],
+                f"{x['success']:.3f} [{x['ci95'][0]:.3f}, {x['ci95'][1]:.3f}]",
+                f"{x['kinematic']:.3f}",
+                f"{x['drop_pp']:+.1f} [{x['drop_ci95_pp'][0]:+.1f}, {x['drop_ci95_pp'][1]:+.1f}]",
+                f"{x['abs_diff_pp']:.1f}",
+                x["diverged"],
+            ]
+            for x in rows
+            if x["parameter"] == "nominal"
+        ],
+    )
+
+    def at(s, param, v):
+        x = next(r for r in rows if r["source"] == s and r["parameter"] == param and r["value"] == v)
+        return f"{x['success']:.3f} (kin {x['kinematic']:.3f}, {x['drop_pp']:+.1f} pp)"
+
     for param, values in grid.items():
-        lines += [
-            "",
-            f"## {param}",
-            "",
-            "| source | " + " | ".join(f"{v:g}" for v in values) + " |",
-            "|---|" + "---|" * len(values),
-        ]
-        for s in srcs:
-            cells = []
-            for v in values:
-                x = next(r for r in rows if r["source"] == s and r["parameter"] == param and r["value"] == v)
-                cells.append(f"{x['success']:.3f} (kin {x['kinematic']:.3f}, {x['drop_pp']:+.1f} pp)")
-            lines.append(f"| {s} | " + " | ".join(cells) + " |")
-    lines += [
-        "",
-        f"## Boundaries: the first value where success falls more than {summary['drop_threshold_pp']:g} pp below kinematic",
-        "",
-        "| source | " + " | ".join(grid) + " |",
-        "|---|" + "---|" * len(grid),
-    ]
-    for s in srcs:
-        cells = []
-        for param in grid:
-            b = next(x for x in summary["boundaries"] if x["source"] == s and x["parameter"] == param)
-            if b["boundary"] is None:
-                cells.append("none within the grid")
-            else:
-                lo, hi = b["drop_ci95_pp"]
-                sure = "" if b["confident"] else "; its interval reaches below the threshold"
-                cells.append(f"**{b['boundary']:g}** (drop {b['drop_pp']:+.1f} pp, 95 % CI [{lo:+.1f}, {hi:+.1f}]{sure})")
-        lines.append(f"| {s} | " + " | ".join(cells) + " |")
-    lines += [
-        "",
-        f"## Where the kinematic model may stand in for the rig (every source within {summary['stand_in_pp']:g} pp)",
-        "",
-        "| regime | stands in | sources further than that (drop, pp) |",
-        "|---|---|---|",
-    ]
-    for x in summary["stand_in"]:
-        far = ", ".join(f"{k} {v:+.1f}" for k, v in x["outside"].items()) or "-"
-        lines.append(f"| {x['regime']} | {'yes' if x['stands_in'] else '**no**'} | {far} |")
-    return "\n".join(lines) + "\n"
+        doc.heading(param).table(["source", *(f"{v:g}" for v in values)], [[s, *(at(s, param, v) for v in values)] for s in srcs])
+
+    def boundary(s, param):
+        b = next(x for x in summary["boundaries"] if x["source"] == s and x["parameter"] == param)
+        if b["boundary"] is None:
+            return "none within the grid"
+        lo, hi = b["drop_ci95_pp"]
+        sure = "" if b["confident"] else "; its interval reaches below the threshold"
+        return f"**{b['boundary']:g}** (drop {b['drop_pp']:+.1f} pp, 95 % CI [{lo:+.1f}, {hi:+.1f}]{sure})"
+
+    doc.heading(f"Boundaries: the first value where success falls more than {summary['drop_threshold_pp']:g} pp below kinematic")
+    doc.table(["source", *grid], [[s, *(boundary(s, param) for param in grid)] for s in srcs])
+    doc.heading(f"Where the kinematic model may stand in for the rig (every source within {summary['stand_in_pp']:g} pp)")
+    return doc.table(
+        ["regime", "stands in", "sources further than that (drop, pp)"],
+        [[x["regime"], "yes" if x["stands_in"] else "**no**", _outside(x)] for x in summary["stand_in"]],
+    )
+
+
+def _outside(x: dict) -> str:
+    return ", ".join(f"{k} {v:+.1f}" for k, v in x["outside"].items()) or "-"
 
 
 def nominal_values(task: TaskConfig) -> dict[str, float]:
@@ -508,7 +502,6 @@ def transfer(
     """Evaluate every job (resuming), then write transfer.json, TRANSFER.md, transfer.csv and
     transfer.png to ``out``; on ``model`` where given (:func:`sources`)."""
     from memetic_mj.experiments.execution import executor_for
-    from memetic_mj.results_io import staged, write_csv, write_json
 
     srcs = sources(folders, model)
     todo = jobs(srcs, grid, n_starts, seed)
@@ -520,12 +513,21 @@ def transfer(
             for j in todo:
                 results[(j.source.name, j.backend, j.regime.label())] = run_job(j, out, ex, bar, log, shared)
     summary = summarize(results, srcs, grid, n_starts, seed)
-    with staged():  # the four files appear together, or none of them
-        write_json(out / "transfer.json", summary)
-        write_csv(out / "transfer.csv", csv_rows(summary))
-        _write_text(out / "TRANSFER.md", report(summary))
-        plot(out / "transfer.png", summary)
+    written(summary).write(out)  # the four files appear together, or none of them
     return summary
+
+
+def written(summary: dict) -> Report:
+    """The transfer's files (:data:`TRANSFER_FILES`) from its summary."""
+    return Report(
+        data=summary,
+        json="transfer.json",
+        doc=document(summary),
+        md="TRANSFER.md",
+        csv_rows=csv_rows(summary),
+        csv="transfer.csv",
+        figures={"transfer.png": lambda path: plot(path, summary)},
+    )
 
 
 def check_jobs(todo: list) -> None:
@@ -540,12 +542,6 @@ def check_jobs(todo: list) -> None:
         if j.backend == "mujoco" and key not in seen:
             seen.add(key)
             model_layout_geometry(j.task)
-
-
-def _write_text(path: Path, text: str) -> None:
-    from memetic_mj.results_io import atomic_write_bytes
-
-    atomic_write_bytes(path, text.encode())
 
 
 def plan_transfer(

@@ -31,13 +31,13 @@ from memetic_mj.experiments.driver import run_learner
 from memetic_mj.experiments.spec import ExperimentSpec
 from memetic_mj.learners import REFERENCE_LEARNER, Config
 from memetic_mj.learners.base import random_tables
-from memetic_mj.results_io import write_json
+from memetic_mj.report import Report
 from memetic_mj.rig.kinematic import KinematicBackend, kinematic_step
 from memetic_mj.rig.mujoco_backend import MujocoBackend
 from memetic_mj.rig.task import Outcome, Pose, observe, sample_start, steer_command, trailer_rear_xy, wrap_angle
 from memetic_mj.rng import RunRngs
 from memetic_mj.tools.equivalence import MARGIN, curve_equivalence, plot_equivalence
-from memetic_mj.tools.validation_report import write_report
+from memetic_mj.tools.validation_report import document
 
 VALIDATION_FILES = (
     "validation.json",
@@ -307,6 +307,6 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
             f"learning curves, MuJoCo vs kinematic, same seeds: 90% CI of the mean paired difference, margin {100 * MARGIN:g} pp",
         )
     result["elapsed_s"] = round(time.perf_counter() - t0, 1)
-    write_json(out / "validation.json", result)
-    write_report(out, result, 100 * MARGIN)
+    report = Report(data=result, json="validation.json", doc=document(result, 100 * MARGIN), md="VALIDATION.md")
+    report.write(out)  # the data and its tables appear together, or neither
     return result

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from memetic_mj.results_io import atomic_write_bytes
+from memetic_mj.report import Doc, Report
 from memetic_mj.tools.physics_sweep import BOUNDS
 
 # validation.json key: (label, key in BOUNDS)
@@ -42,88 +42,97 @@ def _pos(row: dict) -> str:
     return f"{name} {at}" if row["axis"] == "generation" else f"{at} {name}"
 
 
-def fidelity_section(result: dict) -> list[str]:
+def fidelity_section(result: dict) -> Doc:
     model = result.get("config", {}).get("task", {}).get("model_path", "the rig")
-    lines = [
-        "## The rig against the kinematic model",
-        "",
+    doc = Doc().heading("The rig against the kinematic model")
+    doc.para(
         f"`{model}`. Horizon test: {result['n_states']} closed-loop states, {result['horizon_s']:g} s horizon. "
         f"Success test: {result['n_tables']} tables ({result['n_learned_tables']} learned by RL) x "
-        f"{result['n_start_states']} shared start states.",
-        "",
-    ]
+        f"{result['n_start_states']} shared start states."
+    )
     rig = result.get("provenance", {}).get("rig")
     if rig:
-        lines += [
+        doc.para(
             f"The rig validated: `{rig['model']}` (SHA-256 `{rig['model_sha256']}`), timestep {rig['timestep_s']:g} s "
             f"({rig['substeps']} substeps per decision), wheel armature {rig['wheel_armature']}, steering kp "
             f"{rig['steer_kp']} kv {rig['steer_kv']}, drive kv {rig['drive_kv']}; memetic-mj "
-            f"{result['provenance'].get('memetic_mj_version')}.",
-            "",
-        ]
+            f"{result['provenance'].get('memetic_mj_version')}."
+        )
         regime = rig.get("regime")
         if regime:
             settings = ", ".join(f"{k} = {v:g}" for k, v in regime.items() if k != "model_holds")
-            lines += [
+            doc.para(
                 f"**Physics regime: {settings}** (the model holds {regime.get('model_holds')}). The kinematic model "
                 "has no friction, mass or servo: only a regime speed changes it, so the bounds below say how far the "
-                "rig in this regime is from the kinematic model.",
-                "",
-            ]
-    lines += ["| metric | value | bound | within |", "|---|---|---|---|"]
-    for key, (label, bound) in METRICS.items():
-        v = result[key]
-        lines.append(f"| {label} | {_num(v)} | <= {BOUNDS[bound]:g} | {_yes(v <= BOUNDS[bound])} |")
+                "rig in this regime is from the kinematic model."
+            )
+    doc.table(
+        ["metric", "value", "bound", "within"],
+        [
+            [label, _num(result[key]), f"<= {BOUNDS[bound]:g}", _yes(result[key] <= BOUNDS[bound])]
+            for key, (label, bound) in METRICS.items()
+        ],
+    )
     if "rl_curve_diff_pp" in result:
-        lines += [
-            "",
+        doc.para(
             f"RL learning curves on both backends, same seeds ({result['rl_curve_runs']} runs x "
-            f"{result['rl_curve_trials']} trials): mean |difference| **{result['rl_curve_diff_pp']:.2f} pp**.",
-        ]
-    return lines
-
-
-def sweep_section(rows: list[dict]) -> list[str]:
-    lines = [
-        "## Physics sweep: cost and fidelity of each variant",
-        "",
-        "Fidelity at the validation's minimum sizes; cost in µs of one rig's control step on one thread "
-        "(best of 3); speed-up over the first row.",
-        "",
-        "| variant | substeps | cost (µs/step) | speed-up | hitch RMS (°) | goal RMS (°) | rear err / path "
-        "| success diff mean / max (pp) | diverged | within every bound |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['variant']} | {r['substeps']} | {r['cost_us_per_step']:.0f} | {r['speedup']:.2f} | "
-            f"{r['hitch_rms_deg']:.2f} | {r['goal_rms_deg']:.2f} | {r['rear_err_rel']:.4f} | "
-            f"{r['diff_pp_mean']:.2f} / {r['diff_pp_max']:.1f} | {r['diverged']} | {_yes(r['passes'])} |"
+            f"{result['rl_curve_trials']} trials): mean |difference| **{result['rl_curve_diff_pp']:.2f} pp**."
         )
+    return doc
+
+
+def sweep_section(rows: list[dict]) -> Doc:
+    doc = Doc().heading("Physics sweep: cost and fidelity of each variant")
+    doc.para(
+        "Fidelity at the validation's minimum sizes; cost in µs of one rig's control step on one thread "
+        "(best of 3); speed-up over the first row."
+    )
+    doc.table(
+        [
+            "variant",
+            "substeps",
+            "cost (µs/step)",
+            "speed-up",
+            "hitch RMS (°)",
+            "goal RMS (°)",
+            "rear err / path",
+            "success diff mean / max (pp)",
+            "diverged",
+            "within every bound",
+        ],
+        [
+            [
+                r["variant"],
+                r["substeps"],
+                f"{r['cost_us_per_step']:.0f}",
+                f"{r['speedup']:.2f}",
+                f"{r['hitch_rms_deg']:.2f}",
+                f"{r['goal_rms_deg']:.2f}",
+                f"{r['rear_err_rel']:.4f}",
+                f"{r['diff_pp_mean']:.2f} / {r['diff_pp_max']:.1f}",
+                r["diverged"],
+                _yes(r["passes"]),
+            ]
+            for r in rows
+        ],
+    )
     ok = [r for r in rows if r["passes"]]
-    lines.append("")
     if ok:
         best = min(ok, key=lambda r: r["cost_us_per_step"])
-        lines.append(f"Cheapest variant within every bound: **{best['variant']}**, {best['speedup']:.2f}x the first row.")
-    else:
-        lines.append("No variant keeps every bound.")
-    return lines
+        return doc.para(f"Cheapest variant within every bound: **{best['variant']}**, {best['speedup']:.2f}x the first row.")
+    return doc.para("No variant keeps every bound.")
 
 
-def equivalence_section(eq: dict, margin_pp: float) -> list[str]:
-    lines = [
-        "## Every learner's curve on both backends",
-        "",
+def equivalence_section(eq: dict, margin_pp: float) -> Doc:
+    doc = Doc().heading("Every learner's curve on both backends")
+    doc.para(
         f"Mean paired difference (MuJoCo - kinematic) at the claims' positions; equivalent when its "
-        f"90% bootstrap interval lies within +-{margin_pp:g} pp (two one-sided tests).",
-        "",
-        "| experiment | runs | position | MuJoCo | kinematic | difference (90% CI) | equivalent |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    notes = []
+        f"90% bootstrap interval lies within +-{margin_pp:g} pp (two one-sided tests)."
+    )
+    rows, notes = [], []
     for name, e in eq.items():
         if e.get("why"):
-            notes.append(f"- {name}: not compared ({e['why']}).")
+            notes.append(f"{name}: not compared ({e['why']}).")
             continue
         outside = []
         for row in e["positions"]:
@@ -131,30 +140,41 @@ def equivalence_section(eq: dict, margin_pp: float) -> list[str]:
                 outside.append(_pos(row))
                 continue
             lo, hi = row["ci90"]
-            lines.append(
-                f"| {name} | {e['runs']} | {_pos(row)} | {row['mujoco']:.3f} | {row['kinematic']:.3f} | "
-                f"{row['diff']:+.3f} [{lo:+.3f}, {hi:+.3f}] | {_yes(row['equivalent'])} |"
+            rows.append(
+                [
+                    name,
+                    e["runs"],
+                    _pos(row),
+                    f"{row['mujoco']:.3f}",
+                    f"{row['kinematic']:.3f}",
+                    f"{row['diff']:+.3f} [{lo:+.3f}, {hi:+.3f}]",
+                    _yes(row["equivalent"]),
+                ]
             )
         done = [r for r in e["positions"] if r["evaluated"]]
         verdict = f"equivalent at {sum(r['equivalent'] for r in done)} of {len(done)} positions"
-        notes.append(f"- {name}: {verdict}" + (f"; outside a budget: {', '.join(outside)}." if outside else "."))
-    return lines + [""] + notes
+        notes.append(f"{name}: {verdict}" + (f"; outside a budget: {', '.join(outside)}." if outside else "."))
+    doc.table(["experiment", "runs", "position", "MuJoCo", "kinematic", "difference (90% CI)", "equivalent"], rows)
+    return doc.bullets(notes)
 
 
 def report(result: dict, margin_pp: float = 5.0) -> str:
-    lines = ["# Validation: the MuJoCo rig against the kinematic model", ""]
-    lines += ["Written by `memetic-mj validate` from `validation.json`.", ""]
-    lines += fidelity_section(result)
+    return document(result, margin_pp).markdown()
+
+
+def document(result: dict, margin_pp: float = 5.0) -> Doc:
+    """VALIDATION.md as a :class:`~memetic_mj.report.Doc`: the fidelity, the sweep and the curves."""
+    doc = Doc("Validation: the MuJoCo rig against the kinematic model")
+    doc.para("Written by `memetic-mj validate` from `validation.json`.")
+    doc.extend(fidelity_section(result))
     if result.get("physics_sweep"):
-        lines += [""] + sweep_section(result["physics_sweep"])
+        doc.extend(sweep_section(result["physics_sweep"]))
     if result.get("curve_equivalence") is not None:
-        lines += [""] + equivalence_section(result["curve_equivalence"], margin_pp)
+        doc.extend(equivalence_section(result["curve_equivalence"], margin_pp))
     if "elapsed_s" in result:
-        lines += ["", f"Elapsed: {result['elapsed_s']:.0f} s."]
-    return "\n".join(lines) + "\n"
+        doc.para(f"Elapsed: {result['elapsed_s']:.0f} s.")
+    return doc
 
 
 def write_report(out: Path, result: dict, margin_pp: float = 5.0) -> Path:
-    path = Path(out) / "VALIDATION.md"
-    atomic_write_bytes(path, report(result, margin_pp).encode())
-    return path
+    return Report(doc=document(result, margin_pp), md="VALIDATION.md").write(out)[0]
