@@ -1,6 +1,6 @@
 """Why the rig's fidelity breaks as the timestep grows: speed and side slip of each physics variant.
 
-For each variant of ``validate --sweep`` (``memetic_mj.tools.physics_sweep.SWEEP``), 300 rigs start
+For each variant of ``validate --sweep`` (``memetic_mj.experiments.physics_sweep.SWEEP``), 300 rigs start
 at random task start states and take 40 random left/right commands. Per control step it measures
 the truck's rear-axle speed (the kinematic model's is exactly the task speed) and the side slip of
 the rear axle and of the trailer axle: displacement across the body's heading, as a share of the
@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
+from memetic_mj.experiments.physics_sweep import SWEEP, variant_xml
 from memetic_mj.learners import Config
 from memetic_mj.results_io import write_csv
 from memetic_mj.rig.mujoco_backend import MujocoBackend
 from memetic_mj.rig.task import sample_start, start_pose, steer_command
-from memetic_mj.tools.physics_sweep import SWEEP, variant_xml
 
 
 def slip(task, n: int = 300, steps: int = 40, seed: int = 0) -> dict:

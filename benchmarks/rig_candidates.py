@@ -3,16 +3,16 @@
 
 For the 12.5 ms rig (committed when this was measured; ``models/rig_12p5ms/`` since the first
 candidate replaced it) and each candidate of :data:`CANDIDATES` (settings over the 12.5 ms rig's,
-as in :data:`memetic_mj.tools.physics_sweep.SWEEP`):
+as in :data:`memetic_mj.experiments.physics_sweep.SWEEP`):
 
 * fidelity at the sweep's size (200 states; 10 tables x 500 starts) for seeds 0, 1 and 2, and at
   ``validate``'s own size (256 states; 12 tables x 600 starts), seed 0, the committed
   validation's;
 * cost: microseconds of one rig's control step on one thread, in the engine's closed loop
-  (:func:`memetic_mj.tools.physics_sweep.cost_us_per_step`, best of 3) and open loop (``mj_step``
+  (:func:`memetic_mj.experiments.physics_sweep.cost_us_per_step`, best of 3) and open loop (``mj_step``
   on one ``MjData``, best of 3), and the speed-up over the 12.5 ms rig in the same run.
 
-A row passes when every bound of :data:`memetic_mj.tools.physics_sweep.BOUNDS` holds.
+A row passes when every bound of :data:`memetic_mj.experiments.physics_sweep.BOUNDS` holds.
 
     python benchmarks/rig_candidates.py [--out results/validation/rig_candidates.csv] [--quick]
 """
@@ -28,10 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
+from memetic_mj.experiments.physics_sweep import RIG_12P5, SWEEP, cost_us_per_step, fidelity_row, passes, variant_xml
+from memetic_mj.experiments.validation import ValidationConfig, fidelity
 from memetic_mj.learners import Config
 from memetic_mj.results_io import write_csv
-from memetic_mj.tools.physics_sweep import RIG_12P5, SWEEP, cost_us_per_step, fidelity_row, passes, variant_xml
-from memetic_mj.tools.validation import ValidationConfig, fidelity
 
 COMMITTED = SWEEP[RIG_12P5]  # the baseline: the rig committed when the candidates were measured
 # 25 ms: 4 physics steps per 0.1 s control step instead of 8. The steering servo's damping, the

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from memetic_mj.analysis.size import FAMILY, MARGIN, METHODS, POWER, SESOI, SHAPES, simulate_family
+from memetic_mj.analysis.size import MARGIN, METHODS, POWER, SESOI, SHAPES, simulate_family
 from memetic_mj.analysis.study import load_study
 from memetic_mj.results_io import atomic_write_bytes, write_json
 
@@ -72,7 +72,8 @@ def markdown(sections: list[tuple[str, str, list[dict], list[dict]]], datasets: 
         "sets on which the check holds / is contradicted. In a null row (the claim false on its boundary: equal means for "
         "superiority, a true difference on the sesoi for its contradiction, a difference on the margin for equivalence, a "
         "mean on the threshold) each share is an error that must be at most alpha = 5 % (5.5 % allowing for the "
-        "simulation's error; in a `sesoi` row only the contradiction is an error, since the difference there is > 0); in a power row the share that holds (or, for `sesoi`, is contradicted) is the power. "
+        "simulation's error; in a `sesoi` row only the contradiction is an error, since the difference there is > 0); "
+        "in a power row the share that holds (or, for `sesoi`, is contradicted) is the power. "
         f"sesoi {SESOI:g}, margin {MARGIN:g}. Shapes (per-run values):",
         "",
         *[f"- `{k}`: {v}" for k, v in SHAPES.items()],

@@ -44,7 +44,7 @@ def test_the_executors_overheads_are_measured_as_plan_reads_them(tmp_path):
 def test_the_two_rigs_are_timed_side_by_side(monkeypatch):
     """Each of bench.RIGS is timed on its own model (the committed 25 ms rig first) and the speed-up is the
     12.5 ms rig's time over the 25 ms rig's."""
-    from memetic_mj.tools import physics_sweep
+    from memetic_mj.experiments import physics_sweep
 
     seen = []
 

@@ -8,8 +8,8 @@ import pytest
 
 from memetic_mj.cli import main
 from memetic_mj.config import ConfigError
+from memetic_mj.experiments.equivalence import curve_equivalence
 from memetic_mj.rig.task import Outcome
-from memetic_mj.tools.equivalence import curve_equivalence
 
 
 @pytest.fixture(scope="module")
@@ -97,3 +97,31 @@ def test_validate_checks_the_studies_before_simulating(studies, tmp_path, capsys
     _as_mujoco(kin, mj, "rl", edit=lambda m: m.update(seed=99))
     assert "not the same experiment" in error("--learning", "--studies", str(kin), str(mj))
     assert not (tmp_path / "v").exists() or not any((tmp_path / "v").iterdir())
+
+
+def test_validate_learning_trains_its_rl_runs_as_experiments(tmp_path, monkeypatch):
+    """validate --learning's RL runs are experiment folders (config.json, curve.csv, runs.npz),
+    the same runs as the direct training of the same seed on either backend, loaded and not
+    trained again when complete."""
+    from memetic_mj.experiments import experiment as E
+    from memetic_mj.experiments import validation as V
+    from memetic_mj.learners import Config
+    from memetic_mj.rig import make_backend
+
+    cfg = Config().validate()
+    vc = V.ValidationConfig(seed=3, learning=True, learning_runs=2, learning_trials=12, threads=1)
+    got = V.learning_experiments(cfg, vc, tmp_path)
+    for backend in ("kinematic", "mujoco"):
+        folder = tmp_path / V.LEARNING / backend
+        assert {"config.json", "curve.csv", "runs.npz"} <= {p.name for p in folder.iterdir()}
+        assert json.loads((folder / "config.json").read_text())["status"] == "complete"
+        direct = V.train_rl(make_backend(backend, cfg.task, threads=1), cfg, 3, 2, 12)
+        for key in ("outcome", "length"):
+            assert np.array_equal(got[backend][key], direct[key]), (backend, key)
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("a complete experiment was trained again")
+
+    monkeypatch.setattr(E, "execute", no_training)
+    again = V.learning_experiments(cfg, vc, tmp_path)
+    assert all(np.array_equal(again[b]["outcome"], got[b]["outcome"]) for b in got)

@@ -4,6 +4,7 @@ each on more than one command where the class spans commands."""
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -311,12 +312,16 @@ def test_several_outputs_appear_together_or_not_at_all(exp, tmp_path, monkeypatc
 def test_a_failure_after_progress_leaves_one_line_on_stderr(tmp_path, monkeypatch, capsys):
     import errno
 
-    import memetic_mj.analysis.claims as claims
+    import memetic_mj.results_io as rio
+
+    write = rio.atomic_write_bytes
 
     def full(path, data):
-        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        if Path(path).name == "CLAIMS.md":
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        write(path, data)
 
-    monkeypatch.setattr(claims, "atomic_write_bytes", full)
+    monkeypatch.setattr(rio, "atomic_write_bytes", full)
     args = ["reproduce", "--runs", "2", "--trials-rl", "20", "--trials-pop", "10", "--only", "rl", "--no-progress"]
     code = main([*args, "--out", str(tmp_path / "r")])
     cap = capsys.readouterr()

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from memetic_mj.config import MODELS_DIR
+from memetic_mj.experiments import physics_sweep
+from memetic_mj.experiments.physics_sweep import BOUNDS, SWEEP, passes, variant_xml
 from memetic_mj.learners import Config
 from memetic_mj.rig.physics import ACTUATORS, SPIN_JOINTS
-from memetic_mj.tools import physics_sweep
-from memetic_mj.tools.physics_sweep import BOUNDS, SWEEP, passes, variant_xml
 
 
 def test_a_variant_changes_only_what_it_names():

@@ -49,8 +49,8 @@ def test_a_stage_bar_counts_each_stage_and_logs_it(bars):
 
 @pytest.mark.parametrize("extra, stages", [([], 3), (["--sweep"], None)])
 def test_validate_shows_a_bar_over_its_stages(tmp_path, bars, monkeypatch, extra, stages):
-    import memetic_mj.tools.validation as V
-    from memetic_mj.tools.physics_sweep import SWEEP
+    import memetic_mj.experiments.validation as V
+    from memetic_mj.experiments.physics_sweep import SWEEP
 
     stages = stages or 3 + len(SWEEP)
 

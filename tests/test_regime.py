@@ -315,7 +315,7 @@ def test_every_list_of_regime_settings_comes_from_their_one_declaration():
     import dataclasses
 
     from memetic_mj.config import Regime, TaskConfig, regime_help
-    from memetic_mj.tools.transfer import nominal_values
+    from memetic_mj.experiments.transfer import nominal_values
 
     names = [f.name for f in dataclasses.fields(Regime)]
     assert list(Regime.RANGES) == names == list(Regime.declared())

@@ -34,8 +34,8 @@ def test_transfer_on_the_12p5ms_rig_is_the_committed_grid():
     """``transfer --model rig_12p5ms/truck_trailer.xml`` (make transfer) finds every committed
     job's result under its own key; on another rig every job is another one (a job's key holds its
     model's SHA-256, the kinematic jobs' too)."""
+    from memetic_mj.experiments import transfer as T
     from memetic_mj.experiments.execution import Checkpoints
-    from memetic_mj.tools import transfer as T
 
     folders = [str(ROOT / "results/kinematic" / n) for n in ("rl", "sarsa", "ga_k1", "memetic")]
     summary = json.loads((ROOT / "results/transfer/transfer.json").read_text())

@@ -13,9 +13,9 @@ import pytest
 
 from memetic_mj.analysis.study import PAPER, load_study
 from memetic_mj.config import ConfigError
+from memetic_mj.experiments.equivalence import study_positions
 from memetic_mj.experiments.reproduce import experiment_specs
 from memetic_mj.learners import Config
-from memetic_mj.tools.equivalence import study_positions
 
 README = Path(__file__).resolve().parent.parent / "docs" / "tutorials" / "own-study.md"  # the tutorial page
 

@@ -293,7 +293,7 @@ def test_a_refused_transfer_grid_leaves_no_folder_behind(tmp_path, capsys, held)
 def test_a_claims_report_is_both_files_or_neither(tmp_path, monkeypatch, held):
     import shutil
 
-    from memetic_mj.analysis import claims as claims_mod
+    from memetic_mj import results_io as claims_mod  # the report writer's atomic writes
 
     folder = shutil.copytree(held, tmp_path / "copy")
     (folder / "claims.json").unlink()

@@ -9,8 +9,9 @@ import pytest
 
 from memetic_mj.cli import main
 from memetic_mj.config import Regime
+from memetic_mj.experiments import transfer as T
 from memetic_mj.rig.task import Outcome
-from memetic_mj.tools import transfer as T
+from memetic_mj.tools.plan import plan_transfer
 
 VALUES = "friction=0.3;speed_mps=1.0"
 GRID = ["--values", VALUES, "--starts", "12", "--seed", "4"]  # every run of this file: the same jobs
@@ -218,7 +219,7 @@ def test_plan_projects_the_grids_cost_from_the_bench(src, tmp_path, capsys):
     bench.write_text(json.dumps({"mujoco_threads1": {"closed_loop": 8.0}, "kinematic_robot_steps_per_s_N5000": 400.0}))
     folders = [str(src / "study")]
     grid = {"friction": [0.3]}
-    p = T.plan_transfer(folders, grid, 10, 1, bench, [1, 2])
+    p = plan_transfer(folders, grid, 10, 1, bench, [1, 2])
     with np.load(src / "study" / "rl" / "runs.npz") as z:
         rl_len = float(z["length"][:, -1].mean())
     assert p["mean_trial_steps"]["rl"] == pytest.approx(rl_len, abs=0.05)
@@ -230,7 +231,7 @@ def test_plan_projects_the_grids_cost_from_the_bench(src, tmp_path, capsys):
     assert len(rl_mujoco) == 2 and rl_mujoco[0]["core_s"] == pytest.approx(3 * 10 * rl_len * nsub / 8.0, rel=1e-3, abs=0.05)
     assert p["jobs"] == 2 * (2 + 1) and p["trials"] == (3 + 2) * 10 * 3
     assert p["wall_h"]["2"] < p["wall_h"]["1"] and p["core_hours"] == pytest.approx(p["wall_h"]["1"], abs=0.01)
-    assert T.plan_transfer(folders, grid, 20, 1, bench, [1])["core_hours"] >= 2 * p["core_hours"] - 0.01
+    assert plan_transfer(folders, grid, 20, 1, bench, [1])["core_hours"] >= 2 * p["core_hours"] - 0.01
     assert (
         main(["transfer", *folders, "--values", "friction=0.3", "--plan", "--bench", str(bench), "--out", str(tmp_path / "o")])
         == 0
@@ -244,7 +245,7 @@ def test_plan_projects_the_grids_cost_from_the_bench(src, tmp_path, capsys):
     keys = ("chunk_s", "backend_build_s", "worker_start_s")
     data = json.loads(bench.read_text()) | {"executor_overheads": {b: dict(zip(keys, v, strict=True)) for b, v in over.items()}}
     bench.write_text(json.dumps(data))
-    q = T.plan_transfer(folders, grid, 10, 1, bench, [1, 2])
+    q = plan_transfer(folders, grid, 10, 1, bench, [1, 2])
     chunks = {b: sum(r["backend"] == b for r in p["rows"]) for b in over}  # 1 run per chunk
     n_chunks = {b: sum(3 if r["source"] == "rl" else 2 for r in p["rows"] if r["backend"] == b) for b in over}
     assert chunks["mujoco"] and chunks["kinematic"]

@@ -1,6 +1,6 @@
 """VALIDATION.md: each number of validation.json against its bound, as tables."""
 
-from memetic_mj.tools.validation_report import report, write_report
+from memetic_mj.experiments.validation_report import report, write_report
 
 
 def result(**over):

@@ -78,7 +78,7 @@ def add_arguments(p) -> None:
 
 
 def run(a) -> int:
-    from memetic_mj.tools.transfer import DEFAULT_GRID, TRANSFER_FILES, check_grid, parse_grid, read_grid, transfer
+    from memetic_mj.experiments.transfer import DEFAULT_GRID, TRANSFER_FILES, check_grid, parse_grid, read_grid, transfer
 
     grid = read_grid(a.grid) if a.grid else parse_grid(a.values) if a.values is not None else check_grid(DEFAULT_GRID, "grid")
     out = check_output_dir(a.out, "--out")
@@ -89,8 +89,7 @@ def run(a) -> int:
     for f in a.folders:
         source_dir(f, "transfer", "an experiment or reproduce folder")
     if a.plan:
-        from memetic_mj.tools.plan import default_cores
-        from memetic_mj.tools.transfer import plan_transfer
+        from memetic_mj.tools.plan import default_cores, plan_transfer
 
         p = plan_transfer(a.folders, grid, a.starts, a.chunk_runs or 10, Path(a.bench), [1, *default_cores()], a.model)
         print(f"transfer grid: {p['jobs']} jobs, {p['trials']:,} trials; mean trial steps {p['mean_trial_steps']}")

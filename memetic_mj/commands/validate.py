@@ -51,7 +51,13 @@ def add_arguments(p) -> None:
     p.add_argument("--states", type=at_least(200), default=256, help="closed-loop states for the horizon test (>= 200)")
     p.add_argument("--tables", type=at_least(10), default=12, help="policy tables for the success test (>= 10)")
     p.add_argument("--starts", type=at_least(500), default=600, help="shared start states per table (>= 500)")
-    p.add_argument("--learning", action="store_true", help="also compare RL learning curves on both backends (long)")
+    p.add_argument(
+        "--learning",
+        action="store_true",
+        help="also compare RL learning curves on both backends (long): their runs are two experiments, "
+        "--out/learning/kinematic and --out/learning/mujoco, resumed from their chunks after an interruption and "
+        "loaded when complete",
+    )
     p.add_argument("--learning-runs", type=positive_int, default=20)
     p.add_argument("--learning-trials", type=positive_int, default=1000)
     p.add_argument(
@@ -72,8 +78,8 @@ def add_arguments(p) -> None:
 
 
 def run(a) -> int:
-    from memetic_mj.tools.equivalence import check_studies
-    from memetic_mj.tools.validation import VALIDATION_FILES, ValidationConfig, memory_bytes, validate
+    from memetic_mj.experiments.equivalence import check_studies
+    from memetic_mj.experiments.validation import VALIDATION_FILES, ValidationConfig, memory_bytes, validate
 
     cfg = with_model(with_regime(load_config(a.config), regime_of(a)), a)
     vc = ValidationConfig(
@@ -105,7 +111,7 @@ def run(a) -> int:
         "use fewer --states, --tables or --starts",
     )
     from memetic_mj.experiments.context import StageBar
-    from memetic_mj.tools.physics_sweep import SWEEP
+    from memetic_mj.experiments.physics_sweep import SWEEP
 
     stages = 3 + vc.learning + (len(SWEEP) if vc.sweep else 0) + bool(vc.learning and vc.studies)
     with StageBar(stages, "validate", progress_line("validate"), None if not a.no_progress else False) as bar:

@@ -207,11 +207,11 @@ RIGS = ("truck_trailer.xml", "rig_12p5ms/truck_trailer.xml")
 
 def rig_control_step_us(cfg: Config, repeats: int, rigs: int = 200, control_steps: int = 300) -> dict:
     """Microseconds of one rig's control step in the engine's closed loop on one thread (best of
-    ``repeats``; :func:`memetic_mj.tools.physics_sweep.cost_us_per_step`) for each of
+    ``repeats``; :func:`memetic_mj.experiments.physics_sweep.cost_us_per_step`) for each of
     :data:`RIGS`, and how many times cheaper the 25 ms rig is than the 12.5 ms one."""
     import dataclasses
 
-    from memetic_mj.tools.physics_sweep import cost_us_per_step
+    from memetic_mj.experiments.physics_sweep import cost_us_per_step
 
     us = {m: cost_us_per_step(dataclasses.replace(cfg.task, model_path=m), rigs, control_steps, repeats) for m in RIGS}
     return {"us": us, "speedup": us[RIGS[1]] / us[RIGS[0]], "rigs": rigs, "control_steps": control_steps}

@@ -292,3 +292,49 @@ def format_plan(p: dict) -> str:  # pragma: no mutate block (report wording)
 
 def default_cores() -> list[int]:
     return sorted({os.cpu_count() or 1, 16, 64, 256})
+
+
+def plan_transfer(
+    folders: list[str], grid: dict, n_starts: int, chunk_runs: int, bench: Path, cores: list[int], model: str | None = None
+) -> dict:
+    """What the grid costs before it runs (``transfer --plan``): each job's trials times the mean
+    length of its source's last-step trials (control steps; a regime's own lengths differ) times
+    the substeps per decision, at ``bench``'s closed-loop speed per core; the wall time on each of
+    ``cores`` places chunks of ``chunk_runs`` runs largest first (:func:`makespan`),
+    each paying the processes executor's measured per-chunk cost and each core one worker start
+    where the bench file has them (``overheads``; None: not counted)."""
+    from memetic_mj.experiments.transfer import jobs, sources
+    from memetic_mj.readers import read_runs_npz
+    from memetic_mj.rig.physics import model_layout_geometry
+
+    rates = {b: rate_from_bench(bench, b) for b in ("mujoco", "kinematic")}
+    over = {b: overheads_from_bench(bench, b) for b in ("mujoco", "kinematic")}
+    per_chunk = {b: (o["chunk_s"] + o["backend_build_s"]) if o else 0.0 for b, o in over.items()}
+    srcs = sources(folders, model)
+    length = {}
+    for src in srcs:
+        ln = read_runs_npz(Path(src.folder) / "runs.npz", what="transfer")["length"]
+        length[src.name] = float(ln[:, -1].mean())
+    chunks, charged, rows = [], [], []
+    todo = jobs(srcs, grid, n_starts, 0)
+    for j in todo:
+        sub = model_layout_geometry(j.task)[1].nsub if j.backend == "mujoco" else 1
+        per_run = j.n_starts * length[j.source.name] * sub / rates[j.backend]  # core-seconds
+        chunks += [per_run * (min(a + chunk_runs, j.runs) - a) for a in range(0, j.runs, chunk_runs)]
+        charged += [per_chunk[j.backend]] * len(range(0, j.runs, chunk_runs))
+        rows.append(
+            {"source": j.source.name, "backend": j.backend, "regime": j.regime.label(), "core_s": round(per_run * j.runs, 1)}
+        )
+    # each run-chunk pays its backend's hand-over and backend build, each used core one worker's start
+    used = {j.backend for j in todo}
+    start = max((over[b]["worker_start_s"] for b in used if over[b]), default=0.0)
+    with_overheads = [w + x for w, x in zip(chunks, charged, strict=True)]
+    return {
+        "jobs": len(rows),
+        "trials": int(sum(j.runs * j.n_starts for j in todo)),
+        "mean_trial_steps": {k: round(v, 1) for k, v in length.items()},
+        "core_hours": round(sum(chunks) / 3600, 2),
+        "overheads": over if all(over.values()) else None,
+        "wall_h": {str(c): round(makespan(with_overheads, c, 0.0, start) / 3600, 3) for c in cores},
+        "rows": rows,
+    }

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from memetic_mj.experiments.physics_sweep import BOUNDS
 from memetic_mj.report import Doc, Report
-from memetic_mj.tools.physics_sweep import BOUNDS
 
 # validation.json key: (label, key in BOUNDS)
 METRICS = {

@@ -3,7 +3,7 @@
 Each variant is the rig's MJCF with a few settings changed (through ``mujoco.MjSpec``, written
 to a scratch folder); every other setting, the geometry and the task stay as they are. For each:
 
-* fidelity: :func:`memetic_mj.tools.validation.fidelity` at the validation's minimum sizes
+* fidelity: :func:`memetic_mj.experiments.validation.fidelity` at the validation's minimum sizes
   (200 closed-loop states, 1 s horizon; 10 tables x 500 shared start states), seed 0;
 * cost: microseconds of one rig's control step in the streaming engine's closed loop on one
   thread (200 rigs streaming random tables for 300 control steps, best of 3), and the speed-up
@@ -121,7 +121,7 @@ def _cfg_with(task):
 
 
 def fidelity_row(f: dict) -> dict:
-    """The bounded numbers of :func:`memetic_mj.tools.validation.fidelity`'s result ``f``, as a
+    """The bounded numbers of :func:`memetic_mj.experiments.validation.fidelity`'s result ``f``, as a
     row of the sweep (rounded as the CSVs keep them; :data:`BOUNDS`' keys)."""
     return {
         "hitch_rms_deg": round(f["horizon_hitch_rms_deg"], 3),
@@ -139,7 +139,7 @@ def passes(row: dict) -> bool:
 
 def run_sweep(cfg, fidelity, variants: dict | None = None, progress=print) -> list[dict]:
     """Fidelity and cost of every variant; rows in :data:`SWEEP` order. ``fidelity(cfg)`` gives
-    the validation's numbers of a config (:func:`memetic_mj.tools.validation.fidelity` at the
+    the validation's numbers of a config (:func:`memetic_mj.experiments.validation.fidelity` at the
     minimum sizes)."""
     variants = variants or SWEEP
     rows = []

@@ -10,9 +10,9 @@
    run from >= 500 shared start states on both backends; |success rate difference| (pp).
 3. With ``learning``: RL learning curves of both backends over the same seeds; mean |difference|;
    and with ``studies`` (a kinematic and a MuJoCo ``reproduce`` folder) every learner's curves
-   held equivalent at the claims' named positions (:mod:`memetic_mj.tools.equivalence`).
+   held equivalent at the claims' named positions (:mod:`memetic_mj.experiments.equivalence`).
 4. With ``sweep``: the cost and fidelity of other physics settings of the rig, and which keep
-   every bound (:mod:`memetic_mj.tools.physics_sweep`).
+   every bound (:mod:`memetic_mj.experiments.physics_sweep`).
 """
 
 from __future__ import annotations
@@ -28,7 +28,9 @@ from memetic_mj.analysis.curves import rl_curve
 from memetic_mj.analysis.plotting import plot_curves, pyplot, save_figure, series_from_rows
 from memetic_mj.engine.trials import run_trials
 from memetic_mj.experiments.driver import run_learner
+from memetic_mj.experiments.equivalence import MARGIN, curve_equivalence, plot_equivalence
 from memetic_mj.experiments.spec import ExperimentSpec
+from memetic_mj.experiments.validation_report import document
 from memetic_mj.learners import REFERENCE_LEARNER, Config
 from memetic_mj.learners.base import random_tables
 from memetic_mj.report import Report
@@ -36,8 +38,6 @@ from memetic_mj.rig.kinematic import KinematicBackend, kinematic_step
 from memetic_mj.rig.mujoco_backend import MujocoBackend
 from memetic_mj.rig.task import Outcome, Pose, observe, sample_start, steer_command, trailer_rear_xy, wrap_angle
 from memetic_mj.rng import RunRngs
-from memetic_mj.tools.equivalence import MARGIN, curve_equivalence, plot_equivalence
-from memetic_mj.tools.validation_report import document
 
 VALIDATION_FILES = (
     "validation.json",
@@ -64,7 +64,7 @@ class ValidationConfig:
     learning_trials: int = 1000
     threads: int | None = None
     studies: tuple[str, str] | None = None  # (kinematic, MuJoCo) reproduce folders for curve_equivalence
-    sweep: bool = False  # also the physics cost/fidelity sweep (memetic_mj.tools.physics_sweep)
+    sweep: bool = False  # also the physics cost/fidelity sweep (memetic_mj.experiments.physics_sweep)
 
 
 def memory_bytes(vc: ValidationConfig, cfg: Config) -> int:
@@ -84,6 +84,28 @@ def train_rl(backend, cfg: Config, seed: int, runs: int, trials: int) -> dict[st
     """The paper's RL trained on ``backend`` (runs of a seeded experiment)."""
     spec = ExperimentSpec(REFERENCE_LEARNER, backend.name, runs, trials, seed, cfg)
     return run_learner(spec, backend, RunRngs.from_seed(seed, runs))
+
+
+LEARNING = "learning"  # validate --learning's experiment folders: out/learning/<backend>
+
+
+def learning_experiments(cfg: Config, vc: ValidationConfig, out: Path) -> dict[str, dict[str, np.ndarray]]:
+    """validate --learning's RL runs: one experiment per backend in ``out/learning/<backend>``,
+    trained like any experiment (:func:`memetic_mj.experiments.experiment.train`): config.json,
+    curve.csv and runs.npz beside its plots, resumed from its finished chunks after an
+    interruption, and loaded instead of trained again when complete. Per backend, its per-run
+    arrays (those of :func:`train_rl` with the same seed: run i is always the same run)."""
+    from memetic_mj.experiments.context import ExecConfig, RunContext
+    from memetic_mj.experiments.experiment import load_arrays, train
+
+    ctx = RunContext(ExecConfig(threads=vc.threads), progress=False, log=lambda msg: None)
+    got = {}
+    for backend in ("kinematic", "mujoco"):
+        spec = ExperimentSpec(REFERENCE_LEARNER, backend, vc.learning_runs, vc.learning_trials, vc.seed, cfg)
+        folder = out / LEARNING / backend
+        train(spec, folder, ctx)
+        got[backend] = load_arrays(folder, spec.validate().pinned().meta())
+    return got
 
 
 def sample_states(mj: MujocoBackend, cfg: Config, n: int, rng: np.random.Generator):
@@ -274,9 +296,8 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
     if vc.learning:
         progress(f"RL learning curves on both backends: {vc.learning_runs} runs x {vc.learning_trials} trials")
         curves = {}
-        for be in (kin, mj):
-            res = train_rl(be, cfg, vc.seed, vc.learning_runs, vc.learning_trials)
-            curves[be.name] = rl_curve(res["outcome"], res["length"])
+        for backend, res in learning_experiments(cfg, vc, out).items():
+            curves[backend] = rl_curve(res["outcome"], res["length"])
         a = np.array([r["success_rate"] for r in curves["mujoco"]])
         b = np.array([r["success_rate"] for r in curves["kinematic"]])
         result["rl_curve_diff_pp"] = float(100 * np.abs(a - b).mean())
@@ -289,7 +310,7 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
             title=f"RL on both backends, same seeds ({vc.learning_runs} runs)",
         )
     if vc.sweep:
-        from memetic_mj.tools.physics_sweep import run_sweep, write_sweep
+        from memetic_mj.experiments.physics_sweep import run_sweep, write_sweep
 
         smallest = ValidationConfig(seed=vc.seed, n_states=200, n_tables=10, n_starts=500, threads=vc.threads)
         rows = run_sweep(cfg, lambda c: fidelity(c, smallest), progress=progress)
