@@ -259,16 +259,10 @@ def fidelity(cfg: Config, vc: ValidationConfig = ValidationConfig(), progress=la
     return _fidelity(cfg, vc, progress)[0]
 
 
-def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), progress=print) -> dict:
-    """Run the validation and write ``validation.json``, its tables (``VALIDATION.md``) and plots to ``out``."""
-    t0 = time.perf_counter()
+def fidelity_plots(out: Path, cfg: Config, vc: ValidationConfig, x: dict) -> None:
+    """The fidelity's figures: the error against the horizon, the success agreement of every
+    table, and trajectories on both backends under one learned table."""
     task = cfg.task
-    result, x = _fidelity(cfg, vc, progress)
-    from memetic_mj import __version__
-    from memetic_mj.rig.physics import physics_values
-
-    result |= {"config": cfg.to_dict(), "validation": dataclasses.asdict(vc)}
-    result["provenance"] = {"memetic_mj_version": __version__, "rig": physics_values(task)}
     rng, mj, kin, rms, rear_rel, rates = x["rng"], x["mj"], x["kin"], x["rms"], x["rear_rel"], x["rates"]
     learned, tables, n_learned, max_steps, qpos = x["learned"], x["tables"], x["n_learned"], x["max_steps"], x["qpos"]
     plt = pyplot()
@@ -292,6 +286,19 @@ def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), 
     ax.grid(alpha=0.3)
     save_figure(fig, out / "success_agreement.png")
     trajectory_overlay(out / "trajectories.png", mj, kin, cfg, learned[0], rng)
+
+
+def validate(cfg: Config, out: Path, vc: ValidationConfig = ValidationConfig(), progress=print) -> dict:
+    """Run the validation and write ``validation.json``, its tables (``VALIDATION.md``) and plots to ``out``."""
+    t0 = time.perf_counter()
+    task = cfg.task
+    result, x = _fidelity(cfg, vc, progress)
+    from memetic_mj import __version__
+    from memetic_mj.rig.physics import physics_values
+
+    result |= {"config": cfg.to_dict(), "validation": dataclasses.asdict(vc)}
+    result["provenance"] = {"memetic_mj_version": __version__, "rig": physics_values(task)}
+    fidelity_plots(out, cfg, vc, x)
 
     if vc.learning:
         progress(f"RL learning curves on both backends: {vc.learning_runs} runs x {vc.learning_trials} trials")

@@ -652,7 +652,8 @@ def _pairs(p: dict | None) -> str:
     return f"; {ratio_words(p)}" if p else ""
 
 
-def format_table(r: dict) -> str:
+def _engine_rows(r: dict) -> list[tuple[str, str]]:
+    """The machine, the kinematic engine, its bare step, a mixed fleet and each meme encoding."""
     m = r["machine"]
     rows = [
         ("machine", f"{m['cpu']}, {m['cores']} cores, MuJoCo {m['mujoco']}, NumPy {m['numpy']}"),
@@ -681,6 +682,12 @@ def format_table(r: dict) -> str:
                 f"({ratio:.2f} x the paper's grid{_pairs(r['encoding_over_grid_pairs'][kind])})",
             )
         )
+    return rows
+
+
+def _mujoco_rows(r: dict) -> list[tuple[str, str]]:
+    """The rig: closed and open loop on 1 and 2 threads, the control step, dm-control's loop."""
+    rows = []
     for th in (1, 2):
         x = r[f"mujoco_threads{th}"]
         rows.append(
@@ -722,6 +729,12 @@ def format_table(r: dict) -> str:
             f"(closed loop is {r['closed_loop_over_dm_control']:.1f}x)",
         )
     )
+    return rows
+
+
+def _trial_rows(r: dict) -> list[tuple[str, str]]:
+    """Trials per second per learner, and the asynchronous schedule against the generational."""
+    rows = []
     for k, v in r["trials_per_s"].items():
         rows.append((f"{k}", f"{v:,.0f} trials/s (lockstep schedule: {r['trials_per_s_lockstep'][k]:,.0f})"))
     for k, v in r.get("async_over_generational", {}).items():
@@ -736,6 +749,12 @@ def format_table(r: dict) -> str:
                     f"{_pairs(a.get('async_over_generational_pairs', {}).get(k))}",
                 )
             )
+    return rows
+
+
+def _executor_rows(r: dict) -> list[tuple[str, str]]:
+    """The processes executor against local, a study chunk, and a chunk's overheads."""
+    rows = []
     e = r["executor_100_runs_kinematic"]
     rows.append(
         (
@@ -763,6 +782,12 @@ def format_table(r: dict) -> str:
                 f"{o['backend_build_s']:.3f} s to build its backend (the chunk in one process: {o['chunk_work_s']:.3f} s)",
             )
         )
+    return rows
+
+
+def _other_rows(r: dict) -> list[tuple[str, str]]:
+    """Rendering and the memory of a 5,000-rig batch."""
+    rows = []
     if r.get("render"):
         g = r["render"]
         rows.append(
@@ -773,5 +798,11 @@ def format_table(r: dict) -> str:
         )
     mem = r["mujoco_batch_5000"]
     rows.append(("MuJoCo batch of 5,000 rigs", f"+{mem['rss_increase_mb']:.0f} MB RSS (peak {mem['peak_rss_mb']:.0f} MB)"))
+    return rows
+
+
+def format_table(r: dict) -> str:
+    """bench's result as the two-column table it prints."""
+    rows = _engine_rows(r) + _mujoco_rows(r) + _trial_rows(r) + _executor_rows(r) + _other_rows(r)
     w = max(len(a) for a, _ in rows)
     return "\n".join(f"{a:<{w}}  {b}" for a, b in rows)
