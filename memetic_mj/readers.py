@@ -223,6 +223,31 @@ def _numbers_of(path: Path, where: str, row: dict) -> tuple[str, ...] | None:
     return next((ks for ks in _NUMBERS if set(ks) <= set(row)), None)
 
 
+def _check_row(path: Path, cw: str, ch) -> None:
+    """One comparison of a claims report: its keys, and an evaluated one's finite numbers."""
+    if not isinstance(ch, dict):
+        _fail(path, cw, f"must be an object, got {_kind(ch)}")
+    for k in _CHECK_KEYS:
+        if k not in ch:
+            _fail(path, f"{cw}.{k}", "is missing")
+    if not isinstance(ch["evaluated"], bool):
+        _fail(path, f"{cw}.evaluated", f"must be true or false, got {ch['evaluated']!r}")
+    if not ch["evaluated"]:
+        return
+    keys = _numbers_of(path, cw, ch)
+    if keys is None or "verdict" not in ch:
+        _fail(path, cw, "is evaluated but has no numbers (means and p, a difference and its CI, or bounds)")
+    for k in keys:
+        if k == "ci":
+            ci = ch["ci"]
+            if not (isinstance(ci, list) and len(ci) == 2):
+                _fail(path, f"{cw}.ci", f"must be a list of two numbers, got {ci!r}")
+            for e in range(2):
+                _number(path, {"": ci[e]}, "", prefix=f"{cw}.ci[{e}]")
+        else:
+            _number(path, ch, k, *((0.0, 1.0) if k == "p" else (None, None)), prefix=f"{cw}.")
+
+
 def read_claims_json(path, what: str = "claims report") -> dict:
     """A ``reproduce`` folder's ``claims.json``: a ``claims`` list whose every claim has its
     keys and one of the four verdicts, and whose every evaluated comparison carries finite
@@ -247,28 +272,7 @@ def read_claims_json(path, what: str = "claims report") -> dict:
         if not isinstance(c["checks"], list):
             _fail(path, f"{where}.checks", f"must be a list, got {_kind(c['checks'])}")
         for j, ch in enumerate(c["checks"]):
-            cw = f"{where}.checks[{j}]"
-            if not isinstance(ch, dict):
-                _fail(path, cw, f"must be an object, got {_kind(ch)}")
-            for k in _CHECK_KEYS:
-                if k not in ch:
-                    _fail(path, f"{cw}.{k}", "is missing")
-            if not isinstance(ch["evaluated"], bool):
-                _fail(path, f"{cw}.evaluated", f"must be true or false, got {ch['evaluated']!r}")
-            if not ch["evaluated"]:
-                continue
-            keys = _numbers_of(path, cw, ch)
-            if keys is None or "verdict" not in ch:
-                _fail(path, cw, "is evaluated but has no numbers (means and p, a difference and its CI, or bounds)")
-            for k in keys:
-                if k == "ci":
-                    ci = ch["ci"]
-                    if not (isinstance(ci, list) and len(ci) == 2):
-                        _fail(path, f"{cw}.ci", f"must be a list of two numbers, got {ci!r}")
-                    for e in range(2):
-                        _number(path, {"": ci[e]}, "", prefix=f"{cw}.ci[{e}]")
-                else:
-                    _number(path, ch, k, *((0.0, 1.0) if k == "p" else (None, None)), prefix=f"{cw}.")
+            _check_row(path, f"{where}.checks[{j}]", ch)
     need = data.get("runs_needed")
     if need is not None:
         per = need.get("per_experiment") if isinstance(need, dict) else None

@@ -565,12 +565,7 @@ def load_study(path: str | Path = PAPER) -> Study:
     top = _Reader(shown, "the file", data, KEYS[""])
     s = _Reader(shown, "[study]", top.table("study"), KEYS["study"])
     alpha = s.open_num("alpha", 0.05, 0, 0.5)
-    budgets = {}
-    for name, by_backend in top.table("budgets").items():
-        b = _Reader(shown, f"budgets.{name}", by_backend, tuple(by_backend) if isinstance(by_backend, dict) else ())
-        if not by_backend:
-            b.fail(f"budgets.{name} gives no value (e.g. kinematic = 500)")
-        budgets[name] = {k: b.num(k, lo=1, hi=10_000_000, integer=True) for k in by_backend}
+    budgets = _budgets(shown, top)
     experiments: dict[str, StudyExperiment] = {}
     for i, t in enumerate(top.list("experiments")):
         e = _experiment(shown, f"experiments[{i}]", t, budgets)
@@ -583,32 +578,7 @@ def load_study(path: str | Path = PAPER) -> Study:
     sweeps = tuple(_sweep(shown, f"sweeps[{i}]", t, experiments) for i, t in enumerate(top.list("sweeps", [], nonempty=False)))
     if len({f.file for f in figures} | {f.file for f in sweeps}) < len(figures) + len(sweeps):
         top.fail("two figures share a file name")
-    claims = []
-    for i, t in enumerate(top.list("claims", [], nonempty=False)):
-        where = f"claims[{i}]"
-        c = _Reader(shown, where, t, KEYS["claims"])
-        cid = t.get("id", i + 1)
-        if isinstance(cid, bool) or not isinstance(cid, (int, str)):
-            c.fail(f"{where}.id must be an integer or a string, got {cid!r}")
-        checks = tuple(_check(shown, f"{where}.checks[{j}]", ch, experiments, alpha) for j, ch in enumerate(c.list("checks")))
-        reports = tuple(
-            _report(shown, f"{where}.report[{j}]", rp, experiments) for j, rp in enumerate(c.list("report", [], nonempty=False))
-        )
-        if len({rp.key for rp in reports}) < len(reports) or {rp.key for rp in reports} & _CLAIM_FIELDS:
-            c.fail(f"{where}.report keys must differ from each other and from {', '.join(sorted(_CLAIM_FIELDS))}")
-        claims.append(
-            Claim(cid, c.str("figure", ""), c.str("claim"), checks, reports, _names(c, "waiting", experiments, default=[]))
-        )
-    if len({c.id for c in claims}) < len(claims):
-        top.fail("two claims share an id")
-    files = [f.file for f in figures] + [f.file for f in sweeps]
-    for i, c in enumerate(claims):
-        for part in (p.strip() for p in c.figure.split(",")):
-            if _plain(part) and part not in files:
-                top.fail(
-                    f"claims[{i}].figure names '{part}', which is not a figure of the study (its figures: "
-                    f"{', '.join(files) or 'none'}); a figure outside the study is free text, e.g. the paper's 'Fig. 2'"
-                )
+    claims = _claims(shown, top, experiments, alpha, [f.file for f in figures] + [f.file for f in sweeps])
     ablation = s.list("ablation_claims", None)
     if ablation is not None and not set(ablation) <= {c.id for c in claims}:
         s.fail(f"[study].ablation_claims names a claim the file does not have: {ablation!r}")
@@ -628,6 +598,48 @@ def load_study(path: str | Path = PAPER) -> Study:
         sweeps=sweeps,
         design=_design(shown, top.table("design")) if top.has("design") else None,
     )
+
+
+def _budgets(shown: str, top: _Reader) -> dict[str, dict[str, int]]:
+    """The file's [budgets]: per budget name, trials per robot by backend (or ``default``)."""
+    budgets = {}
+    for name, by_backend in top.table("budgets").items():
+        b = _Reader(shown, f"budgets.{name}", by_backend, tuple(by_backend) if isinstance(by_backend, dict) else ())
+        if not by_backend:
+            b.fail(f"budgets.{name} gives no value (e.g. kinematic = 500)")
+        budgets[name] = {k: b.num(k, lo=1, hi=10_000_000, integer=True) for k in by_backend}
+    return budgets
+
+
+def _claims(shown: str, top: _Reader, experiments: dict, alpha: float, files: list[str]) -> list[Claim]:
+    """The file's [[claims]], each with its checks and reports; ids unique, and a figure a claim
+    names as a plain file name one of ``files`` (the study's figures and sweeps)."""
+    claims = []
+    for i, t in enumerate(top.list("claims", [], nonempty=False)):
+        where = f"claims[{i}]"
+        c = _Reader(shown, where, t, KEYS["claims"])
+        cid = t.get("id", i + 1)
+        if isinstance(cid, bool) or not isinstance(cid, (int, str)):
+            c.fail(f"{where}.id must be an integer or a string, got {cid!r}")
+        checks = tuple(_check(shown, f"{where}.checks[{j}]", ch, experiments, alpha) for j, ch in enumerate(c.list("checks")))
+        reports = tuple(
+            _report(shown, f"{where}.report[{j}]", rp, experiments) for j, rp in enumerate(c.list("report", [], nonempty=False))
+        )
+        if len({rp.key for rp in reports}) < len(reports) or {rp.key for rp in reports} & _CLAIM_FIELDS:
+            c.fail(f"{where}.report keys must differ from each other and from {', '.join(sorted(_CLAIM_FIELDS))}")
+        claims.append(
+            Claim(cid, c.str("figure", ""), c.str("claim"), checks, reports, _names(c, "waiting", experiments, default=[]))
+        )
+    if len({c.id for c in claims}) < len(claims):
+        top.fail("two claims share an id")
+    for i, c in enumerate(claims):
+        for part in (p.strip() for p in c.figure.split(",")):
+            if _plain(part) and part not in files:
+                top.fail(
+                    f"claims[{i}].figure names '{part}', which is not a figure of the study (its figures: "
+                    f"{', '.join(files) or 'none'}); a figure outside the study is free text, e.g. the paper's 'Fig. 2'"
+                )
+    return claims
 
 
 def _plain(name: str) -> bool:

@@ -181,23 +181,7 @@ def ablate(
             folders.setdefault(folder, spec)
     jobs = {str(folder): spec for folder, spec in folders.items()}
     loaded_all = run_all(jobs, out, ctx, dirs={k: Path(k) for k in jobs})
-    table = {}
-    for name in names:
-        v = VARIANTS[name]
-        loaded = {e: loaded_all[str(folder)] for e, (_, folder) in plans[name].items()}
-        claims = [c for c in evaluate_claims(study, loaded, points=v.points) if c["id"] in ids]
-        table[name] = {
-            "title": v.title,
-            "why": v.why,
-            "overrides": v.overrides,
-            "points": v.points,
-            "rerun": [e for e, (_, f) in plans[name].items() if f != base / e],
-            "folders": {e: str(f) for e, (_, f) in plans[name].items()},
-            "claims": [
-                {"id": c["id"], "claim": c["claim"], "verdict": c["verdict"], "key": _key_numbers(c), "checks": c["checks"]}
-                for c in claims
-            ],
-        }
+    table = {name: _variant(name, plans[name], loaded_all, study, ids, base) for name in names}
     result = {
         "runs": runs,
         "seed": seed,
@@ -218,6 +202,25 @@ def ablate(
 
 def report(result: dict) -> str:
     return document(result).markdown()
+
+
+def _variant(name: str, plan: dict, loaded_all: dict, study: Study, ids: list, base: Path) -> dict:
+    """ablation.json's entry of one variant: its reading, its folders and its claims' verdicts."""
+    v = VARIANTS[name]
+    loaded = {e: loaded_all[str(folder)] for e, (_, folder) in plan.items()}
+    claims = [c for c in evaluate_claims(study, loaded, points=v.points) if c["id"] in ids]
+    return {
+        "title": v.title,
+        "why": v.why,
+        "overrides": v.overrides,
+        "points": v.points,
+        "rerun": [e for e, (_, f) in plan.items() if f != base / e],
+        "folders": {e: str(f) for e, (_, f) in plan.items()},
+        "claims": [
+            {"id": c["id"], "claim": c["claim"], "verdict": c["verdict"], "key": _key_numbers(c), "checks": c["checks"]}
+            for c in claims
+        ],
+    }
 
 
 def document(result: dict) -> Doc:

@@ -292,38 +292,41 @@ def _interval(x: np.ndarray) -> tuple[float, float]:
     return welch_test(x, None, 0.95)["ci"]
 
 
-def summarize(results: dict, srcs: list[Source], grid: dict, n_starts: int, seed: int) -> dict:
-    """transfer.json's content from the jobs' outcomes (``results[(source, backend, label)]``)."""
+def _row(s: Source, param: str | None, value: float | None, r: Regime, results: dict) -> dict:
+    """One source in one regime: its success on the rig with its interval, the kinematic model's
+    on the same starts, and the drop paired per run."""
     from memetic_mj.rig.task import Outcome
 
+    mj = results[(s.name, "mujoco", r.label())]["outcome"]
+    kin_regime = Regime(speed_mps=r.speed_mps) if r.speed_mps is not None else Regime()
+    kin = results[(s.name, "kinematic", kin_regime.label())]["outcome"]
+    per_run = (mj == Outcome.SUCCESS).mean(axis=1)
+    kin_run = (kin == Outcome.SUCCESS).mean(axis=1)
+    drop = 100 * (kin_run - per_run)
+    lo, hi = _interval(per_run)
+    dlo, dhi = _interval(drop)
+    return {
+        "source": s.name,
+        "learner": s.learner,
+        "parameter": param or "nominal",
+        "value": value,
+        "regime": r.label(),
+        "success": round(float(per_run.mean()), 4),
+        "ci95": [round(max(lo, 0.0), 4), round(min(hi, 1.0), 4)],
+        "kinematic": round(float(kin_run.mean()), 4),
+        "drop_pp": round(float(drop.mean()), 2),
+        "drop_ci95_pp": [round(dlo, 2), round(dhi, 2)],
+        "abs_diff_pp": round(float(np.abs(drop).mean()), 2),
+        "diverged": int((mj == Outcome.DIVERGED).sum()),
+        "capped": int((mj == Outcome.CAPPED).sum()),
+    }
+
+
+def summarize(results: dict, srcs: list[Source], grid: dict, n_starts: int, seed: int) -> dict:
+    """transfer.json's content from the jobs' outcomes (``results[(source, backend, label)]``)."""
     rows, boundaries = [], []
     for s in srcs:
-        for param, value, r in regimes(grid):
-            mj = results[(s.name, "mujoco", r.label())]["outcome"]
-            kin_regime = Regime(speed_mps=r.speed_mps) if r.speed_mps is not None else Regime()
-            kin = results[(s.name, "kinematic", kin_regime.label())]["outcome"]
-            per_run = (mj == Outcome.SUCCESS).mean(axis=1)
-            kin_run = (kin == Outcome.SUCCESS).mean(axis=1)
-            drop = 100 * (kin_run - per_run)
-            lo, hi = _interval(per_run)
-            dlo, dhi = _interval(drop)
-            rows.append(
-                {
-                    "source": s.name,
-                    "learner": s.learner,
-                    "parameter": param or "nominal",
-                    "value": value,
-                    "regime": r.label(),
-                    "success": round(float(per_run.mean()), 4),
-                    "ci95": [round(max(lo, 0.0), 4), round(min(hi, 1.0), 4)],
-                    "kinematic": round(float(kin_run.mean()), 4),
-                    "drop_pp": round(float(drop.mean()), 2),
-                    "drop_ci95_pp": [round(dlo, 2), round(dhi, 2)],
-                    "abs_diff_pp": round(float(np.abs(drop).mean()), 2),
-                    "diverged": int((mj == Outcome.DIVERGED).sum()),
-                    "capped": int((mj == Outcome.CAPPED).sum()),
-                }
-            )
+        rows += [_row(s, param, value, r, results) for param, value, r in regimes(grid)]
         for param in grid:
             mine = [x for x in rows if x["source"] == s.name and x["parameter"] == param]
             first = next((x for x in mine if x["drop_pp"] > DROP_PP), None)

@@ -570,8 +570,20 @@ def bench_encodings() -> list:
 
 
 def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
+    """Every measurement of ``bench`` (docs/explanations/performance.md), in this order: the
+    kinematic engine, the rig, the learners, the executors, rendering and memory."""
     r = {"machine": machine()}
-    reps = 1 if quick else 2
+    for part in (_bench_kinematic, _bench_mujoco, _bench_learners, _bench_executors):
+        part(r, cfg, quick, log)
+    log("render's offscreen frames, both cameras at 640 x 480 ...")
+    r["render"] = render_frames_per_s(cfg, 5 if quick else 30)
+    log("memory of a 100 x 50 MuJoCo batch ...")
+    r["mujoco_batch_5000"] = mujoco_batch_memory(cfg, 5000)
+    return r
+
+
+def _bench_kinematic(r: dict, cfg: Config, quick: bool, log) -> None:
+    """The kinematic engine: its speed, beside its NumPy and bare-step forms, a mixed fleet and each encoding."""
     n_kin = 5000
     log("kinematic engine ...")
     kinematic_steps_per_s(cfg, n_kin, 1)  # warm-up: the first run in a process is slower
@@ -598,6 +610,10 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
         r["encoding_over_grid"][enc.kind], r["encoding_over_grid_pairs"][enc.kind] = p["median"], p
     p = paired_ratio(lambda: kinematic_steps_per_s(cfg, n_kin, 3, "mixed"), lambda: kinematic_steps_per_s(cfg, n_kin, 3), pairs)
     r["mixed_fleet_over_identical"], r["mixed_fleet_over_identical_pairs"] = p["median"], p
+
+
+def _bench_mujoco(r: dict, cfg: Config, quick: bool, log) -> None:
+    """The rig: closed against open loop on 1 and 2 threads, the control step, dm-control's loop."""
     n_mj, k_mj = (50, 60) if quick else (200, 400)
     for th in (1, 2):
         log(f"MuJoCo batch, {th} thread(s), N={n_mj}, {k_mj} control steps ...")
@@ -612,6 +628,11 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     r["dm_control_env_step_physics_steps_per_s"] = dm_control_steps_per_s(cfg, 1.0 if quick else 3.0)
     best_closed = max(r["mujoco_threads1"]["closed_loop"], r["mujoco_threads2"]["closed_loop"])
     r["closed_loop_over_dm_control"] = best_closed / r["dm_control_env_step_physics_steps_per_s"]
+
+
+def _bench_learners(r: dict, cfg: Config, quick: bool, log) -> None:
+    """Trials per second per learner (streaming and lockstep), and the asynchronous schedule's speed."""
+    reps = 1 if quick else 2
     log("learners, streaming and lockstep; the asynchronous schedule beside the generational ...")
     r["trials_per_s"], r["trials_per_s_lockstep"] = {}, {}
     for backend, runs, budget in (("kinematic", 20, 5), ("mujoco", 4, 2)):
@@ -631,6 +652,10 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     runs, budget = (4, 4) if quick else (100, 50)
     log(f"the asynchronous schedule beside the generational, {runs} runs x {budget} trials per robot (kinematic) ...")
     r["async_100_runs_kinematic"] = async_pairs_trials_per_s(cfg, runs, budget, 2 if quick else PAIRS)
+
+
+def _bench_executors(r: dict, cfg: Config, quick: bool, log) -> None:
+    """The processes executor against one process, its overheads, and a MuJoCo study chunk."""
     # 250 generations: a short experiment is dominated by the workers' start-up (about 1-2 s,
     # numba's cached kernels included), which 50 generations (5 s in one process) no longer hide
     log("processes executor vs one process (100 runs x 250 generations, kinematic) ...")
@@ -639,11 +664,6 @@ def run_bench(cfg: Config, quick: bool = False, log=print) -> dict:
     r["executor_overheads"] = {be: executor_overheads(cfg, be, 2 if quick else 3) for be in ("kinematic", "mujoco")}
     log("a chunk of the MuJoCo study, alone and two side by side (for plan's MuJoCo projection) ...")
     r["mujoco_study_chunk"] = study_chunk_rate(cfg, 2 if quick else 10, 1 if quick else 2)
-    log("render's offscreen frames, both cameras at 640 x 480 ...")
-    r["render"] = render_frames_per_s(cfg, 5 if quick else 30)
-    log("memory of a 100 x 50 MuJoCo batch ...")
-    r["mujoco_batch_5000"] = mujoco_batch_memory(cfg, 5000)
-    return r
 
 
 def _pairs(p: dict | None) -> str:

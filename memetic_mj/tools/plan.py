@@ -178,22 +178,9 @@ def plan(
     pinned = {k: v.backend for k, v in specs.items() if v.backend != backend}
     specs = {k: v for k, v in specs.items() if k not in pinned}
     for name, spec in specs.items():
-        spec.validate()
-        lengths, source = step_lengths(spec, None if lengths_from is None else lengths_from / name)
-        w = run_work(spec, lengths)
+        row, w = _experiment_row(name, spec, lengths_from, rate)
         chunks += [w] * spec.runs
-        rows.append(
-            {
-                "experiment": name,
-                "runs": spec.runs,
-                "trials": spec.runs * spec.trials_per_run,
-                "mean_trial_steps": round(float(lengths.mean()), 1),
-                "lengths_from": source,
-                "sim_steps": round(w * spec.runs),
-                "core_hours": round(w * spec.runs / rate / 3600, 2),
-                "longest_run_h": round(w / rate / 3600, 3),
-            }
-        )
+        rows.append(row)
     total = sum(chunks)
     unit = "physics steps" if backend == "mujoco" else "robot-control steps"
     o = overheads or {}
@@ -217,6 +204,24 @@ def plan(
         "speedup": {str(c): round(one / wall_s[c], 2) if wall_s[c] else None for c in cores},
         "efficiency": {str(c): round(one / wall_s[c] / c, 3) if wall_s[c] else None for c in cores},
     }
+
+
+def _experiment_row(name: str, spec, lengths_from: Path | None, rate: float) -> tuple[dict, float]:
+    """One experiment's row of :func:`plan`, and its work per run (simulation steps)."""
+    spec.validate()
+    lengths, source = step_lengths(spec, None if lengths_from is None else lengths_from / name)
+    w = run_work(spec, lengths)
+    row = {
+        "experiment": name,
+        "runs": spec.runs,
+        "trials": spec.runs * spec.trials_per_run,
+        "mean_trial_steps": round(float(lengths.mean()), 1),
+        "lengths_from": source,
+        "sim_steps": round(w * spec.runs),
+        "core_hours": round(w * spec.runs / rate / 3600, 2),
+        "longest_run_h": round(w / rate / 3600, 3),
+    }
+    return row, w
 
 
 def extra_runs_from_claims(path: Path, study=None) -> dict[str, int]:

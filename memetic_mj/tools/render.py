@@ -268,6 +268,39 @@ def meme_text(task: TaskConfig, state) -> str:
     return f"meme {state}"
 
 
+def caption(task: TaskConfig, ep: Episode, step: int, t_s: float, head: str) -> list[str]:
+    """A frame's three lines of text: the trial and its time, the two angles the robot sees, and
+    the meme it acts on with its steering, at decision ``step`` (the last one past the end)."""
+    _, state, action, hitch, goal = ep.decisions[min(step, len(ep.decisions) - 1)]
+    steer = "left" if action == LEFT else "right"
+    return [
+        f"{head}  t = {t_s:5.1f} s",
+        f"hitch {np.degrees(hitch):+6.1f} deg   goal {np.degrees(goal):+6.1f} deg",
+        f"{meme_text(task, state)}  steer {steer}",
+    ]
+
+
+def _rig_of(task: TaskConfig, build: int):
+    """(MjModel, layout) of the fleet's build ``build`` (the one model of an identical fleet)."""
+    model, layout, geom = model_layout_geometry(task)
+    if not task.fleet.identical:
+        from memetic_mj.rig.physics import build_models
+
+        model = build_models(task, geom)[build]
+    return model, layout
+
+
+def _video_folder(out: Path) -> Path:
+    """The folder a video ``out`` is written in; an ``out`` that is not an .mp4 in a writable
+    folder is a ConfigError."""
+    if out.suffix.lower() != ".mp4":
+        raise ConfigError(f"--out {out}: the video must be an .mp4 file")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise ConfigError(f"--out {out}: folder {parent} does not exist or is not writable")
+    return parent
+
+
 def render_video(
     episodes: list[Episode],
     task: TaskConfig,
@@ -287,19 +320,11 @@ def render_video(
     import imageio.v2 as imageio
     from tqdm.auto import tqdm
 
-    model, layout, geom = model_layout_geometry(task)
-    if not task.fleet.identical:
-        from memetic_mj.rig.physics import build_models
-
-        model = build_models(task, geom)[build]
+    model, layout = _rig_of(task, build)
     dt = model.opt.timestep
     plan = frame_plan(episodes, fps, dt)
     out = Path(out)
-    if out.suffix.lower() != ".mp4":
-        raise ConfigError(f"--out {out}: the video must be an .mp4 file")
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.is_dir() or not os.access(parent, os.W_OK):
-        raise ConfigError(f"--out {out}: folder {parent} does not exist or is not writable")
+    parent = _video_folder(out)
     still_png = None
     still_at = next((i for i, (e, k, hold) in enumerate(plan) if e == 0 and k * dt >= 0.6 * (len(episodes[0].qpos) - 1) * dt), 0)
     maker = FrameMaker(model, width, height, camera)
@@ -313,17 +338,9 @@ def render_video(
             bar = tqdm(plan, desc="rendering", unit="frame", disable=None if progress is None else not progress, leave=False)
             for i, (e, k, hold) in enumerate(bar):
                 ep = episodes[e]
-                step = min(k // layout.nsub, len(ep.decisions) - 1)
-                t, state, action, hitch, goal = ep.decisions[step]
-                steer = "left" if action == LEFT else "right"
-                lines = [
-                    f"{label}  trial {e + 1}/{len(episodes)}  t = {k * dt:5.1f} s",
-                    f"hitch {np.degrees(hitch):+6.1f} deg   goal {np.degrees(goal):+6.1f} deg",
-                    f"{meme_text(task, state)}  steer {steer}",
-                ]
                 raw = maker.frame(ep.qpos[k], ep.rear_xy[: k + 1])
                 big = OUTCOME_TEXT.get(Outcome(ep.outcome)) if hold else None
-                img = overlay(raw, lines, big)
+                img = overlay(raw, caption(task, ep, k // layout.nsub, k * dt, f"{label}  trial {e + 1}/{len(episodes)}"), big)
                 if frame_hook is not None:
                     frame_hook(raw, img, ep.qpos[k], maker.data.qpos.copy())
                 writer.append_data(img)
