@@ -220,10 +220,14 @@ def test_worker_pool_fails_queued_chunks_of_a_broken_pool_so_their_owner_resubmi
 def test_each_executor_is_one_object_with_its_own_chunk_policy():
     """--executor names one of the executor classes; each owns its default chunk size, its chunks
     in flight (the memory check) and whether experiments share it."""
-    from memetic_mj.experiments.context import EXECUTORS, ExecConfig
-    from memetic_mj.experiments.execution import EXECUTOR_CLASSES, executor_for
+    from memetic_mj.config import ConfigError
+    from memetic_mj.experiments.context import ExecConfig
+    from memetic_mj.experiments.execution import EXECUTOR_CLASSES, EXECUTORS, executor_for, preflight
 
-    assert tuple(EXECUTOR_CLASSES) == EXECUTORS
+    assert tuple(EXECUTOR_CLASSES) == EXECUTORS == ("local", "processes", "ray")
+    for bad in (lambda: executor_for(ExecConfig("dask")), lambda: preflight(ExecConfig("dask"))):
+        with pytest.raises(ConfigError, match="unknown executor 'dask' \\(choose from: local, processes, ray\\)"):
+            bad()
     local, procs, ray = (executor_for(ExecConfig(name, workers=4)) for name in EXECUTORS)
     assert (local.chunk_runs(10), local.concurrent(), local.shares) == (10, 1, False)
     assert (procs.chunk_runs(10), procs.concurrent(), procs.shares) == (3, 4, True)

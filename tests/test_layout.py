@@ -127,3 +127,28 @@ def test_no_import_goes_up_a_layer():
     they describe)."""
     up = [(m, n) for m, deps in import_graph().items() for n in deps if _layer(n) > _layer(m) and not n.startswith(m + ".")]
     assert up == [], up
+
+
+def test_a_command_is_one_module_found_in_the_commands_package(tmp_path, monkeypatch):
+    """Adding a command is one file: a module of the commands package with NAME, ORDER,
+    parser_args, add_arguments and run is listed in --help at its ORDER; one lacking a part is
+    refused by name."""
+    import sys
+
+    import memetic_mj.commands as commands
+
+    (tmp_path / "hello.py").write_text(
+        'NAME = "hello"\nORDER = 15\n\n\ndef parser_args():\n    return {"help": "say hello"}\n\n\n'
+        "def add_arguments(p):\n    pass\n\n\ndef run(args):\n    print('hello')\n    return 0\n"
+    )
+    monkeypatch.setattr(commands, "__path__", [*commands.__path__, str(tmp_path)])
+    monkeypatch.delitem(sys.modules, "memetic_mj.commands.hello", raising=False)
+    found = commands._found()
+    assert found[:3] == ("train", "hello", "reproduce") and len(found) == len(commands.COMMANDS) + 1
+    (tmp_path / "broken.py").write_text('NAME = "broken"\nORDER = 1\n')
+    import pytest
+
+    with pytest.raises(ImportError, match="broken is in the commands package but lacks parser_args, add_arguments, run"):
+        commands._found()
+    for name in ("memetic_mj.commands.hello", "memetic_mj.commands.broken"):
+        sys.modules.pop(name, None)

@@ -24,6 +24,7 @@ from memetic_mj.results_io import (
 )
 
 NAME = "ablate"
+ORDER = 30  # its place in --help
 
 
 def parser_args() -> dict:

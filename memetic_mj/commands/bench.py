@@ -13,6 +13,7 @@ from memetic_mj.results_io import (
 )
 
 NAME = "bench"
+ORDER = 80  # its place in --help
 
 
 def parser_args() -> dict:

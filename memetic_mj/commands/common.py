@@ -10,7 +10,8 @@ import threading
 from pathlib import Path
 
 from memetic_mj.config import ConfigError, regime_help
-from memetic_mj.experiments.context import EXECUTORS, ExecConfig, RunContext
+from memetic_mj.experiments.context import ExecConfig, RunContext
+from memetic_mj.experiments.execution import EXECUTORS
 from memetic_mj.learners import REGISTRY
 
 

@@ -27,6 +27,7 @@ from memetic_mj.results_io import (
 from memetic_mj.rig import BACKENDS
 
 NAME = "plan"
+ORDER = 70  # its place in --help
 
 
 def parser_args() -> dict:

@@ -12,6 +12,7 @@ from memetic_mj.results_io import (
 )
 
 NAME = "plot"
+ORDER = 50  # its place in --help
 
 
 def parser_args() -> dict:

@@ -21,6 +21,7 @@ from memetic_mj.results_io import (
 )
 
 NAME = "render"
+ORDER = 40  # its place in --help
 
 
 def parser_args() -> dict:

@@ -31,6 +31,7 @@ from memetic_mj.results_io import (
 from memetic_mj.rig import BACKENDS, DEFAULT_BACKEND
 
 NAME = "reproduce"
+ORDER = 20  # its place in --help
 
 
 def parser_args() -> dict:

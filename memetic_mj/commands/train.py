@@ -41,6 +41,7 @@ learners:
 """
 
 NAME = "train"
+ORDER = 10  # its place in --help
 
 
 def parser_args() -> dict:

@@ -25,6 +25,7 @@ from memetic_mj.results_io import (
 )
 
 NAME = "transfer"
+ORDER = 90  # its place in --help
 
 
 def parser_args() -> dict:

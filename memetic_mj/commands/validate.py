@@ -27,6 +27,7 @@ from memetic_mj.results_io import (
 STUDIES = ("results/kinematic", "results/mujoco")  # validate --learning's default --studies
 
 NAME = "validate"
+ORDER = 100  # its place in --help
 
 
 def parser_args() -> dict:

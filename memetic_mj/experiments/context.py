@@ -16,14 +16,12 @@ from dataclasses import dataclass, field
 
 from memetic_mj.config import ConfigError
 
-EXECUTORS = ("local", "processes", "ray")
-
 
 @dataclass(frozen=True)
 class ExecConfig:
     """How to run an experiment's chunks; none of it changes the results."""
 
-    executor: str = "local"
+    executor: str = "local"  # a name of memetic_mj.experiments.execution.EXECUTOR_CLASSES
     workers: int | None = None  # processes / Ray tasks at once (default: CPU count)
     chunk_runs: int | None = None  # runs per chunk (default: local all, else ceil(runs / workers))
     ray_address: str | None = None  # an existing Ray cluster ("host:port"); default: start a local one
@@ -31,8 +29,10 @@ class ExecConfig:
     pool_size: int | None = None  # rig slots of the trials engine (default: every run's step at once)
 
     def validate(self) -> ExecConfig:
-        if self.executor not in EXECUTORS:
-            raise ConfigError(f"unknown executor '{self.executor}' (choose from: {', '.join(EXECUTORS)})")
+        """The settings' numbers; the executor's name is checked where the executors are
+        (:func:`memetic_mj.experiments.execution.executor_for`), so that adding one is one file."""
+        if not isinstance(self.executor, str):
+            raise ConfigError(f"execution setting executor must be a name, got {self.executor!r}")
         for name in ("workers", "chunk_runs", "threads", "pool_size"):
             v = getattr(self, name)
             if v is not None and (not isinstance(v, int) or v < 1):

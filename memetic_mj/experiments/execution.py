@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from memetic_mj.config import ConfigError
 from memetic_mj.experiments.context import ExecConfig, ray_preflight
 from memetic_mj.experiments.driver import run_chunk
 from memetic_mj.results_io import located, write_npz_uncompressed
@@ -215,11 +216,16 @@ class RayExecutor(Executor):
 
 
 EXECUTOR_CLASSES: dict[str, type[Executor]] = {c.name: c for c in (LocalExecutor, ProcessesExecutor, RayExecutor)}
-"""The executors by name (``--executor``)."""
+"""The executors by name (``--executor`` offers these): adding an executor is its class here and
+its name in this dict."""
+EXECUTORS = tuple(EXECUTOR_CLASSES)
 
 
 def executor_for(ex: ExecConfig) -> Executor:
-    """The executor ``ex`` names."""
+    """The executor ``ex`` names (an unknown name is a ConfigError naming the choices)."""
+    ex.validate()
+    if ex.executor not in EXECUTOR_CLASSES:
+        raise ConfigError(f"unknown executor '{ex.executor}' (choose from: {', '.join(EXECUTORS)})")
     return EXECUTOR_CLASSES[ex.executor](ex)
 
 
