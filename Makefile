@@ -118,6 +118,8 @@ clean:
 
 # the confirmatory study of the paper on the rig (memetic_mj/studies/paper_confirm.toml, committed
 # before its runs): its sequential design look by look on one core, resuming exactly from the
-# chunks under results/mujoco_confirm, up to its cap; its compute is in results/mujoco_confirm/compute.json
+# chunks under results/mujoco_confirm, up to its cap; its compute is in results/mujoco_confirm/compute.json;
+# then the 10-run pilot's verdicts (results/mujoco) beside its own, in COMPARISON.md
 confirm: $(STAMP)
 	$(MJ) reproduce --study memetic_mj/studies/paper_confirm.toml --backend mujoco --out results/mujoco_confirm --executor local --chunk-runs 2 --threads 1 --no-progress
+	$(MJ) compare results/mujoco results/mujoco_confirm --out results/mujoco_confirm/COMPARISON.md
