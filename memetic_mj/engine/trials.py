@@ -160,6 +160,32 @@ class Engine:
 
     def run(self, clients: list[Client], max_control_steps: int | None = None) -> EngineStats:
         """Run until every client is done (or for ``max_control_steps``, leaving trials unfinished)."""
+        self._begin(clients)
+        fast = self._fast_path()
+        for c, client in enumerate(clients):
+            self._enqueue(c, client.start())
+        self._fill()
+        step = 0
+        running = None  # after a fast step that started no trial: the slots still running (ascending)
+        while max_control_steps is None or step < max_control_steps:
+            self.now = step
+            ids = running if running is not None else np.flatnonzero(self.active)
+            running = None
+            if not ids.size:
+                if self._release(force=True) or self._poll(idle=True):
+                    continue  # the held jobs' clients had more work
+                break
+            if fast is not None and self.per_step_jobs:  # a per-step policy started: the general path from now on
+                fast.leave()
+                fast = None
+            if fast is not None:
+                step, running = self._fast_step(fast, ids, step, max_control_steps)
+            else:
+                step = self._general_step(ids, step)
+        return self.stats
+
+    def _begin(self, clients: list[Client]) -> None:
+        """The run's state: the backend allocated, the slots, the trace stores, the clients' roles."""
         task, m, be = self.task, self.m, self.backend
         be.allocate(m)
         self.mixed = len(getattr(be, "builds", ())) > 1  # a fleet of robots of different build
@@ -204,70 +230,59 @@ class Engine:
         self.held_since = [0] * len(clients)
         self.now = 0
         self._lag = 1  # progress(): a running slot's trial takes at least t + _lag steps
-        fast = self._fast_path()
-        for c, client in enumerate(clients):
-            self._enqueue(c, client.start())
-        self._fill()
-        step = 0
-        running = None  # after a fast step that started no trial: the slots still running (ascending)
-        while max_control_steps is None or step < max_control_steps:
-            self.now = step
-            ids = running if running is not None else np.flatnonzero(self.active)
-            running = None
+
+    def _fast_step(self, fast, ids: np.ndarray, step: int, max_control_steps: int | None):
+        """One call of the fused step (several control steps where Python has nothing to do in
+        between): (the next step, the slots still running if it started no trial, else None)."""
+        started = self.stats.trials
+        # a kinematic fast step may go on for several control steps, up to the next on which
+        # Python has work (fast's doc); each before the last had slots running
+        n_run, k, rigs = fast(ids, self._budget(step, max_control_steps))
+        step += k - 1
+        self.stats.control_steps += k - 1
+        self.stats.rig_steps += rigs
+        self.max_t_seen = max(self.max_t_seen, step)
+        if not n_run:
+            return step, None
+        self.max_t_seen = max(self.max_t_seen, step + 1)
+        step += 1
+        self.stats.control_steps += 1
+        if self.holding:
+            self._release()
+        if self.stats.trials == started:  # no slot was filled: the active ones are those still running
+            return step, fast.run_ids[:n_run].copy()
+        return step, None
+
+    def _general_step(self, ids: np.ndarray, step: int) -> int:
+        """One control step of the running slots ``ids`` on the general path; the next step."""
+        t = self.t[ids]
+        out, states = self._classify(ids, t)
+        fin = out != _RUNNING
+        if fin.any():
+            self._finish(ids[fin], out[fin], t[fin])
+        if self.polling:
+            self._poll()
+        if fin.any():
+            self._fill()  # freed slots start their next trial; it is observed next step
+            keep = ~fin
+            ids, states, t = ids[keep], states[keep], t[keep]
             if not ids.size:
-                if self._release(force=True) or self._poll(idle=True):
-                    continue  # the held jobs' clients had more work
-                break
-            if fast is not None and self.per_step_jobs:  # a per-step policy started: the general path from now on
-                fast.leave()
-                fast = None
-            if fast is not None:
-                started = self.stats.trials
-                # a kinematic fast step may go on for several control steps, up to the next on which
-                # Python has work (fast's doc); each before the last had slots running
-                n_run, k, rigs = fast(ids, self._budget(step, max_control_steps))
-                step += k - 1
-                self.stats.control_steps += k - 1
-                self.stats.rig_steps += rigs
-                self.max_t_seen = max(self.max_t_seen, step)
-                if not n_run:
-                    continue
-                self.max_t_seen = max(self.max_t_seen, step + 1)
-                step += 1
-                self.stats.control_steps += 1
-                if self.holding:
-                    self._release()
-                if self.stats.trials == started:  # no slot was filled: the active ones are those still running
-                    running = fast.run_ids[:n_run].copy()
-                continue
-            t = self.t[ids]
-            out, states = self._classify(ids, t)
-            fin = out != _RUNNING
-            if fin.any():
-                self._finish(ids[fin], out[fin], t[fin])
-            if self.polling:
-                self._poll()
-            if fin.any():
-                self._fill()  # freed slots start their next trial; it is observed next step
-                keep = ~fin
-                ids, states, t = ids[keep], states[keep], t[keep]
-                if not ids.size:
-                    continue
-            actions = self._act(ids, states, t)
-            if self.on_step is not None:
-                self.on_step(step, ids, states, actions)
-            div = self._step(ids, actions)
-            if div.any() or self.any_diverged:
-                self.diverged[ids] = div
-                self.any_diverged = bool(self.diverged.any())
-            self.t[ids] = t + 1
-            self.max_t_seen = max(self.max_t_seen, step + 1)  # no trial is older than the engine
-            step += 1
-            self.stats.control_steps += 1
-            self.stats.rig_steps += len(ids)
-            if self.holding:
-                self._release()
-        return self.stats
+                return step
+        actions = self._act(ids, states, t)
+        if self.on_step is not None:
+            self.on_step(step, ids, states, actions)
+        div = self._step(ids, actions)
+        if div.any() or self.any_diverged:
+            self.diverged[ids] = div
+            self.any_diverged = bool(self.diverged.any())
+        self.t[ids] = t + 1
+        self.max_t_seen = max(self.max_t_seen, step + 1)  # no trial is older than the engine
+        step += 1
+        self.stats.control_steps += 1
+        self.stats.rig_steps += len(ids)
+        if self.holding:
+            self._release()
+        return step
 
     # -- the compiled fast path (memetic_mj.engine.fused) --------------------------------
 
@@ -282,24 +297,7 @@ class Engine:
         kin = fused() if fused is not None else None  # a backend whose step compiles into the pass
         m, s = self.m, self.task.n_states
         client = clients[0]
-        if self.groups:
-            tr = self.groups[0]
-            seq = np.full((m, RENORM_STEPS * self.k), -1, np.int16)  # each slot's raises, buffered (fused.decide_kernel)
-            traces = (tr.scaled, seq, tr.prev, tr.t0, tr._pow, tr._inv, float(tr.cfg.increment), tr.cfg.mode == "on_entry", True)
-            c_traces = client.traces
-        else:
-            z = np.zeros(1)
-            traces = (
-                np.zeros((1, 1)),
-                np.zeros((1, RENORM_STEPS), np.int16),
-                np.zeros((1, 1), np.int64),
-                np.zeros(1, np.int64),
-                z,
-                z,
-                0.0,
-            )
-            traces += (False, False)
-            c_traces = np.zeros((1, 1))
+        traces, c_traces = self._trace_bundle(client)
         counting = bool(self.counting)
         visits = client.visits if counting else np.zeros(1, np.int64)
         out, states = np.empty(m, np.int8), np.empty((m, self.k), np.int64)
@@ -317,52 +315,88 @@ class Engine:
             """The client bundle, with the job counts as they are now (_enqueue grows that array)."""
             return (*to_slots, self.job_remaining)
 
-        def after(n_fin, n_done):
-            """Python's part of a fused step: the clients of completed jobs, polling, refills."""
-            if n_done:
-                self._completed(np.sort(done_jobs[:n_done]))
-            if self.polling:
-                self._lag = 0  # the running slots' clocks already count this step
-                self._poll()
-                self._lag = 1
-            if n_fin:
-                self._fill()
-
-        def leave():
-            """Apply the buffered raises, so that SlotTraces holds every running slot's traces."""
-            if self.groups:
-                from memetic_mj.engine.fused import flush_kernel
-
-                scaled, seq, _, t0, pow_, inv, inc = traces[:7]
-                flush_kernel(np.flatnonzero(self.active), self.t, scaled, seq, t0, pow_, inv, inc)
-
+        after = functools.partial(self._after_fused, done_jobs)
+        bundles = (out, states, slots, traces, to_client, outs)
         if kin is not None:
-            from memetic_mj.engine.fused import kinematic_steps_kernel
+            step = self._kinematic_stepper(kin, client, bundles, after)
+        else:
+            step = self._generic_stepper(bundles, run_ids, actions, after)
+        step.leave, step.run_ids = functools.partial(self._flush, traces), run_ids
+        return step
 
-            bufs = (np.empty(m, np.int64), np.empty(m, np.int64))  # the next step's slots, the gathered jobs
-            stop_on_done = bool(getattr(client, "done_queues", True))
+    def _trace_bundle(self, client) -> tuple:
+        """fused.decide_kernel's trace-store bundle (the scaled traces, each slot's buffered
+        raises, ...) and the client's trace rows; stand-ins where no client keeps traces."""
+        if self.groups:
+            tr = self.groups[0]
+            seq = np.full((self.m, RENORM_STEPS * self.k), -1, np.int16)  # each slot's raises, buffered (fused.decide_kernel)
+            traces = (tr.scaled, seq, tr.prev, tr.t0, tr._pow, tr._inv, float(tr.cfg.increment), tr.cfg.mode == "on_entry", True)
+            return traces, client.traces
+        z = np.zeros(1)
+        traces = (
+            np.zeros((1, 1)),
+            np.zeros((1, RENORM_STEPS), np.int16),
+            np.zeros((1, 1), np.int64),
+            np.zeros(1, np.int64),
+            z,
+            z,
+            0.0,
+        )
+        traces += (False, False)
+        return traces, np.zeros((1, 1))
 
-            def step_kinematic(ids, budget):
-                """Up to ``budget`` control steps in one compiled call (kinematic_steps_kernel): the
-                steps before its last are ones after which Python would have done nothing (no job
-                completed, or only jobs of a client that queues nothing on them; nothing to start
-                in freed slots; no poll or release due), so only their poll counts are kept here.
-                Returns (slots running after the last step, steps taken, slots stepped)."""
-                k, rigs, n_fin, n_done, n_run = kinematic_steps_kernel(
-                    kin, ids, out, states, slots, traces, to_client(), outs, bufs, budget, bool(self.queue), stop_on_done
-                )
-                if k > 1:
-                    for c in self.polling:
-                        self._poll_calls[c] += k - 1
-                    self.now += k - 1
-                after(n_fin, n_done)
-                return n_run, k, rigs
+    def _after_fused(self, done_jobs: np.ndarray, n_fin: int, n_done: int) -> None:
+        """Python's part of a fused step: the clients of completed jobs, polling, refills."""
+        if n_done:
+            self._completed(np.sort(done_jobs[:n_done]))
+        if self.polling:
+            self._lag = 0  # the running slots' clocks already count this step
+            self._poll()
+            self._lag = 1
+        if n_fin:
+            self._fill()
 
-            step_kinematic.leave, step_kinematic.run_ids = leave, run_ids
-            return step_kinematic
+    def _flush(self, traces: tuple) -> None:
+        """Apply the buffered raises, so that SlotTraces holds every running slot's traces."""
+        if self.groups:
+            from memetic_mj.engine.fused import flush_kernel
 
+            scaled, seq, _, t0, pow_, inv, inc = traces[:7]
+            flush_kernel(np.flatnonzero(self.active), self.t, scaled, seq, t0, pow_, inv, inc)
+
+    def _kinematic_stepper(self, kin, client, bundles: tuple, after):
+        """The fused step of a backend whose step compiles into the pass (the kinematic model)."""
+        from memetic_mj.engine.fused import kinematic_steps_kernel
+
+        out, states, slots, traces, to_client, outs = bundles
+        m = self.m
+        bufs = (np.empty(m, np.int64), np.empty(m, np.int64))  # the next step's slots, the gathered jobs
+        stop_on_done = bool(getattr(client, "done_queues", True))
+
+        def step_kinematic(ids, budget):
+            """Up to ``budget`` control steps in one compiled call (kinematic_steps_kernel): the
+            steps before its last are ones after which Python would have done nothing (no job
+            completed, or only jobs of a client that queues nothing on them; nothing to start
+            in freed slots; no poll or release due), so only their poll counts are kept here.
+            Returns (slots running after the last step, steps taken, slots stepped)."""
+            k, rigs, n_fin, n_done, n_run = kinematic_steps_kernel(
+                kin, ids, out, states, slots, traces, to_client(), outs, bufs, budget, bool(self.queue), stop_on_done
+            )
+            if k > 1:
+                for c in self.polling:
+                    self._poll_calls[c] += k - 1
+                self.now += k - 1
+            after(n_fin, n_done)
+            return n_run, k, rigs
+
+        return step_kinematic
+
+    def _generic_stepper(self, bundles: tuple, run_ids: np.ndarray, actions: np.ndarray, after):
+        """The fused decision of any other backend (MuJoCo): observe, decide in one compiled
+        call, then the backend's step (with the finished trials' Python beside its physics)."""
         from memetic_mj.engine.fused import decide_kernel
 
+        out, states, slots, traces, to_client, outs = bundles
         task = self.task
         beside = self.beside  # the finished trials' Python beside the physics of the running ones
 
@@ -394,7 +428,6 @@ class Engine:
             n_run = step_generic(ids)
             return n_run, 1, n_run
 
-        step_one.leave, step_one.run_ids = leave, run_ids
         return step_one
 
     def _budget(self, step: int, max_control_steps: int | None) -> int:
