@@ -179,6 +179,23 @@ def build_similarity(task, population: int, scale: float) -> np.ndarray:
     return np.exp(-dist / scale)
 
 
+def _regions(copied: np.ndarray, donors: np.ndarray, nb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """'region' splicing: each copied cell's donor reaches its neighbourhood ``nb`` (offsets x
+    cells) too; a cell claimed by several regions takes the nearest centre's donor, in
+    :data:`_OFFSETS`' order. Returns (copied, donors) over every cell."""
+    source = np.full(copied.shape, -1, dtype=np.int64)
+    for o in range(len(nb)):
+        centre = nb[_OPPOSITE[o]]  # the centre whose region reaches each cell at offset o
+        ok = centre >= 0
+        take = np.zeros(copied.shape, dtype=bool)
+        take[..., ok] = copied[..., centre[ok]]
+        take &= source < 0
+        cand = np.zeros(copied.shape, dtype=np.int64)
+        cand[..., ok] = donors[..., centre[ok]]
+        source = np.where(take, cand, source)
+    return source >= 0, np.maximum(source, 0)
+
+
 def splice_fleet(
     rng: Rng,
     tables: np.ndarray,
@@ -220,18 +237,7 @@ def splice_fleet(
     loci = np.arange(n_loci)
     copied = replace & (np.maximum(view_scores[runs, donors, loci], 0.0) > mc.donor_threshold)
     if mc.splicing == "region":
-        nb = grid_neighbourhood(n_bins)
-        source = np.full((r, q, n_loci), -1, dtype=np.int64)
-        for o in range(len(nb)):
-            centre = nb[_OPPOSITE[o]]  # the centre whose region reaches each cell at offset o
-            ok = centre >= 0
-            take = np.zeros((r, q, n_loci), dtype=bool)
-            take[..., ok] = copied[..., centre[ok]]
-            take &= source < 0
-            cand = np.zeros((r, q, n_loci), dtype=np.int64)
-            cand[..., ok] = donors[..., centre[ok]]
-            source = np.where(take, cand, source)
-        copied, donors = source >= 0, np.maximum(source, 0)
+        copied, donors = _regions(copied, donors, grid_neighbourhood(n_bins))
     if comms.bandwidth:
         from memetic_mj.learners.comms import priority_cap
 

@@ -138,11 +138,27 @@ def kinematic_steps_per_s(cfg: Config, n: int, repeats: int, variant: str = "com
     return _best(once, repeats)
 
 
+def _closed_loop(mj, cfg: Config, n: int, control_steps: int, beside: bool) -> tuple[float, float, float]:
+    """Physics steps/s of the closed loop on ``n`` rigs of ``mj``, of the Batch.step calls inside
+    it (the same physics, open loop: no Python between substeps), and the share of rig slots
+    driving. ``beside``: the engine's Python for finished trials runs beside the physics (the
+    default), or before it."""
+    from memetic_mj.engine.random_client import RandomTableStream
+    from memetic_mj.engine.trials import Engine
+
+    eng = Engine(mj, cfg.task, n, beside=beside)
+    mj.physics_s = 0.0
+    t0 = time.perf_counter()
+    stats = eng.run([RandomTableStream(cfg, n, np.random.default_rng(1))], max_control_steps=control_steps)
+    wall = time.perf_counter() - t0
+    steps = stats.rig_steps * mj.layout.nsub
+    return steps / wall, steps / mj.physics_s, stats.rig_steps / (n * control_steps)
+
+
 def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int, control_steps: int) -> dict:
     import mujoco
 
-    from memetic_mj.engine.random_client import RandomTableStream
-    from memetic_mj.engine.trials import Engine, run_trials
+    from memetic_mj.engine.trials import run_trials
     from memetic_mj.learners.base import random_tables
     from memetic_mj.rig.mujoco_backend import MujocoBackend
     from memetic_mj.rig.task import sample_start, start_pose
@@ -154,17 +170,7 @@ def mujoco_steps_per_s(cfg: Config, n: int, threads: int, repeats: int, control_
     g, h = sample_start(rng, (n,), cfg.task)
 
     def closed(beside: bool = True):
-        """Physics steps/s of the closed loop, of the Batch.step calls inside it (the same
-        physics, open loop: no Python between substeps), and the share of rig slots driving.
-        ``beside``: the engine's Python for finished trials runs beside the physics (the
-        default), or before it."""
-        eng = Engine(mj, cfg.task, n, beside=beside)
-        mj.physics_s = 0.0
-        t0 = time.perf_counter()
-        stats = eng.run([RandomTableStream(cfg, n, np.random.default_rng(1))], max_control_steps=control_steps)
-        wall = time.perf_counter() - t0
-        steps = stats.rig_steps * nsub
-        return steps / wall, steps / mj.physics_s, stats.rig_steps / (n * control_steps)
+        return _closed_loop(mj, cfg, n, control_steps, beside)
 
     def one_batch():
         t0 = time.perf_counter()
