@@ -475,3 +475,26 @@ def main_train(folder):
     from memetic_mj.cli import main
 
     return main(["train", "sarsa", "--runs", "1", "--trials", "3", "--no-progress", "--out", str(folder)])
+
+
+def test_a_design_stopped_by_its_cap_says_what_the_next_look_would_cost(tmp_path):
+    """At the cap the design records the look it did not start: its experiments and its
+    projected core-seconds, above what the cap had left; the report says so."""
+    import json
+
+    from memetic_mj.experiments.context import ExecConfig, RunContext
+    from memetic_mj.experiments.sequential import run_design, write_design_report
+
+    f = tmp_path / "tight.toml"
+    f.write_text(TOY.replace("cap_core_hours = 1\n", "cap_core_hours = 0.00001\n"))
+    study = load_study(f)
+    out = tmp_path / "out"
+    state = run_design(study, "kinematic", out, RunContext(ex=ExecConfig(), progress=False))
+    assert state["status"] == "cap" and state["look"] == 1
+    nxt = state["not_started"]
+    assert nxt["look"] == 2 and nxt["experiments"] and nxt["projected_core_s"] > nxt["cap_left_core_s"]
+    assert json.loads((out / "looks.json").read_text())["not_started"] == nxt
+    write_design_report(study, "kinematic", out, state)
+    assert json.loads((out / "claims.json").read_text())["sequential"]["not_started"] == nxt
+    text = (out / "CLAIMS.md").read_text()
+    assert f"(look 2, for {', '.join(nxt['experiments'])}, was projected at {nxt['projected_core_s']:.0f} core-seconds" in text

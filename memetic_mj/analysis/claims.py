@@ -225,9 +225,16 @@ def _sequential_lines(seq: dict) -> list[str]:
         "running": "it is still running",
     }
     levels = ", ".join(f"{n} runs at {lv:.3g}" for n, lv in zip(seq["looks"], seq["levels"], strict=True))
+    nxt = seq.get("not_started")
+    cost = (
+        f" (look {nxt['look']}, for {', '.join(nxt['experiments'])}, was projected at {nxt['projected_core_s']:.0f} "
+        f"core-seconds from the rates measured so far, with {nxt['cap_left_core_s']:.0f} left of the cap)"
+        if nxt
+        else ""
+    )
     return [
         f"Looks (runs per experiment) and each look's share of alpha ({seq['spending']} spending): {levels}. "
-        f"It stopped after look {seq['look']}: {why.get(seq['status'], seq['status'])}. A check decided at a look "
+        f"It stopped after look {seq['look']}: {why.get(seq['status'], seq['status'])}{cost}. A check decided at a look "
         "stays decided; each row above gives the look that decided it (or the last it was tested at) and its path.",
         f"Compute: {seq['core_s']:.0f} core-seconds ({seq['core_s'] / 3600:.2f} core-hours) of the cap's "
         f"{seq['cap_core_hours']:g}; per experiment and look: {json.dumps(seq['core_s_by_experiment'])}.",

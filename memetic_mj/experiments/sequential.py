@@ -296,12 +296,20 @@ def run_design(
     cfg = cfg if cfg is not None else load_config(None)
     check_study_folder(out, study, backend)
     ledger = Ledger(out)
-    state, undecided, status = None, None, "running"
+    state, undecided, status, stopped = None, None, "running", None
     for look in range(1, len(looks) + 1):
         parts = look_specs(study, backend, look, seed, cfg, undecided)
         pending = {n: s for n, s in parts.items() if not is_complete(look_dir(out, n, look), s.validate().pinned().meta())}
-        if pending and look > 1 and ledger.spent_core_s() + projected_core_s(ledger, pending) > cap_h * 3600:
+        projected = projected_core_s(ledger, pending) if pending and look > 1 else 0.0
+        if pending and look > 1 and ledger.spent_core_s() + projected > cap_h * 3600:
             status = "cap"
+            # what the look not started would have cost, beside what the cap had left
+            stopped = {
+                "look": look,
+                "experiments": sorted(pending),
+                "projected_core_s": round(projected, 1),
+                "cap_left_core_s": round(cap_h * 3600 - ledger.spent_core_s(), 1),
+            }
             break
         if pending and max_looks is not None and look > max_looks:
             status = "paused"
@@ -320,8 +328,11 @@ def run_design(
         status = "last look"
     state = state or {"rows": {}, "open": set(), "look": 0}
     state["status"] = status
+    if stopped:
+        state["not_started"] = stopped
     rows = [[list(k), r] for k, r in state["rows"].items()]
-    write_json(out / "looks.json", {"status": status, "look": state["look"], "rows": rows})
+    record = {"status": status, "look": state["look"], "rows": rows} | ({"not_started": stopped} if stopped else {})
+    write_json(out / "looks.json", record)
     return state
 
 
@@ -370,7 +381,7 @@ def write_design_report(study: Study, backend: str, out: Path, state: dict, comm
         "cap_core_hours": cap_h,
         "core_s": round(sum(sum(v.values()) for v in by.values()), 1),
         "core_s_by_experiment": by,
-    }
+    } | ({"not_started": state["not_started"]} if state.get("not_started") else {})
     specs = {n: e.spec for n, e in loaded.items()}
     trained = {n: v for n, v in ((n, round(sum(by.get(n, {}).values()), 1)) for n in specs)}
     from memetic_mj.analysis.plotting import plot_paths
